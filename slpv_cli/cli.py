@@ -1,0 +1,87 @@
+"""The `slpv` command line: a thin typer layer over the pipeline; user errors → one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from functools import wraps
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from slpv_cli.errors import SlpvError
+
+app = typer.Typer(
+    name="slpv",
+    help="Mode, parameter and state estimation for switched LPV systems from logged u and y.",
+    no_args_is_help=True,
+    pretty_exceptions_show_locals=False,
+    add_completion=False,
+)
+err_console = Console(stderr=True)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def user_errors(fn: F) -> F:
+    """Turn an SlpvError into one clear line on stderr and exit code 2."""
+
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except SlpvError as err:
+            err_console.print(f"[bold red]error:[/bold red] {err}", highlight=False, soft_wrap=True)
+            raise typer.Exit(code=2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+@app.command()
+@user_errors
+def analyze(
+    log: Annotated[Path, typer.Argument(help="the log file (CSV)")],
+    config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing result")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+) -> None:
+    """Estimate the mode σ̂, the parameters θ̂ and their bound δ over the whole log."""
+    from slpv_cli.analyze_run import run_analyze
+
+    summary, written = run_analyze(log, config, out, force)
+    if as_json:
+        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+    else:
+        from slpv_cli.report.terminal import print_summary
+
+        print_summary(Console(), summary, written)
+
+
+@app.command()
+@user_errors
+def simulate(
+    config: Annotated[Path, typer.Argument(help="config with a [simulation] table (TOML)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the log to write (.csv)")],
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+) -> None:
+    """Simulate a switched-LPV experiment and write its log with the truth."""
+    from slpv_cli.simulate_run import run_simulate
+
+    info = run_simulate(config, out, force)
+    Console().print(
+        f"wrote {out}: {info['samples']} samples, {info['duration']:g} s, "
+        f"{info['switches']} switches",
+        highlight=False,
+    )
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,249 @@
+"""The experiment config: TOML, validated against ``schemas/config.schema.json``, then checked for
+consistency (boxes, parameter names, window vs. filter transient)."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import ConfigError
+
+SCHEMA_DIR = Path(__file__).resolve().parent.parent / "schemas"
+
+Discretization = Literal["euler", "zoh", "foh"]
+BoundMethod = Literal["theorem", "fixed", "separable"]
+
+
+def param_names(n: int, m: int) -> list[str]:
+    """θ's entries in the order of eq. (2): a0 … a_{n-1}, b0 … b_m."""
+    return [f"a{i}" for i in range(n)] + [f"b{j}" for j in range(m + 1)]
+
+
+@dataclass(frozen=True)
+class ModeBox:
+    """Ω_σ: one interval per parameter (plus-sign convention of method.md §1)."""
+
+    name: str
+    lo: npt.NDArray[np.float64]
+    hi: npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SignalsConfig:
+    u: str
+    y: str
+    time: str | None
+    sample_time: float | None
+    max_gap: float | None
+    truth: str | None
+    truth_states: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    cutoff: float | None
+    lambdas: tuple[float, ...] | None
+    discretization: Discretization
+
+
+@dataclass(frozen=True)
+class BoundConfig:
+    method: BoundMethod
+    delta: float | None
+    eps_theta: float | None
+    eps_plus: float | None
+    phi_plus: float | None
+    fraction: float
+
+
+@dataclass(frozen=True)
+class Config:
+    path: Path
+    n: int
+    m: int
+    signals: SignalsConfig
+    filter: FilterConfig
+    window: float
+    transient: float | None
+    min_excitation: float
+    max_condition: float
+    bound: BoundConfig
+    confirm_samples: int
+    modes: tuple[ModeBox, ...]
+    raw: dict[str, Any]
+
+    @property
+    def names(self) -> list[str]:
+        return param_names(self.n, self.m)
+
+    @property
+    def r(self) -> int:
+        return self.n + self.m + 1
+
+    @property
+    def p(self) -> int:
+        """Filter order, eq. (4): p = max(n, m + 1)."""
+        return max(self.n, self.m + 1)
+
+
+def load_schema(name: str) -> dict[str, Any]:
+    with (SCHEMA_DIR / name).open(encoding="utf-8") as fh:
+        schema: dict[str, Any] = json.load(fh)
+    return schema
+
+
+def _key_path(parts: Any) -> str:
+    out = ""
+    for part in parts:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
+def validate_against_schema(doc: dict[str, Any], schema_name: str, source: str) -> None:
+    """Raise ConfigError naming the offending key and what the schema expects."""
+    import jsonschema
+
+    schema = load_schema(schema_name)
+    validator = jsonschema.Draft202012Validator(schema)
+    errors = sorted(validator.iter_errors(doc), key=lambda e: (len(e.path), list(e.path)))
+    if not errors:
+        return
+    err = errors[0]
+    best = jsonschema.exceptions.best_match(errors) or err
+    key = _key_path(best.absolute_path)
+    message = best.message
+    if best.validator == "additionalProperties":
+        message = f"unknown key: {message}"
+    elif best.validator == "oneOf" and key.endswith("filter"):
+        message = "give exactly one of 'cutoff' (rad/s) or 'lambdas'"
+    raise ConfigError(f"{source}: {key}: {message}")
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        raise ConfigError(f"{path}: no such config file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a TOML config file")
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file (TOML expected)") from None
+
+
+def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[ModeBox, ...]:
+    names = param_names(n, m)
+    boxes: list[ModeBox] = []
+    seen: set[str] = set()
+    for k, mode in enumerate(doc["modes"]):
+        name = str(mode["name"])
+        where = f"{source}: modes[{k}] (name '{name}')"
+        if name in seen:
+            raise ConfigError(f"{where}: duplicate mode name")
+        seen.add(name)
+        missing = [p for p in names if p not in mode]
+        if missing:
+            raise ConfigError(
+                f"{where}: missing parameter interval(s) {', '.join(missing)} "
+                f"(n = {n}, m = {m} needs {', '.join(names)})"
+            )
+        extra = [key for key in mode if key != "name" and key not in names]
+        if extra:
+            raise ConfigError(
+                f"{where}: parameter(s) {', '.join(extra)} do not exist for n = {n}, m = {m} "
+                f"(expected {', '.join(names)})"
+            )
+        lo = np.array([float(mode[p][0]) for p in names])
+        hi = np.array([float(mode[p][1]) for p in names])
+        bad = [names[i] for i in range(len(names)) if lo[i] > hi[i]]
+        if bad:
+            raise ConfigError(f"{where}.{bad[0]}: lower bound {lo[names.index(bad[0])]} > upper "
+                              f"bound {hi[names.index(bad[0])]}")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise ConfigError(f"{where}: interval bounds must be finite numbers")
+        boxes.append(ModeBox(name=name, lo=lo, hi=hi))
+    return tuple(boxes)
+
+
+def parse_config(doc: dict[str, Any], path: Path) -> Config:
+    """Validate a parsed TOML document and build the Config (schema first, then consistency)."""
+    source = str(path)
+    validate_against_schema(doc, "config.schema.json", source)
+    n = int(doc["model"]["n"])
+    m = int(doc["model"]["m"])
+    if m >= n:
+        raise ConfigError(f"{source}: model.m: m = {m} must be smaller than n = {n} (proper system)")
+    sig = doc["signals"]
+    if "time" not in sig and "sample_time" not in sig:
+        raise ConfigError(
+            f"{source}: signals: give 'time' (a column in seconds) or 'sample_time' "
+            "(rows are then sample_time apart)"
+        )
+    signals = SignalsConfig(
+        u=sig["u"],
+        y=sig["y"],
+        time=sig.get("time"),
+        sample_time=sig.get("sample_time"),
+        max_gap=sig.get("max_gap"),
+        truth=sig.get("truth"),
+        truth_states=tuple(sig.get("truth_states", ())),
+    )
+    if signals.truth_states and len(signals.truth_states) != n:
+        raise ConfigError(
+            f"{source}: signals.truth_states: {len(signals.truth_states)} columns given, "
+            f"n = {n} expected (y, y', ..., y^(n-1))"
+        )
+    flt = doc["filter"]
+    p = max(n, m + 1)
+    lambdas = tuple(float(v) for v in flt["lambdas"]) if "lambdas" in flt else None
+    if lambdas is not None:
+        if len(lambdas) != p:
+            raise ConfigError(
+                f"{source}: filter.lambdas: {len(lambdas)} values given, the filter order is "
+                f"p = max(n, m + 1) = {p}"
+            )
+        if lambdas[-1] <= 0:
+            raise ConfigError(f"{source}: filter.lambdas: lambda_p must be > 0")
+    filt = FilterConfig(
+        cutoff=flt.get("cutoff"),
+        lambdas=lambdas,
+        discretization=flt.get("discretization", "zoh"),
+    )
+    ident = doc["identification"]
+    bnd = doc["bound"]
+    bound = BoundConfig(
+        method=bnd["method"],
+        delta=bnd.get("delta"),
+        eps_theta=bnd.get("eps_theta"),
+        eps_plus=bnd.get("eps_plus"),
+        phi_plus=bnd.get("phi_plus"),
+        fraction=float(bnd.get("fraction", 0.5)),
+    )
+    modes = _parse_modes(doc, n, m, source)
+    return Config(
+        path=path,
+        n=n,
+        m=m,
+        signals=signals,
+        filter=filt,
+        window=float(ident["window"]),
+        transient=ident.get("transient"),
+        min_excitation=float(ident.get("min_excitation", 0.0)),
+        max_condition=float(ident.get("max_condition", 1e8)),
+        bound=bound,
+        confirm_samples=int(doc.get("classification", {}).get("confirm_samples", 2)),
+        modes=modes,
+        raw=doc,
+    )
+
+
+def load_config(path: Path) -> Config:
+    return parse_config(read_toml(path), path)

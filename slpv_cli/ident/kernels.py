@@ -1,0 +1,218 @@
+"""Compiled kernels for the sequential recursions (numba): the LTI filter of eqs. (7)–(8)."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit, prange
+
+F64 = npt.NDArray[np.float64]
+
+
+@njit(cache=True, fastmath=False)  # type: ignore[misc]
+def _lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:  # pragma: no cover - compiled
+    N = w.shape[0]
+    p = Ad.shape[0]
+    out = np.empty((N, p))
+    x = np.zeros(p)
+    nxt = np.empty(p)
+    for k in range(N):
+        for i in range(p):
+            out[k, i] = x[i]
+        if k + 1 < N:
+            w0 = w[k]
+            w1 = w[k + 1]
+            for i in range(p):
+                acc = B0[i] * w0 + B1[i] * w1
+                for j in range(p):
+                    acc += Ad[i, j] * x[j]
+                nxt[i] = acc
+            for i in range(p):
+                x[i] = nxt[i]
+    return out
+
+
+def lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:
+    """States x_k of x_{k+1} = Ad x_k + B0 w_k + B1 w_{k+1}, x_0 = 0; shape (N, p)."""
+    result: F64 = _lti_states(
+        np.ascontiguousarray(Ad), np.ascontiguousarray(B0), np.ascontiguousarray(B1), w
+    )
+    return result
+
+
+@njit(cache=True)  # type: ignore[misc]
+def _jacobi(a: F64) -> None:  # pragma: no cover - compiled
+    """Cyclic Jacobi: a (symmetric, overwritten) → its eigenvalues on the diagonal."""
+    r = a.shape[0]
+    for _sweep in range(50):
+        off = 0.0
+        diag = 0.0
+        for i in range(r):
+            diag += a[i, i] * a[i, i]
+            for j in range(i + 1, r):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-24 * diag or off == 0.0:
+            return
+        for p in range(r - 1):
+            for q in range(p + 1, r):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(r):
+                    akp = a[k, p]
+                    akq = a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(r):
+                    apk = a[p, k]
+                    aqk = a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+
+
+@njit(cache=True)  # type: ignore[misc]
+def _cholesky(a: F64, L: F64) -> bool:  # pragma: no cover - compiled
+    r = a.shape[0]
+    for j in range(r):
+        d = a[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, r):
+            s = a[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    return True
+
+
+@njit(cache=True)  # type: ignore[misc]
+def _chol_solve(L: F64, b: F64, x: F64) -> None:  # pragma: no cover - compiled
+    r = L.shape[0]
+    for i in range(r):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(r - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, r):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@njit(cache=True, parallel=True)  # type: ignore[misc]
+def _windowed_ls(
+    Y: F64,
+    psi: F64,
+    width: int,
+    usable: npt.NDArray[np.bool_],
+    block: int,
+    stride: int,
+    theta: F64,
+    eta: F64,
+) -> None:  # pragma: no cover - compiled
+    N, r = psi.shape
+    nt = r * (r + 1) // 2
+    nblocks = (N + block - 1) // block
+    for b in prange(nblocks):
+        s0 = b * block
+        s1 = min(N, s0 + block)
+        has = False
+        for k in range(s0, s1):
+            if usable[k]:
+                has = True
+                break
+        if not has:
+            continue
+        S = np.zeros(nt + r)  # upper triangle of Υ, then Σ Y Ψ
+        # re-anchor: the window sum at s0, fresh
+        for j in range(max(0, s0 - width), s0):
+            idx = 0
+            for i in range(r):
+                for l in range(i, r):
+                    S[idx] += psi[j, i] * psi[j, l]
+                    idx += 1
+            for i in range(r):
+                S[nt + i] += psi[j, i] * Y[j]
+        a = np.empty((r, r))
+        work = np.empty((r, r))
+        L = np.empty((r, r))
+        rhs = np.empty(r)
+        x = np.empty(r)
+        last_eig = -1
+        e1 = np.nan
+        e2 = np.nan
+        for k in range(s0, s1):
+            idx = 0
+            for i in range(r):
+                for l in range(i, r):
+                    S[idx] += psi[k, i] * psi[k, l]
+                    idx += 1
+            for i in range(r):
+                S[nt + i] += psi[k, i] * Y[k]
+            j = k - width
+            if j >= 0:
+                idx = 0
+                for i in range(r):
+                    for l in range(i, r):
+                        S[idx] -= psi[j, i] * psi[j, l]
+                        idx += 1
+                for i in range(r):
+                    S[nt + i] -= psi[j, i] * Y[j]
+            if not usable[k]:
+                continue
+            idx = 0
+            for i in range(r):
+                for l in range(i, r):
+                    a[i, l] = S[idx] / width
+                    a[l, i] = a[i, l]
+                    idx += 1
+            for i in range(r):
+                rhs[i] = S[nt + i] / width
+            ok = _cholesky(a, L)
+            if last_eig < 0 or k - last_eig >= stride:
+                for i in range(r):
+                    for l in range(r):
+                        work[i, l] = a[i, l]
+                _jacobi(work)
+                e1 = work[0, 0]
+                e2 = work[0, 0]
+                for i in range(1, r):
+                    e1 = min(e1, work[i, i])
+                    e2 = max(e2, work[i, i])
+                last_eig = k
+            eta[k, 0] = e1
+            eta[k, 1] = e2
+            if ok:
+                _chol_solve(L, rhs, x)
+                for i in range(r):
+                    theta[k, i] = x[i]
+
+
+def windowed_ls(
+    Y: F64, psi: F64, width: int, usable: npt.NDArray[np.bool_], block: int, stride: int
+) -> tuple[F64, F64]:
+    """θ̂ (N, r) and [η1, η2] (N, 2) of every window of `width` samples ending at a usable row
+    (NaN elsewhere; θ̂ NaN where Υ is not positive definite). Sums re-anchored every `block`
+    samples; η evaluated exactly (Jacobi) every `stride` usable samples and held in between."""
+    N, r = psi.shape
+    theta = np.full((N, r), np.nan)
+    eta = np.full((N, 2), np.nan)
+    _windowed_ls(
+        np.ascontiguousarray(Y, dtype=np.float64),
+        np.ascontiguousarray(psi, dtype=np.float64),
+        int(width),
+        np.ascontiguousarray(usable, dtype=np.bool_),
+        int(block),
+        int(stride),
+        theta,
+        eta,
+    )
+    return theta, eta

@@ -1,0 +1,133 @@
+"""State-variable filter, eqs. (4), (7)–(9) (method.md §2).
+
+F(s) = 1 / (1 + λ1 s + … + λp s^p), realized in controllable canonical form so that the states
+are yf_i = s^i F(s) y, i = 0 … p-1. Y = yf_n = s^n F(s) y (eq. 9 when n = p).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import scipy.linalg
+import scipy.signal
+
+from slpv_cli.ident.kernels import lti_states
+
+F64 = npt.NDArray[np.float64]
+
+
+def butterworth_lambdas(p: int, cutoff: float) -> F64:
+    """λ1 … λp of eq. (4): the normalized Butterworth polynomial in s/ωc, constant term 1.
+
+    For ωc = 9 rad/s, p = 3: [2/9, 2/81, 1/729] (method.md §2, *checked*).
+    """
+    _, den = scipy.signal.butter(p, 1.0, analog=True)
+    coeffs = np.asarray(den, dtype=np.float64)[::-1] / den[-1]  # ascending powers, c0 = 1
+    return np.array([coeffs[k] / cutoff**k for k in range(1, p + 1)])
+
+
+def filter_matrices(lambdas: F64) -> tuple[F64, F64]:
+    """Controllable canonical form of eqs. (7)–(8): companion A with last row
+    [-1/λp, -λ1/λp, …, -λ_{p-1}/λp] and b = [0 … 0, 1/λp]ᵀ."""
+    p = len(lambdas)
+    lam = np.concatenate([[1.0], lambdas])  # λ0 = 1
+    A = np.zeros((p, p))
+    A[np.arange(p - 1), np.arange(1, p)] = 1.0
+    A[-1, :] = -lam[:p] / lam[p]
+    b = np.zeros(p)
+    b[-1] = 1.0 / lam[p]
+    return A, b
+
+
+def filter_poles(lambdas: F64) -> npt.NDArray[np.complex128]:
+    """Roots of 1 + λ1 s + … + λp s^p."""
+    lam = np.concatenate([[1.0], lambdas])
+    return np.roots(lam[::-1])
+
+
+def transient_time(lambdas: F64) -> float:
+    """ξ: 2 % settling time of the slowest pole, 4 / min |Re pole| (method.md §2; 0.8889 s for
+    ωc = 9, p = 3, *checked*)."""
+    return float(4.0 / np.min(np.abs(filter_poles(lambdas).real)))
+
+
+def impulse_response(lambdas: F64, t: F64) -> F64:
+    """f(t) = e0ᵀ exp(A t) b, the impulse response of F(s)."""
+    A, b = filter_matrices(lambdas)
+    w, V = np.linalg.eig(A)
+    coef = np.linalg.solve(V, b.astype(np.complex128))
+    modes = np.exp(np.outer(t, w))  # (len(t), p)
+    return np.asarray((modes * (V[0, :] * coef)).sum(axis=1).real, dtype=np.float64)
+
+
+def impulse_norms(lambdas: F64) -> tuple[float, float]:
+    """(‖f‖1, sup|f|). For ωc = 9: ‖f‖1 ≈ 1.198 and sup|f| ≈ 3.6391 — the value the paper prints
+    as ‖f‖1 (method.md §2, *checked*)."""
+    slow = float(np.min(np.abs(filter_poles(lambdas).real)))
+    fast = float(np.max(np.abs(filter_poles(lambdas))))
+    horizon = 60.0 / slow  # exp(-60) of the slowest mode remains
+    count = int(min(4_000_000, max(200_000, 200 * horizon * fast)))
+    t = np.linspace(0.0, horizon, count)
+    f = impulse_response(lambdas, t)
+    absf = np.abs(f)
+    l1 = float(np.sum((absf[1:] + absf[:-1]) * 0.5 * np.diff(t)))
+    return l1, float(absf.max())
+
+
+@dataclass(frozen=True)
+class DiscreteFilter:
+    """x_{k+1} = Ad x_k + B0 w_k + B1 w_{k+1} (B1 = 0 except for FOH)."""
+
+    Ad: F64
+    B0: F64
+    B1: F64
+    method: str
+
+
+def discretize(lambdas: F64, h: float, method: str) -> DiscreteFilter:
+    """Forward Euler (the paper's), exact zero-order hold, or exact first-order (triangle) hold."""
+    A, b = filter_matrices(lambdas)
+    p = len(lambdas)
+    if method == "euler":
+        return DiscreteFilter(np.eye(p) + h * A, h * b, np.zeros(p), method)
+    if method == "zoh":
+        M = np.zeros((p + 1, p + 1))
+        M[:p, :p] = A
+        M[:p, p] = b
+        E = scipy.linalg.expm(M * h)
+        return DiscreteFilter(E[:p, :p], E[:p, p].copy(), np.zeros(p), method)
+    if method == "foh":
+        M = np.zeros((p + 2, p + 2))
+        M[:p, :p] = A * h
+        M[:p, p] = b * h
+        M[p, p + 1] = 1.0
+        E = scipy.linalg.expm(M)
+        phi, gam1, gam2 = E[:p, :p], E[:p, p], E[:p, p + 1]
+        return DiscreteFilter(phi, gam1 - gam2, gam2.copy(), method)
+    raise ValueError(f"unknown discretization {method!r}")
+
+
+def filter_signal(w: F64, filt: DiscreteFilter) -> F64:
+    """States yf_0 … yf_{p-1} at every sample (zero initial state), shape (N, p)."""
+    return lti_states(filt.Ad, filt.B0, filt.B1, np.ascontiguousarray(w, dtype=np.float64))
+
+
+def filtered_regressor(
+    y: F64, u: F64, lambdas: F64, n: int, m: int, filt: DiscreteFilter
+) -> tuple[F64, F64]:
+    """(Y, Ψ) of eq. (5): Y = yf_n, Ψ = [yf_0 … yf_{n-1}, uf_0 … uf_m], shape (N,), (N, r).
+
+    When n = p, Y comes from eq. (9): yf_p = (y - yf_0 - λ1 yf_1 - … - λ_{p-1} yf_{p-1}) / λp.
+    """
+    p = len(lambdas)
+    ys = filter_signal(y, filt)
+    us = filter_signal(u, filt)
+    if n < p:
+        Y = ys[:, n].copy()
+    else:
+        lam = np.concatenate([[1.0], lambdas])
+        Y = (y - ys @ lam[:p]) / lam[p]
+    psi = np.concatenate([ys[:, :n], us[:, : m + 1]], axis=1)
+    return Y, psi

@@ -1,0 +1,53 @@
+"""Atomic output: every file is written to a temporary name in its folder, then renamed."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from slpv_cli.errors import OutputError
+
+
+@contextlib.contextmanager
+def atomic_path(target: Path) -> Iterator[Path]:
+    """Yield a temporary path beside `target`; on success rename it over `target`."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, target)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def write_text(target: Path, text: str) -> None:
+    with atomic_path(target) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_with(target: Path, writer: Callable[[Path], None]) -> None:
+    with atomic_path(target) as tmp:
+        writer(tmp)
+
+
+def check_writable(targets: list[Path], force: bool, inputs: list[Path]) -> None:
+    """Refuse to overwrite existing outputs without --force, and never touch an input."""
+    resolved_inputs = {p.resolve() for p in inputs}
+    for t in targets:
+        if t.resolve() in resolved_inputs:
+            raise OutputError(f"{t}: is one of the inputs; choose another output path")
+    existing = [t for t in targets if t.exists()]
+    if existing and not force:
+        raise OutputError(
+            f"{existing[0]}: exists; pass --force to overwrite "
+            f"({len(existing)} existing output file(s))"
+        )
+    for t in targets:
+        if t.exists() and t.is_dir():
+            raise OutputError(f"{t}: is a directory")

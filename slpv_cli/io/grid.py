@@ -1,0 +1,86 @@
+"""Put a RawLog on a uniform time grid; find the gaps that must not be bridged.
+
+Policy: u and y are linearly interpolated onto t0 + k h (this absorbs timestamp jitter and single
+dropped samples); an interval between two logged samples longer than `max_gap` is a gap: the grid
+points inside it are marked missing, and every window that touches them is invalid downstream.
+The true mode (a label) is held from the last logged sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slpv_cli.errors import LogError
+from slpv_cli.types import Gap, RawLog, Signals
+
+
+def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Signals:
+    finite = np.isfinite(raw.t) & np.isfinite(raw.u) & np.isfinite(raw.y)
+    dropped = int((~finite).sum())
+    t, u, y = raw.t[finite], raw.u[finite], raw.y[finite]
+    truth = raw.truth[finite] if raw.truth is not None else None
+    states = raw.truth_states[finite] if raw.truth_states is not None else None
+    notes: list[str] = []
+    if dropped:
+        notes.append(f"{dropped} rows with a missing or non-finite time, u or y were skipped")
+    if t.size < 2:
+        raise LogError(f"{raw.source}: fewer than 2 usable samples")
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    if back.size:
+        i = int(back[0])
+        raise LogError(
+            f"{raw.source}: time goes backwards at sample {i + 1}: t = {t[i + 1]!r} s after "
+            f"{t[i]!r} s ({back.size} such places); sort the log or choose another time source"
+        )
+    dup = dt == 0
+    if dup.any():
+        keep = np.concatenate([~dup, [True]])  # keep the last of equal stamps
+        notes.append(f"{int(dup.sum())} samples with a repeated time stamp were dropped")
+        t, u, y = t[keep], u[keep], y[keep]
+        truth = truth[keep] if truth is not None else None
+        states = states[keep] if states is not None else None
+        dt = np.diff(t)
+        if t.size < 2:
+            raise LogError(f"{raw.source}: fewer than 2 distinct time stamps")
+    median_dt = float(np.median(dt))
+    h = float(sample_time) if sample_time else median_dt
+    if not h > 0:
+        raise LogError(f"{raw.source}: cannot infer a sample time (median interval {median_dt})")
+    limit = float(max_gap) if max_gap else 4.0 * max(h, median_dt)
+    count = int(np.floor((t[-1] - t[0]) / h + 1e-9)) + 1
+    grid = t[0] + np.arange(count) * h
+    ug = np.interp(grid, t, u)
+    yg = np.interp(grid, t, y)
+    missing = np.zeros(count, dtype=bool)
+    gaps: list[Gap] = []
+    for i in np.flatnonzero(dt > limit):
+        a, b = float(t[i]), float(t[i + 1])
+        gaps.append(Gap(a, b))
+        lo = int(np.searchsorted(grid, a, side="right"))
+        hi = int(np.searchsorted(grid, b, side="left"))
+        missing[lo:hi] = True
+    truth_g = None
+    if truth is not None:
+        idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 1)
+        truth_g = truth[idx]
+    states_g = None
+    if states is not None:
+        states_g = np.column_stack([np.interp(grid, t, states[:, j]) for j in range(states.shape[1])])
+    return Signals(
+        source=raw.source,
+        fmt=raw.fmt,
+        t=grid,
+        u=ug,
+        y=yg,
+        h=h,
+        missing=missing,
+        gaps=tuple(gaps),
+        raw_samples=int(t.size),
+        raw_median_dt=median_dt,
+        raw_max_dt=float(dt.max()),
+        dropped_nonfinite=dropped,
+        truth=truth_g,
+        truth_states=states_g,
+        notes=notes,
+    )

@@ -1,0 +1,122 @@
+"""Algorithm 1 (discrete state estimation), vectorized, for any number of modes q ≥ 2.
+
+Rule (method.md §5): mode i is assigned at sample k when Ω_iδ is the only inflated box holding θ̂
+at the `confirm` samples k-confirm+1 … k (the paper: confirm = 2, i.e. k and k+1); otherwise σ̂
+holds its last value. σ̂ is undefined (-1) before the first assignment and after any sample where
+θ̂ is invalid (gap, incomplete or untrusted window) until the next assignment: a decision is never
+carried across a span the tool could not see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+I64 = npt.NDArray[np.int64]
+B8 = npt.NDArray[np.bool_]
+F64 = npt.NDArray[np.float64]
+
+
+def run_starts(values: npt.NDArray[np.int64]) -> I64:
+    """Index of the first sample of the run of equal values each sample belongs to."""
+    n = values.size
+    change = np.ones(n, dtype=bool)
+    change[1:] = values[1:] != values[:-1]
+    starts = np.where(change, np.arange(n), 0)
+    return np.asarray(np.maximum.accumulate(starts), dtype=np.int64)
+
+
+def classify(inbox: B8, valid: B8, confirm: int = 2) -> tuple[I64, I64]:
+    """(σ̂, candidate): σ̂ index per sample (-1 undefined), and the unique box per sample
+    (-1: none, -2: several — ambiguous, -3: θ̂ invalid)."""
+    count = inbox.sum(axis=1)
+    cand = np.where(count == 1, np.argmax(inbox, axis=1), np.where(count == 0, -1, -2))
+    cand = np.where(valid, cand, -3).astype(np.int64)
+    pos = np.arange(cand.size) - run_starts(cand)
+    assigned = (cand >= 0) & (pos >= confirm - 1)
+    # events: an assignment sets σ̂; an invalid θ̂ resets it to undefined
+    event = np.where(assigned, cand, np.where(cand == -3, -1, -9))
+    has_event = event != -9
+    last = np.maximum.accumulate(np.where(has_event, np.arange(cand.size), -1))
+    sigma = np.where(last >= 0, event[np.maximum(last, 0)], -1).astype(np.int64)
+    return sigma, cand
+
+
+@dataclass(frozen=True)
+class Segment:
+    mode: str
+    start: float
+    end: float
+
+
+def segments(sigma: I64, t: F64, h: float, names: list[str]) -> list[Segment]:
+    """Runs of a defined σ̂ as [start, end) in seconds."""
+    if sigma.size == 0:
+        return []
+    starts = np.flatnonzero(np.concatenate([[True], sigma[1:] != sigma[:-1]]))
+    ends = np.concatenate([starts[1:], [sigma.size]])
+    return [
+        Segment(names[int(sigma[a])], float(t[a]), float(t[b - 1] + h))
+        for a, b in zip(starts, ends, strict=True)
+        if sigma[a] >= 0
+    ]
+
+
+def spans(mask: B8, t: F64, h: float) -> list[tuple[float, float]]:
+    """Runs of True as [start, end) in seconds."""
+    if not mask.any():
+        return []
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    a = np.flatnonzero(d == 1)
+    b = np.flatnonzero(d == -1)
+    return [(float(t[i]), float(t[j - 1] + h)) for i, j in zip(a, b, strict=True)]
+
+
+@dataclass(frozen=True)
+class Accuracy:
+    accuracy: float  # outside the T + ξ + ζ after the start and after each switch
+    accuracy_all: float  # over every sample
+    excluded_fraction: float
+    switches: list[dict[str, object]]
+
+
+def accuracy(
+    sigma: I64, truth_idx: I64, t: F64, settle: float, names: list[str]
+) -> Accuracy:
+    """Mode accuracy against the truth and each true switch's detection delay.
+
+    `truth_idx` is the true mode index per sample (-1: a label that is no configured mode).
+    """
+    n = sigma.size
+    change = np.flatnonzero(truth_idx[1:] != truth_idx[:-1]) + 1
+    excluded = np.zeros(n, dtype=bool)
+    h = float(t[1] - t[0]) if n > 1 else 0.0
+    width = int(np.ceil(settle / h)) if h > 0 else 0
+    for s in np.concatenate([[0], change]):  # loop over switches, not samples
+        excluded[s : s + width] = True
+    ok = sigma == truth_idx
+    keep = ~excluded
+    acc = float(ok[keep].mean()) if keep.any() else float("nan")
+    switches: list[dict[str, object]] = []
+    bounds = np.concatenate([change, [n]])
+    for k, s in enumerate(change):
+        e = bounds[k + 1]
+        hit = np.flatnonzero(ok[s:e])
+        to = int(truth_idx[s])
+        switches.append(
+            {
+                "time": float(t[s]),
+                "from": names[int(truth_idx[s - 1])] if truth_idx[s - 1] >= 0 else None,
+                "to": names[to] if to >= 0 else None,
+                "detected": bool(hit.size),
+                "delay": float(t[s + hit[0]] - t[s]) if hit.size else None,
+            }
+        )
+    return Accuracy(
+        accuracy=acc,
+        accuracy_all=float(ok.mean()),
+        excluded_fraction=float(excluded.mean()),
+        switches=switches,
+    )

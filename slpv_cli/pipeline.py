@@ -1,0 +1,276 @@
+"""The estimation pipeline of `slpv analyze`: grid → filter → windowed LS → δ → Algorithm 1.
+
+Pure computation on a `Signals` value; reading and writing live in `io/` and `report/`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.config import Config
+from slpv_cli.errors import ConfigError, DataError
+from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
+from slpv_cli.ident.svf import (
+    butterworth_lambdas,
+    discretize,
+    filtered_regressor,
+    impulse_norms,
+    transient_time,
+)
+from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
+from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
+from slpv_cli.modes.boxes import distinguishability_warnings, membership
+from slpv_cli.types import Signals
+
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+
+ZETA_SAMPLES = 3  # ζ = 3h (Assumption 5, footnote 6)
+
+
+@dataclass(frozen=True)
+class FilterInfo:
+    lambdas: F64
+    cutoff: float | None
+    discretization: str
+    xi: float
+    xi_source: str
+    f_l1: float
+    f_sup: float
+
+
+@dataclass
+class Analysis:
+    config: Config
+    signals: Signals
+    filter: FilterInfo
+    window_samples: int
+    transient_samples: int
+    ls: WindowedLS
+    delta: float
+    bound: dict[str, Any]
+    inbox: npt.NDArray[np.bool_]
+    sigma: I64
+    candidate: I64
+    segments: list[Segment]
+    fractions: dict[str, Any]
+    unfit_spans: list[tuple[float, float]]
+    untrusted_spans: list[tuple[float, float]]
+    accuracy: Accuracy | None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def mode_names(self) -> list[str]:
+        return [b.name for b in self.config.modes]
+
+
+def filter_info(cfg: Config) -> FilterInfo:
+    if cfg.filter.lambdas is not None:
+        lambdas = np.array(cfg.filter.lambdas)
+    else:
+        assert cfg.filter.cutoff is not None
+        lambdas = butterworth_lambdas(cfg.p, float(cfg.filter.cutoff))
+    poles = np.roots(np.concatenate([[1.0], lambdas])[::-1])
+    if np.any(poles.real >= 0):
+        raise ConfigError(f"{cfg.path}: filter.lambdas: the filter 1/(1 + λ1 s + …) is not stable")
+    xi = float(cfg.transient) if cfg.transient else transient_time(lambdas)
+    f_l1, f_sup = impulse_norms(lambdas)
+    if cfg.window <= xi:
+        raise ConfigError(
+            f"{cfg.path}: identification.window: T = {cfg.window:g} s is not longer than the "
+            f"filter transient ξ = {xi:.4g} s; use a longer window or a higher filter.cutoff"
+        )
+    return FilterInfo(
+        lambdas=lambdas,
+        cutoff=cfg.filter.cutoff,
+        discretization=cfg.filter.discretization,
+        xi=xi,
+        xi_source="config" if cfg.transient else "4 / min|Re pole|",
+        f_l1=f_l1,
+        f_sup=f_sup,
+    )
+
+
+def _delta(cfg: Config, fi: FilterInfo, sig: Signals, ls: WindowedLS, psi_norm: float) -> tuple[
+    float, dict[str, Any]
+]:
+    b = cfg.bound
+    if b.method == "fixed":
+        assert b.delta is not None
+        return float(b.delta), {"method": "fixed", "delta": float(b.delta)}
+    limit = separability_limit(cfg.modes)
+    if b.method == "separable":
+        if limit <= 0:
+            raise ConfigError(
+                f"{cfg.path}: bound.method = 'separable': some pair of boxes overlaps in every "
+                "parameter, so no δ keeps them apart; give bound.delta with method = 'fixed'"
+            )
+        return b.fraction * limit, {
+            "method": "separable",
+            "delta": b.fraction * limit,
+            "fraction": b.fraction,
+            "separability_limit": limit,
+        }
+    assert b.eps_theta is not None and b.eps_plus is not None
+    ok = ls.valid
+    eta1 = float(np.nanmin(ls.eta1[ok]))
+    eta2 = float(np.nanmax(ls.eta2[ok]))
+    phi_plus = float(b.phi_plus) if b.phi_plus else psi_norm
+    terms = TheoremTerms(
+        T=cfg.window,
+        f_l1=fi.f_l1,
+        psi_norm=psi_norm,
+        eta1=eta1,
+        eta2=eta2,
+        eps_theta=float(b.eps_theta),
+        phi_plus=phi_plus,
+        eps_plus=float(b.eps_plus),
+        r=cfg.r,
+    )
+    res = theorem1(terms)
+    info: dict[str, Any] = {
+        "method": "theorem",
+        "delta": res.delta,
+        "terms": {
+            "T": terms.T,
+            "f_l1": terms.f_l1,
+            "psi_norm": terms.psi_norm,
+            "eta1_min": terms.eta1,
+            "eta2_max": terms.eta2,
+            "eps_theta": terms.eps_theta,
+            "phi_plus": terms.phi_plus,
+            "phi_plus_source": "config" if b.phi_plus else "max ||Psi||_2 (phi is not measured)",
+            "eps_plus": terms.eps_plus,
+            "r": terms.r,
+        },
+        **res.to_dict(),
+        "separability_limit": limit,
+        "caveats": [
+            "Theorem 1 as printed uses eta2 where its proof needs eta1: it is not a guaranteed "
+            "bound (theta_err_2_eta1 is the proof's own bound)",
+            "Remark 2 divides by sqrt(r), inverting ||x||_inf <= ||x||_2; the sound reading is "
+            "delta_inf_correct",
+        ],
+    }
+    return res.delta, info
+
+
+def analyze(cfg: Config, sig: Signals) -> Analysis:
+    fi = filter_info(cfg)
+    h = sig.h
+    W = int(round(cfg.window / h))
+    Xi = int(math.ceil(fi.xi / h))
+    N = sig.t.size
+    span = N * h
+    if N < W + Xi + 1:
+        raise DataError(
+            f"{sig.source}: the log spans {span:.4g} s ({N} samples of {h:g} s); the analysis "
+            f"needs more than T + ξ = {cfg.window + fi.xi:.4g} s"
+        )
+    if W < 2 * cfg.r:
+        raise ConfigError(
+            f"{cfg.path}: identification.window: T = {cfg.window:g} s holds only {W} samples "
+            f"of {h:g} s; at least {2 * cfg.r} are needed"
+        )
+    disc = discretize(fi.lambdas, h, fi.discretization)
+    Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)
+    # a window is usable when it and the filter transient before it saw no gap
+    clean = sliding_count(sig.missing, W + Xi) == 0
+    usable = clean & (np.arange(N) >= W + Xi - 1)
+    ls = solve_windows(Y, psi, W, usable, cfg.min_excitation, cfg.max_condition)
+    warnings = list(sig.notes)
+    untrusted = usable & ~ls.valid
+    untrusted_spans = spans(untrusted, sig.t, h)
+    if not ls.valid.any():
+        where = f"{sig.t[0]:.4g}–{sig.t[-1]:.4g} s"
+        if not usable.any():
+            raise DataError(
+                f"{sig.source}: no window of T = {cfg.window:g} s free of gaps ({len(sig.gaps)} "
+                f"gaps longer than the max_gap) in {where}"
+            )
+        e1 = float(np.nanmax(ls.eta1[usable])) if np.isfinite(ls.eta1[usable]).any() else 0.0
+        raise DataError(
+            f"{sig.source}: the log is not exciting enough in {where}: no window has "
+            f"η1 > {cfg.min_excitation:g} with η2/η1 ≤ {cfg.max_condition:g} (best η1 = "
+            f"{e1:.3g}); the input must excite all {cfg.r} regressors"
+        )
+    if untrusted_spans:
+        total = sum(b - a for a, b in untrusted_spans)
+        worst = max(untrusted_spans, key=lambda s: s[1] - s[0])
+        warnings.append(
+            f"{total:.4g} s of windows are too poorly excited to trust (η1 ≤ "
+            f"{cfg.min_excitation:g} or η2/η1 > {cfg.max_condition:g}), longest "
+            f"{worst[0]:.4g}–{worst[1]:.4g} s; θ̂ is not given there"
+        )
+    for g in sig.gaps:
+        warnings.append(
+            f"gap in the log {g.start:.6g}–{g.end:.6g} s ({g.duration:.4g} s): not bridged; "
+            f"windows touching it are invalid until {g.end + cfg.window + fi.xi:.6g} s"
+        )
+    after = (np.arange(N) >= Xi) & clean
+    psi_norm = float(np.sqrt(np.max(np.sum(psi[after] ** 2, axis=1))))
+    delta, bound = _delta(cfg, fi, sig, ls, psi_norm)
+    warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
+    inbox = membership(ls.theta, cfg.modes, delta)
+    sigma, cand = classify(inbox, ls.valid, cfg.confirm_samples)
+    names = [b.name for b in cfg.modes]
+    segs = segments(sigma, sig.t, h, names)
+    unfit = cand == -1
+    unfit_spans = spans(unfit, sig.t, h)
+    valid_n = int(ls.valid.sum())
+    fractions: dict[str, Any] = {
+        "modes": {nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
+        "undecided": float(np.mean(sigma < 0)),
+        "ambiguous": float(np.mean(cand == -2)),
+        "unfit": float(np.mean(unfit)),
+        "untrusted": float(np.mean(untrusted)),
+        "no_window": float(np.mean(~usable)),
+        "of_valid_windows": {
+            "ambiguous": float(np.sum(cand == -2) / valid_n),
+            "unfit": float(np.sum(unfit) / valid_n),
+        },
+    }
+    if fractions["of_valid_windows"]["unfit"] > 0.01:
+        longest = max(unfit_spans, key=lambda s: s[1] - s[0])
+        warnings.append(
+            f"θ̂ lies in no inflated box for {100 * fractions['of_valid_windows']['unfit']:.3g} % "
+            f"of the valid windows (longest {longest[0]:.4g}–{longest[1]:.4g} s): the model or "
+            "the boxes do not fit the data there; σ̂ is held, not forced"
+        )
+    acc = None
+    if sig.truth is not None:
+        lookup = {nm: k for k, nm in enumerate(names)}
+        uniq, inverse = np.unique(sig.truth.astype(str), return_inverse=True)
+        truth_idx = np.array([lookup.get(str(v), -1) for v in uniq], dtype=np.int64)[inverse]
+        unknown = sorted(set(map(str, uniq)) - set(names))
+        if unknown:
+            warnings.append(
+                f"truth column holds labels that are no configured mode: {', '.join(unknown[:5])}"
+            )
+        settle = cfg.window + fi.xi + ZETA_SAMPLES * h
+        acc = accuracy(sigma, truth_idx, sig.t, settle, names)
+    return Analysis(
+        config=cfg,
+        signals=sig,
+        filter=fi,
+        window_samples=W,
+        transient_samples=Xi,
+        ls=ls,
+        delta=delta,
+        bound=bound | {"eta_stride_samples": eta_stride(W)},
+        inbox=inbox,
+        sigma=sigma,
+        candidate=cand,
+        segments=segs,
+        fractions=fractions,
+        unfit_spans=unfit_spans,
+        untrusted_spans=untrusted_spans,
+        accuracy=acc,
+        warnings=warnings,
+    )
+

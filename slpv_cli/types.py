@@ -1,0 +1,57 @@
+"""Value types shared across the stages (readers → grid → identification → modes → report)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+F64 = npt.NDArray[np.float64]
+B8 = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class RawLog:
+    """Signals as read from a log, on the log's own (possibly irregular) time stamps (s)."""
+
+    source: str
+    fmt: str
+    t: F64
+    u: F64
+    y: F64
+    truth: npt.NDArray[np.object_] | None = None
+    truth_states: F64 | None = None
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A span with no samples longer than max_gap: never bridged."""
+
+    start: float
+    end: float
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+
+@dataclass(frozen=True)
+class Signals:
+    """u, y on the uniform grid t = t0 + k h; `missing[k]` marks grid points inside a gap."""
+
+    source: str
+    fmt: str
+    t: F64
+    u: F64
+    y: F64
+    h: float
+    missing: B8
+    gaps: tuple[Gap, ...]
+    raw_samples: int
+    raw_median_dt: float
+    raw_max_dt: float
+    dropped_nonfinite: int
+    truth: npt.NDArray[np.object_] | None = None
+    truth_states: F64 | None = None
+    notes: list[str] = field(default_factory=list)
