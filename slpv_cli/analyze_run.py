@@ -25,7 +25,7 @@ def read_log(path: Path, cfg_signals: Any) -> Any:
     suffix = path.suffix.lower()
     if path.is_dir() or suffix in {".mcap", ".bag", ".db3"}:
         raise LogError(f"{path}: only CSV logs are read by this version")
-    return read_csv(path, cfg_signals)
+    return read_csv(path, cfg_signals, with_states=False)
 
 
 def segments_csv(summary: dict[str, Any]) -> str:
@@ -37,7 +37,9 @@ def segments_csv(summary: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def run_analyze(log: Path, config: Path, out: Path, force: bool) -> tuple[dict[str, Any], list[str]]:
+def run_analyze(
+    log: Path, config: Path, out: Path, force: bool
+) -> tuple[dict[str, Any], list[str]]:
     cfg = load_config(config)
     targets = [out / name for name in OUTPUTS]
     if out.exists() and not out.is_dir():

@@ -67,11 +67,15 @@ def simulate(
     config: Annotated[Path, typer.Argument(help="config with a [simulation] table (TOML)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="the log to write (.csv)")],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+    with_theta: Annotated[
+        bool, typer.Option("--with-theta", help="also write the true θ (theta_a0 …)")
+    ] = False,
+    precision: Annotated[int, typer.Option("--precision", help="decimals written")] = 6,
 ) -> None:
     """Simulate a switched-LPV experiment and write its log with the truth."""
     from slpv_cli.simulate_run import run_simulate
 
-    info = run_simulate(config, out, force)
+    info = run_simulate(config, out, force, with_theta, precision)
     Console().print(
         f"wrote {out}: {info['samples']} samples, {info['duration']:g} s, "
         f"{info['switches']} switches",

@@ -165,8 +165,10 @@ def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[Mode
         hi = np.array([float(mode[p][1]) for p in names])
         bad = [names[i] for i in range(len(names)) if lo[i] > hi[i]]
         if bad:
-            raise ConfigError(f"{where}.{bad[0]}: lower bound {lo[names.index(bad[0])]} > upper "
-                              f"bound {hi[names.index(bad[0])]}")
+            raise ConfigError(
+                f"{where}.{bad[0]}: lower bound {lo[names.index(bad[0])]} > upper "
+                f"bound {hi[names.index(bad[0])]}"
+            )
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise ConfigError(f"{where}: interval bounds must be finite numbers")
         boxes.append(ModeBox(name=name, lo=lo, hi=hi))
@@ -180,7 +182,9 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
     n = int(doc["model"]["n"])
     m = int(doc["model"]["m"])
     if m >= n:
-        raise ConfigError(f"{source}: model.m: m = {m} must be smaller than n = {n} (proper system)")
+        raise ConfigError(
+            f"{source}: model.m: m = {m} must be smaller than n = {n} (proper system)"
+        )
     sig = doc["signals"]
     if "time" not in sig and "sample_time" not in sig:
         raise ConfigError(

@@ -1,4 +1,5 @@
-"""The exception hierarchy: every user error is an ``SlpvError``; the CLI prints one line, exit 2."""
+"""The exception hierarchy: every user error is an ``SlpvError``; the CLI prints one line and
+exits with code 2."""
 
 from __future__ import annotations
 

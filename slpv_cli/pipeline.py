@@ -11,10 +11,12 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import polars as pl
 
 from slpv_cli.config import Config
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
+from slpv_cli.ident.kernels import box_candidates
 from slpv_cli.ident.svf import (
     butterworth_lambdas,
     discretize,
@@ -24,7 +26,7 @@ from slpv_cli.ident.svf import (
 )
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
 from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
-from slpv_cli.modes.boxes import distinguishability_warnings, membership
+from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.types import Signals
 
 F64 = npt.NDArray[np.float64]
@@ -54,9 +56,8 @@ class Analysis:
     ls: WindowedLS
     delta: float
     bound: dict[str, Any]
-    inbox: npt.NDArray[np.bool_]
-    sigma: I64
-    candidate: I64
+    sigma: npt.NDArray[np.int16]
+    candidate: npt.NDArray[np.int16]
     segments: list[Segment]
     fractions: dict[str, Any]
     unfit_spans: list[tuple[float, float]]
@@ -96,9 +97,9 @@ def filter_info(cfg: Config) -> FilterInfo:
     )
 
 
-def _delta(cfg: Config, fi: FilterInfo, sig: Signals, ls: WindowedLS, psi_norm: float) -> tuple[
-    float, dict[str, Any]
-]:
+def _delta(
+    cfg: Config, fi: FilterInfo, sig: Signals, ls: WindowedLS, psi_norm: float
+) -> tuple[float, dict[str, Any]]:
     b = cfg.bound
     if b.method == "fixed":
         assert b.delta is not None
@@ -163,16 +164,16 @@ def _delta(cfg: Config, fi: FilterInfo, sig: Signals, ls: WindowedLS, psi_norm: 
 def analyze(cfg: Config, sig: Signals) -> Analysis:
     fi = filter_info(cfg)
     h = sig.h
-    W = int(round(cfg.window / h))
-    Xi = int(math.ceil(fi.xi / h))
+    W = round(cfg.window / h)
+    Xi = math.ceil(fi.xi / h)
     N = sig.t.size
     span = N * h
-    if N < W + Xi + 1:
+    if W + Xi + 1 > N:
         raise DataError(
             f"{sig.source}: the log spans {span:.4g} s ({N} samples of {h:g} s); the analysis "
             f"needs more than T + ξ = {cfg.window + fi.xi:.4g} s"
         )
-    if W < 2 * cfg.r:
+    if 2 * cfg.r > W:
         raise ConfigError(
             f"{cfg.path}: identification.window: T = {cfg.window:g} s holds only {W} samples "
             f"of {h:g} s; at least {2 * cfg.r} are needed"
@@ -212,12 +213,15 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
             f"gap in the log {g.start:.6g}–{g.end:.6g} s ({g.duration:.4g} s): not bridged; "
             f"windows touching it are invalid until {g.end + cfg.window + fi.xi:.6g} s"
         )
-    after = (np.arange(N) >= Xi) & clean
-    psi_norm = float(np.sqrt(np.max(np.sum(psi[after] ** 2, axis=1))))
+    after = clean
+    after[:Xi] = False  # after the first transient, outside gaps
+    psi_norm = float(np.sqrt(np.max(np.einsum("ij,ij->i", psi, psi)[after])))
     delta, bound = _delta(cfg, fi, sig, ls, psi_norm)
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
-    inbox = membership(ls.theta, cfg.modes, delta)
-    sigma, cand = classify(inbox, ls.valid, cfg.confirm_samples)
+    lo = np.stack([b.lo for b in cfg.modes]) - delta
+    hi = np.stack([b.hi for b in cfg.modes]) + delta
+    cand = box_candidates(ls.theta, lo, hi, ls.valid)
+    sigma = classify(cand, cfg.confirm_samples)
     names = [b.name for b in cfg.modes]
     segs = segments(sigma, sig.t, h, names)
     unfit = cand == -1
@@ -245,9 +249,8 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
     acc = None
     if sig.truth is not None:
         lookup = {nm: k for k, nm in enumerate(names)}
-        uniq, inverse = np.unique(sig.truth.astype(str), return_inverse=True)
-        truth_idx = np.array([lookup.get(str(v), -1) for v in uniq], dtype=np.int64)[inverse]
-        unknown = sorted(set(map(str, uniq)) - set(names))
+        truth_idx = sig.truth.replace_strict(lookup, default=-1, return_dtype=pl.Int64).to_numpy()
+        unknown = sorted(set(sig.truth.unique().drop_nulls().to_list()) - set(names))
         if unknown:
             warnings.append(
                 f"truth column holds labels that are no configured mode: {', '.join(unknown[:5])}"
@@ -263,7 +266,6 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
         ls=ls,
         delta=delta,
         bound=bound | {"eta_stride_samples": eta_stride(W)},
-        inbox=inbox,
         sigma=sigma,
         candidate=cand,
         segments=segs,
@@ -273,4 +275,3 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
         accuracy=acc,
         warnings=warnings,
     )
-

@@ -13,7 +13,10 @@ from slpv_cli.io.atomic import check_writable, write_with
 from slpv_cli.sim.simulate import simulate, spec_from_config
 
 
-def run_simulate(config: Path, out: Path, force: bool) -> dict[str, Any]:
+def run_simulate(
+    config: Path, out: Path, force: bool, with_theta: bool = False, precision: int = 6
+) -> dict[str, Any]:
+    """Simulate and write t, u, y and the truth: sigma, rho, x0 … x{n-1} (and θ if asked)."""
     doc = read_toml(config)
     validate_against_schema(doc, "config.schema.json", str(config))
     if "simulation" not in doc:
@@ -24,8 +27,11 @@ def run_simulate(config: Path, out: Path, force: bool) -> dict[str, Any]:
     n, m = int(doc["model"]["n"]), int(doc["model"]["m"])
     spec = spec_from_config(doc["simulation"], n, m)
     cols = simulate(spec)
-    df = pl.DataFrame({k: v for k, v in cols.items() if k != "sigma_index"})
-    write_with(out, lambda p: df.write_csv(p, float_precision=9))
+    keep = ["t", "u", "y", "sigma", "rho"] + [f"x{i}" for i in range(n)]
+    if with_theta:
+        keep += [k for k in cols if k.startswith("theta_")]
+    df = pl.DataFrame({k: cols[k] for k in keep})
+    write_with(out, lambda p: df.write_csv(p, float_precision=precision))
     sigma = cols["sigma"]
     switches = int((sigma[1:] != sigma[:-1]).sum())
     return {"samples": df.height, "duration": spec.duration, "switches": switches}

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+import polars as pl
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -20,7 +21,7 @@ class RawLog:
     t: F64
     u: F64
     y: F64
-    truth: npt.NDArray[np.object_] | None = None
+    truth: pl.Series | npt.NDArray[np.object_] | None = None  # mode labels
     truth_states: F64 | None = None
 
 
@@ -52,6 +53,6 @@ class Signals:
     raw_median_dt: float
     raw_max_dt: float
     dropped_nonfinite: int
-    truth: npt.NDArray[np.object_] | None = None
+    truth: pl.Series | None = None  # true mode label per grid sample (Utf8)
     truth_states: F64 | None = None
     notes: list[str] = field(default_factory=list)

@@ -9,7 +9,7 @@ from numba import njit, prange
 F64 = npt.NDArray[np.float64]
 
 
-@njit(cache=True, fastmath=False)  # type: ignore[misc]
+@njit(cache=True, fastmath=False)
 def _lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:  # pragma: no cover - compiled
     N = w.shape[0]
     p = Ad.shape[0]
@@ -32,6 +32,63 @@ def _lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:  # pragma: no cover -
     return out
 
 
+@njit(cache=True)
+def _svf_regressor(
+    Ad: F64, B0: F64, B1: F64, lam: F64, y: F64, u: F64, n: int, m: int
+) -> tuple[F64, F64]:  # pragma: no cover - compiled
+    N = y.shape[0]
+    p = Ad.shape[0]
+    Y = np.empty(N)
+    psi = np.empty((N, n + m + 1))
+    xy = np.zeros(p)
+    xu = np.zeros(p)
+    ny = np.empty(p)
+    nu = np.empty(p)
+    for k in range(N):
+        for i in range(n):
+            psi[k, i] = xy[i]
+        for j in range(m + 1):
+            psi[k, n + j] = xu[j]
+        if n < p:
+            Y[k] = xy[n]
+        else:
+            acc = y[k]
+            for i in range(p):
+                acc -= lam[i] * xy[i]
+            Y[k] = acc / lam[p]
+        if k + 1 < N:
+            for i in range(p):
+                ay = B0[i] * y[k] + B1[i] * y[k + 1]
+                au = B0[i] * u[k] + B1[i] * u[k + 1]
+                for j in range(p):
+                    ay += Ad[i, j] * xy[j]
+                    au += Ad[i, j] * xu[j]
+                ny[i] = ay
+                nu[i] = au
+            for i in range(p):
+                xy[i] = ny[i]
+                xu[i] = nu[i]
+    return Y, psi
+
+
+def svf_regressor(
+    Ad: F64, B0: F64, B1: F64, lam: F64, y: F64, u: F64, n: int, m: int
+) -> tuple[F64, F64]:
+    """(Y, Ψ) of eq. (5) in one pass over y and u: the filter states of eqs. (7)–(8) with zero
+    initial state; Y = yf_n, from eq. (9) when n = p (lam = [1, λ1 … λp])."""
+    result: tuple[F64, F64] = _svf_regressor(
+        np.ascontiguousarray(Ad),
+        np.ascontiguousarray(B0),
+        np.ascontiguousarray(B1),
+        np.ascontiguousarray(lam, dtype=np.float64),
+        np.ascontiguousarray(y, dtype=np.float64),
+        np.ascontiguousarray(u, dtype=np.float64),
+        int(n),
+        int(m),
+    )
+    return result
+
+
 def lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:
     """States x_k of x_{k+1} = Ad x_k + B0 w_k + B1 w_{k+1}, x_0 = 0; shape (N, p)."""
     result: F64 = _lti_states(
@@ -40,7 +97,7 @@ def lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:
     return result
 
 
-@njit(cache=True)  # type: ignore[misc]
+@njit(cache=True)
 def _jacobi(a: F64) -> None:  # pragma: no cover - compiled
     """Cyclic Jacobi: a (symmetric, overwritten) → its eigenvalues on the diagonal."""
     r = a.shape[0]
@@ -74,7 +131,7 @@ def _jacobi(a: F64) -> None:  # pragma: no cover - compiled
                     a[q, k] = s * apk + c * aqk
 
 
-@njit(cache=True)  # type: ignore[misc]
+@njit(cache=True)
 def _cholesky(a: F64, L: F64) -> bool:  # pragma: no cover - compiled
     r = a.shape[0]
     for j in range(r):
@@ -92,7 +149,7 @@ def _cholesky(a: F64, L: F64) -> bool:  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)  # type: ignore[misc]
+@njit(cache=True)
 def _chol_solve(L: F64, b: F64, x: F64) -> None:  # pragma: no cover - compiled
     r = L.shape[0]
     for i in range(r):
@@ -107,7 +164,7 @@ def _chol_solve(L: F64, b: F64, x: F64) -> None:  # pragma: no cover - compiled
         x[i] = s / L[i, i]
 
 
-@njit(cache=True, parallel=True)  # type: ignore[misc]
+@njit(cache=True, parallel=True)
 def _windowed_ls(
     Y: F64,
     psi: F64,
@@ -136,8 +193,8 @@ def _windowed_ls(
         for j in range(max(0, s0 - width), s0):
             idx = 0
             for i in range(r):
-                for l in range(i, r):
-                    S[idx] += psi[j, i] * psi[j, l]
+                for c in range(i, r):
+                    S[idx] += psi[j, i] * psi[j, c]
                     idx += 1
             for i in range(r):
                 S[nt + i] += psi[j, i] * Y[j]
@@ -152,8 +209,8 @@ def _windowed_ls(
         for k in range(s0, s1):
             idx = 0
             for i in range(r):
-                for l in range(i, r):
-                    S[idx] += psi[k, i] * psi[k, l]
+                for c in range(i, r):
+                    S[idx] += psi[k, i] * psi[k, c]
                     idx += 1
             for i in range(r):
                 S[nt + i] += psi[k, i] * Y[k]
@@ -161,8 +218,8 @@ def _windowed_ls(
             if j >= 0:
                 idx = 0
                 for i in range(r):
-                    for l in range(i, r):
-                        S[idx] -= psi[j, i] * psi[j, l]
+                    for c in range(i, r):
+                        S[idx] -= psi[j, i] * psi[j, c]
                         idx += 1
                 for i in range(r):
                     S[nt + i] -= psi[j, i] * Y[j]
@@ -170,17 +227,17 @@ def _windowed_ls(
                 continue
             idx = 0
             for i in range(r):
-                for l in range(i, r):
-                    a[i, l] = S[idx] / width
-                    a[l, i] = a[i, l]
+                for c in range(i, r):
+                    a[i, c] = S[idx] / width
+                    a[c, i] = a[i, c]
                     idx += 1
             for i in range(r):
                 rhs[i] = S[nt + i] / width
             ok = _cholesky(a, L)
             if last_eig < 0 or k - last_eig >= stride:
                 for i in range(r):
-                    for l in range(r):
-                        work[i, l] = a[i, l]
+                    for c in range(r):
+                        work[i, c] = a[i, c]
                 _jacobi(work)
                 e1 = work[0, 0]
                 e2 = work[0, 0]
@@ -216,3 +273,74 @@ def windowed_ls(
         eta,
     )
     return theta, eta
+
+
+@njit(cache=True)
+def _box_candidates(
+    theta: F64, lo: F64, hi: F64, valid: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.int16]:  # pragma: no cover - compiled
+    N, r = theta.shape
+    q = lo.shape[0]
+    out = np.empty(N, dtype=np.int16)
+    for k in range(N):
+        if not valid[k]:
+            out[k] = -3
+            continue
+        found = -1
+        count = 0
+        for s in range(q):
+            inside = True
+            for i in range(r):
+                v = theta[k, i]
+                if not (v >= lo[s, i] and v <= hi[s, i]):
+                    inside = False
+                    break
+            if inside:
+                count += 1
+                found = s
+        out[k] = found if count == 1 else (-1 if count == 0 else -2)
+    return out
+
+
+def box_candidates(
+    theta: F64, lo: F64, hi: F64, valid: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.int16]:
+    """Per sample: the index of the only box [lo, hi] (shape (q, r)) holding θ̂, -1 when none
+    holds it, -2 when several do, -3 where θ̂ is not valid."""
+    result: npt.NDArray[np.int16] = _box_candidates(
+        np.ascontiguousarray(theta),
+        np.ascontiguousarray(lo, dtype=np.float64),
+        np.ascontiguousarray(hi, dtype=np.float64),
+        np.ascontiguousarray(valid, dtype=np.bool_),
+    )
+    return result
+
+
+@njit(cache=True)
+def _algorithm1(
+    cand: npt.NDArray[np.int16], confirm: int
+) -> npt.NDArray[np.int16]:  # pragma: no cover
+    N = cand.shape[0]
+    sigma = np.empty(N, dtype=np.int16)
+    current = -1
+    run = 0
+    for k in range(N):
+        c = cand[k]
+        if k > 0 and c == cand[k - 1]:
+            run += 1
+        else:
+            run = 1
+        if c == -3:
+            current = -1  # θ̂ invalid: the decision is not carried across
+        elif c >= 0 and run >= confirm:
+            current = c
+        sigma[k] = current
+    return sigma
+
+
+def algorithm1(cand: npt.NDArray[np.int16], confirm: int) -> npt.NDArray[np.int16]:
+    """σ̂ per sample (-1 undefined) from the per-sample unique-box candidates (Algorithm 1)."""
+    result: npt.NDArray[np.int16] = _algorithm1(
+        np.ascontiguousarray(cand, dtype=np.int16), int(confirm)
+    )
+    return result

@@ -11,9 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
-import scipy.signal
 
-from slpv_cli.ident.kernels import lti_states
+from slpv_cli.ident.kernels import lti_states, svf_regressor
 
 F64 = npt.NDArray[np.float64]
 
@@ -23,9 +22,11 @@ def butterworth_lambdas(p: int, cutoff: float) -> F64:
 
     For ωc = 9 rad/s, p = 3: [2/9, 2/81, 1/729] (method.md §2, *checked*).
     """
-    _, den = scipy.signal.butter(p, 1.0, analog=True)
-    coeffs = np.asarray(den, dtype=np.float64)[::-1] / den[-1]  # ascending powers, c0 = 1
-    return np.array([coeffs[k] / cutoff**k for k in range(1, p + 1)])
+    k = np.arange(1, p + 1)
+    poles = np.exp(1j * np.pi * (2 * k + p - 1) / (2 * p))  # unit circle, left half plane
+    den = np.real(np.poly(poles))  # descending powers, leading 1, constant term 1
+    coeffs = den[::-1]  # ascending powers, c0 = 1
+    return np.array([coeffs[j] / cutoff**j for j in range(1, p + 1)])
 
 
 def filter_matrices(lambdas: F64) -> tuple[F64, F64]:
@@ -44,7 +45,7 @@ def filter_matrices(lambdas: F64) -> tuple[F64, F64]:
 def filter_poles(lambdas: F64) -> npt.NDArray[np.complex128]:
     """Roots of 1 + λ1 s + … + λp s^p."""
     lam = np.concatenate([[1.0], lambdas])
-    return np.roots(lam[::-1])
+    return np.asarray(np.roots(lam[::-1]), dtype=np.complex128)
 
 
 def transient_time(lambdas: F64) -> float:
@@ -121,13 +122,5 @@ def filtered_regressor(
 
     When n = p, Y comes from eq. (9): yf_p = (y - yf_0 - λ1 yf_1 - … - λ_{p-1} yf_{p-1}) / λp.
     """
-    p = len(lambdas)
-    ys = filter_signal(y, filt)
-    us = filter_signal(u, filt)
-    if n < p:
-        Y = ys[:, n].copy()
-    else:
-        lam = np.concatenate([[1.0], lambdas])
-        Y = (y - ys @ lam[:p]) / lam[p]
-    psi = np.concatenate([ys[:, :n], us[:, : m + 1]], axis=1)
-    return Y, psi
+    lam = np.concatenate([[1.0], lambdas])
+    return svf_regressor(filt.Ad, filt.B0, filt.B1, lam, y, u, n, m)

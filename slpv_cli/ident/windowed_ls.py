@@ -2,9 +2,11 @@
 
 θ̂(t) = (Σ Y Ψᵀ) Υ⁻¹ with Υ = Σ Ψ Ψᵀ over the window's W samples (the integrals of eq. (6) as
 Riemann sums; h cancels in θ̂). Excitation, Assumption 4: η1, η2 = the smallest and largest
-eigenvalues of (1/T) Υ. The sliding sums are updated sample by sample (add the new product, drop the oldest) and
-re-anchored — summed afresh — at the start of every block of BLOCK samples, so the rounding error
-stays that of one block (≈ 1e-13 relative) whatever the log's length. One compiled pass
+eigenvalues of (1/T) Υ.
+
+The sliding sums are updated sample by sample (add the new product, drop the oldest) and
+re-anchored — summed afresh — at the start of every block of BLOCK samples, so the rounding
+error stays that of one block (≈ 1e-13 relative) whatever the log's length. One compiled pass
 (numba, parallel over blocks) forms the sums and solves θ̂ by Cholesky at every sample; η1, η2
 come from a Jacobi eigen-decomposition every ``eta_stride(W)`` samples (the window has moved by
 at most 0.2 % of its samples in between) and are held in between.

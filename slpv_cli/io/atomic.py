@@ -18,9 +18,12 @@ def atomic_path(target: Path) -> Iterator[Path]:
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
+    umask = os.umask(0)
+    os.umask(umask)
     try:
         yield tmp_path
-        os.replace(tmp_path, target)
+        tmp_path.chmod(0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
+        tmp_path.replace(target)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()

@@ -35,15 +35,19 @@ def _numeric(df: pl.DataFrame, name: str, path: Path) -> np.ndarray:
             col = col.cast(pl.Float64, strict=True)
         except pl.exceptions.InvalidOperationError:
             bad = col.head(3).to_list()
-            raise LogError(f"{path}: column '{name}' is not numeric (first values: {bad})") from None
+            raise LogError(
+                f"{path}: column '{name}' is not numeric (first values: {bad})"
+            ) from None
     return col.cast(pl.Float64).to_numpy()
 
 
-def read_csv(path: Path, signals: SignalsConfig) -> RawLog:
-    """Read the time, u, y (and optional truth) columns of a CSV log."""
+def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> RawLog:
+    """Read the time, u, y (and optional truth) columns of a CSV log; the true-state columns
+    only `with_states` (they cost memory on long logs and only the observer uses them)."""
     _check_file(path)
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
-    wanted += list(signals.truth_states)
+    if with_states:
+        wanted += list(signals.truth_states)
     try:
         header = pl.read_csv(path, n_rows=0).columns
         overrides = {signals.truth: pl.Utf8} if signals.truth else None
@@ -57,9 +61,7 @@ def read_csv(path: Path, signals: SignalsConfig) -> RawLog:
         raise LogError(f"{path}: cannot be read as CSV: {str(err).splitlines()[0]}") from None
     missing = [c for c in wanted if c not in header]
     if missing:
-        raise LogError(
-            f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])})"
-        )
+        raise LogError(f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])})")
     if df.height == 0:
         raise LogError(f"{path}: the log has no rows")
     u = _numeric(df, signals.u, path)
@@ -71,8 +73,8 @@ def read_csv(path: Path, signals: SignalsConfig) -> RawLog:
         t = np.arange(df.height) * float(signals.sample_time)
     truth = None
     if signals.truth:
-        truth = df.get_column(signals.truth).cast(pl.Utf8).to_numpy()
+        truth = df.get_column(signals.truth).cast(pl.Utf8)
     states = None
-    if signals.truth_states:
+    if with_states and signals.truth_states:
         states = np.column_stack([_numeric(df, c, path) for c in signals.truth_states])
     return RawLog(source=str(path), fmt="csv", t=t, u=u, y=y, truth=truth, truth_states=states)

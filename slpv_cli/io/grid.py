@@ -9,17 +9,38 @@ The true mode (a label) is held from the last logged sample.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
+import polars as pl
 
 from slpv_cli.errors import LogError
 from slpv_cli.types import Gap, RawLog, Signals
 
 
+def _labels(values: pl.Series | npt.NDArray[np.object_] | None) -> pl.Series | None:
+    if values is None or isinstance(values, pl.Series):
+        return values
+    return pl.Series("truth", np.asarray(values).astype(str), dtype=pl.Utf8)
+
+
+def _uniform(t: npt.NDArray[np.float64], h: float) -> bool:
+    """The stamps already lie on t0 + k h (to 1e-6 h): the grid is the log itself."""
+    k = np.arange(t.size)
+    return bool(np.max(np.abs(t - (t[0] + k * h))) <= 1e-6 * h)
+
+
 def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Signals:
     finite = np.isfinite(raw.t) & np.isfinite(raw.u) & np.isfinite(raw.y)
     dropped = int((~finite).sum())
-    t, u, y = raw.t[finite], raw.u[finite], raw.y[finite]
-    truth = raw.truth[finite] if raw.truth is not None else None
-    states = raw.truth_states[finite] if raw.truth_states is not None else None
+    all_finite = dropped == 0
+    t = raw.t if all_finite else raw.t[finite]
+    u = raw.u if all_finite else raw.u[finite]
+    y = raw.y if all_finite else raw.y[finite]
+    truth = _labels(raw.truth)
+    if truth is not None and not all_finite:
+        truth = truth.filter(pl.Series(finite))
+    states = raw.truth_states
+    if states is not None and not all_finite:
+        states = states[finite]
     notes: list[str] = []
     if dropped:
         notes.append(f"{dropped} rows with a missing or non-finite time, u or y were skipped")
@@ -38,35 +59,38 @@ def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Si
         keep = np.concatenate([~dup, [True]])  # keep the last of equal stamps
         notes.append(f"{int(dup.sum())} samples with a repeated time stamp were dropped")
         t, u, y = t[keep], u[keep], y[keep]
-        truth = truth[keep] if truth is not None else None
+        truth = truth.filter(pl.Series(keep)) if truth is not None else None
         states = states[keep] if states is not None else None
         dt = np.diff(t)
         if t.size < 2:
             raise LogError(f"{raw.source}: fewer than 2 distinct time stamps")
-    median_dt = float(np.median(dt))
+    median_dt = float(f"{float(np.median(dt)):.10g}")  # drop the rounding noise of printed stamps
     h = float(sample_time) if sample_time else median_dt
     if not h > 0:
         raise LogError(f"{raw.source}: cannot infer a sample time (median interval {median_dt})")
     limit = float(max_gap) if max_gap else 4.0 * max(h, median_dt)
     count = int(np.floor((t[-1] - t[0]) / h + 1e-9)) + 1
+    on_grid = count == t.size and _uniform(t, h)
     grid = t[0] + np.arange(count) * h
-    ug = np.interp(grid, t, u)
-    yg = np.interp(grid, t, y)
+    ug = u if on_grid else np.interp(grid, t, u)
+    yg = y if on_grid else np.interp(grid, t, y)
     missing = np.zeros(count, dtype=bool)
     gaps: list[Gap] = []
-    for i in np.flatnonzero(dt > limit):
+    for i in np.flatnonzero(dt > limit).tolist():
         a, b = float(t[i]), float(t[i + 1])
         gaps.append(Gap(a, b))
         lo = int(np.searchsorted(grid, a, side="right"))
         hi = int(np.searchsorted(grid, b, side="left"))
         missing[lo:hi] = True
-    truth_g = None
-    if truth is not None:
-        idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 1)
-        truth_g = truth[idx]
-    states_g = None
-    if states is not None:
-        states_g = np.column_stack([np.interp(grid, t, states[:, j]) for j in range(states.shape[1])])
+    truth_g = truth
+    if truth is not None and not on_grid:
+        idx = np.clip(np.searchsorted(t, grid + 1e-6 * h, side="right") - 1, 0, t.size - 1)
+        truth_g = truth.gather(idx)
+    states_g = states
+    if states is not None and not on_grid:
+        states_g = np.column_stack(
+            [np.interp(grid, t, states[:, j]) for j in range(states.shape[1])]
+        )
     return Signals(
         source=raw.source,
         fmt=raw.fmt,

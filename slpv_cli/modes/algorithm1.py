@@ -10,11 +10,15 @@ carried across a span the tool could not see.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.ident.kernels import algorithm1
+
 I64 = npt.NDArray[np.int64]
+Ints = npt.NDArray[np.signedinteger[Any]]
 B8 = npt.NDArray[np.bool_]
 F64 = npt.NDArray[np.float64]
 
@@ -28,20 +32,19 @@ def run_starts(values: npt.NDArray[np.int64]) -> I64:
     return np.asarray(np.maximum.accumulate(starts), dtype=np.int64)
 
 
-def classify(inbox: B8, valid: B8, confirm: int = 2) -> tuple[I64, I64]:
-    """(σ̂, candidate): σ̂ index per sample (-1 undefined), and the unique box per sample
-    (-1: none, -2: several — ambiguous, -3: θ̂ invalid)."""
+def candidates(inbox: B8, valid: B8) -> I64:
+    """The unique box per sample from a membership table (N, q): its index, -1 when no box
+    holds θ̂, -2 when several do (ambiguous), -3 where θ̂ is invalid. (Reference for
+    `kernels.box_candidates`, which computes the same without the table.)"""
     count = inbox.sum(axis=1)
     cand = np.where(count == 1, np.argmax(inbox, axis=1), np.where(count == 0, -1, -2))
-    cand = np.where(valid, cand, -3).astype(np.int64)
-    pos = np.arange(cand.size) - run_starts(cand)
-    assigned = (cand >= 0) & (pos >= confirm - 1)
-    # events: an assignment sets σ̂; an invalid θ̂ resets it to undefined
-    event = np.where(assigned, cand, np.where(cand == -3, -1, -9))
-    has_event = event != -9
-    last = np.maximum.accumulate(np.where(has_event, np.arange(cand.size), -1))
-    sigma = np.where(last >= 0, event[np.maximum(last, 0)], -1).astype(np.int64)
-    return sigma, cand
+    return np.where(valid, cand, -3).astype(np.int64)
+
+
+def classify(cand: npt.NDArray[np.integer], confirm: int = 2) -> npt.NDArray[np.int16]:
+    """σ̂ index per sample (-1: undefined) from the per-sample candidates (see `candidates`);
+    one compiled pass (``kernels.algorithm1``)."""
+    return algorithm1(np.asarray(cand, dtype=np.int16), confirm)
 
 
 @dataclass(frozen=True)
@@ -51,7 +54,7 @@ class Segment:
     end: float
 
 
-def segments(sigma: I64, t: F64, h: float, names: list[str]) -> list[Segment]:
+def segments(sigma: Ints, t: F64, h: float, names: list[str]) -> list[Segment]:
     """Runs of a defined σ̂ as [start, end) in seconds."""
     if sigma.size == 0:
         return []
@@ -82,9 +85,7 @@ class Accuracy:
     switches: list[dict[str, object]]
 
 
-def accuracy(
-    sigma: I64, truth_idx: I64, t: F64, settle: float, names: list[str]
-) -> Accuracy:
+def accuracy(sigma: Ints, truth_idx: Ints, t: F64, settle: float, names: list[str]) -> Accuracy:
     """Mode accuracy against the truth and each true switch's detection delay.
 
     `truth_idx` is the true mode index per sample (-1: a label that is no configured mode).

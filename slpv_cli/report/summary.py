@@ -106,11 +106,17 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
 def timeseries(a: Analysis) -> pl.DataFrame:
     """One row per grid sample: t, u, y, θ̂ (null without a valid window), η1, σ̂ (mode name)."""
     names = a.mode_names
-    cols: dict[str, Any] = {"t": a.signals.t, "u": a.signals.u, "y": a.signals.y}
-    for i, p in enumerate(a.config.names):
-        cols[f"theta_{p}"] = a.ls.theta[:, i]
-    cols["eta1"] = a.ls.eta1
-    df = pl.DataFrame(cols).fill_nan(None)
+    cols = [
+        pl.Series("t", a.signals.t),
+        pl.Series("u", a.signals.u),
+        pl.Series("y", a.signals.y),
+    ]
+    cols += [
+        pl.Series(f"theta_{p}", a.ls.theta[:, i], nan_to_null=True)
+        for i, p in enumerate(a.config.names)
+    ]
+    cols.append(pl.Series("eta1", a.ls.eta1, nan_to_null=True))
     lut = pl.Series("sigma_hat", [*names, None], dtype=pl.Utf8)
     idx = np.where(a.sigma >= 0, a.sigma, len(names))
-    return df.with_columns(lut.gather(idx).alias("sigma_hat"))
+    cols.append(lut.gather(idx).cast(pl.Categorical).alias("sigma_hat"))
+    return pl.DataFrame(cols)

@@ -19,8 +19,13 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
         seg.add_column(col, justify="right" if col != "mode" else "left")
     shown = s["segments"][:40]
     for i, g in enumerate(shown):
-        seg.add_row(str(i), g["mode"], _f(g["start"], ".3f"), _f(g["end"], ".3f"),
-                    _f(g["end"] - g["start"], ".3f"))
+        seg.add_row(
+            str(i),
+            g["mode"],
+            _f(g["start"], ".3f"),
+            _f(g["end"], ".3f"),
+            _f(g["end"] - g["start"], ".3f"),
+        )
     if len(s["segments"]) > len(shown):
         seg.add_row("…", f"{len(s['segments']) - len(shown)} more", "", "", "")
     console.print(seg)
@@ -28,12 +33,21 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
     key = Table(title="Key figures", show_header=False)
     key.add_column("what")
     key.add_column("value")
-    key.add_row("samples", f"{log['samples']} × {log['sample_time']:g} s = {log['duration']:.4g} s"
-                f" ({len(log['gaps'])} gaps)")
-    key.add_row("filter", f"λ = [{', '.join(f'{v:.5g}' for v in flt['lambdas'])}], "
-                f"{flt['discretization']}, ξ = {flt['xi']:.4g} s, ‖f‖1 = {flt['f_l1']:.4g}")
-    key.add_row("window", f"T = {win['T']:g} s, valid {100 * win['valid_fraction']:.1f} %, "
-                f"η1 min {_f(win['eta1_min'])}, η2 max {_f(win['eta2_max'])}")
+    key.add_row(
+        "samples",
+        f"{log['samples']} × {log['sample_time']:g} s = {log['duration']:.4g} s"
+        f" ({len(log['gaps'])} gaps)",
+    )
+    key.add_row(
+        "filter",
+        f"λ = [{', '.join(f'{v:.5g}' for v in flt['lambdas'])}], "
+        f"{flt['discretization']}, ξ = {flt['xi']:.4g} s, ‖f‖1 = {flt['f_l1']:.4g}",
+    )
+    key.add_row(
+        "window",
+        f"T = {win['T']:g} s, valid {100 * win['valid_fraction']:.1f} %, "
+        f"η1 min {_f(win['eta1_min'])}, η2 max {_f(win['eta2_max'])}",
+    )
     b = s["bound"]
     key.add_row("δ", f"{s['delta']:.4g} ({b['method']})")
     tf = s["time_fraction"]
@@ -44,11 +58,17 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
         tr = s["truth"]
         delays = [w["delay"] for w in tr["switches"] if w["delay"] is not None]
         missed = sum(1 for w in tr["switches"] if not w["detected"])
-        key.add_row("accuracy", f"{100 * tr['accuracy']:.2f} % outside {tr['excluded_after_switch']:.4g}"
-                    f" s after switches ({100 * tr['accuracy_all']:.2f} % overall)")
+        key.add_row(
+            "accuracy",
+            f"{100 * tr['accuracy']:.2f} % outside {tr['excluded_after_switch']:.4g}"
+            f" s after switches ({100 * tr['accuracy_all']:.2f} % overall)",
+        )
         if tr["switches"]:
-            key.add_row("detection delay", f"max {_f(max(delays) if delays else None, '.3f')} s, "
-                        f"{missed} of {len(tr['switches'])} switches missed")
+            key.add_row(
+                "detection delay",
+                f"max {_f(max(delays) if delays else None, '.3f')} s, "
+                f"{missed} of {len(tr['switches'])} switches missed",
+            )
     console.print(key)
     for w in s["warnings"]:
         console.print(f"[yellow]warning:[/yellow] {w}", highlight=False)

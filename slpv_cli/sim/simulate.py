@@ -17,7 +17,8 @@ per sample interval; ρ(t) and the input derivatives u^(j)(t) are analytic and e
 stage times. Over [t_k, t_{k+1}) the mode σ_k and the actuator noise ν1_k are constant, so every
 discontinuity sits on a step boundary. The kernel is
 :func:`slpv_cli.sim.kernels.integrate_companion` (numba). On the paper's example at h = 1 ms the
-integration error is ~1e-12 relative (substeps = 10), far below the noise.
+integration error is ≤ 4e-12 relative (substeps = 10, against DOP853 at rtol 1e-13; 10 and 40
+substeps agree to 5e-14), far below the noise.
 
 Time grid and schedule
 ----------------------

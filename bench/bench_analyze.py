@@ -1,0 +1,156 @@
+"""Benchmark `slpv analyze` on a 1-hour, 1 kHz log of the paper's system (3.6 M samples).
+
+Prints wall time and peak memory of the whole command (a subprocess, as a user runs it), the time
+of each stage in-process, and a slow per-window baseline on a slice for scale. Not a test.
+
+    python bench/bench_analyze.py [--hours 1.0] [--keep]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "bench" / "out"
+CONFIG = ROOT / "sample_logs" / "paper_example.toml"
+
+
+def make_log(hours: float) -> tuple[Path, Path]:
+    """Simulate the paper's system for `hours` with a switch every 60 s; write CSV + config."""
+    import polars as pl
+
+    from slpv_cli.sim.simulate import simulate, spec_from_config
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    log = OUT / f"paper_{hours:g}h.csv"
+    cfg_path = OUT / f"paper_{hours:g}h.toml"
+    text = CONFIG.read_text()
+    doc = tomllib.loads(text)
+    duration = 3600.0 * hours
+    sim = dict(doc["simulation"])
+    sim["duration"] = duration
+    sim["schedule"] = [
+        {"start": float(k * 60.0), "mode": "1" if k % 2 == 0 else "2"}
+        for k in range(int(duration // 60.0))
+    ]
+    if not log.exists():
+        t0 = time.perf_counter()
+        cols = simulate(spec_from_config(sim, 3, 0))
+        t1 = time.perf_counter()
+        keep = ["t", "u", "y", "sigma", "rho", "x0", "x1", "x2"]
+        pl.DataFrame({k: cols[k] for k in keep}).write_csv(log, float_precision=6)
+        print(
+            f"simulated {cols['t'].size} samples in {t1 - t0:.2f} s, "
+            f"wrote {log.stat().st_size / 1e6:.0f} MB CSV in {time.perf_counter() - t1:.2f} s"
+        )
+    # the analysis part of the sample config (the [simulation] table is not needed)
+    cfg_path.write_text(text.split("[simulation]")[0])
+    return log, cfg_path
+
+
+def run_cli(log: Path, cfg: Path) -> tuple[float, float]:
+    out = OUT / "analyze_out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "slpv_cli.cli",
+        "analyze",
+        str(log),
+        "--config",
+        str(cfg),
+        "--out",
+        str(out),
+        "--force",
+        "--json",
+    ]
+    subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return wall, peak_mb
+
+
+def stages(log: Path, cfg_path: Path) -> None:
+    from slpv_cli.config import load_config
+    from slpv_cli.io.csv_reader import read_csv
+    from slpv_cli.io.grid import to_grid
+    from slpv_cli.pipeline import analyze
+    from slpv_cli.report.summary import build_summary, timeseries
+
+    cfg = load_config(cfg_path)
+    t = [time.perf_counter()]
+    raw = read_csv(log, cfg.signals)
+    t.append(time.perf_counter())
+    sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap)
+    t.append(time.perf_counter())
+    a = analyze(cfg, sig)
+    t.append(time.perf_counter())
+    build_summary(a, str(log))
+    timeseries(a).write_parquet(OUT / "ts.parquet")
+    t.append(time.perf_counter())
+    names = ["read CSV", "grid", "filter+LS+delta+Algorithm 1", "summary+parquet"]
+    for name, a0, a1 in zip(names, t[:-1], t[1:], strict=True):
+        print(f"  {name:<30s} {a1 - a0:6.2f} s")
+    if a.accuracy is not None:
+        print(f"  accuracy outside settle: {100 * a.accuracy.accuracy:.3f} %")
+
+
+def slow_baseline(log: Path, cfg_path: Path, seconds: float = 20.0) -> None:
+    """Per-window numpy solve (a Python loop over windows) on a slice, extrapolated."""
+    from slpv_cli.config import load_config
+    from slpv_cli.ident.svf import discretize, filtered_regressor
+    from slpv_cli.io.csv_reader import read_csv
+    from slpv_cli.io.grid import to_grid
+    from slpv_cli.pipeline import filter_info
+
+    cfg = load_config(cfg_path)
+    sig = to_grid(read_csv(log, cfg.signals), None, None)
+    fi = filter_info(cfg)
+    h = sig.h
+    n_slice = int(seconds / h)
+    Y, psi = filtered_regressor(
+        sig.y[:n_slice],
+        sig.u[:n_slice],
+        fi.lambdas,
+        3,
+        0,
+        discretize(fi.lambdas, h, fi.discretization),
+    )
+    W = round(cfg.window / h)
+    t0 = time.perf_counter()
+    for k in range(W, n_slice):
+        P = psi[k - W + 1 : k + 1]
+        A = P.T @ P
+        np.linalg.solve(A, P.T @ Y[k - W + 1 : k + 1])
+        np.linalg.eigvalsh(A)
+    dt = time.perf_counter() - t0
+    per = dt / (n_slice - W)
+    print(
+        f"  slow per-window baseline: {per * 1e6:.1f} µs/window -> "
+        f"{per * sig.t.size:.0f} s for the whole log"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--hours", type=float, default=1.0)
+    args = ap.parse_args()
+    log, cfg = make_log(args.hours)
+    wall, peak = run_cli(log, cfg)
+    print(f"slpv analyze, {args.hours:g} h at 1 kHz: {wall:.2f} s wall, peak RSS {peak:.0f} MB")
+    print("stages (in-process, warm):")
+    stages(log, cfg)
+    slow_baseline(log, cfg)
+
+
+if __name__ == "__main__":
+    main()

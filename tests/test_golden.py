@@ -1,0 +1,123 @@
+"""Golden files: `slpv analyze` on the bundled sample, end to end through the CLI.
+
+Regenerate on purpose only: `make golden` (SLPV_REGEN_GOLDEN=1), then read `git diff tests/golden`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+import pytest
+from typer.testing import CliRunner
+
+from slpv_cli.cli import app
+
+ROOT = Path(__file__).resolve().parent.parent
+SAMPLE = ROOT / "sample_logs"
+GOLDEN = Path(__file__).resolve().parent / "golden"
+REGEN = os.environ.get("SLPV_REGEN_GOLDEN") == "1"
+VOLATILE = {("log", "path"), ("config",), ("slpv_version",)}
+EVERY = 250  # rows of the time series kept in the golden file
+
+
+def _strip(summary: dict[str, Any]) -> dict[str, Any]:
+    out = json.loads(json.dumps(summary))
+    for key in VOLATILE:
+        node = out
+        for k in key[:-1]:
+            node = node[k]
+        node.pop(key[-1], None)
+    return out
+
+
+def _close(a: Any, b: Any, path: str = "") -> None:
+    if isinstance(a, dict):
+        assert isinstance(b, dict), path
+        assert sorted(a) == sorted(b), f"{path}: keys {sorted(a)} != {sorted(b)}"
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), f"{path}: {a!r} != {b!r}"
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert a is not None and b is not None, f"{path}: {a!r} != {b!r}"
+        assert math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-9), f"{path}: {a!r} != {b!r}"
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+@pytest.fixture(scope="module")
+def sample_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("golden") / "run"
+    res = CliRunner().invoke(
+        app,
+        [
+            "analyze",
+            str(SAMPLE / "paper_example.csv"),
+            "--config",
+            str(SAMPLE / "paper_example.toml"),
+            "--out",
+            str(out),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_summary_matches_golden(sample_run: Path) -> None:
+    summary = _strip(json.loads((sample_run / "summary.json").read_text()))
+    golden = GOLDEN / "paper_example_summary.json"
+    if REGEN:
+        golden.write_text(json.dumps(summary, indent=2) + "\n")
+    _close(summary, json.loads(golden.read_text()))
+
+
+def test_segments_match_golden(sample_run: Path) -> None:
+    got = pl.read_csv(sample_run / "segments.csv")
+    golden = GOLDEN / "paper_example_segments.csv"
+    if REGEN:
+        golden.write_text((sample_run / "segments.csv").read_text())
+    want = pl.read_csv(golden)
+    assert got["mode"].to_list() == want["mode"].to_list()
+    np.testing.assert_allclose(got["start"].to_numpy(), want["start"].to_numpy(), atol=1e-9)
+    np.testing.assert_allclose(got["end"].to_numpy(), want["end"].to_numpy(), atol=1e-9)
+
+
+def test_timeseries_matches_golden(sample_run: Path) -> None:
+    ts = pl.read_parquet(sample_run / "timeseries.parquet")
+    rows = ts.gather_every(EVERY)
+    golden = GOLDEN / "paper_example_timeseries.csv"
+    if REGEN:
+        rows.write_csv(golden, float_precision=10)
+    want = pl.read_csv(golden, schema_overrides={"sigma_hat": pl.Utf8})
+    assert rows.columns == want.columns
+    assert rows["sigma_hat"].to_list() == want["sigma_hat"].to_list()
+    for col in rows.columns:
+        if col == "sigma_hat":
+            continue
+        a, b = rows[col].to_numpy(), want[col].to_numpy()
+        np.testing.assert_array_equal(np.isnan(a.astype(float)), np.isnan(b.astype(float)))
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-8, err_msg=col)
+
+
+def test_sample_log_is_made_by_simulate(tmp_path: Path) -> None:
+    """The bundled CSV is what `slpv simulate` writes from the bundled config."""
+    out = tmp_path / "sim.csv"
+    res = CliRunner().invoke(
+        app, ["simulate", str(SAMPLE / "paper_example.toml"), "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    made = pl.read_csv(out, schema_overrides={"sigma": pl.Utf8})
+    shipped = pl.read_csv(SAMPLE / "paper_example.csv", schema_overrides={"sigma": pl.Utf8})
+    assert made.columns == shipped.columns
+    assert made["sigma"].to_list() == shipped["sigma"].to_list()
+    for col in made.columns:
+        if col != "sigma":
+            np.testing.assert_allclose(made[col], shipped[col], atol=2e-6, err_msg=col)
