@@ -11,6 +11,7 @@ from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from slpv_cli.errors import SlpvError
 
@@ -34,7 +35,9 @@ def user_errors(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except SlpvError as err:
-            err_console.print(f"[bold red]error:[/bold red] {err}", highlight=False, soft_wrap=True)
+            err_console.print(
+                f"[bold red]error:[/bold red] {escape(str(err))}", highlight=False, soft_wrap=True
+            )
             raise typer.Exit(code=2) from None
 
     return wrapper  # type: ignore[return-value]

@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError
+from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
 
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "schemas"
 
@@ -48,8 +49,11 @@ class SignalsConfig:
 @dataclass(frozen=True)
 class FilterConfig:
     cutoff: float | None
-    lambdas: tuple[float, ...] | None
+    lambdas: tuple[float, ...] | None  # as given
     discretization: Discretization
+    resolved: tuple[float, ...] = ()  # λ1 … λp used: given, or Butterworth of `cutoff`
+    xi: float = 0.0  # the filter transient used: given, or 4 / slowest |Re pole|
+    xi_given: bool = False
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,8 @@ def validate_against_schema(doc: dict[str, Any], schema_name: str, source: str) 
     message = best.message
     if best.validator == "additionalProperties":
         message = f"unknown key: {message}"
+    elif best.validator == "minItems" and key == "modes":
+        message = f"at least 2 modes are needed, {len(best.instance)} given"
     elif best.validator == "oneOf" and key.endswith("filter"):
         message = "give exactly one of 'cutoff' (rad/s) or 'lambdas'"
     raise ConfigError(f"{source}: {key}: {message}")
@@ -216,12 +222,24 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
             )
         if lambdas[-1] <= 0:
             raise ConfigError(f"{source}: filter.lambdas: lambda_p must be > 0")
+    ident = doc["identification"]
+    resolved = lambdas if lambdas is not None else tuple(butterworth_lambdas(p, flt["cutoff"]))
+    if np.any(filter_poles(np.array(resolved)).real >= 0):
+        raise ConfigError(f"{source}: filter.lambdas: 1/(1 + λ1 s + … + λp s^p) is not stable")
+    xi = float(ident["transient"]) if "transient" in ident else transient_time(np.array(resolved))
+    if float(ident["window"]) <= xi:
+        raise ConfigError(
+            f"{source}: identification.window: T = {ident['window']:g} s is not longer than the "
+            f"filter transient ξ = {xi:.4g} s; use a longer window or a higher filter.cutoff"
+        )
     filt = FilterConfig(
         cutoff=flt.get("cutoff"),
         lambdas=lambdas,
         discretization=flt.get("discretization", "zoh"),
+        resolved=resolved,
+        xi=xi,
+        xi_given="transient" in ident,
     )
-    ident = doc["identification"]
     bnd = doc["bound"]
     bound = BoundConfig(
         method=bnd["method"],

@@ -17,13 +17,7 @@ from slpv_cli.config import Config
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.kernels import box_candidates
-from slpv_cli.ident.svf import (
-    butterworth_lambdas,
-    discretize,
-    filtered_regressor,
-    impulse_norms,
-    transient_time,
-)
+from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
 from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
@@ -71,27 +65,15 @@ class Analysis:
 
 
 def filter_info(cfg: Config) -> FilterInfo:
-    if cfg.filter.lambdas is not None:
-        lambdas = np.array(cfg.filter.lambdas)
-    else:
-        assert cfg.filter.cutoff is not None
-        lambdas = butterworth_lambdas(cfg.p, float(cfg.filter.cutoff))
-    poles = np.roots(np.concatenate([[1.0], lambdas])[::-1])
-    if np.any(poles.real >= 0):
-        raise ConfigError(f"{cfg.path}: filter.lambdas: the filter 1/(1 + λ1 s + …) is not stable")
-    xi = float(cfg.transient) if cfg.transient else transient_time(lambdas)
+    """λ, ξ (validated against T by the config) and the impulse-response norms ‖f‖1, sup|f|."""
+    lambdas = np.array(cfg.filter.resolved)
     f_l1, f_sup = impulse_norms(lambdas)
-    if cfg.window <= xi:
-        raise ConfigError(
-            f"{cfg.path}: identification.window: T = {cfg.window:g} s is not longer than the "
-            f"filter transient ξ = {xi:.4g} s; use a longer window or a higher filter.cutoff"
-        )
     return FilterInfo(
         lambdas=lambdas,
         cutoff=cfg.filter.cutoff,
         discretization=cfg.filter.discretization,
-        xi=xi,
-        xi_source="config" if cfg.transient else "4 / min|Re pole|",
+        xi=cfg.filter.xi,
+        xi_source="config" if cfg.filter.xi_given else "4 / min|Re pole|",
         f_l1=f_l1,
         f_sup=f_sup,
     )
@@ -195,6 +177,7 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
                 f"gaps longer than the max_gap) in {where}"
             )
         e1 = float(np.nanmax(ls.eta1[usable])) if np.isfinite(ls.eta1[usable]).any() else 0.0
+        e1 = max(e1, 0.0)  # rounding makes a singular Υ's smallest eigenvalue ±1e-15
         raise DataError(
             f"{sig.source}: the log is not exciting enough in {where}: no window has "
             f"η1 > {cfg.min_excitation:g} with η2/η1 ≤ {cfg.max_condition:g} (best η1 = "

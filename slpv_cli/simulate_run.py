@@ -25,7 +25,10 @@ def run_simulate(
         raise ConfigError(f"{out}: slpv simulate writes CSV logs (.csv)")
     check_writable([out], force, [config])
     n, m = int(doc["model"]["n"]), int(doc["model"]["m"])
-    spec = spec_from_config(doc["simulation"], n, m)
+    try:
+        spec = spec_from_config(doc["simulation"], n, m)
+    except ConfigError as err:
+        raise ConfigError(f"{config}: {err}") from None
     cols = simulate(spec)
     keep = ["t", "u", "y", "sigma", "rho"] + [f"x{i}" for i in range(n)]
     if with_theta:

@@ -121,3 +121,16 @@ def test_sample_log_is_made_by_simulate(tmp_path: Path) -> None:
     for col in made.columns:
         if col != "sigma":
             np.testing.assert_allclose(made[col], shipped[col], atol=2e-6, err_msg=col)
+
+
+def test_sample_modes_right_outside_switch_transients(sample_run: Path) -> None:
+    """Issue 2: on the sample, σ̂ is right ≥ 99 % of the time outside T + ξ + ζ after switches,
+    and every switch is detected within T + ξ + ζ."""
+    summary = json.loads((sample_run / "summary.json").read_text())
+    truth = summary["truth"]
+    assert truth["accuracy"] >= 0.99
+    assert len(truth["switches"]) == 3
+    for switch in truth["switches"]:
+        assert switch["detected"]
+        assert switch["delay"] <= truth["excluded_after_switch"]
+    assert not any("not distinguishable" in w for w in summary["warnings"])

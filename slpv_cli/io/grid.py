@@ -51,8 +51,9 @@ def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Si
     if back.size:
         i = int(back[0])
         raise LogError(
-            f"{raw.source}: time goes backwards at sample {i + 1}: t = {t[i + 1]!r} s after "
-            f"{t[i]!r} s ({back.size} such places); sort the log or choose another time source"
+            f"{raw.source}: time goes backwards at sample {i + 1}: t = {float(t[i + 1])!r} s "
+            f"after {float(t[i])!r} s ({back.size} such places); sort the log or choose another "
+            "time source"
         )
     dup = dt == 0
     if dup.any():
@@ -64,7 +65,10 @@ def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Si
         dt = np.diff(t)
         if t.size < 2:
             raise LogError(f"{raw.source}: fewer than 2 distinct time stamps")
-    median_dt = float(f"{float(np.median(dt)):.10g}")  # drop the rounding noise of printed stamps
+    median_dt = float(np.median(dt))
+    nice = float(f"{median_dt:.3g}")  # jitter and printed stamps blur the nominal rate
+    if abs(nice - median_dt) <= 5e-3 * median_dt:
+        median_dt = nice
     h = float(sample_time) if sample_time else median_dt
     if not h > 0:
         raise LogError(f"{raw.source}: cannot infer a sample time (median interval {median_dt})")
@@ -76,7 +80,7 @@ def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Si
     yg = y if on_grid else np.interp(grid, t, y)
     missing = np.zeros(count, dtype=bool)
     gaps: list[Gap] = []
-    for i in np.flatnonzero(dt > limit).tolist():
+    for i in np.flatnonzero(dt > limit * (1 + 1e-9)).tolist():  # exactly max_gap is no gap
         a, b = float(t[i]), float(t[i + 1])
         gaps.append(Gap(a, b))
         lo = int(np.searchsorted(grid, a, side="right"))
