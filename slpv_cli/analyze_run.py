@@ -51,7 +51,7 @@ def run_analyze(
     summary = build_summary(result, str(log))
     out.mkdir(parents=True, exist_ok=True)
     # summary.json last: its presence marks a complete result
-    write_with(targets[0], lambda p: timeseries(result).write_parquet(p))
+    write_with(targets[0], lambda p: timeseries(result).write_parquet(p, compression="lz4"))
     write_text(targets[1], segments_csv(summary))
     write_text(targets[2], json.dumps(summary, indent=2) + "\n")
     return summary, [str(t) for t in targets]

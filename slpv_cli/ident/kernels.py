@@ -132,7 +132,8 @@ def _jacobi(a: F64) -> None:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _cholesky(a: F64, L: F64) -> bool:  # pragma: no cover - compiled
+def _cholesky(a: F64, L: F64, inv: F64) -> bool:  # pragma: no cover - compiled
+    """a = L Lᵀ; inv holds 1 / L[j, j] (so the solve needs no division)."""
     r = a.shape[0]
     for j in range(r):
         d = a[j, j]
@@ -141,27 +142,28 @@ def _cholesky(a: F64, L: F64) -> bool:  # pragma: no cover - compiled
         if not d > 0.0:
             return False
         L[j, j] = np.sqrt(d)
+        inv[j] = 1.0 / L[j, j]
         for i in range(j + 1, r):
             s = a[i, j]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
+            L[i, j] = s * inv[j]
     return True
 
 
 @njit(cache=True)
-def _chol_solve(L: F64, b: F64, x: F64) -> None:  # pragma: no cover - compiled
+def _chol_solve(L: F64, inv: F64, b: F64, x: F64) -> None:  # pragma: no cover - compiled
     r = L.shape[0]
     for i in range(r):
         s = b[i]
         for k in range(i):
             s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
+        x[i] = s * inv[i]
     for i in range(r - 1, -1, -1):
         s = x[i]
         for k in range(i + 1, r):
             s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+        x[i] = s * inv[i]
 
 
 @njit(cache=True, parallel=True)
@@ -203,6 +205,8 @@ def _windowed_ls(
         L = np.empty((r, r))
         rhs = np.empty(r)
         x = np.empty(r)
+        inv = np.empty(r)
+        inv_w = 1.0 / width
         last_eig = -1
         e1 = np.nan
         e2 = np.nan
@@ -228,12 +232,12 @@ def _windowed_ls(
             idx = 0
             for i in range(r):
                 for c in range(i, r):
-                    a[i, c] = S[idx] / width
+                    a[i, c] = S[idx] * inv_w
                     a[c, i] = a[i, c]
                     idx += 1
             for i in range(r):
-                rhs[i] = S[nt + i] / width
-            ok = _cholesky(a, L)
+                rhs[i] = S[nt + i] * inv_w
+            ok = _cholesky(a, L, inv)
             if last_eig < 0 or k - last_eig >= stride:
                 for i in range(r):
                     for c in range(r):
@@ -248,7 +252,7 @@ def _windowed_ls(
             eta[k, 0] = e1
             eta[k, 1] = e2
             if ok:
-                _chol_solve(L, rhs, x)
+                _chol_solve(L, inv, rhs, x)
                 for i in range(r):
                     theta[k, i] = x[i]
 
