@@ -9,7 +9,7 @@ of each stage in-process, and a slow per-window baseline on a slice for scale. N
 from __future__ import annotations
 
 import argparse
-import resource
+import os
 import subprocess
 import sys
 import time
@@ -56,27 +56,25 @@ def make_log(hours: float) -> tuple[Path, Path]:
     return log, cfg_path
 
 
-def run_cli(log: Path, cfg: Path) -> tuple[float, float]:
-    out = OUT / "analyze_out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "slpv_cli.cli",
-        "analyze",
-        str(log),
-        "--config",
-        str(cfg),
-        "--out",
-        str(out),
-        "--force",
-        "--json",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
+def timed(cmd: list[str]) -> tuple[float, float]:
+    """Wall time (s) and peak RSS (MB) of one child process (os.wait4: that child only)."""
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return wall, peak_mb
+    if status != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}")
+    return wall, usage.ru_maxrss / 1024
+
+
+def run_cli(log: Path, cfg: Path, gains: Path | None = None) -> tuple[float, float]:
+    """`slpv analyze` as a user runs it, after one warm-up run (numba cache, page cache)."""
+    cmd = [sys.executable, "-m", "slpv_cli.cli", "analyze", str(log), "--config", str(cfg)]
+    cmd += ["--out", str(OUT / "analyze_out"), "--force", "--json"]
+    if gains is not None:
+        cmd += ["--gains", str(gains)]
+    timed(cmd)
+    return timed(cmd)
 
 
 def stages(log: Path, cfg_path: Path) -> None:
@@ -147,6 +145,28 @@ def main() -> None:
     log, cfg = make_log(args.hours)
     wall, peak = run_cli(log, cfg)
     print(f"slpv analyze, {args.hours:g} h at 1 kHz: {wall:.2f} s wall, peak RSS {peak:.0f} MB")
+    gains = OUT / "gains.json"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "slpv_cli.cli",
+            "synth",
+            "--config",
+            str(CONFIG),
+            "--out",
+            str(gains),
+            "--force",
+            "--json",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    wall_g, peak_g = run_cli(log, cfg, gains)
+    print(
+        f"slpv analyze --gains (hybrid observer, true states read for the RMSE): "
+        f"{wall_g:.2f} s wall (+{wall_g - wall:.2f} s), peak RSS so far {peak_g:.0f} MB"
+    )
     print("stages (in-process, warm):")
     stages(log, cfg)
     slow_baseline(log, cfg)

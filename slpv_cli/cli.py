@@ -51,11 +51,15 @@ def analyze(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing result")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    gains: Annotated[
+        Path | None,
+        typer.Option("--gains", "-g", help="GAINS.json from `slpv synth`: also estimate x̂"),
+    ] = None,
 ) -> None:
-    """Estimate the mode σ̂, the parameters θ̂ and their bound δ over the whole log."""
+    """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
     from slpv_cli.analyze_run import run_analyze
 
-    summary, written = run_analyze(log, config, out, force)
+    summary, written = run_analyze(log, config, out, force, gains)
     if as_json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     else:
@@ -84,6 +88,37 @@ def simulate(
         f"{info['switches']} switches",
         highlight=False,
     )
+
+
+@app.command()
+@user_errors
+def synth(
+    config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the gains file to write (.json)")],
+    design: Annotated[
+        str | None,
+        typer.Option(
+            "--design",
+            help="paper: LMI (24) at observer.delta_A; decay: common-P decay-rate design "
+            "(exists when the paper's does not). Default: observer.design, else paper",
+        ),
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print the gains as JSON")] = False,
+) -> None:
+    """Synthesize the observer gain L(σ) of every mode, verified independently of the solver."""
+    from slpv_cli.errors import ConfigError
+    from slpv_cli.synth_run import run_synth
+
+    if design is not None and design not in ("paper", "decay"):
+        raise ConfigError(f"--design: '{design}' is not one of 'paper', 'decay'")
+    doc, _ = run_synth(config, out, force, design)
+    if as_json:
+        sys.stdout.write(json.dumps(doc, indent=2) + "\n")
+        return
+    from slpv_cli.report.terminal import print_gains
+
+    print_gains(Console(), doc, str(out))
 
 
 def main() -> None:

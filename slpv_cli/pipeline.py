@@ -21,6 +21,7 @@ from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
 from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
+from slpv_cli.observer.hybrid import POLICY, rmse, run_observer
 from slpv_cli.types import Signals
 
 F64 = npt.NDArray[np.float64]
@@ -58,6 +59,8 @@ class Analysis:
     untrusted_spans: list[tuple[float, float]]
     accuracy: Accuracy | None
     warnings: list[str] = field(default_factory=list)
+    x_hat: F64 | None = None  # (N, n) hybrid observer estimates of y … y^(n-1)
+    observer: dict[str, Any] | None = None
 
     @property
     def mode_names(self) -> list[str]:
@@ -143,7 +146,29 @@ def _delta(
     return res.delta, info
 
 
-def analyze(cfg: Config, sig: Signals) -> Analysis:
+def _observer(
+    cfg: Config, sig: Signals, ls: WindowedLS, sigma: npt.NDArray[np.int16], gains: F64
+) -> tuple[F64, dict[str, Any]]:
+    """The hybrid observer (16)–(17) over the log, and its summary (gains, policy, RMSE)."""
+    run = run_observer(
+        ls.theta, ls.valid, sigma, sig.missing, sig.u, sig.y, sig.h, gains, cfg.n, cfg.m
+    )
+    info: dict[str, Any] = {
+        "policy": POLICY,
+        "gains": {b.name: [float(v) for v in gains[k]] for k, b in enumerate(cfg.modes)},
+        "start": None if run.start_index is None else float(sig.t[run.start_index]),
+        "running_fraction": float(run.running.mean()),
+    }
+    if run.start_index is not None and sig.truth_states is not None:
+        err, rms = rmse(run.x_hat, sig.truth_states, run.running)
+        info["rmse"] = err
+        info["state_rms"] = rms
+        info["rmse_over"] = "every sample where x_hat is given (from the first decision)"
+    return run.x_hat, info
+
+
+def analyze(cfg: Config, sig: Signals, gains: F64 | None = None) -> Analysis:
+    """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂."""
     fi = filter_info(cfg)
     h = sig.h
     W = round(cfg.window / h)
@@ -240,6 +265,9 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
             )
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names)
+    x_hat, observer = (None, None) if gains is None else _observer(cfg, sig, ls, sigma, gains)
+    if observer is not None and observer["start"] is None:
+        warnings.append("the observer never ran: σ̂ was never decided")
     return Analysis(
         config=cfg,
         signals=sig,
@@ -257,4 +285,6 @@ def analyze(cfg: Config, sig: Signals) -> Analysis:
         untrusted_spans=untrusted_spans,
         accuracy=acc,
         warnings=warnings,
+        x_hat=x_hat,
+        observer=observer,
     )

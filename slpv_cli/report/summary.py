@@ -89,6 +89,8 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
         "unfit_spans": [list(s) for s in a.unfit_spans[:50]],
         "warnings": a.warnings,
     }
+    if a.observer is not None:
+        summary["observer"] = a.observer
     if a.accuracy is not None:
         settle = cfg.window + fi.xi + 3 * sig.h
         summary["truth"] = {
@@ -116,6 +118,11 @@ def timeseries(a: Analysis) -> pl.DataFrame:
         for i, p in enumerate(a.config.names)
     ]
     cols.append(pl.Series("eta1", a.ls.eta1, nan_to_null=True))
+    if a.x_hat is not None:
+        cols += [
+            pl.Series(f"x_hat_{i}", a.x_hat[:, i], nan_to_null=True)
+            for i in range(a.x_hat.shape[1])
+        ]
     lut = pl.Series("sigma_hat", [*names, None], dtype=pl.Utf8)
     idx = np.where(a.sigma >= 0, a.sigma, len(names))
     cols.append(lut.gather(idx).cast(pl.Categorical).alias("sigma_hat"))

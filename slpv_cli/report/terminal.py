@@ -74,3 +74,24 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
         console.print(f"[yellow]warning:[/yellow] {w}", highlight=False)
     for path in written:
         console.print(f"wrote {path}", highlight=False)
+
+
+def print_gains(console: Console, doc: dict[str, Any], written: str) -> None:
+    table = Table(title=f"Observer gains ({doc['design']} design, δA = {doc['delta_A']:g})")
+    for col in ("mode", "L", "max Re eig(A_i − L C)", "ϖ / α", "worst LMI eig", "solver", "time"):
+        table.add_column(col)
+    for m in doc["modes"]:
+        worst = m["margin"].get("lmi_max_eig", m["margin"].get("lyapunov_max_eig"))
+        extra = m["varpi"] if m["design"] == "paper" else m.get("decay_rate")
+        table.add_row(
+            m["name"],
+            "[" + ", ".join(f"{v:.5g}" for v in m["L"]) + "]",
+            f"{m['closed_loop_max_real']:.4g}",
+            _f(extra),
+            _f(worst, ".3g"),
+            m["solver"],
+            f"{m['solve_time_s']:.2f} s",
+        )
+    console.print(table)
+    console.print(f"normalization: {doc['modes'][0]['normalization']}", highlight=False)
+    console.print(f"wrote {written}", highlight=False)
