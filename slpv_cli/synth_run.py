@@ -8,9 +8,9 @@ from typing import Any
 
 from slpv_cli import __version__
 from slpv_cli.config import Config, load_config
-from slpv_cli.errors import ConfigError
+from slpv_cli.errors import ConfigError, InfeasibleError
 from slpv_cli.io.atomic import check_writable, write_text
-from slpv_cli.lmi import ObserverGain, design_decay, design_paper
+from slpv_cli.lmi import LmiInfeasibleError, ObserverGain, design_decay, design_paper
 
 
 def synth_settings(cfg: Config, design: str | None) -> dict[str, Any]:
@@ -34,16 +34,22 @@ def synthesize(cfg: Config, design: str | None) -> tuple[list[ObserverGain], dic
     st = synth_settings(cfg, design)
     n = cfg.n
     gains = []
-    for box in cfg.modes:
+    failures: list[str] = []
+    for box in cfg.modes:  # every mode, so the message covers all infeasible ones
         a_lo, a_hi = box.lo[:n], box.hi[:n]
-        if st["design"] == "paper":
-            gains.append(design_paper(box.name, a_lo, a_hi, st["delta_A"]))
-        else:
-            gains.append(
-                design_decay(
-                    box.name, a_lo, a_hi, delta_a=st["delta_A"], kappa=st["kappa"], mu=st["mu"]
+        try:
+            if st["design"] == "paper":
+                gains.append(design_paper(box.name, a_lo, a_hi, st["delta_A"]))
+            else:
+                gains.append(
+                    design_decay(
+                        box.name, a_lo, a_hi, delta_a=st["delta_A"], kappa=st["kappa"], mu=st["mu"]
+                    )
                 )
-            )
+        except LmiInfeasibleError as err:
+            failures.append(str(err))
+    if failures:
+        raise InfeasibleError(f"{cfg.path}: " + " | ".join(failures))
     return gains, st
 
 

@@ -24,8 +24,11 @@ def load_gains(path: Path, cfg: Config) -> tuple[npt.NDArray[np.float64], dict[s
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: not a JSON gains file (expected an object)")
     validate_against_schema(doc, "gains.schema.json", str(path))
-    if doc["n"] != cfg.n:
-        raise ConfigError(f"{path}: n: gains for n = {doc['n']}, the config has n = {cfg.n}")
+    if doc["n"] != cfg.n or doc["m"] != cfg.m:
+        raise ConfigError(
+            f"{path}: gains for n = {doc['n']}, m = {doc['m']}; {cfg.path} has n = {cfg.n}, "
+            f"m = {cfg.m}"
+        )
     by_name = {m["name"]: m for m in doc["modes"]}
     missing = [b.name for b in cfg.modes if b.name not in by_name]
     if missing:
@@ -38,5 +41,14 @@ def load_gains(path: Path, cfg: Config) -> tuple[npt.NDArray[np.float64], dict[s
         L = by_name[b.name]["L"]
         if len(L) != cfg.n:
             raise ConfigError(f"{path}: modes '{b.name}'.L: {len(L)} values, n = {cfg.n} expected")
+        box = by_name[b.name].get("box")
+        if box is not None:
+            for i, p in enumerate(cfg.names[: cfg.n]):
+                want = [float(b.lo[i]), float(b.hi[i])]
+                if p not in box or not np.allclose(box[p], want, rtol=1e-12, atol=0):
+                    raise ConfigError(
+                        f"{path}: mode '{b.name}' was designed for {p} in {box.get(p)}, but "
+                        f"{cfg.path} has {want}: run `slpv synth` again for this config"
+                    )
         rows.append(L)
     return np.array(rows, dtype=np.float64), doc

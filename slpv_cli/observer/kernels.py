@@ -101,6 +101,16 @@ def _observe(
             x[0] = ybar[k]
             running = True
         else:
+            if m > 0:
+                # β moved with θ̂: re-express z_{k-1} in the new coordinates so that the output
+                # derivatives y^(i) = z_{i+1} + Σ β_j u^(i-j) stay continuous (realization.py)
+                for i in range(1, n):
+                    for j in range(1, i + 1):
+                        d = i - j
+                        if d < ud.shape[1]:
+                            x[i] += (b0[j - 1] - b1[j - 1]) * ud[k - 1, d]
+                for i in range(n):
+                    b0[i] = b1[i]
             # (I − h/2 F_k) z_k = (I + h/2 F_{k-1}) z_{k-1} + h/2 (g_{k-1} + g_k)
             Lp = gains[gain_idx[k - 1]]
             for i in range(n):
