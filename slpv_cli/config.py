@@ -44,6 +44,7 @@ class SignalsConfig:
     max_gap: float | None
     truth: str | None
     truth_states: tuple[str, ...]
+    u_interpolation: str | None = None  # "hold" | "linear"; None: by log format
 
 
 @dataclass(frozen=True)
@@ -205,6 +206,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         max_gap=sig.get("max_gap"),
         truth=sig.get("truth"),
         truth_states=tuple(sig.get("truth_states", ())),
+        u_interpolation=sig.get("u_interpolation"),
     )
     if signals.truth_states and len(signals.truth_states) != n:
         raise ConfigError(

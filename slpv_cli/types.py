@@ -14,7 +14,12 @@ B8 = npt.NDArray[np.bool_]
 
 @dataclass(frozen=True)
 class RawLog:
-    """Signals as read from a log, on the log's own (possibly irregular) time stamps (s)."""
+    """Signals as read from a log, on the log's own (possibly irregular) time stamps (s).
+
+    `t` stamps y; u, the true mode and the true states have their own stamps when they come
+    from other topics (`u_t`, `truth_t`, `states_t`; None: the rows of `t`, as in a CSV). Message
+    logs give times relative to `epoch_start_ns` (their first stamp, ns).
+    """
 
     source: str
     fmt: str
@@ -23,6 +28,11 @@ class RawLog:
     y: F64
     truth: pl.Series | npt.NDArray[np.object_] | None = None  # mode labels
     truth_states: F64 | None = None
+    u_t: F64 | None = None
+    truth_t: F64 | None = None
+    states_t: F64 | None = None
+    epoch_start_ns: int | None = None
+    notes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -56,3 +66,4 @@ class Signals:
     truth: pl.Series | None = None  # true mode label per grid sample (Utf8)
     truth_states: F64 | None = None
     notes: list[str] = field(default_factory=list)
+    epoch_start_ns: int | None = None

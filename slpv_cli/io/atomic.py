@@ -39,8 +39,11 @@ def write_with(target: Path, writer: Callable[[Path], None]) -> None:
         writer(tmp)
 
 
-def check_writable(targets: list[Path], force: bool, inputs: list[Path]) -> None:
-    """Refuse to overwrite existing outputs without --force, and never touch an input."""
+def check_writable(
+    targets: list[Path], force: bool, inputs: list[Path], folders: bool = False
+) -> None:
+    """Refuse to overwrite existing outputs without --force, and never touch an input.
+    `folders`: the targets are folders (a ROS 2 bag), replaced whole with --force."""
     resolved_inputs = {p.resolve() for p in inputs}
     for t in targets:
         if t.resolve() in resolved_inputs:
@@ -52,5 +55,5 @@ def check_writable(targets: list[Path], force: bool, inputs: list[Path]) -> None
             f"({len(existing)} existing output file(s))"
         )
     for t in targets:
-        if t.exists() and t.is_dir():
-            raise OutputError(f"{t}: is a directory")
+        if t.exists() and t.is_dir() != folders:
+            raise OutputError(f"{t}: is a {'file' if folders else 'directory'}")

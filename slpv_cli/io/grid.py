@@ -1,12 +1,21 @@
-"""Put a RawLog on a uniform time grid; find the gaps that must not be bridged.
+"""Put a RawLog on one uniform time grid; find the gaps that must not be bridged.
 
-Policy: u and y are linearly interpolated onto t0 + k h (this absorbs timestamp jitter and single
-dropped samples); an interval between two logged samples longer than `max_gap` is a gap: the grid
-points inside it are marked missing, and every window that touches them is invalid downstream.
-The true mode (a label) is held from the last logged sample.
+Policy:
+- the grid is t0 + k h over the span where both u and y were logged; h = `sample_time`, else the
+  smaller of the two signals' median intervals (snapped to 3 significant digits within 0.5 %,
+  since jitter and printed stamps blur the nominal rate);
+- y is linearly interpolated; u is linearly interpolated (`u_policy = "linear"`) or held from its
+  last message (`"hold"`: what an actuator does with a command) — both coincide on samples that
+  were logged on the grid, as in a CSV;
+- an interval between two samples of u or of y longer than `max_gap` (default 4 × the larger of h
+  and that signal's median interval) is a gap: grid points inside it are marked missing, and every
+  window that touches them is invalid downstream;
+- the true mode (a label) is held from its last sample; true states are interpolated.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -15,6 +24,8 @@ import polars as pl
 from slpv_cli.errors import LogError
 from slpv_cli.types import Gap, RawLog, Signals
 
+F64 = npt.NDArray[np.float64]
+
 
 def _labels(values: pl.Series | npt.NDArray[np.object_] | None) -> pl.Series | None:
     if values is None or isinstance(values, pl.Series):
@@ -22,79 +33,129 @@ def _labels(values: pl.Series | npt.NDArray[np.object_] | None) -> pl.Series | N
     return pl.Series("truth", np.asarray(values).astype(str), dtype=pl.Utf8)
 
 
-def _uniform(t: npt.NDArray[np.float64], h: float) -> bool:
-    """The stamps already lie on t0 + k h (to 1e-6 h): the grid is the log itself."""
-    k = np.arange(t.size)
-    return bool(np.max(np.abs(t - (t[0] + k * h))) <= 1e-6 * h)
+@dataclass(frozen=True)
+class _Clean:
+    t: F64
+    keep: npt.NDArray[np.intp] | None  # rows kept (None: all)
+    median_dt: float
+    max_dt: float
 
 
-def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Signals:
-    finite = np.isfinite(raw.t) & np.isfinite(raw.u) & np.isfinite(raw.y)
-    dropped = int((~finite).sum())
-    all_finite = dropped == 0
-    t = raw.t if all_finite else raw.t[finite]
-    u = raw.u if all_finite else raw.u[finite]
-    y = raw.y if all_finite else raw.y[finite]
-    truth = _labels(raw.truth)
-    if truth is not None and not all_finite:
-        truth = truth.filter(pl.Series(finite))
-    states = raw.truth_states
-    if states is not None and not all_finite:
-        states = states[finite]
+def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
+    """Drop non-finite rows and repeated stamps (keep the last); refuse time going backwards."""
     notes: list[str] = []
-    if dropped:
-        notes.append(f"{dropped} rows with a missing or non-finite time, u or y were skipped")
+    finite = np.isfinite(t) & np.isfinite(v)
+    keep: npt.NDArray[np.intp] | None = None
+    if not finite.all():
+        keep = np.flatnonzero(finite)
+        notes.append(
+            f"{int((~finite).sum())} {what} samples with a missing or non-finite value "
+            "or time were skipped"
+        )
+        t = t[keep]
     if t.size < 2:
-        raise LogError(f"{raw.source}: fewer than 2 usable samples")
+        raise LogError(f"{source}: fewer than 2 usable {what} samples")
     dt = np.diff(t)
     back = np.flatnonzero(dt < 0)
     if back.size:
         i = int(back[0])
+        k = i + 1 if keep is None else int(keep[i + 1])
         raise LogError(
-            f"{raw.source}: time goes backwards at sample {i + 1}: t = {float(t[i + 1])!r} s "
+            f"{source}: time goes backwards at {what} sample {k}: t = {float(t[i + 1])!r} s "
             f"after {float(t[i])!r} s ({back.size} such places); sort the log or choose another "
             "time source"
         )
     dup = dt == 0
     if dup.any():
-        keep = np.concatenate([~dup, [True]])  # keep the last of equal stamps
-        notes.append(f"{int(dup.sum())} samples with a repeated time stamp were dropped")
-        t, u, y = t[keep], u[keep], y[keep]
-        truth = truth.filter(pl.Series(keep)) if truth is not None else None
-        states = states[keep] if states is not None else None
-        dt = np.diff(t)
+        last = np.flatnonzero(np.concatenate([~dup, [True]]))
+        keep = last if keep is None else keep[last]
+        notes.append(f"{int(dup.sum())} {what} samples with a repeated time stamp were dropped")
+        t = t[last]
         if t.size < 2:
-            raise LogError(f"{raw.source}: fewer than 2 distinct time stamps")
-    median_dt = float(np.median(dt))
-    nice = float(f"{median_dt:.3g}")  # jitter and printed stamps blur the nominal rate
-    if abs(nice - median_dt) <= 5e-3 * median_dt:
-        median_dt = nice
-    h = float(sample_time) if sample_time else median_dt
-    if not h > 0:
-        raise LogError(f"{raw.source}: cannot infer a sample time (median interval {median_dt})")
-    limit = float(max_gap) if max_gap else 4.0 * max(h, median_dt)
-    count = int(np.floor((t[-1] - t[0]) / h + 1e-9)) + 1
-    on_grid = count == t.size and _uniform(t, h)
-    grid = t[0] + np.arange(count) * h
-    ug = u if on_grid else np.interp(grid, t, u)
-    yg = y if on_grid else np.interp(grid, t, y)
-    missing = np.zeros(count, dtype=bool)
-    gaps: list[Gap] = []
+            raise LogError(f"{source}: fewer than 2 distinct {what} time stamps")
+        dt = np.diff(t)
+    return _Clean(t=t, keep=keep, median_dt=float(np.median(dt)), max_dt=float(dt.max())), notes
+
+
+def _take(v: F64, c: _Clean) -> F64:
+    return v if c.keep is None else v[c.keep]
+
+
+def _snap(h: float) -> float:
+    nice = float(f"{h:.3g}")
+    return nice if abs(nice - h) <= 5e-3 * h else h
+
+
+def _uniform(t: F64, t0: float, h: float, count: int) -> bool:
+    """The stamps already lie on the grid t0 + k h (to 1e-6 h): the grid is the log itself."""
+    if t.size != count or t[0] != t0:
+        return False
+    return bool(np.max(np.abs(t - (t0 + np.arange(count) * h))) <= 1e-6 * h)
+
+
+def _gaps(c: _Clean, grid: F64, limit: float, missing: npt.NDArray[np.bool_]) -> list[Gap]:
+    out = []
+    dt = np.diff(c.t)
     for i in np.flatnonzero(dt > limit * (1 + 1e-9)).tolist():  # exactly max_gap is no gap
-        a, b = float(t[i]), float(t[i + 1])
-        gaps.append(Gap(a, b))
+        a, b = float(c.t[i]), float(c.t[i + 1])
+        out.append(Gap(a, b))
         lo = int(np.searchsorted(grid, a, side="right"))
         hi = int(np.searchsorted(grid, b, side="left"))
         missing[lo:hi] = True
-    truth_g = truth
-    if truth is not None and not on_grid:
-        idx = np.clip(np.searchsorted(t, grid + 1e-6 * h, side="right") - 1, 0, t.size - 1)
-        truth_g = truth.gather(idx)
-    states_g = states
-    if states is not None and not on_grid:
-        states_g = np.column_stack(
-            [np.interp(grid, t, states[:, j]) for j in range(states.shape[1])]
+    return out
+
+
+def _hold(t: F64, grid: F64, h: float) -> npt.NDArray[np.intp]:
+    """Index of the last sample at or before each grid point (the first before the log starts)."""
+    return np.clip(np.searchsorted(t, grid + 1e-6 * h, side="right") - 1, 0, t.size - 1)
+
+
+def to_grid(
+    raw: RawLog, sample_time: float | None, max_gap: float | None, u_policy: str = "linear"
+) -> Signals:
+    yc, notes = _clean(raw.source, "y", raw.t, raw.y)
+    notes = list(raw.notes) + notes
+    u_t = raw.t if raw.u_t is None else raw.u_t
+    uc, unotes = _clean(raw.source, "u", u_t, raw.u)
+    notes += unotes
+    y = _take(raw.y, yc)
+    u = _take(raw.u, uc)
+    h = float(sample_time) if sample_time else _snap(min(yc.median_dt, uc.median_dt))
+    if not h > 0:
+        raise LogError(f"{raw.source}: cannot infer a sample time (median interval {h})")
+    t0 = max(float(yc.t[0]), float(uc.t[0]))
+    t1 = min(float(yc.t[-1]), float(uc.t[-1]))
+    if t1 <= t0:
+        raise LogError(
+            f"{raw.source}: u ({uc.t[0]:.6g}–{uc.t[-1]:.6g} s) and y ({yc.t[0]:.6g}–"
+            f"{yc.t[-1]:.6g} s) were not logged over a common time span"
         )
+    count = int(np.floor((t1 - t0) / h + 1e-9)) + 1
+    grid = np.asarray(t0 + np.arange(count) * h, dtype=np.float64)
+    y_on = _uniform(yc.t, t0, h, count)
+    yg = y if y_on else np.interp(grid, yc.t, y)
+    if _uniform(uc.t, t0, h, count):
+        ug = u
+    elif u_policy == "hold":
+        ug = u[_hold(uc.t, grid, h)]
+    else:
+        ug = np.interp(grid, uc.t, u)
+    missing = np.zeros(count, dtype=bool)
+    gaps = _gaps(yc, grid, float(max_gap) if max_gap else 4.0 * max(h, yc.median_dt), missing)
+    gaps += _gaps(uc, grid, float(max_gap) if max_gap else 4.0 * max(h, uc.median_dt), missing)
+    gaps = sorted(set(gaps), key=lambda g: g.start)  # u and y of one row share their gaps
+    truth_g = _labels(raw.truth)
+    if truth_g is not None:
+        tt = raw.t if raw.truth_t is None else raw.truth_t
+        if not (tt.size == count and y_on and raw.truth_t is None and yc.keep is None):
+            truth_g = truth_g.gather(_hold(tt, grid, h))
+    states_g = raw.truth_states
+    if states_g is not None:
+        st = raw.t if raw.states_t is None else raw.states_t
+        if not (st.size == count and y_on and raw.states_t is None and yc.keep is None):
+            states_g = np.column_stack(
+                [np.interp(grid, st, states_g[:, j]) for j in range(states_g.shape[1])]
+            )
     return Signals(
         source=raw.source,
         fmt=raw.fmt,
@@ -104,11 +165,12 @@ def to_grid(raw: RawLog, sample_time: float | None, max_gap: float | None) -> Si
         h=h,
         missing=missing,
         gaps=tuple(gaps),
-        raw_samples=int(t.size),
-        raw_median_dt=median_dt,
-        raw_max_dt=float(dt.max()),
-        dropped_nonfinite=dropped,
+        raw_samples=int(yc.t.size),
+        raw_median_dt=yc.median_dt,
+        raw_max_dt=yc.max_dt,
+        dropped_nonfinite=int(raw.t.size - yc.t.size),
         truth=truth_g,
         truth_states=states_g,
         notes=notes,
+        epoch_start_ns=raw.epoch_start_ns,
     )

@@ -1,0 +1,122 @@
+"""Shared value types of the message-log readers (MCAP, ROS 1 bag, ROS 2 bag) and the signal paths.
+
+A signal path names one numeric field of one topic: ``"/topic.field.sub[index]"`` — the topic is
+everything before the first ``.``, then dotted field names, each optionally indexed:
+``/imu.angular_velocity.z``, ``/joint_states.position[2]``, ``/cmd.data``, ``AAA.data``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import ConfigError
+
+I64 = npt.NDArray[np.int64]
+F64 = npt.NDArray[np.float64]
+
+_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
+
+
+@dataclass(frozen=True)
+class SignalPath:
+    """One numeric field of one topic; `fields` holds names (str) and array indices (int)."""
+
+    topic: str
+    fields: tuple[str | int, ...]
+
+    def __str__(self) -> str:
+        out = self.topic
+        for f in self.fields:
+            out += f"[{f}]" if isinstance(f, int) else f".{f}"
+        return out
+
+
+def parse_signal_path(text: str, key: str = "signals") -> SignalPath:
+    """Parse ``/topic.a.b[2]``; raise ConfigError naming `key` when malformed."""
+    if "." not in text:
+        raise ConfigError(
+            f"{key}: '{text}' is not a signal path: expected '/topic.field' such as "
+            "'/imu.angular_velocity.z' or '/joint_states.position[2]'"
+        )
+    topic, rest = text.split(".", 1)
+    if not topic:
+        raise ConfigError(f"{key}: '{text}': empty topic name")
+    fields: list[str | int] = []
+    for part in rest.split("."):
+        m = _PART.match(part)
+        if not m:
+            raise ConfigError(f"{key}: '{text}': '{part}' is not a field name (optionally [index])")
+        fields.append(m.group(1))
+        fields += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return SignalPath(topic=topic, fields=tuple(fields))
+
+
+@dataclass(frozen=True)
+class SignalRequest:
+    """What to extract: `path`'s values, stamped by `time` = "log", "header" or a field path of
+    the same topic (a field holding seconds, or a builtin_interfaces/Time / ROS 1 time)."""
+
+    name: str  # "u", "y", "truth", "x0", … (a key of the result dict)
+    path: SignalPath
+    time: str = "log"
+    kind: str = "numeric"  # "numeric" → Series.values; "label" (a string field) → Series.labels
+
+
+@dataclass(frozen=True)
+class Series:
+    """One extracted signal: time stamps (ns, int64, as logged) and float64 values, in log order
+    (sorted by time by the reader)."""
+
+    topic: str
+    path: str
+    stamps_ns: I64
+    values: F64  # empty for kind = "label"
+    labels: npt.NDArray[np.str_] | None = None  # for kind = "label"
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """What `slpv inspect` shows of one topic (or CSV column)."""
+
+    name: str
+    type: str
+    count: int
+    start_ns: int | None
+    end_ns: int | None
+    rate_hz: float | None  # from the median interval
+    jitter: float | None  # std of the intervals / their median
+    numeric_fields: list[str]  # paths one can put in a config (topic included)
+    note: str | None = None
+
+
+@dataclass(frozen=True)
+class LogInfo:
+    path: str
+    format: str  # "mcap", "ros1bag", "ros2bag", "csv"
+    start_ns: int | None
+    end_ns: int | None
+    topics: list[TopicInfo]
+    notes: list[str] = field(default_factory=list)
+    details: dict[str, object] = field(default_factory=dict)  # compression, storage, profile, ...
+
+    @property
+    def duration_s(self) -> float | None:
+        if self.start_ns is None or self.end_ns is None:
+            return None
+        return (self.end_ns - self.start_ns) * 1e-9
+
+
+def rate_and_jitter(stamps_ns: I64) -> tuple[float | None, float | None]:
+    """Rate from the median interval and jitter = std(dt) / median(dt)."""
+    if stamps_ns.size < 2:
+        return None, None
+    dt = np.diff(np.sort(stamps_ns)).astype(np.float64)
+    med = float(np.median(dt))
+    if med <= 0:
+        return None, None
+    return 1e9 / med, float(np.std(dt) / med)
