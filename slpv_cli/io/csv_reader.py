@@ -1,15 +1,42 @@
-"""CSV logs → RawLog (columns by name, time in seconds)."""
+"""CSV and whitespace-delimited text logs → RawLog (columns by name, time in seconds), and what
+``slpv inspect`` shows of them.
+
+The dialect (delimiter, header row, comments, BOM, decimal comma) is sniffed from the first
+16 KiB (see :mod:`slpv_cli.io.text_format` for the rules, the ``column_1``, ``column_2``, …
+names of header-less files and the time-unit heuristics); polars then reads the whole file, only
+the columns asked for. Comma, semicolon and tab files are read by polars directly;
+whitespace-delimited ``.dat``/``.txt`` files are turned into comma-separated text in memory
+first. Cells padded with spaces (``" 0.000"``) or holding only a space are accepted.
+"""
 
 from __future__ import annotations
 
+import io
+import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import polars as pl
 
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
+from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter
+from slpv_cli.io.text_format import (
+    F64,
+    Dialect,
+    TimeColumn,
+    check_time_unit,
+    numeric_strings,
+    parse_datetimes,
+    sniff,
+    time_name_rank,
+    to_time,
+)
 from slpv_cli.types import RawLog
+
+_WS_EDGES = re.compile(rb"(?m)^[ \t]+|[ \t\r]+$")
+_WS_RUNS = re.compile(rb"[ \t]+")
 
 
 def _check_file(path: Path) -> None:
@@ -25,56 +52,373 @@ def _check_file(path: Path) -> None:
         raise LogError(f"{path}: the file is empty")
 
 
-def _numeric(df: pl.DataFrame, name: str, path: Path) -> np.ndarray:
+def _source(path: Path, dialect: Dialect) -> str | bytes:
+    """What polars reads: the file itself, or whitespace-delimited text rewritten with commas
+    (in polars: lines as one text column, runs of blanks → ",", written back; reading a 3.6 M
+    line file this way takes about 2.5 s in all, a Python regex alone takes 25 s)."""
+    if not dialect.whitespace:
+        return str(path)
+    encoding = "utf8-lossy" if dialect.lossy else "utf8"
+    try:
+        lines = pl.read_csv(
+            str(path),
+            has_header=False,
+            separator="\x1f",
+            quote_char=None,
+            schema={"line": pl.Utf8},
+            encoding=encoding,
+            glob=False,
+        )
+    except _READ_ERRORS:  # a \x1f byte in the text: the slow way
+        data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
+        return _WS_RUNS.sub(b",", _WS_EDGES.sub(b"", data))
+    fixed = lines.select(
+        pl.col("line").str.strip_chars(" \t\r\ufeff").str.replace_all(r"[ \t]+", ",")
+    )
+    buf = io.BytesIO()
+    fixed.write_csv(buf, include_header=False, quote_style="never")
+    return buf.getvalue()
+
+
+def _options(dialect: Dialect) -> dict[str, Any]:
+    return {
+        "has_header": dialect.header,
+        "separator": "," if dialect.whitespace else dialect.delimiter,
+        "comment_prefix": "#" if dialect.comments else None,
+        "quote_char": '"',
+        "skip_lines": dialect.skip_lines,
+        "with_column_names": dialect.column_names,
+        "encoding": "utf8-lossy" if dialect.lossy else "utf8",
+        "decimal_comma": dialect.decimal_comma and not dialect.whitespace,
+        "glob": False,
+    }
+
+
+def _cannot_read(path: Path, err: Exception) -> LogError:
+    return LogError(f"{path}: cannot be read as CSV: {str(err).splitlines()[0]}")
+
+
+_READ_ERRORS = (
+    pl.exceptions.ComputeError,
+    pl.exceptions.NoDataError,
+    pl.exceptions.ShapeError,
+    pl.exceptions.SchemaError,
+    OSError,
+)
+
+
+def _header(path: Path, source: str | bytes, dialect: Dialect) -> list[str]:
+    try:
+        return pl.read_csv(source, n_rows=0, **_options(dialect)).columns
+    except pl.exceptions.NoDataError:
+        return []
+    except _READ_ERRORS as err:
+        raise _cannot_read(path, err) from None
+
+
+def _drop_trailing_blank(df: pl.DataFrame) -> pl.DataFrame:
+    """Blank last lines come out as all-null rows: drop them."""
+    if df.height == 0 or df.width == 0 or any(v is not None for v in df.row(df.height - 1)):
+        return df
+    filled = df.select(~pl.all_horizontal(pl.all().is_null())).to_series().to_numpy()
+    rows = np.flatnonzero(filled)
+    return df.head(int(rows[-1]) + 1 if rows.size else 0)
+
+
+def _read(
+    path: Path,
+    source: str | bytes,
+    dialect: Dialect,
+    columns: list[str] | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> pl.DataFrame:
+    opts = _options(dialect)
+    select: list[str] | list[int] | None = columns
+    if columns is not None and not dialect.header:
+        # polars wants indices for header-less files (its own names are column_0, …)
+        names = _header(path, source, dialect)
+        select = [names.index(c) for c in columns]
+    try:
+        try:
+            df = pl.read_csv(
+                source,
+                columns=select,
+                schema_overrides=overrides,
+                infer_schema_length=10000,
+                **opts,
+            )
+        except pl.exceptions.ComputeError:
+            # a type inferred from the first rows broke later (1 → 1.5, 3 → "n/a"): read all as
+            # text; the columns used are converted (and checked) one by one
+            # (and skip "#" lines even when the sniffed part had none)
+            opts["comment_prefix"] = "#"
+            df = pl.read_csv(source, columns=select, infer_schema=False, **opts)
+    except pl.exceptions.NoDataError:
+        return pl.DataFrame()
+    except _READ_ERRORS as err:
+        raise _cannot_read(path, err) from None
+    return _drop_trailing_blank(df)
+
+
+def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = None) -> F64:
     if name not in df.columns:
         cols = ", ".join(df.columns[:20])
         raise LogError(f"{path}: no column '{name}' (columns: {cols})")
     col = df.get_column(name)
-    if not col.dtype.is_numeric():
-        try:
-            col = col.cast(pl.Float64, strict=True)
-        except pl.exceptions.InvalidOperationError:
-            bad = col.head(3).to_list()
-            raise LogError(
-                f"{path}: column '{name}' is not numeric (first values: {bad})"
-            ) from None
-    return col.cast(pl.Float64).to_numpy()
+    if col.dtype.is_numeric() or col.dtype == pl.Boolean:
+        return col.cast(pl.Float64).to_numpy()
+    if col.dtype == pl.Null:
+        raise LogError(f"{path}: column '{name}' holds no values")
+    if col.dtype != pl.Utf8:
+        raise LogError(f"{path}: column '{name}' is not numeric ({col.dtype})")
+    num, bad = numeric_strings(col, dialect.decimal_comma if dialect else False)
+    if bad.any():
+        rows = np.flatnonzero(bad.to_numpy())
+        shown = ", ".join(f"row {int(i) + 1}: {col[int(i)]!r}" for i in rows[:3])
+        raise LogError(
+            f"{path}: column '{name}' is not numeric: {rows.size} of {col.len()} values are not "
+            f"numbers ({shown})"
+        )
+    if num.null_count() == num.len():
+        raise LogError(f"{path}: column '{name}' holds no values")
+    return num.to_numpy()
 
 
-def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> RawLog:
-    """Read the time, u, y (and optional truth) columns of a CSV log; the true-state columns
-    only `with_states` (they cost memory on long logs and only the observer uses them)."""
+def _time(
+    df: pl.DataFrame, name: str, path: Path, dialect: Dialect, unit: str | None
+) -> TimeColumn:
+    col = df.get_column(name)
+    tc = to_time(col, unit, dialect.decimal_comma)
+    if tc is None:
+        first = col.drop_nulls().head(3).to_list()
+        raise LogError(
+            f"{path}: time column '{name}' holds neither numbers nor date/time strings "
+            f"(first values: {first})"
+        )
+    if not np.isfinite(tc.seconds).any():
+        raise LogError(f"{path}: time column '{name}' holds no values")
+    return tc
+
+
+def read_csv(
+    path: Path, signals: SignalsConfig, with_states: bool = True, time_unit: str | None = None
+) -> RawLog:
+    """Read the time, u, y (and optional truth) columns of a CSV / text log; the true-state
+    columns only `with_states` (they cost memory on long logs and only the observer uses them).
+
+    `time_unit` ("s", "ms", "us", "ns") declares the unit of a numeric time column; None guesses
+    it (see :mod:`slpv_cli.io.text_format`). Date/time strings become seconds since the epoch."""
     _check_file(path)
+    check_time_unit(time_unit)
+    dialect = sniff(path)
+    source = _source(path, dialect)
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
     if with_states:
         wanted += list(signals.truth_states)
-    try:
-        header = pl.read_csv(path, n_rows=0).columns
-        overrides = {signals.truth: pl.Utf8} if signals.truth else None
-        df = pl.read_csv(
-            path,
-            columns=[c for c in wanted if c in header] or None,
-            schema_overrides=overrides,
-            infer_schema_length=10000,
-        )
-    except (pl.exceptions.ComputeError, pl.exceptions.NoDataError, OSError) as err:
-        raise LogError(f"{path}: cannot be read as CSV: {str(err).splitlines()[0]}") from None
+    wanted = list(dict.fromkeys(wanted))
+    header = _header(path, source, dialect)
     missing = [c for c in wanted if c not in header]
     if missing:
         raise LogError(f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])})")
+    overrides = {signals.truth: pl.Utf8} if signals.truth else None
+    df = _read(path, source, dialect, columns=wanted, overrides=overrides)
     if df.height == 0:
         raise LogError(f"{path}: the log has no rows")
-    u = _numeric(df, signals.u, path)
-    y = _numeric(df, signals.y, path)
+    u = _numeric(df, signals.u, path, dialect)
+    y = _numeric(df, signals.y, path, dialect)
+    notes = list(dialect.notes)
     if signals.time:
-        t = _numeric(df, signals.time, path)
+        tc = _time(df, signals.time, path, dialect, time_unit)
+        t = tc.seconds
+        notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
+        if tc.format:
+            notes.append(f"time column '{signals.time}': date/time strings ({tc.format}), UTC")
     else:
         assert signals.sample_time is not None
-        t = np.arange(df.height) * float(signals.sample_time)
+        t = np.arange(df.height, dtype=np.float64) * float(signals.sample_time)
     truth = None
     if signals.truth:
         truth = df.get_column(signals.truth).cast(pl.Utf8)
     states = None
     if with_states and signals.truth_states:
-        states = np.column_stack([_numeric(df, c, path) for c in signals.truth_states])
-    return RawLog(source=str(path), fmt="csv", t=t, u=u, y=y, truth=truth, truth_states=states)
+        states = np.column_stack([_numeric(df, c, path, dialect) for c in signals.truth_states])
+    return RawLog(
+        source=str(path),
+        fmt="csv",
+        t=t,
+        u=u,
+        y=y,
+        truth=truth,
+        truth_states=states,
+        notes=tuple(notes),
+    )
+
+
+# --------------------------------------------------------------------------------- inspect
+
+
+def _monotonic(values: F64) -> bool:
+    if values.size < 3 or not np.all(np.isfinite(values)):
+        return False
+    return bool(values[-1] > values[0] and np.all(np.diff(values) >= 0))
+
+
+def _find_time(
+    df: pl.DataFrame, numeric: dict[str, F64], dates: list[str], dialect: Dialect
+) -> tuple[str, TimeColumn] | None:
+    """A column named like time, else the first date-string column, else the first
+    non-decreasing numeric one."""
+    ranked = sorted(
+        (rank, i, name)
+        for i, name in enumerate(df.columns)
+        if (rank := time_name_rank(name)) is not None
+    )
+    for name in [n for _, _, n in ranked] + dates:
+        col = df.get_column(name)
+        if col.null_count() == col.len():
+            continue
+        tc = to_time(col, None, dialect.decimal_comma)
+        if tc is not None:
+            return name, tc
+    for name, values in numeric.items():
+        if _monotonic(values):
+            tc = to_time(df.get_column(name), None, dialect.decimal_comma)
+            if tc is not None:
+                return name, tc
+    return None
+
+
+def _text_number_note(col: pl.Series) -> str:
+    """Why polars left a numeric column as text (padding, blank cells, 'nan')."""
+    stripped = col.str.strip_chars()
+    parts = []
+    padded = col.filter((stripped != col) & (stripped != ""))
+    if padded.len():
+        parts.append(f"numbers padded with spaces ({_examples(padded)})")
+    if (stripped == "").any():
+        parts.append("cells holding only spaces (missing)")
+    words = col.filter(stripped.str.contains(r"^[-+]?(?i:nan|inf|infinity)$"))
+    if words.len():
+        parts.append(f"{_examples(words)} as text")
+    return "; ".join(parts or ["numbers stored as text"]) + ": read as numbers"
+
+
+def _examples(col: pl.Series) -> str:
+    """Up to 3 distinct non-blank values of a text column, as reprs."""
+    vals = col.filter(col.str.strip_chars() != "").unique(maintain_order=True).head(3).to_list()
+    return ", ".join(repr(v) for v in vals)
+
+
+def inspect_csv(path: Path) -> LogInfo:
+    """Columns, types, counts, the detected time column (with its span, rate and jitter) and the
+    dialect of a CSV / text log, for ``slpv inspect``."""
+    _check_file(path)
+    dialect = sniff(path)
+    source = _source(path, dialect)
+    df = _read(path, source, dialect)
+    notes = list(dialect.notes)
+    if not dialect.header and not dialect.comment_header:
+        notes.append(
+            f"no header row: the columns are named column_1 … column_{df.width}; "
+            "use these names in [signals]"
+        )
+    if (
+        dialect.trailing_delimiter
+        and df.width > 1
+        and df.columns[-1] == f"column_{df.width}"
+        and df.get_column(df.columns[-1]).null_count() == df.height
+    ):
+        df = df.drop(df.columns[-1])
+        notes.append("every line ends with the delimiter: the empty last column is ignored")
+    if df.height == 0:
+        notes.append("the table has no rows")
+
+    numeric: dict[str, F64] = {}
+    dates: list[str] = []
+    col_notes: dict[str, str | None] = {}
+    types: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    for name in df.columns:
+        col = df.get_column(name)
+        types[name] = str(col.dtype)
+        counts[name] = col.len() - col.null_count()
+        note: str | None = None
+        if col.dtype.is_numeric() or col.dtype == pl.Boolean:
+            numeric[name] = col.cast(pl.Float64).to_numpy()
+        elif col.null_count() == col.len():
+            note = "empty column (no values)"
+        elif col.dtype == pl.Utf8:
+            num, bad = numeric_strings(col, dialect.decimal_comma)
+            if not bad.any():
+                numeric[name] = num.to_numpy()
+                types[name] = str(pl.Float64)
+                counts[name] = num.len() - num.null_count()
+                note = _text_number_note(col)
+            elif (parsed := parse_datetimes(col)) is not None:
+                note = f"date/time strings ({parsed[1]}): usable as signals.time, not as u or y"
+                dates.append(name)
+            else:
+                note = f"text ({_examples(col)}): not usable as u or y"
+        else:
+            note = f"{col.dtype}: not usable as u or y"
+        if name in numeric:
+            vals = numeric[name]
+            if vals.size and not np.isfinite(vals).any():
+                note = "all values are NaN"
+        col_notes[name] = note
+
+    found = _find_time(df, numeric, dates, dialect) if df.height else None
+    time_name, tc = found if found else (None, None)
+    topics: list[TopicInfo] = []
+    start_ns = end_ns = None
+    for name in df.columns:
+        start = end = None
+        rate = jitter = None
+        note = col_notes[name]
+        if name == time_name and tc is not None:
+            stamps = tc.stamps_ns()
+            if stamps.size:
+                start, end = int(stamps.min()), int(stamps.max())
+                start_ns, end_ns = start, end
+            rate, jitter = rate_and_jitter(stamps)
+            what = f"date/time strings ({tc.format})" if tc.format else f"time stamps in {tc.unit}"
+            note = "; ".join([f"the time column: {what}", *tc.notes])
+            if tc.format:
+                note += "; give it as signals.time"
+        topics.append(
+            TopicInfo(
+                name=name,
+                type=types[name],
+                count=counts[name],
+                start_ns=start,
+                end_ns=end,
+                rate_hz=rate,
+                jitter=jitter,
+                numeric_fields=[name] if name in numeric else [],
+                note=note,
+            )
+        )
+    if time_name is None and df.height:
+        notes.append("no time column: give signals.sample_time (rows are equally spaced)")
+    details: dict[str, object] = {
+        "delimiter": dialect.delimiter_name,
+        "header": "yes" if dialect.header else "no",
+    }
+    if tc is not None:
+        details["time_column"] = time_name
+        details["time_unit"] = tc.format or tc.unit
+    details["rows"] = df.height
+    details["columns"] = df.width
+    if dialect.decimal_comma:
+        details["decimal_comma"] = True
+    if dialect.lossy:
+        details["encoding"] = "not UTF-8 (undecodable bytes replaced)"
+    return LogInfo(
+        path=str(path),
+        format="csv",
+        start_ns=start_ns,
+        end_ns=end_ns,
+        topics=topics,
+        notes=notes,
+        details=details,
+    )
