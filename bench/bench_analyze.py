@@ -56,20 +56,24 @@ def make_log(hours: float) -> tuple[Path, Path]:
     return log, cfg_path
 
 
-def timed(cmd: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak RSS (MB) of one child process (os.wait4: that child only)."""
+def timed(args: list[str]) -> tuple[float, float]:
+    """Wall time (s) and peak RSS (MB, measured inside the process) of `slpv ARGS`."""
+    peak_file = OUT / "peak.txt"
+    peak_file.unlink(missing_ok=True)
+    cmd = [sys.executable, str(ROOT / "bench" / "_peak.py"), *args]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run(
+        cmd, capture_output=True, env={**os.environ, "SLPV_PEAK_FILE": str(peak_file)}
+    )
     wall = time.perf_counter() - t0
-    if status != 0:
-        raise SystemExit(f"failed: {' '.join(cmd)}")
-    return wall, usage.ru_maxrss / 1024
+    if proc.returncode != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr.decode()}")
+    return wall, float(peak_file.read_text().split()[-1])
 
 
 def run_cli(log: Path, cfg: Path, gains: Path | None = None) -> tuple[float, float]:
     """`slpv analyze` as a user runs it, after one warm-up run (numba cache, page cache)."""
-    cmd = [sys.executable, "-m", "slpv_cli.cli", "analyze", str(log), "--config", str(cfg)]
+    cmd = ["analyze", str(log), "--config", str(cfg)]
     cmd += ["--out", str(OUT / "analyze_out"), "--force", "--json"]
     if gains is not None:
         cmd += ["--gains", str(gains)]

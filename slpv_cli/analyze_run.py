@@ -11,22 +11,13 @@ from typing import Any
 from slpv_cli.config import load_config
 from slpv_cli.errors import LogError
 from slpv_cli.io.atomic import check_writable, write_text, write_with
-from slpv_cli.io.csv_reader import read_csv
 from slpv_cli.io.grid import to_grid
+from slpv_cli.io.read_log import read_log
 from slpv_cli.observer.gains_file import load_gains
 from slpv_cli.pipeline import analyze
 from slpv_cli.report.summary import build_summary, timeseries
 
 OUTPUTS = ("timeseries.parquet", "segments.csv", "summary.json")
-
-
-def read_log(path: Path, cfg_signals: Any, with_states: bool = False) -> Any:
-    if not path.exists():
-        raise LogError(f"{path}: no such file")
-    suffix = path.suffix.lower()
-    if path.is_dir() or suffix in {".mcap", ".bag", ".db3"}:
-        raise LogError(f"{path}: only CSV logs are read by this version")
-    return read_csv(path, cfg_signals, with_states=with_states)
 
 
 def segments_csv(summary: dict[str, Any]) -> str:
@@ -50,7 +41,8 @@ def run_analyze(
     gains = load_gains(gains_path, cfg)[0] if gains_path else None
     # the true states are only read when the observer runs (they cost memory on long logs)
     raw = read_log(log, cfg.signals, with_states=gains is not None)
-    sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap)
+    policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
+    sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
     result = analyze(cfg, sig, gains)
     summary = build_summary(result, str(log))
     out.mkdir(parents=True, exist_ok=True)

@@ -72,22 +72,52 @@ def analyze(
 @user_errors
 def simulate(
     config: Annotated[Path, typer.Argument(help="config with a [simulation] table (TOML)")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="the log to write (.csv)")],
-    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="the log: .csv, .mcap, .bag or a folder (ROS 2 bag)")
+    ],
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing log")] = False,
     with_theta: Annotated[
         bool, typer.Option("--with-theta", help="also write the true θ (theta_a0 …)")
     ] = False,
-    precision: Annotated[int, typer.Option("--precision", help="decimals written")] = 6,
+    precision: Annotated[int, typer.Option("--precision", help="CSV: decimals written")] = 6,
+    fmt: Annotated[
+        str | None,
+        typer.Option("--format", help="csv | mcap | ros1bag | ros2bag (default: from --out)"),
+    ] = None,
+    storage: Annotated[
+        str, typer.Option("--storage", help="ROS 2 bag storage: mcap | sqlite3")
+    ] = "mcap",
 ) -> None:
-    """Simulate a switched-LPV experiment and write its log with the truth."""
+    """Simulate a switched-LPV experiment and write its log with the truth (CSV, MCAP, bags)."""
     from slpv_cli.simulate_run import run_simulate
 
-    info = run_simulate(config, out, force, with_theta, precision)
+    if storage not in ("mcap", "sqlite3"):
+        from slpv_cli.errors import ConfigError
+
+        raise ConfigError(f"--storage: '{storage}' is not one of 'mcap', 'sqlite3'")
+    info = run_simulate(config, out, force, with_theta, precision, fmt, storage)
     Console().print(
-        f"wrote {out}: {info['samples']} samples, {info['duration']:g} s, "
+        f"wrote {out} ({info['format']}): {info['samples']} samples, {info['duration']:g} s, "
         f"{info['switches']} switches",
         highlight=False,
     )
+
+
+@app.command()
+@user_errors
+def inspect(
+    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
+    as_json: Annotated[bool, typer.Option("--json", help="print the same as JSON")] = False,
+) -> None:
+    """Show what is in a log: topics or columns, counts, rates, jitter, numeric field paths."""
+    from slpv_cli.io.read_log import inspect_log
+    from slpv_cli.report.inspect_view import info_dict, print_info
+
+    info = info_dict(inspect_log(log))
+    if as_json:
+        sys.stdout.write(json.dumps(info, indent=2) + "\n")
+    else:
+        print_info(Console(), info)
 
 
 @app.command()

@@ -1,10 +1,19 @@
-"""`slpv simulate`: a config's [simulation] table → a CSV log with the truth."""
+"""`slpv simulate`: a config's [simulation] table → a log with the truth (CSV, MCAP, bags).
+
+CSV columns: t, u, y, sigma, rho, x0 … x{n-1} (and theta_* with --with-theta). Message logs
+(MCAP with ROS 2 CDR, ROS 2 bag with mcap or sqlite3 storage, ROS 1 bag): topics /u and /y
+(std_msgs/Float64 `data`), /truth/mode (std_msgs/String) and /truth/state
+(std_msgs/Float64MultiArray, data = [x0 … x{n-1}]), stamped with log time = t.
+"""
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import polars as pl
 
 from slpv_cli.config import read_toml, validate_against_schema
@@ -12,29 +21,79 @@ from slpv_cli.errors import ConfigError
 from slpv_cli.io.atomic import check_writable, write_with
 from slpv_cli.sim.simulate import simulate, spec_from_config
 
+FORMATS = ("csv", "mcap", "ros1bag", "ros2bag")
+
+
+def output_format(out: Path, fmt: str | None) -> str:
+    if fmt is not None:
+        if fmt not in FORMATS:
+            raise ConfigError(f"--format: '{fmt}' is not one of {', '.join(FORMATS)}")
+        return fmt
+    suffix = out.suffix.lower()
+    by_suffix = {".csv": "csv", ".mcap": "mcap", ".bag": "ros1bag", "": "ros2bag"}
+    if suffix not in by_suffix:
+        raise ConfigError(
+            f"{out}: cannot tell the format from '{suffix}': use .csv, .mcap, .bag, a folder name "
+            "(ROS 2 bag) or --format"
+        )
+    return by_suffix[suffix]
+
+
+def _write_folder(out: Path, writer: Any) -> None:
+    """Write a bag folder beside `out`, then move it into place (never half-written)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        target = tmp / out.name
+        writer(target)
+        if out.exists():
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        target.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
 
 def run_simulate(
-    config: Path, out: Path, force: bool, with_theta: bool = False, precision: int = 6
+    config: Path,
+    out: Path,
+    force: bool,
+    with_theta: bool = False,
+    precision: int = 6,
+    fmt: str | None = None,
+    storage: str = "mcap",
 ) -> dict[str, Any]:
-    """Simulate and write t, u, y and the truth: sigma, rho, x0 … x{n-1} (and θ if asked)."""
+    """Simulate and write the log; returns samples, duration and the number of switches."""
     doc = read_toml(config)
     validate_against_schema(doc, "config.schema.json", str(config))
     if "simulation" not in doc:
         raise ConfigError(f"{config}: no [simulation] table: nothing to simulate")
-    if out.suffix.lower() != ".csv":
-        raise ConfigError(f"{out}: slpv simulate writes CSV logs (.csv)")
-    check_writable([out], force, [config])
+    kind = output_format(out, fmt)
+    check_writable([out], force, [config], folders=kind == "ros2bag")
     n, m = int(doc["model"]["n"]), int(doc["model"]["m"])
     try:
         spec = spec_from_config(doc["simulation"], n, m)
     except ConfigError as err:
         raise ConfigError(f"{config}: {err}") from None
     cols = simulate(spec)
-    keep = ["t", "u", "y", "sigma", "rho"] + [f"x{i}" for i in range(n)]
-    if with_theta:
-        keep += [k for k in cols if k.startswith("theta_")]
-    df = pl.DataFrame({k: cols[k] for k in keep})
-    write_with(out, lambda p: df.write_csv(p, float_precision=precision))
-    sigma = cols["sigma"]
+    states = np.column_stack([cols[f"x{i}"] for i in range(n)])
+    t, u, y, sigma = cols["t"], cols["u"], cols["y"], cols["sigma"]
+    if kind == "csv":
+        keep = ["t", "u", "y", "sigma", "rho"] + [f"x{i}" for i in range(n)]
+        if with_theta:
+            keep += [k for k in cols if k.startswith("theta_")]
+        df = pl.DataFrame({k: cols[k] for k in keep})
+        write_with(out, lambda p: df.write_csv(p, float_precision=precision))
+    elif kind == "mcap":
+        from slpv_cli.io.mcap_writer import write_mcap
+
+        write_with(out, lambda p: write_mcap(p, t, u, y, sigma, states))
+    elif kind == "ros1bag":
+        from slpv_cli.io.rosbag_writer import write_ros1_bag
+
+        _write_folder(out, lambda p: write_ros1_bag(p, t, u, y, sigma, states))
+    else:
+        from slpv_cli.io.rosbag_writer import write_ros2_bag
+
+        _write_folder(out, lambda p: write_ros2_bag(p, t, u, y, sigma, states, storage=storage))
     switches = int((sigma[1:] != sigma[:-1]).sum())
-    return {"samples": df.height, "duration": spec.duration, "switches": switches}
+    return {"samples": int(t.size), "duration": spec.duration, "switches": switches, "format": kind}

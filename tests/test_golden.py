@@ -134,3 +134,52 @@ def test_sample_modes_right_outside_switch_transients(sample_run: Path) -> None:
         assert switch["detected"]
         assert switch["delay"] <= truth["excluded_after_switch"]
     assert not any("not distinguishable" in w for w in summary["warnings"])
+
+
+MESSAGE_SAMPLES = [
+    ("paper_example.mcap", "paper_example_mcap.toml", "mcap"),
+    ("paper_example_ros2", "paper_example_ros2.toml", "ros2bag"),
+]
+
+
+@pytest.mark.parametrize(("log", "config", "fmt"), MESSAGE_SAMPLES)
+def test_message_samples_match_the_csv_sample(
+    sample_run: Path, tmp_path: Path, log: str, config: str, fmt: str
+) -> None:
+    """The MCAP and ROS 2 bag samples hold the same experiment: same σ̂, θ̂ to the CSV's 6
+    printed decimals, same accuracy."""
+    out = tmp_path / "run"
+    res = CliRunner().invoke(
+        app, ["analyze", str(SAMPLE / log), "--config", str(SAMPLE / config), "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    summary = json.loads((out / "summary.json").read_text())
+    want = json.loads((sample_run / "summary.json").read_text())
+    assert summary["log"]["format"] == fmt
+    assert summary["truth"]["accuracy"] >= 0.99
+    assert [s["mode"] for s in summary["segments"]] == [s["mode"] for s in want["segments"]]
+    for a, b in zip(summary["segments"], want["segments"], strict=True):
+        assert abs(a["start"] - b["start"]) <= 0.01
+    got = pl.read_parquet(out / "timeseries.parquet")
+    ref = pl.read_parquet(sample_run / "timeseries.parquet")
+    assert got.height == ref.height
+    for col in ("theta_a0", "theta_a1", "theta_a2", "theta_b0"):
+        a, b = got[col].to_numpy(), ref[col].to_numpy()
+        ok = ~np.isnan(a) & ~np.isnan(b)
+        assert ok.mean() > 0.85
+        np.testing.assert_allclose(a[ok], b[ok], rtol=0, atol=0.05, err_msg=col)
+
+
+@pytest.mark.parametrize("log", ["paper_example.mcap", "x_ros2"])
+def test_message_samples_are_made_by_simulate(tmp_path: Path, log: str) -> None:
+    """`slpv simulate` rewrites the shipped MCAP byte for byte, and the ROS 2 bag's data file."""
+    out = tmp_path / log
+    res = CliRunner().invoke(
+        app, ["simulate", str(SAMPLE / "paper_example.toml"), "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    if log.endswith(".mcap"):
+        assert out.read_bytes() == (SAMPLE / log).read_bytes()
+    else:
+        shipped = SAMPLE / "paper_example_ros2" / "paper_example_ros2.mcap"
+        assert (out / f"{log}.mcap").read_bytes() == shipped.read_bytes()

@@ -1,0 +1,387 @@
+"""MCAP output: `write_mcap` writes a simulated log as ROS 2 CDR messages, zstd-chunked.
+
+Topics: /u and /y (std_msgs/msg/Float64, field `data`), /truth/mode (std_msgs/msg/String) and
+/truth/state (std_msgs/msg/Float64MultiArray, data = [x0 … x{n-1}]); log_time = publish_time =
+t0_ns + round(t·1e9).
+
+The messages are laid out with numpy (`BatchWriter`): CDR payloads are built per topic as 2-D
+byte arrays (fixed layout) from templates serialized once by rosbags, the records of all
+topics are merged by log time into one byte array by a compiled kernel, cut into chunks of
+about `chunk_size` bytes, compressed, and written with their message indexes; the schema,
+channel, chunk index, statistics and summary offset records follow the MCAP spec (packed with
+struct). 60 k samples × 4 topics take about 0.1 s.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import cast
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from slpv_cli.errors import OutputError
+
+U8 = npt.NDArray[np.uint8]
+I64 = npt.NDArray[np.int64]
+F64 = npt.NDArray[np.float64]
+
+MAGIC = b"\x89MCAP0\r\n"
+DEFAULT_T0_NS = 1_700_000_000 * 1_000_000_000
+LIBRARY = "slpv mcap_writer (numpy CDR)"
+
+
+@njit(cache=True)
+def _pack(
+    out: U8,
+    rec_start: I64,
+    chan: npt.NDArray[np.int32],
+    seq: I64,
+    logt: I64,
+    pubt: I64,
+    pay: U8,
+    pay_start: I64,
+    pay_len: I64,
+) -> None:  # pragma: no cover - compiled
+    """Message records (opcode, length, channel, sequence, log / publish time, payload)."""
+    for i in range(rec_start.size):
+        p = rec_start[i]
+        n = pay_len[i]
+        out[p] = 5
+        ln = n + 22
+        for j in range(8):
+            out[p + 1 + j] = (ln >> (8 * j)) & 0xFF
+        c = chan[i]
+        out[p + 9] = c & 0xFF
+        out[p + 10] = (c >> 8) & 0xFF
+        s = seq[i]
+        for j in range(4):
+            out[p + 11 + j] = (s >> (8 * j)) & 0xFF
+        t = logt[i]
+        u = pubt[i]
+        for j in range(8):
+            out[p + 15 + j] = (t >> (8 * j)) & 0xFF
+            out[p + 23 + j] = (u >> (8 * j)) & 0xFF
+        q = pay_start[i]
+        for j in range(n):
+            out[p + 31 + j] = pay[q + j]
+
+
+@dataclass
+class _Topic:
+    channel_id: int
+    log_times: I64
+    payloads: U8  # (N, L) fixed length, or flat bytes with `lengths`
+    lengths: I64 | None = None
+
+
+class BatchWriter:
+    """Collects whole topics (times + payloads), then writes one indexed, chunked MCAP."""
+
+    def __init__(self, profile: str = "ros2", library: str = LIBRARY) -> None:
+        self.profile, self.library = profile, library
+        self.schemas: list[tuple[int, str, str, bytes]] = []
+        self.channels: list[tuple[int, int, str, str]] = []
+        self.topics: list[_Topic] = []
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self.schemas) + 1
+        self.schemas.append((sid, name, encoding, data))
+        return sid
+
+    def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        cid = len(self.channels) + 1
+        self.channels.append((cid, schema_id, topic, message_encoding))
+        return cid
+
+    def add_messages(self, channel_id: int, log_times: I64, payloads: U8 | Sequence[bytes]) -> None:
+        """`payloads`: an (N, L) uint8 array (all of length L) or N bytes objects."""
+        t = np.asarray(log_times, dtype=np.int64)
+        if isinstance(payloads, np.ndarray):
+            arr = np.ascontiguousarray(payloads, dtype=np.uint8)
+            if arr.ndim != 2 or arr.shape[0] != t.size:
+                raise ValueError("payloads must be an (N, L) array with N = len(log_times)")
+            self.topics.append(_Topic(channel_id, t, arr))
+            return
+        if len(payloads) != t.size:
+            raise ValueError("one payload per log time")
+        lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=t.size)
+        flat = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+        self.topics.append(_Topic(channel_id, t, flat, lengths))
+
+    def write(self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20) -> None:
+        """Write the file: records merged by log time, chunks of about `chunk_size` bytes."""
+        # ---- all messages, merged by log time (stable: equal times keep topic order)
+        chan_l, seq_l, time_l, plen_l, pstart_l, pays = [], [], [], [], [], []
+        base = 0
+        for tp in self.topics:
+            n = tp.log_times.size
+            if tp.lengths is None:
+                lengths = np.full(n, tp.payloads.shape[1], np.int64)
+                flat = tp.payloads.reshape(-1)
+            else:
+                lengths, flat = tp.lengths, tp.payloads
+            starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) + base
+            chan_l.append(np.full(n, tp.channel_id, np.int32))
+            seq_l.append(np.arange(n, dtype=np.int64))
+            time_l.append(tp.log_times)
+            plen_l.append(lengths)
+            pstart_l.append(starts)
+            pays.append(flat)
+            base += int(flat.size)
+        if not time_l:
+            raise ValueError("no messages to write")
+        logt = np.concatenate(time_l)
+        order = np.argsort(logt, kind="stable")
+        logt = logt[order]
+        chan = np.concatenate(chan_l)[order]
+        seq = np.concatenate(seq_l)[order]
+        plen = np.concatenate(plen_l)[order]
+        pstart = np.concatenate(pstart_l)[order]
+        pay = np.concatenate(pays) if len(pays) > 1 else pays[0]
+        rec_len = plen + 31
+        rec_start = np.concatenate([[0], np.cumsum(rec_len)[:-1]]).astype(np.int64)
+        stream = np.empty(int(rec_len.sum()), np.uint8)
+        _pack(stream, rec_start, chan, seq, logt, logt, pay, pstart, plen)
+        # chunk k holds the records starting in [k·chunk_size, (k+1)·chunk_size)
+        bounds = np.flatnonzero(np.diff(rec_start // chunk_size)) + 1
+        cuts = np.concatenate([[0], bounds, [rec_start.size]]).astype(np.int64)
+        compress = _compressor(compression)
+        schemas = b"".join(
+            _record(3, struct.pack("<H", sid) + _text(name) + _text(enc) + _blob(data))
+            for sid, name, enc, data in self.schemas
+        )
+        channels = b"".join(
+            _record(4, struct.pack("<HH", cid, sid) + _text(topic) + _text(enc) + b"\0\0\0\0")
+            for cid, sid, topic, enc in self.channels
+        )
+        try:
+            fh = path.open("wb")
+        except OSError as err:
+            raise OutputError(f"{path}: cannot write ({err.strerror})") from None
+        with fh:
+            fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
+            fh.write(schemas + channels)
+            chunk_indexes: list[bytes] = []
+            for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True):
+                r0 = int(rec_start[a])
+                r1 = int(rec_start[b - 1] + rec_len[b - 1])
+                body = stream[r0:r1].tobytes()
+                packed = compress(body)
+                t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
+                head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body))
+                chunk = head + _text(compression) + struct.pack("<Q", len(packed))
+                chunk_off = fh.tell()
+                fh.write(struct.pack("<BQ", 6, len(chunk) + len(packed)) + chunk)
+                fh.write(packed)
+                chunk_len = fh.tell() - chunk_off
+                mi_start = fh.tell()
+                index_map = b""
+                c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
+                for cid in np.flatnonzero(np.bincount(c_chan)).tolist():
+                    sel = c_chan == cid
+                    pairs = np.empty((int(sel.sum()), 2), "<u8")
+                    pairs[:, 0] = c_t[sel]
+                    pairs[:, 1] = c_off[sel]
+                    raw = pairs.tobytes()
+                    index_map += struct.pack("<HQ", cid, fh.tell())
+                    fh.write(_record(7, struct.pack("<HI", cid, len(raw)) + raw))
+                chunk_indexes.append(
+                    _record(
+                        8,
+                        struct.pack("<QQQQI", t0, t1, chunk_off, chunk_len, len(index_map))
+                        + index_map
+                        + struct.pack("<Q", fh.tell() - mi_start)
+                        + _text(compression)
+                        + struct.pack("<QQ", len(packed), len(body)),
+                    )
+                )
+            fh.write(_record(0x0F, struct.pack("<I", 0)))  # data end (no data section CRC)
+            # ---- summary: schemas, channels, statistics, chunk indexes; then their offsets
+            counts = np.bincount(chan, minlength=len(self.channels) + 1)
+            count_map = b"".join(
+                struct.pack("<HQ", cid, int(counts[cid])) for cid, *_ in self.channels
+            )
+            stats = _record(
+                0x0B,
+                struct.pack(
+                    "<QHIIIIQQI",
+                    int(logt.size),
+                    len(self.schemas),
+                    len(self.channels),
+                    0,
+                    0,
+                    len(chunk_indexes),
+                    int(logt.min()),
+                    int(logt.max()),
+                    len(count_map),
+                )
+                + count_map,
+            )
+            summary_start = fh.tell()
+            groups = [(3, schemas), (4, channels), (0x0B, stats), (8, b"".join(chunk_indexes))]
+            summary = b""
+            offsets = b""
+            for opcode, data in groups:
+                offsets += _record(
+                    0x0E, struct.pack("<BQQ", opcode, summary_start + len(summary), len(data))
+                )
+                summary += data
+            summary_offset_start = summary_start + len(summary)
+            summary += offsets
+            footer_fields = struct.pack("<QQ", summary_start, summary_offset_start)
+            crc = zlib.crc32(summary + struct.pack("<BQ", 2, 20) + footer_fields)
+            fh.write(summary)
+            fh.write(_record(2, footer_fields + struct.pack("<I", crc)) + MAGIC)
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _text(s: str) -> bytes:
+    b = s.encode("utf-8")
+    return struct.pack("<I", len(b)) + b
+
+
+def _blob(b: bytes) -> bytes:
+    return struct.pack("<I", len(b)) + b
+
+
+def _compressor(compression: str) -> Callable[[bytes], bytes]:
+    if compression == "zstd":
+        import zstandard
+
+        cctx = zstandard.ZstdCompressor(level=3)
+        return cast("Callable[[bytes], bytes]", cctx.compress)
+    if compression == "lz4":
+        import lz4.frame
+
+        return cast("Callable[[bytes], bytes]", lz4.frame.compress)
+    if compression == "":
+        return bytes
+    raise ValueError(f"compression '{compression}': use 'zstd', 'lz4' or ''")
+
+
+# ----------------------------------------------------------------------------- ROS 2 messages
+
+
+def ros2_msgdef(typename: str) -> str:
+    """The ros2msg schema text of a standard ROS 2 type (rosbags' Humble store)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef(typename, ros_version=2)
+    return str(text)
+
+
+def _serialize(typename: str, msg: object) -> bytes:
+    from rosbags.typesys import Stores, get_typestore
+
+    return bytes(get_typestore(Stores.ROS2_HUMBLE).serialize_cdr(msg, typename))
+
+
+def float64_payloads(values: F64) -> U8:
+    """std_msgs/msg/Float64 CDR payloads (N, 12): header 00 01 00 00 + little-endian double."""
+    v = np.ascontiguousarray(values, dtype="<f8")
+    out = np.empty((v.size, 12), np.uint8)
+    out[:, :4] = np.frombuffer(b"\x00\x01\x00\x00", np.uint8)
+    out[:, 4:] = v.view(np.uint8).reshape(-1, 8)
+    return out
+
+
+def float64_array_payloads(rows: F64, label: str = "state") -> U8:
+    """std_msgs/msg/Float64MultiArray payloads, one per row: one dimension (label, n, n),
+    data_offset 0, data = the row. The fixed prefix comes from rosbags' serializer."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    rows = np.ascontiguousarray(np.atleast_2d(rows), dtype="<f8")
+    N, n = rows.shape
+    Dim = ts.types["std_msgs/msg/MultiArrayDimension"]
+    Layout = ts.types["std_msgs/msg/MultiArrayLayout"]
+    Arr = ts.types["std_msgs/msg/Float64MultiArray"]
+    msg = Arr(
+        layout=Layout(dim=[Dim(label=label, size=n, stride=n)], data_offset=0),
+        data=np.zeros(n, np.float64),
+    )
+    template = np.frombuffer(_serialize("std_msgs/msg/Float64MultiArray", msg), np.uint8)
+    L = template.size
+    data_at = L - 8 * n
+    out = np.empty((N, L), np.uint8)
+    out[:] = template
+    out[:, data_at:] = rows.view(np.uint8).reshape(N, 8 * n)
+    return out
+
+
+def string_payloads(labels: Sequence[str]) -> list[bytes]:
+    """std_msgs/msg/String payloads (each distinct label serialized once by rosbags)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    String = ts.types["std_msgs/msg/String"]
+    cache: dict[str, bytes] = {}
+    out = []
+    for s in labels:
+        key = str(s)
+        if key not in cache:
+            cache[key] = _serialize("std_msgs/msg/String", String(data=key))
+        out.append(cache[key])
+    return out
+
+
+def write_mcap(
+    path: Path,
+    t: F64,
+    u: F64,
+    y: F64,
+    sigma: npt.NDArray[np.str_] | npt.NDArray[np.object_] | None,
+    states: F64 | None,
+    t0_ns: int = DEFAULT_T0_NS,
+    compression: str = "zstd",
+    chunk_size: int = 1 << 20,
+) -> None:
+    """The simulated log as an MCAP (ROS 2 CDR, zstd chunks): /u, /y (Float64), /truth/mode
+    (String), /truth/state (Float64MultiArray); times t (s) + t0_ns, as log and publish time.
+    `sigma` / `states` None leave their topic out (a log as a robot writes it: u and y only)."""
+    t = np.asarray(t, dtype=np.float64)
+    N = t.size
+    if states is not None:
+        states = np.asarray(states, dtype=np.float64)
+        if states.ndim == 1:
+            states = states[:, None]
+        if states.shape[0] != N:
+            raise ValueError(f"write_mcap: states has {states.shape[0]} rows, t has {N}")
+    for name, arr in (("u", u), ("y", y), ("sigma", sigma)):
+        if arr is not None and np.asarray(arr).shape[0] != N:
+            raise ValueError(
+                f"write_mcap: {name} has {np.asarray(arr).shape[0]} samples, t has {N}"
+            )
+    stamps = np.int64(t0_ns) + np.round(t * 1e9).astype(np.int64)
+    w = BatchWriter(profile="ros2")
+    f64 = w.add_schema(
+        "std_msgs/msg/Float64", "ros2msg", ros2_msgdef("std_msgs/msg/Float64").encode()
+    )
+    txt = w.add_schema(
+        "std_msgs/msg/String", "ros2msg", ros2_msgdef("std_msgs/msg/String").encode()
+    )
+    f64a = w.add_schema(
+        "std_msgs/msg/Float64MultiArray",
+        "ros2msg",
+        ros2_msgdef("std_msgs/msg/Float64MultiArray").encode(),
+    )
+    cu = w.add_channel("/u", "cdr", f64)
+    cy = w.add_channel("/y", "cdr", f64)
+    w.add_messages(cu, stamps, float64_payloads(np.asarray(u, dtype=np.float64)))
+    w.add_messages(cy, stamps, float64_payloads(np.asarray(y, dtype=np.float64)))
+    if sigma is not None:
+        cm = w.add_channel("/truth/mode", "cdr", txt)
+        w.add_messages(cm, stamps, string_payloads([str(s) for s in np.asarray(sigma).tolist()]))
+    if states is not None:
+        cs = w.add_channel("/truth/state", "cdr", f64a)
+        w.add_messages(cs, stamps, float64_array_payloads(states))
+    w.write(Path(path), compression=compression, chunk_size=chunk_size)

@@ -1,0 +1,167 @@
+"""Any supported log → RawLog: format detection and the message-log signal extraction.
+
+Formats: CSV / whitespace-delimited text; MCAP (ROS 2 CDR or JSON messages); ROS 1 `.bag`;
+ROS 2 bag folders (sqlite3 or mcap storage, split) or a single `.db3`. For message logs the
+config's `signals.u` / `signals.y` are signal paths (`/topic.field[index]`), `signals.time` is
+"log" (default), "header" or a field path, `signals.truth` a path to a string field and
+`signals.truth_states` paths to numeric fields.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from slpv_cli.config import SignalsConfig
+from slpv_cli.errors import LogError
+from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
+from slpv_cli.types import RawLog
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+BAG_MAGIC = b"#ROSBAG V"
+LFS = b"version https://git-lfs"
+MESSAGE_FORMATS = ("mcap", "ros1bag", "ros2bag")
+
+
+def _head(path: Path, size: int = 64) -> bytes:
+    with path.open("rb") as fh:
+        return fh.read(size)
+
+
+def detect_format(path: Path) -> str:
+    """'csv', 'mcap', 'ros1bag' or 'ros2bag' from the path and the file's first bytes."""
+    if not path.exists():
+        raise LogError(f"{path}: no such file or folder")
+    if path.is_dir():
+        if (
+            (path / "metadata.yaml").exists()
+            or any(path.glob("*.db3*"))
+            or any(path.glob("*.mcap"))
+        ):
+            return "ros2bag"
+        raise LogError(
+            f"{path}: a folder, but not a ROS 2 bag (no metadata.yaml, .db3 or .mcap inside)"
+        )
+    head = _head(path)
+    if head.startswith(LFS):
+        raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
+    if not head:
+        raise LogError(f"{path}: the file is empty")
+    if head.startswith(MCAP_MAGIC):
+        return "mcap"
+    if head.startswith(BAG_MAGIC):
+        return "ros1bag"
+    if head.startswith(b"SQLite format 3"):
+        return "ros2bag"
+    suffix = path.suffix.lower()
+    if suffix == ".mcap":
+        raise LogError(f"{path}: not an MCAP file (bad magic bytes {head[:8]!r})")
+    if suffix == ".bag":
+        raise LogError(f"{path}: not a ROS bag (bad magic bytes {head[:9]!r})")
+    if suffix in {".db3", ".zstd"}:
+        return "ros2bag"
+    return "csv"
+
+
+def inspect_log(path: Path) -> LogInfo:
+    fmt = detect_format(path)
+    if fmt == "mcap":
+        from slpv_cli.io.mcap_reader import inspect_mcap
+
+        return inspect_mcap(path)
+    if fmt in ("ros1bag", "ros2bag"):
+        from slpv_cli.io.rosbag_reader import inspect_bag
+
+        return inspect_bag(path)
+    from slpv_cli.io.csv_reader import inspect_csv
+
+    return inspect_csv(path)
+
+
+def _requests(signals: SignalsConfig, with_states: bool) -> list[SignalRequest]:
+    time = signals.time or "log"
+    reqs = [
+        SignalRequest("u", parse_signal_path(signals.u, "signals.u"), time),
+        SignalRequest("y", parse_signal_path(signals.y, "signals.y"), time),
+    ]
+    if signals.truth:
+        reqs.append(
+            SignalRequest("truth", parse_signal_path(signals.truth, "signals.truth"), time, "label")
+        )
+    if with_states:
+        for i, p in enumerate(signals.truth_states):
+            reqs.append(
+                SignalRequest(f"x{i}", parse_signal_path(p, f"signals.truth_states[{i}]"), time)
+            )
+    return reqs
+
+
+def _read_messages(path: Path, fmt: str, reqs: list[SignalRequest]) -> dict[str, Series]:
+    if fmt == "mcap":
+        from slpv_cli.io.mcap_reader import read_mcap
+
+        return read_mcap([path], reqs)
+    from slpv_cli.io.rosbag_reader import read_bag
+
+    return read_bag(path, reqs)
+
+
+def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
+    """Series (ns stamps) → RawLog in seconds from the earliest u / y stamp."""
+    u, y = series["u"], series["y"]
+    for s in (u, y):
+        if s.stamps_ns.size < 2:
+            raise LogError(f"{path}: {s.path} has {s.stamps_ns.size} message(s); need at least 2")
+    t0 = int(min(u.stamps_ns[0], y.stamps_ns[0]))
+
+    def sec(stamps: np.ndarray) -> np.ndarray:
+        return np.asarray((stamps - t0).astype(np.float64) * 1e-9, dtype=np.float64)
+
+    truth = truth_t = None
+    if "truth" in series:
+        tr = series["truth"]
+        assert tr.labels is not None
+        truth, truth_t = pl.Series("truth", tr.labels.astype(str), dtype=pl.Utf8), sec(tr.stamps_ns)
+    states = states_t = None
+    keys = sorted(
+        (k for k in series if k.startswith("x") and k[1:].isdigit()), key=lambda k: int(k[1:])
+    )
+    if keys:
+        ref = series[keys[0]]
+        states_t = sec(ref.stamps_ns)
+        cols = []
+        for k in keys:
+            s = series[k]
+            same = s.stamps_ns.size == ref.stamps_ns.size and np.array_equal(
+                s.stamps_ns, ref.stamps_ns
+            )
+            cols.append(s.values if same else np.interp(states_t, sec(s.stamps_ns), s.values))
+        states = np.column_stack(cols)
+    notes = tuple(n for s in series.values() for n in s.notes)
+    return RawLog(
+        source=str(path),
+        fmt=fmt,
+        t=sec(y.stamps_ns),
+        y=y.values,
+        u=u.values,
+        u_t=sec(u.stamps_ns),
+        truth=truth,
+        truth_t=truth_t,
+        truth_states=states,
+        states_t=states_t,
+        epoch_start_ns=t0,
+        notes=notes,
+    )
+
+
+def read_log(path: Path, signals: SignalsConfig, with_states: bool = False) -> RawLog:
+    """Read the configured signals of any supported log."""
+    fmt = detect_format(path)
+    if fmt == "csv":
+        from slpv_cli.io.csv_reader import read_csv
+
+        return read_csv(path, signals, with_states=with_states)
+    reqs = _requests(signals, with_states)
+    return messages_to_raw(path, fmt, _read_messages(path, fmt, reqs))

@@ -1,0 +1,286 @@
+"""The paper example (or any simulated run) as a ROS bag, for `slpv simulate` and the tests.
+
+Topics (ROS 2 type names; ROS 1 bags get the same types as ``std_msgs/Float64`` …):
+
+- ``/u``, ``/y``: std_msgs/msg/Float64 (``data``)
+- ``/truth/mode``: std_msgs/msg/String (``data`` = the mode name)
+- ``/truth/state``: std_msgs/msg/Float64MultiArray (``data`` = [x0 … x{n-1}], empty layout)
+
+Each sample k is stamped ``round(t[k] * 1e9) + t0_ns`` (log time; Float64 has no header). The
+bags are written with rosbags' writers (ROS 2: metadata.yaml version 8, sqlite3 or mcap storage;
+ROS 1: bag v2.0, uncompressed or bz2/lz4 chunks). The payloads are serialized with numpy (the
+layouts are checked against rosbags' serializers in the tests), and written into a temporary
+sibling of `path` that is renamed over `path` at the end: a failed write leaves nothing behind,
+and an existing `path` is replaced (callers decide about --force).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import struct
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import OutputError
+
+DEFAULT_T0_NS = 1_700_000_000 * 10**9
+
+TOPIC_U = "/u"
+TOPIC_Y = "/y"
+TOPIC_MODE = "/truth/mode"
+TOPIC_STATE = "/truth/state"
+
+_FLOAT64 = "std_msgs/msg/Float64"
+_STRING = "std_msgs/msg/String"
+_MULTI = "std_msgs/msg/Float64MultiArray"
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: little endian, no options
+
+
+# ------------------------------------------------------------------------------- payloads
+
+
+def _float64_payloads(values: npt.NDArray[np.float64], cdr: bool) -> list[bytes]:
+    """std_msgs/Float64: CDR = 4-byte encapsulation + <f8; ROS 1 = <f8."""
+    n = values.size
+    head = 4 if cdr else 0
+    buf = np.zeros((n, head + 8), dtype=np.uint8)
+    if cdr:
+        buf[:, :4] = np.frombuffer(_CDR_LE, dtype=np.uint8)
+    buf[:, head:] = values.astype("<f8").view(np.uint8).reshape(n, 8)
+    raw = buf.tobytes()
+    size = head + 8
+    return [raw[i * size : (i + 1) * size] for i in range(n)]
+
+
+def _string_payload(text: str, cdr: bool) -> bytes:
+    """std_msgs/String: CDR = encapsulation + u32 length (with NUL) + bytes + NUL;
+    ROS 1 = u32 length + bytes."""
+    data = text.encode()
+    if cdr:
+        return _CDR_LE + struct.pack("<I", len(data) + 1) + data + b"\x00"
+    return struct.pack("<I", len(data)) + data
+
+
+def _multiarray_payloads(states: npt.NDArray[np.float64], cdr: bool) -> list[bytes]:
+    """std_msgs/Float64MultiArray with an empty layout (dim = [], data_offset = 0).
+
+    CDR: encapsulation | u32 dim count | u32 data_offset | u32 data count | pad to 8 | <f8 × n.
+    ROS 1: u32 dim count | u32 data_offset | u32 data count | <f8 × n (no padding)."""
+    count, n = states.shape
+    head = 20 if cdr else 12
+    size = head + 8 * n
+    buf = np.zeros((count, size), dtype=np.uint8)
+    prefix = bytearray(head)
+    if cdr:
+        prefix[0:4] = _CDR_LE
+        struct.pack_into("<I", prefix, 12, n)  # payload offset 8 (after dim count, data_offset)
+    else:
+        struct.pack_into("<I", prefix, 8, n)
+    buf[:, :head] = np.frombuffer(bytes(prefix), dtype=np.uint8)
+    if n:
+        buf[:, head:] = np.ascontiguousarray(states, dtype="<f8").view(np.uint8).reshape(count, -1)
+    raw = buf.tobytes()
+    return [raw[i * size : (i + 1) * size] for i in range(count)]
+
+
+# ------------------------------------------------------------------------------- inputs
+
+
+def _prepare(
+    t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int
+) -> tuple[
+    npt.NDArray[np.int64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    list[str] | None,
+    npt.NDArray[np.float64] | None,
+]:
+    tt = np.asarray(t, dtype=np.float64).ravel()
+    uu = np.asarray(u, dtype=np.float64).ravel()
+    yy = np.asarray(y, dtype=np.float64).ravel()
+    n = tt.size
+    if uu.size != n or yy.size != n:
+        raise ValueError(f"t, u, y must have the same length (got {n}, {uu.size}, {yy.size})")
+    if n and not np.all(np.isfinite(tt)):
+        raise ValueError("t holds non-finite times")
+    stamps = np.rint(tt * 1e9).astype(np.int64) + np.int64(t0_ns)
+    if n and (stamps.min() < 0 or np.any(np.diff(stamps) < 0)):
+        raise ValueError("time stamps must be non-negative and non-decreasing")
+    labels: list[str] | None = None
+    if sigma is not None:
+        labels = [str(s) for s in np.asarray(sigma).ravel()]
+        if len(labels) != n:
+            raise ValueError(f"sigma has {len(labels)} entries for {n} samples")
+    xs: npt.NDArray[np.float64] | None = None
+    if states is not None:
+        if isinstance(states, Sequence) and not isinstance(states, np.ndarray):
+            arrs = [np.asarray(s, dtype=np.float64).ravel() for s in states]
+            if arrs and all(a.size == n for a in arrs) and len(arrs) != n:
+                xs = np.column_stack(arrs)  # a list of the state columns x0 … x{n-1}
+        if xs is None:
+            xs = np.asarray(states, dtype=np.float64)
+            if xs.ndim == 1:
+                xs = xs.reshape(n, -1) if n else xs.reshape(0, 1)
+        if xs.ndim != 2 or xs.shape[0] != n:
+            raise ValueError(f"states must have shape ({n}, n_states), got {xs.shape}")
+    return stamps, uu, yy, labels, xs
+
+
+@contextlib.contextmanager
+def _replacing(target: Path) -> Iterator[Path]:
+    """Yield a path in a fresh hidden folder beside `target`; on success move it over `target`."""
+    target = Path(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        folder = Path(
+            tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+        )
+    except OSError as err:
+        raise OutputError(f"{target}: cannot write here: {err.strerror or err}") from None
+    try:
+        yield folder / target.name
+        new = folder / target.name
+        if target.is_dir() and not target.is_symlink():
+            old = folder / ".replaced"
+            target.rename(old)
+            try:
+                new.rename(target)
+            except OSError:
+                old.rename(target)  # put the previous bag back
+                raise
+        else:
+            new.replace(target)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------- ROS 2
+
+
+def write_ros2_bag(
+    path: Path,
+    t: Any,
+    u: Any,
+    y: Any,
+    sigma: Any = None,
+    states: Any = None,
+    *,
+    storage: str = "sqlite3",
+    t0_ns: int = DEFAULT_T0_NS,
+    compression: str | None = None,
+) -> None:
+    """Write a ROS 2 bag folder (metadata.yaml + one .db3 or .mcap file).
+
+    `sigma` (mode names) and `states` (shape (N, n), or a list of the n state columns) are
+    optional: None leaves out /truth/mode or /truth/state. `compression`: None, "message" or
+    "file" (zstd, as `ros2 bag record --compression-mode`; sqlite3 storage only; "message" costs
+    ~20 µs a message in rosbags' writer, e.g. 5 s for 60,000 samples × 4 topics)."""
+    from rosbags.rosbag2 import (
+        CompressionFormat,
+        CompressionMode,
+        StoragePlugin,
+        Writer,
+        WriterError,
+    )
+    from rosbags.typesys import Stores, get_typestore
+
+    plugins = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+    if storage not in plugins:
+        raise ValueError(f"storage must be 'sqlite3' or 'mcap', not {storage!r}")
+    modes = {None: None, "message": CompressionMode.MESSAGE, "file": CompressionMode.FILE}
+    if compression not in modes:
+        raise ValueError(f"compression must be None, 'message' or 'file', not {compression!r}")
+    stamps, uu, yy, labels, xs = _prepare(t, u, y, sigma, states, t0_ns)
+    typestore = get_typestore(Stores.ROS2_FOXY)
+    with _replacing(Path(path)) as tmp:
+        writer = Writer(tmp, version=8, storage_plugin=plugins[storage])
+        mode = modes[compression]
+        if mode is not None:
+            writer.set_compression(mode, CompressionFormat.ZSTD)
+        try:
+            with writer:
+                streams = [
+                    (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
+                     _float64_payloads(uu, True)),
+                    (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
+                     _float64_payloads(yy, True)),
+                ]  # fmt: skip
+                if labels is not None:
+                    cache = {s: _string_payload(s, True) for s in set(labels)}
+                    conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
+                    streams.append((conn, [cache[s] for s in labels]))
+                if xs is not None:
+                    conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
+                    streams.append((conn, _multiarray_payloads(xs, True)))
+                _write_interleaved(writer, stamps, streams)
+        except (WriterError, OSError) as err:
+            raise OutputError(f"{path}: cannot write the ROS 2 bag: {err}") from None
+        if storage == "mcap" and labels is not None and xs is not None:
+            # rosbag2's mcap plugin writes zstd chunks; rosbags' writer does not compress:
+            # rewrite the same messages zstd-chunked (metadata.yaml stays true: same messages)
+            from slpv_cli.io.mcap_writer import write_mcap
+
+            (data,) = tmp.glob("*.mcap")
+            write_mcap(data, np.asarray(t), uu, yy, np.asarray(labels), xs, t0_ns=t0_ns)
+
+
+# ------------------------------------------------------------------------------- ROS 1
+
+
+def write_ros1_bag(
+    path: Path,
+    t: Any,
+    u: Any,
+    y: Any,
+    sigma: Any = None,
+    states: Any = None,
+    *,
+    t0_ns: int = DEFAULT_T0_NS,
+    compression: str | None = None,
+) -> None:
+    """Write a ROS 1 bag (v2.0) with the same topics; `compression`: None, "bz2" or "lz4"."""
+    from rosbags.rosbag1 import Writer, WriterError
+    from rosbags.typesys import Stores, get_typestore
+
+    formats = {None: None, "bz2": Writer.CompressionFormat.BZ2, "lz4": Writer.CompressionFormat.LZ4}
+    if compression not in formats:
+        raise ValueError(f"compression must be None, 'bz2' or 'lz4', not {compression!r}")
+    stamps, uu, yy, labels, xs = _prepare(t, u, y, sigma, states, t0_ns)
+    typestore = get_typestore(Stores.ROS1_NOETIC)
+    with _replacing(Path(path)) as tmp:
+        writer = Writer(tmp)
+        fmt = formats[compression]
+        if fmt is not None:
+            writer.set_compression(fmt)
+        try:
+            with writer:
+                streams = [
+                    (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
+                     _float64_payloads(uu, False)),
+                    (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
+                     _float64_payloads(yy, False)),
+                ]  # fmt: skip
+                if labels is not None:
+                    cache = {s: _string_payload(s, False) for s in set(labels)}
+                    conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
+                    streams.append((conn, [cache[s] for s in labels]))
+                if xs is not None:
+                    conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
+                    streams.append((conn, _multiarray_payloads(xs, False)))
+                _write_interleaved(writer, stamps, streams)
+        except (WriterError, OSError) as err:
+            raise OutputError(f"{path}: cannot write the ROS 1 bag: {err}") from None
+
+
+def _write_interleaved(writer: Any, stamps: npt.NDArray[np.int64], streams: list[Any]) -> None:
+    """Sample by sample, every topic in turn (the bag is in time order)."""
+    write = writer.write
+    for k, stamp in enumerate(stamps.tolist()):
+        for conn, payloads in streams:
+            write(conn, stamp, payloads[k])
