@@ -10,14 +10,16 @@ config's `signals.u` / `signals.y` are signal paths (`/topic.field[index]`), `si
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import polars as pl
 
-from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
 from slpv_cli.types import RawLog
+
+if TYPE_CHECKING:  # `slpv inspect` must start fast: no config (scipy, numba) or polars import
+    from slpv_cli.config import SignalsConfig
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG_MAGIC = b"#ROSBAG V"
@@ -110,6 +112,8 @@ def _read_messages(path: Path, fmt: str, reqs: list[SignalRequest]) -> dict[str,
 
 def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
     """Series (ns stamps) → RawLog in seconds from the earliest u / y stamp."""
+    import polars as pl
+
     u, y = series["u"], series["y"]
     for s in (u, y):
         if s.stamps_ns.size < 2:

@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from slpv_cli.io.messages import LogInfo
-from slpv_cli.report.summary import _clean
+from slpv_cli.report.jsonsafe import json_safe as _clean
 
 MAX_FIELDS = 12
 
