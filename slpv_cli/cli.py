@@ -46,7 +46,10 @@ def user_errors(fn: F) -> F:
 @app.command()
 @user_errors
 def analyze(
-    log: Annotated[Path, typer.Argument(help="the log file (CSV)")],
+    logs: Annotated[
+        list[Path],
+        typer.Argument(help="log(s): CSV, MCAP, ROS 1 .bag or ROS 2 bag folder; globs allowed"),
+    ],
     config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing result")] = False,
@@ -55,14 +58,53 @@ def analyze(
         Path | None,
         typer.Option("--gains", "-g", help="GAINS.json from `slpv synth`: also estimate x̂"),
     ] = None,
+    no_report: Annotated[
+        bool, typer.Option("--no-report", help="do not write DIR/report.html")
+    ] = False,
+    annotate: Annotated[
+        bool | None,
+        typer.Option(
+            "--annotate/--no-annotate",
+            help="write DIR/annotated.mcap (default: for MCAP and bag inputs)",
+        ),
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="print nothing but errors")] = False,
+    progress: Annotated[
+        bool | None,
+        typer.Option(
+            "--progress/--no-progress",
+            help="show the stages as they run (default: for logs of 16 MB or more)",
+        ),
+    ] = None,
 ) -> None:
     """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
-    from slpv_cli.analyze_run import run_analyze
+    from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze, run_many
+    from slpv_cli.report.progress import LONG_LOG_BYTES, make_stage
 
-    summary, written = run_analyze(log, config, out, force, gains)
+    paths = expand_logs(logs)
+    show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES
+    stage = make_stage(Console(stderr=True), quiet or not show)
+    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage)
+    if len(paths) > 1:
+        doc, written = run_many(paths, config, out, opts)
+        if as_json:
+            sys.stdout.write(json.dumps(doc, indent=2) + "\n")
+        elif not quiet:
+            from slpv_cli.report.terminal import print_index
+
+            print_index(Console(), doc, written)
+        if doc["failed"]:
+            err_console.print(
+                f"[bold red]error:[/bold red] {doc['failed']} of {len(paths)} logs failed "
+                f"(see {escape(written[0])})",
+                highlight=False,
+            )
+            raise typer.Exit(code=2)
+        return
+    summary, written = run_analyze(paths[0], config, out, opts)
     if as_json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
-    else:
+    elif not quiet:
         from slpv_cli.report.terminal import print_summary
 
         print_summary(Console(), summary, written)

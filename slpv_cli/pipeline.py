@@ -6,6 +6,8 @@ Pure computation on a `Signals` value; reading and writing live in `io/` and `re
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -167,8 +169,18 @@ def _observer(
     return run.x_hat, info
 
 
-def analyze(cfg: Config, sig: Signals, gains: F64 | None = None) -> Analysis:
-    """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂."""
+def _no_stage(_name: str) -> AbstractContextManager[None]:
+    return nullcontext()
+
+
+def analyze(
+    cfg: Config,
+    sig: Signals,
+    gains: F64 | None = None,
+    stage: Callable[[str], AbstractContextManager[None]] = _no_stage,
+) -> Analysis:
+    """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂. `stage(name)`
+    wraps each stage (the CLI shows progress with it)."""
     fi = filter_info(cfg)
     h = sig.h
     W = round(cfg.window / h)
@@ -185,12 +197,14 @@ def analyze(cfg: Config, sig: Signals, gains: F64 | None = None) -> Analysis:
             f"{cfg.path}: identification.window: T = {cfg.window:g} s holds only {W} samples "
             f"of {h:g} s; at least {2 * cfg.r} are needed"
         )
-    disc = discretize(fi.lambdas, h, fi.discretization)
-    Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)
+    with stage("state-variable filter"):
+        disc = discretize(fi.lambdas, h, fi.discretization)
+        Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)
     # a window is usable when it and the filter transient before it saw no gap
     clean = sliding_count(sig.missing, W + Xi) == 0
     usable = clean & (np.arange(N) >= W + Xi - 1)
-    ls = solve_windows(Y, psi, W, usable, cfg.min_excitation, cfg.max_condition)
+    with stage("windowed least squares"):
+        ls = solve_windows(Y, psi, W, usable, cfg.min_excitation, cfg.max_condition)
     warnings = list(sig.notes)
     untrusted = usable & ~ls.valid
     untrusted_spans = spans(untrusted, sig.t, h)
@@ -226,10 +240,11 @@ def analyze(cfg: Config, sig: Signals, gains: F64 | None = None) -> Analysis:
     psi_norm = float(np.sqrt(np.max(np.einsum("ij,ij->i", psi, psi)[after])))
     delta, bound = _delta(cfg, fi, sig, ls, psi_norm)
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
-    lo = np.stack([b.lo for b in cfg.modes]) - delta
-    hi = np.stack([b.hi for b in cfg.modes]) + delta
-    cand = box_candidates(ls.theta, lo, hi, ls.valid)
-    sigma = classify(cand, cfg.confirm_samples)
+    with stage("Algorithm 1"):
+        lo = np.stack([b.lo for b in cfg.modes]) - delta
+        hi = np.stack([b.hi for b in cfg.modes]) + delta
+        cand = box_candidates(ls.theta, lo, hi, ls.valid)
+        sigma = classify(cand, cfg.confirm_samples)
     names = [b.name for b in cfg.modes]
     segs = segments(sigma, sig.t, h, names)
     unfit = cand == -1
@@ -265,7 +280,10 @@ def analyze(cfg: Config, sig: Signals, gains: F64 | None = None) -> Analysis:
             )
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names)
-    x_hat, observer = (None, None) if gains is None else _observer(cfg, sig, ls, sigma, gains)
+    x_hat, observer = None, None
+    if gains is not None:
+        with stage("hybrid observer"):
+            x_hat, observer = _observer(cfg, sig, ls, sigma, gains)
     if observer is not None and observer["start"] is None:
         warnings.append("the observer never ran: σ̂ was never decided")
     return Analysis(

@@ -16,7 +16,7 @@ from typer.testing import CliRunner, Result
 
 from slpv_cli.cli import app
 
-OUTPUTS = ("summary.json", "timeseries.parquet", "segments.csv")
+OUTPUTS = ("summary.json", "timeseries.parquet", "segments.csv", "report.html")
 
 
 def invoke(*args: str | Path) -> Result:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 
@@ -95,3 +96,20 @@ def print_gains(console: Console, doc: dict[str, Any], written: str) -> None:
     console.print(table)
     console.print(f"normalization: {doc['modes'][0]['normalization']}", highlight=False)
     console.print(f"wrote {written}", highlight=False)
+
+
+def print_index(console: Console, doc: dict[str, Any], written: list[str]) -> None:
+    table = Table(title=f"{len(doc['logs'])} logs")
+    for col in ("log", "format", "duration [s]", "switches", "undecided", "accuracy", "warnings"):
+        table.add_column(col)
+    for r in doc["logs"]:
+        if not r["ok"]:
+            table.add_row(escape(r["log"]), "[red]failed[/red]", escape(r["error"]), "", "", "", "")
+            continue
+        acc = "—" if r["accuracy"] is None else f"{100 * r['accuracy']:.1f} %"
+        table.add_row(escape(r["log"]), r["format"], f"{r['duration']:.4g}",
+                      str(r["switch_count"]), f"{100 * r['undecided']:.1f} %", acc,
+                      str(len(r["warnings"])))  # fmt: skip
+    console.print(table)
+    for path in written:
+        console.print(f"wrote {path}", highlight=False)
