@@ -21,7 +21,7 @@ import polars as pl
 
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter
+from slpv_cli.io.messages import LFS_PREFIX, LogInfo, TopicInfo, rate_and_jitter
 from slpv_cli.io.text_format import (
     F64,
     Dialect,
@@ -46,7 +46,7 @@ def _check_file(path: Path) -> None:
         raise LogError(f"{path}: is a directory, expected a CSV log")
     with path.open("rb") as fh:
         head = fh.read(200)
-    if head.startswith(b"version https://git-lfs"):
+    if head.startswith(LFS_PREFIX):
         raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
     if not head.strip():
         raise LogError(f"{path}: the file is empty")

@@ -50,19 +50,19 @@ from slpv_cli.io import cdr_fast
 from slpv_cli.io.messages import (
     F64,
     I64,
+    LFS_PREFIX,
     LogInfo,
     Series,
     SignalRequest,
     TopicInfo,
     rate_and_jitter,
 )
+from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
 
 U8 = npt.NDArray[np.uint8]
 I32 = npt.NDArray[np.int32]
 STR = npt.NDArray[np.str_]
 
-MAGIC = b"\x89MCAP0\r\n"
-LFS_PREFIX = b"version https://git-lfs.github.com/spec/v1"
 FOOTER_TAIL = 1 + 8 + 20 + 8  # footer record + trailing magic
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 7, 8, 0x0B, 0x0F
@@ -369,7 +369,7 @@ class _McapFile:
 
     def _open(self) -> None:
         head = self._read(0, min(self.size, 256))
-        if head.startswith(LFS_PREFIX) or head.startswith(b"version https://git-lfs"):
+        if head.startswith(LFS_PREFIX):
             raise LogError(_lfs_message(self.path, head))
         if not head.startswith(MAGIC):
             if not head.strip(b" \t\r\n\x00"):

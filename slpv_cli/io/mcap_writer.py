@@ -26,12 +26,12 @@ import numpy.typing as npt
 from numba import njit
 
 from slpv_cli.errors import OutputError
+from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
 
 U8 = npt.NDArray[np.uint8]
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 
-MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_T0_NS = 1_700_000_000 * 1_000_000_000
 LIBRARY = "slpv mcap_writer (numpy CDR)"
 

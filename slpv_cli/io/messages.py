@@ -120,3 +120,11 @@ def rate_and_jitter(stamps_ns: I64) -> tuple[float | None, float | None]:
     if med <= 0:
         return None, None
     return 1e9 / med, float(np.std(dt) / med)
+
+
+# The first bytes that tell the formats apart (one place for every reader and writer).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+BAG_MAGIC = b"#ROSBAG V"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+LFS_PREFIX = b"version https://git-lfs"  # a Git LFS pointer file in place of the data

@@ -15,15 +15,21 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
+from slpv_cli.io.messages import (
+    BAG_MAGIC,
+    LFS_PREFIX,
+    MCAP_MAGIC,
+    SQLITE_MAGIC,
+    LogInfo,
+    Series,
+    SignalRequest,
+    parse_signal_path,
+)
 from slpv_cli.types import RawLog
 
 if TYPE_CHECKING:  # `slpv inspect` must start fast: no config (scipy, numba) or polars import
     from slpv_cli.config import SignalsConfig
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-BAG_MAGIC = b"#ROSBAG V"
-LFS = b"version https://git-lfs"
 MESSAGE_FORMATS = ("mcap", "ros1bag", "ros2bag")
 
 
@@ -47,7 +53,7 @@ def detect_format(path: Path) -> str:
             f"{path}: a folder, but not a ROS 2 bag (no metadata.yaml, .db3 or .mcap inside)"
         )
     head = _head(path)
-    if head.startswith(LFS):
+    if head.startswith(LFS_PREFIX):
         raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
     if not head:
         raise LogError(f"{path}: the file is empty")
@@ -55,7 +61,7 @@ def detect_format(path: Path) -> str:
         return "mcap"
     if head.startswith(BAG_MAGIC):
         return "ros1bag"
-    if head.startswith(b"SQLite format 3"):
+    if head.startswith(SQLITE_MAGIC):
         return "ros2bag"
     suffix = path.suffix.lower()
     if suffix == ".mcap":

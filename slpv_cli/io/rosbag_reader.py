@@ -46,6 +46,10 @@ import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError, LogError
 from slpv_cli.io import ros_fields as rf
+from slpv_cli.io.messages import LFS_PREFIX as _LFS
+from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
+from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
+from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
 from slpv_cli.io.messages import (
     LogInfo,
     Series,
@@ -58,10 +62,6 @@ I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 U8 = npt.NDArray[np.uint8]
 
-_LFS = b"version https://git-lfs"
-_ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
-_SQLITE_MAGIC = b"SQLite format 3\x00"
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
 _EPOCH_NEAR_NS = 365 * 86400 * 10**9  # stamps before 1971: relative or simulated time
 _QOS_TOPIC_NOTE = "metadata.yaml's QoS differs from the storage's: read from the storage directly"
 # ROS 1 record ops
