@@ -71,12 +71,15 @@ def timed(args: list[str]) -> tuple[float, float]:
     return wall, float(peak_file.read_text().split()[-1])
 
 
-def run_cli(log: Path, cfg: Path, gains: Path | None = None) -> tuple[float, float]:
+def run_cli(
+    log: Path, cfg: Path, gains: Path | None = None, extra: tuple[str, ...] = ()
+) -> tuple[float, float]:
     """`slpv analyze` as a user runs it, after one warm-up run (numba cache, page cache)."""
     cmd = ["analyze", str(log), "--config", str(cfg)]
     cmd += ["--out", str(OUT / "analyze_out"), "--force", "--json"]
     if gains is not None:
         cmd += ["--gains", str(gains)]
+    cmd += list(extra)
     timed(cmd)
     return timed(cmd)
 
@@ -147,8 +150,16 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     args = ap.parse_args()
     log, cfg = make_log(args.hours)
-    wall, peak = run_cli(log, cfg)
-    print(f"slpv analyze, {args.hours:g} h at 1 kHz: {wall:.2f} s wall, peak RSS {peak:.0f} MB")
+    wall, peak = run_cli(log, cfg, extra=("--no-report",))
+    print(
+        f"slpv analyze --no-report, {args.hours:g} h at 1 kHz: {wall:.2f} s wall, "
+        f"peak RSS {peak:.0f} MB"
+    )
+    wall_r, peak_r = run_cli(log, cfg)
+    print(
+        f"slpv analyze (with report.html): {wall_r:.2f} s wall (+{wall_r - wall:.2f} s), "
+        f"peak RSS {peak_r:.0f} MB"
+    )
     gains = OUT / "gains.json"
     subprocess.run(
         [
