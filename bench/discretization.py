@@ -1,15 +1,15 @@
 """Which discretization of the state-variable filter identifies θ best? (method.md §2)
 
-Simulates several systems (the paper's n = 3 example, an n = 2, m = 1 system) at two output-noise
-levels, and for each cut-off and discretization prints the bias and RMS of θ̂ − θ over the valid
-windows that are T + ξ away from a switch, and the mode accuracy. Not a test.
+Simulates several systems (the paper's n = 3 example, an n = 2, m = 1 system, an n = 4, m = 2
+system at h = 5 ms) at two output-noise levels each, and for each cut-off and discretization
+prints the bias and RMS of θ̂ − θ over the valid windows that are T + ξ away from a switch, and
+the mode accuracy. Not a test.
 
     python bench/discretization.py
 """
 
 from __future__ import annotations
 
-import dataclasses
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -85,6 +85,78 @@ mode = "A"
 """
 
 
+FOURTH = """
+[model]
+n = 4
+m = 2
+[signals]
+time = "t"
+u = "u"
+y = "y"
+[filter]
+cutoff = 12.0
+[identification]
+window = 6.0
+[bound]
+method = "separable"
+[[modes]]
+name = "slow"
+a0 = [-3, -1]
+a1 = [-9, -7]
+a2 = [-10, -8]
+a3 = [-5, -3]
+b0 = [1, 3]
+b1 = [0, 1]
+b2 = [0, 0.5]
+[[modes]]
+name = "fast"
+a0 = [-30, -20]
+a1 = [-60, -45]
+a2 = [-40, -30]
+a3 = [-10, -8]
+b0 = [20, 30]
+b1 = [5, 8]
+b2 = [1, 2]
+[simulation]
+duration = 60.0
+sample_time = 0.005
+seed = 3
+[simulation.rho]
+amplitude = 1.0
+omega = 0.02
+[simulation.input]
+amplitudes = [2, 2, 2, 2, 2, 2]
+omegas = [13, 7, 5, 3, 1.7, 0.5]
+[[simulation.modes]]
+name = "slow"
+a0 = [-2, 0.5]
+a1 = [-8, 0.5]
+a2 = [-9, 0.5]
+a3 = [-4, 0.5]
+b0 = [2, 0.5]
+b1 = [0.5, 0.2]
+b2 = [0.25, 0.1]
+[[simulation.modes]]
+name = "fast"
+a0 = [-25, 2]
+a1 = [-52, 3]
+a2 = [-35, 2]
+a3 = [-9, 0.5]
+b0 = [25, 2]
+b1 = [6.5, 1]
+b2 = [1.5, 0.3]
+[[simulation.schedule]]
+start = 0.0
+mode = "slow"
+[[simulation.schedule]]
+start = 20.0
+mode = "fast"
+[[simulation.schedule]]
+start = 40.0
+mode = "slow"
+"""
+
+
 def run(doc: dict[str, Any], label: str, noise: float) -> None:
     sim = dict(doc["simulation"])
     sim["output_noise_std"] = noise
@@ -98,8 +170,10 @@ def run(doc: dict[str, Any], label: str, noise: float) -> None:
     sw = np.flatnonzero(cols["sigma"][1:] != cols["sigma"][:-1]) + 1
     for cutoff in (6.0, 9.0, 12.0):
         for disc in ("euler", "zoh", "foh"):
-            flt = dataclasses.replace(base.filter, cutoff=cutoff, discretization=disc)
-            cfg = dataclasses.replace(base, filter=flt)
+            # rebuild through the config parser: λ and ξ are resolved (and checked) there
+            analysis = {k: v for k, v in doc.items() if k != "simulation"}
+            analysis["filter"] = {"cutoff": cutoff, "discretization": disc}
+            cfg = parse_config(analysis, Path(label))
             a = analyze(cfg, sig)
             settle = a.window_samples + a.transient_samples
             keep = a.ls.valid.copy()
@@ -124,6 +198,9 @@ def main() -> None:
     for noise in (0.01, 0.05477):
         run(paper, "paper", noise)
         run(second, "n2m1", noise)
+    fourth = tomllib.loads(FOURTH)  # n = p = 4 at h = 5 ms: where ZOH's eq. (9) breaks down
+    for noise in (0.0, 0.001):
+        run(fourth, "n4m2", noise)
 
 
 if __name__ == "__main__":

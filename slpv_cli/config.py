@@ -237,7 +237,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
     filt = FilterConfig(
         cutoff=flt.get("cutoff"),
         lambdas=lambdas,
-        discretization=flt.get("discretization", "zoh"),
+        discretization=flt.get("discretization", "foh"),
         resolved=resolved,
         xi=xi,
         xi_given="transient" in ident,
