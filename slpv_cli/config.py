@@ -52,9 +52,15 @@ class FilterConfig:
     cutoff: float | None
     lambdas: tuple[float, ...] | None  # as given
     discretization: Discretization
-    resolved: tuple[float, ...] = ()  # λ1 … λp used: given, or Butterworth of `cutoff`
-    xi: float = 0.0  # the filter transient used: given, or 4 / slowest |Re pole|
-    xi_given: bool = False
+    order: int  # p = max(n, m + 1)
+
+    @property
+    def resolved(self) -> npt.NDArray[np.float64]:
+        """λ1 … λp used: as given, or the Butterworth λ of `cutoff` (eq. 4)."""
+        if self.lambdas is not None:
+            return np.array(self.lambdas)
+        assert self.cutoff is not None
+        return butterworth_lambdas(self.order, float(self.cutoff))
 
 
 @dataclass(frozen=True)
@@ -95,6 +101,11 @@ class Config:
     def p(self) -> int:
         """Filter order, eq. (4): p = max(n, m + 1)."""
         return max(self.n, self.m + 1)
+
+    @property
+    def xi(self) -> float:
+        """ξ: as given (`identification.transient`), else 4 / slowest |Re pole| of the filter."""
+        return float(self.transient) if self.transient else transient_time(self.filter.resolved)
 
 
 def load_schema(name: str) -> dict[str, Any]:
@@ -225,23 +236,20 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         if lambdas[-1] <= 0:
             raise ConfigError(f"{source}: filter.lambdas: lambda_p must be > 0")
     ident = doc["identification"]
-    resolved = lambdas if lambdas is not None else tuple(butterworth_lambdas(p, flt["cutoff"]))
-    if np.any(filter_poles(np.array(resolved)).real >= 0):
+    filt = FilterConfig(
+        cutoff=flt.get("cutoff"),
+        lambdas=lambdas,
+        discretization=flt.get("discretization", "foh"),
+        order=p,
+    )
+    if np.any(filter_poles(filt.resolved).real >= 0):
         raise ConfigError(f"{source}: filter.lambdas: 1/(1 + λ1 s + … + λp s^p) is not stable")
-    xi = float(ident["transient"]) if "transient" in ident else transient_time(np.array(resolved))
+    xi = float(ident["transient"]) if "transient" in ident else transient_time(filt.resolved)
     if float(ident["window"]) <= xi:
         raise ConfigError(
             f"{source}: identification.window: T = {ident['window']:g} s is not longer than the "
             f"filter transient ξ = {xi:.4g} s; use a longer window or a higher filter.cutoff"
         )
-    filt = FilterConfig(
-        cutoff=flt.get("cutoff"),
-        lambdas=lambdas,
-        discretization=flt.get("discretization", "foh"),
-        resolved=resolved,
-        xi=xi,
-        xi_given="transient" in ident,
-    )
     bnd = doc["bound"]
     bound = BoundConfig(
         method=bnd["method"],

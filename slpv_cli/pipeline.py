@@ -71,14 +71,14 @@ class Analysis:
 
 def filter_info(cfg: Config) -> FilterInfo:
     """λ, ξ (validated against T by the config) and the impulse-response norms ‖f‖1, sup|f|."""
-    lambdas = np.array(cfg.filter.resolved)
+    lambdas = cfg.filter.resolved
     f_l1, f_sup = impulse_norms(lambdas)
     return FilterInfo(
         lambdas=lambdas,
         cutoff=cfg.filter.cutoff,
         discretization=cfg.filter.discretization,
-        xi=cfg.filter.xi,
-        xi_source="config" if cfg.filter.xi_given else "4 / min|Re pole|",
+        xi=cfg.xi,
+        xi_source="config" if cfg.transient else "4 / min|Re pole|",
         f_l1=f_l1,
         f_sup=f_sup,
     )
