@@ -250,6 +250,13 @@ def analyze(
     unfit = cand == -1
     unfit_spans = spans(unfit, sig.t, h)
     valid_n = int(ls.valid.sum())
+    # windows that end within T + ξ after a detected switch began mix two modes: a θ̂ outside
+    # every box there is expected, not a misfit (the switch happened up to T + ξ before σ̂ moved)
+    transition = np.zeros(N, dtype=bool)
+    moved = np.flatnonzero((sigma[1:] != sigma[:-1]) & (sigma[1:] >= 0) & (sigma[:-1] >= 0)) + 1
+    for k in moved.tolist():  # loop over detected switches, not samples
+        transition[max(0, k - W - Xi) : k] = True
+    unfit_steady = float(np.sum(unfit & ~transition) / valid_n)
     fractions: dict[str, Any] = {
         "modes": {nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
         "undecided": float(np.mean(sigma < 0)),
@@ -260,14 +267,15 @@ def analyze(
         "of_valid_windows": {
             "ambiguous": float(np.sum(cand == -2) / valid_n),
             "unfit": float(np.sum(unfit) / valid_n),
+            "unfit_outside_switch_transitions": unfit_steady,
         },
     }
-    if fractions["of_valid_windows"]["unfit"] > 0.01:
-        longest = max(unfit_spans, key=lambda s: s[1] - s[0])
+    if unfit_steady > 0.01:
+        longest = max(spans(unfit & ~transition, sig.t, h), key=lambda s: s[1] - s[0])
         warnings.append(
-            f"θ̂ lies in no inflated box for {100 * fractions['of_valid_windows']['unfit']:.3g} % "
-            f"of the valid windows (longest {longest[0]:.4g}–{longest[1]:.4g} s): the model or "
-            "the boxes do not fit the data there; σ̂ is held, not forced"
+            f"θ̂ lies in no inflated box for {100 * unfit_steady:.3g} % of the valid windows "
+            f"outside switch transitions (longest {longest[0]:.4g}–{longest[1]:.4g} s): the "
+            "model or the boxes do not fit the data there; σ̂ is held, not forced"
         )
     acc = None
     if sig.truth is not None:

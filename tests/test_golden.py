@@ -183,3 +183,12 @@ def test_message_samples_are_made_by_simulate(tmp_path: Path, log: str) -> None:
     else:
         shipped = SAMPLE / "paper_example_ros2" / "paper_example_ros2.mcap"
         assert (out / f"{log}.mcap").read_bytes() == shipped.read_bytes()
+
+
+def test_switch_transitions_are_not_called_a_misfit(sample_run: Path) -> None:
+    """θ̂ leaves every box only while its window straddles a switch: counted, not warned."""
+    summary = json.loads((sample_run / "summary.json").read_text())
+    frac = summary["time_fraction"]["of_valid_windows"]
+    assert frac["unfit"] > 0.005  # the transitions do leave the boxes
+    assert frac["unfit_outside_switch_transitions"] == 0.0
+    assert not any("no inflated box" in w for w in summary["warnings"])
