@@ -205,19 +205,7 @@ def write_ros2_bag(
             writer.set_compression(mode, CompressionFormat.ZSTD)
         try:
             with writer:
-                streams = [
-                    (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
-                     _float64_payloads(uu, True)),
-                    (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
-                     _float64_payloads(yy, True)),
-                ]  # fmt: skip
-                if labels is not None:
-                    cache = {s: _string_payload(s, True) for s in set(labels)}
-                    conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
-                    streams.append((conn, [cache[s] for s in labels]))
-                if xs is not None:
-                    conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
-                    streams.append((conn, _multiarray_payloads(xs, True)))
+                streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=True)
                 _write_interleaved(writer, stamps, streams)
         except (WriterError, OSError) as err:
             raise OutputError(f"{path}: cannot write the ROS 2 bag: {err}") from None
@@ -260,22 +248,37 @@ def write_ros1_bag(
             writer.set_compression(fmt)
         try:
             with writer:
-                streams = [
-                    (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
-                     _float64_payloads(uu, False)),
-                    (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
-                     _float64_payloads(yy, False)),
-                ]  # fmt: skip
-                if labels is not None:
-                    cache = {s: _string_payload(s, False) for s in set(labels)}
-                    conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
-                    streams.append((conn, [cache[s] for s in labels]))
-                if xs is not None:
-                    conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
-                    streams.append((conn, _multiarray_payloads(xs, False)))
+                streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=False)
                 _write_interleaved(writer, stamps, streams)
         except (WriterError, OSError) as err:
             raise OutputError(f"{path}: cannot write the ROS 1 bag: {err}") from None
+
+
+def _streams(
+    writer: Any,
+    typestore: Any,
+    uu: npt.NDArray[np.float64],
+    yy: npt.NDArray[np.float64],
+    labels: list[str] | None,
+    xs: npt.NDArray[np.float64] | None,
+    *,
+    cdr: bool,
+) -> list[Any]:
+    """The connections of the simulated log and their payloads (CDR for ROS 2, else ROS 1)."""
+    streams: list[Any] = [
+        (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
+         _float64_payloads(uu, cdr)),
+        (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
+         _float64_payloads(yy, cdr)),
+    ]  # fmt: skip
+    if labels is not None:
+        cache = {s: _string_payload(s, cdr) for s in set(labels)}
+        conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
+        streams.append((conn, [cache[s] for s in labels]))
+    if xs is not None:
+        conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
+        streams.append((conn, _multiarray_payloads(xs, cdr)))
+    return streams
 
 
 def _write_interleaved(writer: Any, stamps: npt.NDArray[np.int64], streams: list[Any]) -> None:

@@ -40,14 +40,14 @@ from slpv_cli.lmi.solvers import (
     check_solvers,
     run_solver,
 )
-from slpv_cli.lmi.verify import Check, describe_attempt, verify_decay
+from slpv_cli.lmi.verify import Check, VerifiedAttempt, verify_decay
 from slpv_cli.lmi.vertices import FloatArray, output_matrix, vertices
 
 __all__ = ["DecayLMI", "DecaySolution", "design_decay"]
 
 
 @dataclass(frozen=True)
-class DecaySolution:
+class DecaySolution(VerifiedAttempt):
     """One solve of the decay LMI at a fixed α and its independent check."""
 
     alpha: float
@@ -58,15 +58,6 @@ class DecaySolution:
     M: FloatArray | None
     L: FloatArray | None
     check: Check | None
-
-    @property
-    def verified(self) -> bool:
-        """True when the solver returned a point and the numpy check accepted it."""
-        return self.check is not None and self.check.ok
-
-    def describe(self) -> str:
-        """E.g. ``CLARABEL: infeasible``, ``SCS: optimal, rejected by the independent check: …``."""
-        return describe_attempt(self.solver, self.status, self.check)
 
 
 class DecayLMI:

@@ -41,7 +41,12 @@ from slpv_cli.lmi.solvers import (
     check_solvers,
     run_solver,
 )
-from slpv_cli.lmi.verify import Check, delta_a_limit, describe_attempt, verify_paper
+from slpv_cli.lmi.verify import (
+    Check,
+    VerifiedAttempt,
+    delta_a_limit,
+    verify_paper,
+)
 from slpv_cli.lmi.vertices import FloatArray, output_matrix, vertices
 
 __all__ = [
@@ -59,7 +64,7 @@ the limit depends on a1, see ``verify.delta_a_limit``)."""
 
 
 @dataclass(frozen=True)
-class PaperSolution:
+class PaperSolution(VerifiedAttempt):
     """One solve of LMI (24) and its independent check.
 
     ``P, M, Q, varpi, L`` are ``None`` when the solver returned no point. ``check`` is ``None``
@@ -77,15 +82,6 @@ class PaperSolution:
     varpi: float | None
     L: FloatArray | None
     check: Check | None
-
-    @property
-    def verified(self) -> bool:
-        """True when the solver returned a point and the numpy check accepted it."""
-        return self.check is not None and self.check.ok
-
-    def describe(self) -> str:
-        """E.g. ``CLARABEL: infeasible``, ``SCS: optimal, rejected by the independent check: …``."""
-        return describe_attempt(self.solver, self.status, self.check)
 
 
 class PaperLMI:

@@ -338,3 +338,21 @@ def delta_a_limit(verts: FloatArray, C: FloatArray | None = None) -> float:
         smin = float(np.min(np.linalg.svd(shifted, compute_uv=False)[:, -1]))
         beta = max(beta, math.inf if smin == 0.0 else 1.0 / smin)
     return 0.0 if math.isinf(beta) else 1.0 / (math.sqrt(6.0) * beta)
+
+
+class VerifiedAttempt:
+    """Mixin of one solver attempt (fields ``solver``, ``status``, ``check``): acceptance and
+    description shared by the paper and decay designs."""
+
+    solver: str
+    status: str
+    check: Check | None
+
+    @property
+    def verified(self) -> bool:
+        """True when the solver returned a point and the numpy check accepted it."""
+        return self.check is not None and self.check.ok
+
+    def describe(self) -> str:
+        """E.g. ``CLARABEL: infeasible``, ``SCS: optimal, rejected by the independent check: …``."""
+        return describe_attempt(self.solver, self.status, self.check)
