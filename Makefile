@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test install install-dev lint golden bench clean
+.PHONY: demo test install install-dev lint golden bench clean wheel-check
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ test: lint
 # Regenerate the golden files on purpose (then read `git diff tests/golden` before committing)
 golden: install-dev
 	SLPV_REGEN_GOLDEN=1 $(BIN)/pytest -q tests/test_golden.py
+
+# Build the wheel, install it in a fresh venv and analyze the sample from another folder
+wheel-check:
+	bash .ci/wheel_check
 
 bench: install
 	$(BIN)/python bench/bench_analyze.py

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from importlib.resources import files
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -15,7 +16,6 @@ import numpy.typing as npt
 from slpv_cli.errors import ConfigError
 from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
 
-SCHEMA_DIR = Path(__file__).resolve().parent.parent / "schemas"
 
 Discretization = Literal["euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]
@@ -109,7 +109,7 @@ class Config:
 
 
 def load_schema(name: str) -> dict[str, Any]:
-    with (SCHEMA_DIR / name).open(encoding="utf-8") as fh:
+    with (files("slpv_cli") / "schemas" / name).open(encoding="utf-8") as fh:
         schema: dict[str, Any] = json.load(fh)
     return schema
 
