@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 import tomllib
-from importlib.resources import files
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
 from typing import Any, Literal
 
@@ -15,7 +15,6 @@ import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError
 from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
-
 
 Discretization = Literal["euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]

@@ -9,8 +9,11 @@ from conftest import SCHEMA_DIR
 
 
 def test_repository_schemas_equal_the_packaged_ones() -> None:
-    packaged = {p.name: p.read_bytes() for p in (files("slpv_cli") / "schemas").iterdir()
-                if p.name.endswith(".json")}
+    packaged = {
+        p.name: p.read_bytes()
+        for p in (files("slpv_cli") / "schemas").iterdir()
+        if p.name.endswith(".json")
+    }
     visible = {p.name: p.read_bytes() for p in SCHEMA_DIR.glob("*.json")}
     assert packaged, "slpv_cli/schemas/ holds no schema"
     assert sorted(packaged) == sorted(visible)
