@@ -3,7 +3,60 @@
 Implements Ríos, Mincarelli, Efimov, Perruquetti, Davila, "Discrete and continuous state
 estimation for switched LPV systems by parameter identification" (see ``docs`` and
 ``../shared/design/method.md`` for the conventions).
+
+The Python API (``import slpv_cli as slpv``): ``slpv.analyze`` → ``Result`` (``timeseries``,
+``segments``, ``summary``, ``write``), ``slpv.analyze_many``, ``slpv.inspect``, ``slpv.synth``;
+user errors raise ``SlpvError`` subclasses. Loaded on first use, so ``slpv inspect`` starts fast.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
-__all__ = ["__version__"]
+
+if TYPE_CHECKING:
+    from slpv_cli.api import analyze, analyze_many, inspect, load_config, synth
+    from slpv_cli.errors import (
+        ClusterError,
+        ConfigError,
+        DataError,
+        InfeasibleError,
+        LogError,
+        OutputError,
+        SlpvError,
+    )
+    from slpv_cli.result import Result
+
+_API = ("analyze", "analyze_many", "inspect", "load_config", "synth")
+_ERRORS = ("SlpvError", "ConfigError", "LogError", "DataError", "OutputError",
+           "InfeasibleError", "ClusterError")  # fmt: skip
+
+__all__ = [
+    "ClusterError",
+    "ConfigError",
+    "DataError",
+    "InfeasibleError",
+    "LogError",
+    "OutputError",
+    "Result",
+    "SlpvError",
+    "__version__",
+    "analyze",
+    "analyze_many",
+    "inspect",
+    "load_config",
+    "synth",
+]
+
+
+def __getattr__(name: str) -> Any:
+    import importlib
+
+    if name in _API:
+        return getattr(importlib.import_module("slpv_cli.api"), name)
+    if name in _ERRORS:
+        return getattr(importlib.import_module("slpv_cli.errors"), name)
+    if name == "Result":
+        return importlib.import_module("slpv_cli.result").Result
+    raise AttributeError(f"module 'slpv_cli' has no attribute {name!r}")

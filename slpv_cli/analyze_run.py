@@ -1,29 +1,30 @@
-"""`slpv analyze` end to end: read config and log(s), run the pipeline, write the outputs.
+"""`slpv analyze` end to end: read the log, run the pipeline, build the summary (→ `Result`);
+the CLI's single-log run (outputs checked before the work starts) and its log arguments.
 
 One log → DIR/{timeseries.parquet, segments.csv, report.html, annotated.mcap, summary.json}
-(summary.json last: its presence marks a complete result). Several logs → one such folder per
-log under DIR, and DIR/index.json + DIR/index.html comparing them.
+(see `result`). Several logs → one such folder per log under DIR, and DIR/index.json +
+DIR/index.html comparing them (see `batch`).
 """
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 import glob
-import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from slpv_cli.config import load_config
-from slpv_cli.errors import LogError, SlpvError
-from slpv_cli.io.atomic import check_writable, write_text, write_with
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.config import Config
+from slpv_cli.errors import LogError
 from slpv_cli.io.grid import to_grid
-from slpv_cli.io.read_log import MESSAGE_FORMATS, detect_format, read_log
-from slpv_cli.observer.gains_file import load_gains
+from slpv_cli.io.read_log import detect_format, read_log
 from slpv_cli.pipeline import analyze
 from slpv_cli.report.progress import Stage, silent
-from slpv_cli.report.summary import build_summary, timeseries
+from slpv_cli.report.summary import build_summary
+from slpv_cli.result import Result, check_folder, output_names
 
 
 @dataclass(frozen=True)
@@ -35,63 +36,48 @@ class AnalyzeOptions:
     stage: Stage = field(default=silent)
 
 
-def segments_csv(summary: dict[str, Any]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["index", "mode", "start", "end", "duration"])
-    for i, s in enumerate(summary["segments"]):
-        w.writerow([i, s["mode"], repr(s["start"]), repr(s["end"]), repr(s["end"] - s["start"])])
-    return buf.getvalue()
-
-
-def output_names(fmt: str, opts: AnalyzeOptions) -> list[str]:
-    names = ["timeseries.parquet", "segments.csv"]
-    if opts.report:
-        names.append("report.html")
-    annotate = opts.annotate if opts.annotate is not None else fmt in MESSAGE_FORMATS
-    if annotate:
-        names.append("annotated.mcap")
-    return [*names, "summary.json"]
+def analyze_loaded(
+    log: Path,
+    cfg: Config,
+    gains: npt.NDArray[np.float64] | None,
+    report: bool = True,
+    annotate: bool | None = None,
+    stage: Stage | None = None,
+    inputs: list[Path] | None = None,
+    label: str | None = None,
+) -> Result:
+    """Read `log`, analyze it with a loaded config (and gains), summarize. `label`: the name of
+    the log in the summary and in messages (default: `log` as given)."""
+    stage = stage or silent
+    name = label if label is not None else str(log)
+    names = output_names(detect_format(log), report, annotate)
+    with stage(f"reading {log.name}"):
+        # the true states are only read when the observer runs (they cost memory on long logs)
+        raw = read_log(log, cfg.signals, with_states=gains is not None)
+        raw = dataclasses.replace(raw, source=name)
+        policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
+        sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
+    result = analyze(cfg, sig, gains, stage)
+    summary = build_summary(result, name)
+    summary["outputs"] = names
+    return Result(result, summary, tuple(inputs if inputs is not None else [log]))
 
 
 def run_analyze(
     log: Path, config: Path, out: Path, opts: AnalyzeOptions | None = None
 ) -> tuple[dict[str, Any], list[str]]:
+    """The CLI's single log: refuse existing outputs before the work, then analyze and write."""
+    from slpv_cli import api
+
     opts = opts or AnalyzeOptions()
-    cfg = load_config(config)
-    fmt = detect_format(log)
-    names = output_names(fmt, opts)
-    targets = {name: out / name for name in names}
-    if out.exists() and not out.is_dir():
-        raise LogError(f"{out}: exists and is not a folder")
+    cfg = api.load_config(config)
+    names = output_names(detect_format(log), opts.report, opts.annotate)
     inputs = [log, config] + ([opts.gains] if opts.gains else [])
-    check_writable(list(targets.values()), opts.force, inputs)
-    gains = load_gains(opts.gains, cfg)[0] if opts.gains else None
-    with opts.stage(f"reading {log.name}"):
-        # the true states are only read when the observer runs (they cost memory on long logs)
-        raw = read_log(log, cfg.signals, with_states=gains is not None)
-        policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
-        sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
-    result = analyze(cfg, sig, gains, opts.stage)
-    summary = build_summary(result, str(log))
-    summary["outputs"] = names
-    out.mkdir(parents=True, exist_ok=True)
-    with opts.stage("writing the results"):
-        write_with(
-            targets["timeseries.parquet"],
-            lambda p: timeseries(result).write_parquet(p, compression="lz4"),
-        )
-        write_text(targets["segments.csv"], segments_csv(summary))
-        if "report.html" in targets:
-            from slpv_cli.report.html_report import render_report
-
-            write_text(targets["report.html"], render_report(result, summary))
-        if "annotated.mcap" in targets:
-            from slpv_cli.report.annotate import write_annotated
-
-            write_with(targets["annotated.mcap"], lambda p: write_annotated(p, result))
-        write_text(targets["summary.json"], json.dumps(summary, indent=2) + "\n")
-    return summary, [str(t) for t in targets.values()]
+    check_folder(out, names, opts.force, inputs)
+    gains = api.load_gains(opts.gains, cfg) if opts.gains else None
+    result = analyze_loaded(log, cfg, gains, opts.report, opts.annotate, opts.stage, inputs)
+    written = result.write(out, overwrite=opts.force)
+    return result.summary, [str(t) for t in written]
 
 
 def expand_logs(logs: list[Path]) -> list[Path]:
@@ -117,38 +103,3 @@ def log_bytes(logs: list[Path]) -> int:
         elif p.exists():
             total += p.stat().st_size
     return total
-
-
-def folder_names(logs: list[Path]) -> list[str]:
-    """One distinct output folder name per log (its name, made unique)."""
-    names: list[str] = []
-    for p in logs:
-        base = p.name.replace(".", "_") or "log"
-        name, k = base, 2
-        while name in names:
-            name, k = f"{base}_{k}", k + 1
-        names.append(name)
-    return names
-
-
-def run_many(
-    logs: list[Path], config: Path, out: Path, opts: AnalyzeOptions
-) -> tuple[dict[str, Any], list[str]]:
-    """Analyze each log into out/<name>/ and write out/index.json and out/index.html."""
-    from slpv_cli.report.index import index_document, render_index
-
-    targets = [out / "index.json", out / "index.html"]
-    check_writable(targets, opts.force, [*logs, config])
-    entries: list[dict[str, Any]] = []
-    for log, name in zip(logs, folder_names(logs), strict=True):
-        try:
-            summary, _ = run_analyze(log, config, out / name, opts)
-        except SlpvError as err:
-            entries.append({"log": str(log), "folder": name, "ok": False, "error": str(err)})
-            continue
-        entries.append({"log": str(log), "folder": name, "ok": True, "summary": summary})
-    doc = index_document(entries, str(config))
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(targets[0], json.dumps(doc, indent=2) + "\n")
-    write_text(targets[1], render_index(doc))
-    return doc, [str(t) for t in targets]

@@ -73,20 +73,41 @@ def analyze(
         bool | None,
         typer.Option(
             "--progress/--no-progress",
-            help="show the stages as they run (default: for logs of 16 MB or more)",
+            help="show the stages as they run (default: for logs of 16 MB or more); several "
+            "logs: count them (default: on)",
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            "--workers",
+            "-w",
+            min=1,
+            help="several logs: start a local Dask cluster of N processes (slpv[dask])",
+        ),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            help="several logs: run on an existing Dask cluster (tcp://HOST:PORT); its workers "
+            "must see the logs and the output folder at the same paths",
         ),
     ] = None,
 ) -> None:
     """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
-    from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze, run_many
-    from slpv_cli.report.progress import LONG_LOG_BYTES, make_stage
+    from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze
 
     paths = expand_logs(logs)
-    show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES
-    stage = make_stage(Console(stderr=True), quiet or not show)
-    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage)
-    if len(paths) > 1:
-        doc, written = run_many(paths, config, out, opts)
+    if len(paths) > 1 or workers is not None or scheduler is not None:
+        from slpv_cli import api
+
+        doc = api.analyze_many(
+            paths, config, out, gains=gains, report=not no_report, annotate=annotate,
+            overwrite=force, scheduler=scheduler, workers=workers,
+            progress=not quiet and progress is not False,
+        )  # fmt: skip
+        written = [str(out / "index.json"), str(out / "index.html")]
         if as_json:
             sys.stdout.write(json.dumps(doc, indent=2) + "\n")
         elif not quiet:
@@ -101,6 +122,11 @@ def analyze(
             )
             raise typer.Exit(code=2)
         return
+    from slpv_cli.report.progress import LONG_LOG_BYTES, make_stage
+
+    show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES
+    stage = make_stage(Console(stderr=True), quiet or not show)
+    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage)
     summary, written = run_analyze(paths[0], config, out, opts)
     if as_json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
@@ -179,12 +205,12 @@ def synth(
     as_json: Annotated[bool, typer.Option("--json", help="print the gains as JSON")] = False,
 ) -> None:
     """Synthesize the observer gain L(σ) of every mode, verified independently of the solver."""
+    from slpv_cli import api
     from slpv_cli.errors import ConfigError
-    from slpv_cli.synth_run import run_synth
 
     if design is not None and design not in ("paper", "decay"):
         raise ConfigError(f"--design: '{design}' is not one of 'paper', 'decay'")
-    doc, _ = run_synth(config, out, force, design)
+    doc = api.synth(config, design=design, out=out, overwrite=force)
     if as_json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
         return

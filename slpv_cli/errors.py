@@ -26,3 +26,7 @@ class OutputError(SlpvError, OSError):
 
 class InfeasibleError(SlpvError, ValueError):
     """An LMI problem has no solution for the requested settings."""
+
+
+class ClusterError(SlpvError, RuntimeError):
+    """A Dask cluster cannot be started or reached (or Dask is not installed)."""

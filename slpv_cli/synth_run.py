@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Any
 
 from slpv_cli import __version__
-from slpv_cli.config import Config, load_config
+from slpv_cli.config import Config
 from slpv_cli.errors import ConfigError, InfeasibleError
-from slpv_cli.io.atomic import check_writable, write_text
 from slpv_cli.lmi import LmiInfeasibleError, ObserverGain, design_decay, design_paper
 
 
@@ -72,16 +69,3 @@ def gains_document(cfg: Config, gains: list[ObserverGain], st: dict[str, Any]) -
         "observer z' = A(theta_hat) z + beta(theta_hat) u + L (y - C z)",
         "modes": modes,
     }
-
-
-def run_synth(
-    config: Path, out: Path, force: bool, design: str | None
-) -> tuple[dict[str, Any], list[ObserverGain]]:
-    cfg = load_config(config)
-    if out.suffix.lower() != ".json":
-        raise ConfigError(f"{out}: slpv synth writes a JSON gains file (.json)")
-    check_writable([out], force, [config])
-    gains, st = synthesize(cfg, design)
-    doc = gains_document(cfg, gains, st)
-    write_text(out, json.dumps(doc, indent=2) + "\n")
-    return doc, gains

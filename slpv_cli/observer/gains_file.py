@@ -23,7 +23,12 @@ def load_gains(path: Path, cfg: Config) -> tuple[npt.NDArray[np.float64], dict[s
         raise ConfigError(f"{path}: not a JSON gains file: {err}") from None
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: not a JSON gains file (expected an object)")
-    validate_against_schema(doc, "gains.schema.json", str(path))
+    return gains_from_document(doc, cfg, str(path)), doc
+
+
+def gains_from_document(doc: dict[str, Any], cfg: Config, path: str) -> npt.NDArray[np.float64]:
+    """The (q, n) gains of a GAINS.json document (named `path` in messages) for a config."""
+    validate_against_schema(doc, "gains.schema.json", path)
     if doc["n"] != cfg.n or doc["m"] != cfg.m:
         raise ConfigError(
             f"{path}: gains for n = {doc['n']}, m = {doc['m']}; {cfg.path} has n = {cfg.n}, "
@@ -51,4 +56,4 @@ def load_gains(path: Path, cfg: Config) -> tuple[npt.NDArray[np.float64], dict[s
                         f"{cfg.path} has {want}: run `slpv synth` again for this config"
                     )
         rows.append(L)
-    return np.array(rows, dtype=np.float64), doc
+    return np.array(rows, dtype=np.float64)

@@ -1,0 +1,113 @@
+"""Jobs on Dask (`distributed`, the optional extra `slpv[dask]`): a local cluster of N processes
+on 127.0.0.1, or an existing cluster by its scheduler's address (or a `distributed.Client`).
+
+Each job is one task; its result is the small index entry (the files are written by the worker).
+A task that dies with its worker (out of memory, killed) is recorded like a failing log.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import uuid
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, Any
+
+from slpv_cli.errors import ClusterError, ConfigError
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+    from slpv_cli.batch import Job
+
+CONNECT_TIMEOUT = "20s"
+INSTALL_HINT = "pip install 'slpv[dask]'"
+
+
+def _distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise ClusterError(
+            f"running on Dask needs the distributed package; {INSTALL_HINT}"
+        ) from None
+    return distributed
+
+
+def worker_env(workers: int) -> dict[str, str]:
+    """Environment of each local worker: the cores shared out, so N processes × numba's threads
+    do not oversubscribe the machine (numba's compile cache is shared on disk)."""
+    cores = os.cpu_count() or 1
+    return {"NUMBA_NUM_THREADS": str(max(1, cores // workers))}
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
+    """A client of a new local cluster (`workers` processes) or of the given scheduler."""
+    dd = _distributed()
+    if scheduler is not None and isinstance(scheduler, dd.Client):
+        yield scheduler  # the caller's client: left open
+        return
+    if scheduler is not None:
+        address = str(scheduler)
+        try:
+            client = dd.Client(address, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ClusterError(
+                f"{address}: cannot reach a Dask scheduler ({type(err).__name__}: {err})"
+            ) from None
+        with client:
+            yield client
+        return
+    if workers is None or workers < 1:
+        raise ConfigError(f"workers: {workers} — give a number of worker processes ≥ 1")
+    try:
+        cluster = dd.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            env=worker_env(workers),
+        )
+    except (OSError, TimeoutError) as err:
+        raise ClusterError(f"cannot start a local Dask cluster: {err}") from None
+    with cluster, dd.Client(cluster) as client:
+        yield client
+
+
+def run_on_dask(
+    jobs: list[Job],
+    task: Callable[[Job], dict[str, Any]],
+    scheduler: Any,
+    workers: int | None,
+    done: Callable[[dict[str, Any]], None],
+) -> list[dict[str, Any]]:
+    """Run `task(job)` for every job on Dask; entries in the jobs' order, `done` as each ends."""
+    from slpv_cli.batch import failed
+
+    dd = _distributed()
+    with dask_client(scheduler, workers) as client:
+        tag = uuid.uuid4().hex[:8]
+        futures = {
+            client.submit(task, job, key=f"slpv-{job.folder}-{tag}", pure=False): i
+            for i, job in enumerate(jobs)
+        }
+        entries: list[dict[str, Any] | None] = [None] * len(jobs)
+        for fut in dd.as_completed(futures):
+            i = futures[fut]
+            try:
+                entry = fut.result()
+            except Exception as err:  # the task died with its worker, or could not run there
+                entry = failed(jobs[i], _one_line(err))
+            entries[i] = entry
+            done(entry)
+            fut.release()
+    return [e for e in entries if e is not None]
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or "no message"
+    return f"the task failed on the cluster: {type(err).__name__}: {text}"
