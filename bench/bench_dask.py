@@ -1,0 +1,114 @@
+"""Benchmark several logs: `slpv analyze LOGS…` in one process against `--workers N` (a local
+Dask cluster, its start-up included), on a batch of one-hour, 1 kHz logs of the paper's system.
+
+Prints the wall time of each command (a subprocess, as a user runs it), alternating the two over
+`--repeat` rounds, the speed-up, and checks that both give the same files. Not a test.
+
+    python bench/bench_dask.py [--logs 4] [--hours 1.0] [--workers 2] [--repeat 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "bench" / "out" / "dask"
+CONFIG = ROOT / "sample_logs" / "paper_example.toml"
+
+
+def make_logs(count: int, hours: float) -> tuple[list[Path], Path]:
+    """`count` simulated logs (seeds 1…count, a switch every 60 s) as CSV, and their config."""
+    import polars as pl
+
+    from slpv_cli.sim.simulate import simulate, spec_from_config
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    text = CONFIG.read_text()
+    doc = tomllib.loads(text)
+    duration = 3600.0 * hours
+    logs = []
+    for k in range(1, count + 1):
+        log = OUT / f"paper_{hours:g}h_seed{k}.csv"
+        logs.append(log)
+        if log.exists():
+            continue
+        sim = dict(doc["simulation"])
+        sim |= {"duration": duration, "seed": k}
+        sim["schedule"] = [
+            {"start": float(j * 60.0), "mode": "1" if j % 2 == 0 else "2"}
+            for j in range(int(duration // 60.0))
+        ]
+        cols = simulate(spec_from_config(sim, 3, 0))
+        keep = ["t", "u", "y", "sigma", "rho", "x0", "x1", "x2"]
+        pl.DataFrame({c: cols[c] for c in keep}).write_csv(log, float_precision=6)
+        print(f"wrote {log.name}: {log.stat().st_size / 1e6:.0f} MB", flush=True)
+    cfg = OUT / "paper.toml"
+    cfg.write_text(text.split("[simulation]")[0])  # the analysis part of the sample config
+    return logs, cfg
+
+
+def run(logs: list[Path], cfg: Path, out: Path, extra: list[str]) -> float:
+    cmd = [str(Path(sys.executable).with_name("slpv")), "analyze", *map(str, logs)]
+    cmd += ["--config", str(cfg), "--out", str(out), "--force", "--quiet", *extra]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr}")
+    return wall
+
+
+def same_results(a: Path, b: Path, logs: list[Path]) -> bool:
+    import json
+
+    import polars as pl
+
+    from slpv_cli.batch import folder_names
+
+    if json.loads((a / "index.json").read_text()) != json.loads((b / "index.json").read_text()):
+        return False
+    for name in folder_names(logs):
+        for f in ("summary.json", "segments.csv", "report.html"):
+            if (a / name / f).read_bytes() != (b / name / f).read_bytes():
+                return False
+        ta = pl.read_parquet(a / name / "timeseries.parquet")
+        if not ta.equals(pl.read_parquet(b / name / "timeseries.parquet")):
+            return False
+    return True
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--logs", type=int, default=4)
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args()
+    logs, cfg = make_logs(args.logs, args.hours)
+    # warm-up: numba's compile cache and the page cache, so neither side pays for them
+    run(logs[:1], cfg, OUT / "warm", [])
+    seq, par = [], []
+    for r in range(args.repeat):
+        seq.append(run(logs, cfg, OUT / "sequential", []))
+        par.append(run(logs, cfg, OUT / "workers", ["--workers", str(args.workers)]))
+        print(
+            f"round {r + 1}: sequential {seq[-1]:.1f} s, --workers {args.workers} "
+            f"{par[-1]:.1f} s ({seq[-1] / par[-1]:.2f}×)",
+            flush=True,
+        )
+    s, p = statistics.median(seq), statistics.median(par)
+    print(
+        f"{args.logs} logs of {args.hours:g} h: sequential {s:.1f} s, --workers {args.workers} "
+        f"{p:.1f} s (cluster start-up included): {s / p:.2f}× faster (median of {args.repeat})"
+    )
+    print("results identical:", same_results(OUT / "sequential", OUT / "workers", logs))
+
+
+if __name__ == "__main__":
+    main()
