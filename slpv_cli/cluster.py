@@ -69,6 +69,8 @@ def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
             processes=True,
             host="127.0.0.1",
             dashboard_address=None,
+            # no dashboard; the scheduler's own HTTP endpoint (health) on a free loopback port
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
             silence_logs=logging.ERROR,
             env=worker_env(workers),
         )

@@ -18,14 +18,13 @@ from typing import Any
 
 import polars as pl
 import pytest
+from conftest import paper_sim_table, sim_columns, write_toml
 from typer.testing import CliRunner, Result
 
 from slpv_cli import api, cluster
 from slpv_cli.batch import folder_names
 from slpv_cli.cli import app
 from slpv_cli.errors import ClusterError, OutputError
-
-from .conftest import paper_sim_table, sim_columns, write_toml
 
 distributed = pytest.importorskip("distributed")
 
@@ -80,6 +79,7 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     try:
         procs.append(subprocess.Popen(
             [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--dashboard-address", "127.0.0.1:0",
              "--scheduler-file", info, "--idle-timeout", "300"],
             cwd=home, env=env, stdout=log, stderr=subprocess.STDOUT,
         ))  # fmt: skip
@@ -91,7 +91,8 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         for k in range(2):
             procs.append(subprocess.Popen(
                 [DASK, "worker", "--scheduler-file", info, "--host", "127.0.0.1",
-                 "--nthreads", "1", "--no-dashboard", "--death-timeout", "30",
+                 "--nthreads", "1", "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                 "--death-timeout", "30",
                  "--local-directory", home / f"w{k}", "--name", f"w{k}"],
                 cwd=home, env=env, stdout=log, stderr=subprocess.STDOUT,
             ))  # fmt: skip
@@ -204,3 +205,20 @@ def test_cluster_user_errors(batch: Path, tmp_path: Path, monkeypatch: pytest.Mo
     with pytest.raises(ClusterError):
         api.analyze_many(logs, batch / "paper.toml", tmp_path / "o", scheduler="tcp://127.0.0.1:9")
     assert not (tmp_path / "o").exists()
+
+
+def test_local_cluster_listens_on_loopback_only() -> None:
+    with cluster.dask_client(None, 1) as client:
+        info = client.scheduler_info()
+        assert info["address"].startswith("tcp://127.0.0.1:")
+        assert [w.split(":")[1] for w in info["workers"]] == ["//127.0.0.1"]
+        assert client.run(lambda: __import__("os").environ["NUMBA_NUM_THREADS"])
+    assert client.status == "closed"
+
+
+def test_without_dask_the_error_says_what_to_install(
+    batch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` fails
+    with pytest.raises(ClusterError, match=r"pip install 'slpv\[dask\]'"):
+        api.analyze_many([batch / "run1.csv"], batch / "paper.toml", tmp_path / "o", workers=2)
