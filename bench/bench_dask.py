@@ -10,6 +10,7 @@ Prints the wall time of each command (a subprocess, as a user runs it), alternat
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -64,6 +65,25 @@ def run(logs: list[Path], cfg: Path, out: Path, extra: list[str]) -> float:
     return wall
 
 
+def _vm_hwm_mb() -> float:
+    """This process's peak resident memory (MB)."""
+    import re
+
+    status = Path("/proc/self/status").read_text(encoding="utf-8")
+    match = re.search(r"VmHWM:\s+(\d+) kB", status)
+    return int(match.group(1)) / 1024 if match else float("nan")
+
+
+def worker_peaks(logs: list[Path], cfg: Path, workers: int) -> list[float]:
+    """Peak RSS (MB) of each worker of a local cluster after the batch (through the API)."""
+    from slpv_cli import api
+    from slpv_cli.cluster import dask_client
+
+    with dask_client(None, workers) as client:
+        api.analyze_many(logs, cfg, OUT / "memory", overwrite=True, scheduler=client)
+        return sorted(client.run(_vm_hwm_mb).values())
+
+
 def same_results(a: Path, b: Path, logs: list[Path]) -> bool:
     import json
 
@@ -97,9 +117,11 @@ def main() -> None:
     for r in range(args.repeat):
         seq.append(run(logs, cfg, OUT / "sequential", []))
         par.append(run(logs, cfg, OUT / "workers", ["--workers", str(args.workers)]))
+        load = os.getloadavg()[0]  # other jobs on the machine take cores from both sides
         print(
             f"round {r + 1}: sequential {seq[-1]:.1f} s, --workers {args.workers} "
-            f"{par[-1]:.1f} s ({seq[-1] / par[-1]:.2f}×)",
+            f"{par[-1]:.1f} s ({seq[-1] / par[-1]:.2f}×); load average {load:.1f} on "
+            f"{os.cpu_count()} cores",
             flush=True,
         )
     s, p = statistics.median(seq), statistics.median(par)
@@ -108,6 +130,8 @@ def main() -> None:
         f"{p:.1f} s (cluster start-up included): {s / p:.2f}× faster (median of {args.repeat})"
     )
     print("results identical:", same_results(OUT / "sequential", OUT / "workers", logs))
+    peaks = worker_peaks(logs, cfg, args.workers)
+    print("peak RSS per worker: " + ", ".join(f"{p:.0f} MB" for p in peaks))
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ class Job:
     read_path: str  # absolute
     folder: str  # the folder's name under out/
     out: str  # the folder, absolute
+    out_given: str  # the folder as the user named it (messages)
     config_doc: dict[str, Any]
     config_name: str
     gains: npt.NDArray[np.float64] | None
@@ -78,7 +79,7 @@ def run_job(job: Job, stage: Stage = silent) -> dict[str, Any]:
         )  # fmt: skip
         result.write(Path(job.out), overwrite=job.overwrite)
     except SlpvError as err:
-        message = str(err).replace(job.read_path, job.log)
+        message = str(err).replace(job.read_path, job.log).replace(job.out, job.out_given)
         return failed(job, message, time.perf_counter() - start)
     return {"log": job.log, "folder": job.folder, "ok": True, "summary": result.summary,
             "seconds": time.perf_counter() - start}  # fmt: skip
@@ -108,6 +109,7 @@ def make_jobs(
             read_path=str(log.resolve()),
             folder=name,
             out=str((out / name).resolve()),
+            out_given=str(out / name),
             config_doc=doc,
             config_name=config_name,
             gains=arr,

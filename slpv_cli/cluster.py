@@ -36,10 +36,11 @@ def _distributed() -> Any:
 
 
 def worker_env(workers: int) -> dict[str, str]:
-    """Environment of each local worker: the cores shared out, so N processes × numba's threads
-    do not oversubscribe the machine (numba's compile cache is shared on disk)."""
-    cores = os.cpu_count() or 1
-    return {"NUMBA_NUM_THREADS": str(max(1, cores // workers))}
+    """Environment of each local worker: the cores shared out, so N processes × the threads of
+    numba and polars do not oversubscribe the machine (Dask's nanny already sets BLAS and
+    OpenMP to one thread; numba's compile cache is shared on disk)."""
+    share = str(max(1, (os.cpu_count() or 1) // workers))
+    return {"NUMBA_NUM_THREADS": share, "POLARS_MAX_THREADS": share}
 
 
 @contextlib.contextmanager

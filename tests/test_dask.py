@@ -207,12 +207,19 @@ def test_cluster_user_errors(batch: Path, tmp_path: Path, monkeypatch: pytest.Mo
     assert not (tmp_path / "o").exists()
 
 
-def test_local_cluster_listens_on_loopback_only() -> None:
+def test_local_cluster_listens_on_loopback_only_and_a_client_can_be_given(
+    batch: Path, tmp_path: Path
+) -> None:
     with cluster.dask_client(None, 1) as client:
         info = client.scheduler_info()
         assert info["address"].startswith("tcp://127.0.0.1:")
         assert [w.split(":")[1] for w in info["workers"]] == ["//127.0.0.1"]
-        assert client.run(lambda: __import__("os").environ["NUMBA_NUM_THREADS"])
+        threads = client.run(lambda: os.environ["NUMBA_NUM_THREADS"])
+        assert list(threads.values()) == [str(os.cpu_count() or 1)]
+        doc = api.analyze_many(
+            [batch / "run5.csv"], batch / "paper.toml", tmp_path, scheduler=client
+        )
+        assert doc["logs"][0]["ok"] and client.status == "running"  # the caller's client stays
     assert client.status == "closed"
 
 
