@@ -63,14 +63,10 @@ def load_config(config: ConfigLike) -> Config:
 
 def load_gains(gains: GainsLike, cfg: Config) -> npt.NDArray[np.float64]:
     """The (q, n) observer gains of a GAINS.json path or document, in the config's mode order."""
-    from slpv_cli.errors import ConfigError
     from slpv_cli.observer import gains_file
 
     if isinstance(gains, Mapping):
-        doc = plain(gains)
-        if not isinstance(doc, dict):
-            raise ConfigError(f"{GAINS_DICT}: not a gains document")
-        return gains_file.gains_from_document(doc, cfg, GAINS_DICT)
+        return gains_file.gains_from_document(plain(gains), cfg, GAINS_DICT)
     return gains_file.load_gains(Path(gains), cfg)[0]
 
 

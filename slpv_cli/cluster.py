@@ -40,7 +40,15 @@ def worker_env(workers: int) -> dict[str, str]:
     numba and polars do not oversubscribe the machine (Dask's nanny already sets BLAS and
     OpenMP to one thread; numba's compile cache is shared on disk)."""
     share = str(max(1, (os.cpu_count() or 1) // workers))
-    return {"NUMBA_NUM_THREADS": share, "POLARS_MAX_THREADS": share}
+    return {
+        "NUMBA_NUM_THREADS": share,
+        "POLARS_MAX_THREADS": share,
+    }
+
+
+# Dask's statistical profiler takes the GIL every 10 ms for a profile only a dashboard shows, and
+# a local cluster has none: off.
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 @contextlib.contextmanager
@@ -63,18 +71,21 @@ def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
         return
     if workers is None or workers < 1:
         raise ConfigError(f"workers: {workers} — give a number of worker processes ≥ 1")
+    import dask
+
     try:
-        cluster = dd.LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            # no dashboard; the scheduler's own HTTP endpoint (health) on a free loopback port
-            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-            silence_logs=logging.ERROR,
-            env=worker_env(workers),
-        )
+        with dask.config.set(LOCAL_CONFIG):  # the nannies hand the config to their workers
+            cluster = dd.LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                # no dashboard; the scheduler's own HTTP endpoint (health) on a loopback port
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                silence_logs=logging.ERROR,
+                env=worker_env(workers),
+            )
     except (OSError, TimeoutError) as err:
         raise ClusterError(f"cannot start a local Dask cluster: {err}") from None
     with cluster, dd.Client(cluster) as client:

@@ -229,3 +229,24 @@ def test_without_dask_the_error_says_what_to_install(
     monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` fails
     with pytest.raises(ClusterError, match=r"pip install 'slpv\[dask\]'"):
         api.analyze_many([batch / "run1.csv"], batch / "paper.toml", tmp_path / "o", workers=2)
+
+
+def test_the_bar_counts_logs_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from rich.console import Console
+
+    from slpv_cli.report import progress
+
+    buf = io.StringIO()
+    term = Console(file=buf, force_terminal=True, width=100)
+    monkeypatch.setattr(progress, "Console", lambda **_: term)
+    seen: list[str] = []
+    with progress.log_counter(3, True, lambda e: seen.append(e["log"])) as done:
+        done({"log": "a.csv", "ok": True, "seconds": 1.0})
+        done({"log": "b.csv", "ok": False, "error": "b.csv: the table has no rows"})
+        done({"log": "c.csv", "ok": True, "seconds": 1.0})
+    assert seen == ["a.csv", "b.csv", "c.csv"]
+    text = buf.getvalue()
+    assert "\x1b[" in text and "3/3" in text  # a live bar, drawn to the end
+    assert "[2/3] b.csv: failed: b.csv: the table has no rows" in text  # failures stay printed

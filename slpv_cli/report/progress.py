@@ -1,5 +1,6 @@
 """Progress of the stages of a run: a rich spinner on a terminal, plain lines otherwise (CI logs
-stay readable), nothing with --quiet. The pipeline only sees a `stage(name)` context manager."""
+stay readable), nothing with --quiet. The pipeline only sees a `stage(name)` context manager.
+Several logs: a bar counting the finished ones (`log_counter`)."""
 
 from __future__ import annotations
 
