@@ -24,6 +24,7 @@ from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, so
 from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.observer.hybrid import POLICY, rmse, run_observer
+from slpv_cli.offline.estimate import Offline, offline_estimate, switch_errors
 from slpv_cli.types import Signals
 
 F64 = npt.NDArray[np.float64]
@@ -63,6 +64,8 @@ class Analysis:
     warnings: list[str] = field(default_factory=list)
     x_hat: F64 | None = None  # (N, n) hybrid observer estimates of y … y^(n-1)
     observer: dict[str, Any] | None = None
+    offline: Offline | None = None  # the whole-log estimate (past and future)
+    offline_truth: dict[str, Any] | None = None  # its accuracy and switch errors, with a truth
 
     @property
     def mode_names(self) -> list[str]:
@@ -178,9 +181,11 @@ def analyze(
     sig: Signals,
     gains: F64 | None = None,
     stage: Callable[[str], AbstractContextManager[None]] = _no_stage,
+    offline: bool = False,
 ) -> Analysis:
     """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂. `stage(name)`
-    wraps each stage (the CLI shows progress with it)."""
+    wraps each stage (the CLI shows progress with it). `offline` adds the whole-log estimate
+    (offline/: work in progress, not yet in the outputs)."""
     fi = filter_info(cfg)
     h = sig.h
     W = round(cfg.window / h)
@@ -277,7 +282,30 @@ def analyze(
             f"outside switch transitions (longest {longest[0]:.4g}–{longest[1]:.4g} s): the "
             "model or the boxes do not fit the data there; σ̂ is held, not forced"
         )
+    off = None
+    if offline:
+        with stage("offline estimate (past and future)"):
+            off = offline_estimate(
+                sig.y,
+                sig.u,
+                sig.missing,
+                Y,
+                psi,
+                sigma,
+                fi.lambdas,
+                cfg.n,
+                cfg.m,
+                disc,
+                W,
+                Xi,
+                lo,
+                hi,
+                cfg.confirm_samples,
+                cfg.min_excitation,
+                cfg.max_condition,
+            )
     acc = None
+    off_truth = None
     if sig.truth is not None:
         lookup = {nm: k for k, nm in enumerate(names)}
         truth_idx = sig.truth.replace_strict(lookup, default=-1, return_dtype=pl.Int64).to_numpy()
@@ -288,6 +316,13 @@ def analyze(
             )
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names)
+        if off is not None:
+            outside = ~sig.missing
+            off_truth = {
+                "accuracy": float(np.mean((off.sigma == truth_idx)[outside])),
+                "over": "every sample outside gaps",
+                "switches": switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi),
+            }
     x_hat, observer = None, None
     if gains is not None:
         with stage("hybrid observer"):
@@ -313,4 +348,6 @@ def analyze(
         warnings=warnings,
         x_hat=x_hat,
         observer=observer,
+        offline=off,
+        offline_truth=off_truth,
     )

@@ -270,3 +270,19 @@ def test_euler_discretization() -> None:
 def test_unknown_discretization() -> None:
     with pytest.raises(ValueError, match="tustin"):
         discretize(butterworth_lambdas(3, 9.0), 1e-3, "tustin")
+
+
+@pytest.mark.parametrize(
+    ("lambdas", "l1", "sup"),
+    [
+        # (1 + s/5)²: f = 25 t e^{-5t}, ‖f‖1 = 1, sup f = 5/e at t = 1/5
+        ([0.4, 0.04], 1.0, 5.0 / math.e),
+        # (1 + s)³: f = t² e^{-t} / 2, ‖f‖1 = 1, sup f = 2/e² at t = 2
+        ([3.0, 3.0, 1.0], 1.0, 2.0 / math.e**2),
+    ],
+)
+def test_impulse_norms_repeated_poles(lambdas: list[float], l1: float, sup: float) -> None:
+    """A filter with a repeated pole has no eigenbasis; the norms must not need one."""
+    got_l1, got_sup = impulse_norms(np.array(lambdas))
+    assert got_l1 == pytest.approx(l1, rel=1e-6)
+    assert got_sup == pytest.approx(sup, rel=1e-6)

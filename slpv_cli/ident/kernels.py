@@ -174,6 +174,8 @@ def _windowed_ls(
     usable: npt.NDArray[np.bool_],
     block: int,
     stride: int,
+    comp: F64,
+    comp_rhs: F64,
     theta: F64,
     eta: F64,
 ) -> None:  # pragma: no cover - compiled
@@ -232,11 +234,11 @@ def _windowed_ls(
             idx = 0
             for i in range(r):
                 for c in range(i, r):
-                    a[i, c] = S[idx] * inv_w
+                    a[i, c] = S[idx] * inv_w - comp[i, c]
                     a[c, i] = a[i, c]
                     idx += 1
             for i in range(r):
-                rhs[i] = S[nt + i] * inv_w
+                rhs[i] = S[nt + i] * inv_w - comp_rhs[i]
             ok = _cholesky(a, L, inv)
             if last_eig < 0 or k - last_eig >= stride:
                 for i in range(r):
@@ -258,12 +260,23 @@ def _windowed_ls(
 
 
 def windowed_ls(
-    Y: F64, psi: F64, width: int, usable: npt.NDArray[np.bool_], block: int, stride: int
+    Y: F64,
+    psi: F64,
+    width: int,
+    usable: npt.NDArray[np.bool_],
+    block: int,
+    stride: int,
+    comp: F64 | None = None,
+    comp_rhs: F64 | None = None,
 ) -> tuple[F64, F64]:
     """θ̂ (N, r) and [η1, η2] (N, 2) of every window of `width` samples ending at a usable row
     (NaN elsewhere; θ̂ NaN where Υ is not positive definite). Sums re-anchored every `block`
-    samples; η evaluated exactly (Jacobi) every `stride` usable samples and held in between."""
+    samples; η evaluated exactly (Jacobi) every `stride` usable samples and held in between.
+    `comp`, `comp_rhs` are subtracted from Υ/W and Σ Ψ Y / W (bias compensation, noise.py);
+    η is that of the matrix actually solved."""
     N, r = psi.shape
+    comp = np.zeros((r, r)) if comp is None else np.ascontiguousarray(comp, dtype=np.float64)
+    comp_rhs = np.zeros(r) if comp_rhs is None else np.ascontiguousarray(comp_rhs, dtype=np.float64)
     theta = np.full((N, r), np.nan)
     eta = np.full((N, 2), np.nan)
     _windowed_ls(
@@ -273,6 +286,8 @@ def windowed_ls(
         np.ascontiguousarray(usable, dtype=np.bool_),
         int(block),
         int(stride),
+        comp,
+        comp_rhs,
         theta,
         eta,
     )
@@ -348,3 +363,179 @@ def algorithm1(cand: npt.NDArray[np.int16], confirm: int) -> npt.NDArray[np.int1
         np.ascontiguousarray(cand, dtype=np.int16), int(confirm)
     )
     return result
+
+
+@njit(cache=True, parallel=True)
+def _future_ls(
+    Y: F64,
+    psi: F64,
+    width: int,
+    usable: npt.NDArray[np.bool_],
+    block: int,
+    stride: int,
+    AdT: F64,
+    AdT_W: F64,
+    G_inv: F64,
+    theta: F64,
+    eta: F64,
+) -> None:  # pragma: no cover - compiled
+    N, r = psi.shape
+    p = AdT.shape[0]
+    nblocks = (N + block - 1) // block
+    for bb in prange(nblocks):
+        s0 = bb * block
+        s1 = min(N, s0 + block)
+        has = False
+        for k in range(s0, s1):
+            if usable[k]:
+                has = True
+                break
+        if not has:
+            continue
+        e = min(N, s1 + width)
+        # R(a) = e0 z(a)ᵀ + Adᵀ R(a + 1), from R(e) = 0 backwards, z = [Ψ, Y]
+        R = np.zeros((e - s0 + 1, p, r + 1))
+        for a in range(e - 1, s0 - 1, -1):
+            i = a - s0
+            for li in range(p):
+                for c in range(r + 1):
+                    acc = 0.0
+                    for q in range(p):
+                        acc += AdT[li, q] * R[i + 1, q, c]
+                    R[i, li, c] = acc
+            for c in range(r):
+                R[i, 0, c] += psi[a, c]
+            R[i, 0, r] += Y[a]
+        S = np.zeros((r + 1, r + 1))
+        for j in range(s0, min(N, s0 + width)):
+            for i in range(r):
+                for c in range(r):
+                    S[i, c] += psi[j, i] * psi[j, c]
+                S[i, r] += psi[j, i] * Y[j]
+        C = np.empty((p, r + 1))
+        GC = np.empty((p, r + 1))
+        a_m = np.empty((r, r))
+        work = np.empty((r, r))
+        L = np.empty((r, r))
+        rhs = np.empty(r)
+        x = np.empty(r)
+        inv = np.empty(r)
+        inv_w = 1.0 / width
+        last_eig = -1
+        e1 = np.nan
+        e2 = np.nan
+        for a in range(s0, s1):
+            if a > s0:  # slide [a-1, a-1+W) → [a, a+W)
+                j_out = a - 1
+                for i in range(r):
+                    for c in range(r):
+                        S[i, c] -= psi[j_out, i] * psi[j_out, c]
+                    S[i, r] -= psi[j_out, i] * Y[j_out]
+                j_in = a + width - 1
+                if j_in < N:
+                    for i in range(r):
+                        for c in range(r):
+                            S[i, c] += psi[j_in, i] * psi[j_in, c]
+                        S[i, r] += psi[j_in, i] * Y[j_in]
+            if not usable[a]:
+                continue
+            i0 = a - s0
+            iw = a + width - s0
+            for li in range(p):
+                for c in range(r + 1):
+                    acc = R[i0, li, c]
+                    if iw < R.shape[0]:
+                        for q in range(p):
+                            acc -= AdT_W[li, q] * R[iw, q, c]
+                    C[li, c] = acc
+            for li in range(p):
+                for c in range(r + 1):
+                    acc = 0.0
+                    for q in range(p):
+                        acc += G_inv[li, q] * C[q, c]
+                    GC[li, c] = acc
+            for i in range(r):
+                for c in range(r):
+                    acc = S[i, c]
+                    for li in range(p):
+                        acc -= C[li, i] * GC[li, c]
+                    a_m[i, c] = acc * inv_w
+                acc = S[i, r]
+                for li in range(p):
+                    acc -= C[li, i] * GC[li, r]
+                rhs[i] = acc * inv_w
+            for i in range(r):  # symmetrize (rounding)
+                for c in range(i + 1, r):
+                    v = 0.5 * (a_m[i, c] + a_m[c, i])
+                    a_m[i, c] = v
+                    a_m[c, i] = v
+            ok = _cholesky(a_m, L, inv)
+            if last_eig < 0 or a - last_eig >= stride:
+                for i in range(r):
+                    for c in range(r):
+                        work[i, c] = a_m[i, c]
+                _jacobi(work)
+                e1 = work[0, 0]
+                e2 = work[0, 0]
+                for i in range(1, r):
+                    e1 = min(e1, work[i, i])
+                    e2 = max(e2, work[i, i])
+                last_eig = a
+            eta[a, 0] = e1
+            eta[a, 1] = e2
+            if ok:
+                _chol_solve(L, inv, rhs, x)
+                for i in range(r):
+                    theta[a, i] = x[i]
+
+
+def future_ls(
+    Y: F64,
+    psi: F64,
+    width: int,
+    usable: npt.NDArray[np.bool_],
+    block: int,
+    stride: int,
+    Ad: F64,
+) -> tuple[F64, F64]:
+    """θ̂ (N, r) and [η1, η2] (N, 2) of every window [a, a + width) starting at a usable row, with
+    the filter's p free responses e_0ᵀ Ad^j e_l anchored at a eliminated (Schur complement), so
+    θ̂(a) depends on the data from a on only. The free-response correlations come from the
+    backward recursion R(a) = e_0 z(a)ᵀ + Adᵀ R(a + 1): C(a) = R(a) - (Adᵀ)^W R(a + W)."""
+    N, r = psi.shape
+    p = Ad.shape[0]
+    AdT = np.ascontiguousarray(Ad.T)
+    AdT_W = np.ascontiguousarray(np.linalg.matrix_power(AdT, int(width)))
+    g = np.empty((int(width), p))  # g[j] = (Adᵀ)^j e_0
+    v = np.zeros(p)
+    v[0] = 1.0
+    powers = np.linalg.matrix_power
+    # g[j] by repeated multiplication in chunks of matrix powers (no loop over samples)
+    chunk = 64
+    base = np.stack([powers(AdT, j) @ v for j in range(min(chunk, width))])
+    jump = powers(AdT, chunk)
+    blocks_ = []
+    cur = base
+    for _ in range((int(width) + chunk - 1) // chunk):
+        blocks_.append(cur)
+        cur = cur @ jump.T
+    g = np.concatenate(blocks_)[: int(width)]
+    G = g.T @ g
+    d = 1.0 / np.sqrt(np.diag(G))  # the free responses differ in scale by powers of h
+    G_inv = np.ascontiguousarray(d[:, None] * np.linalg.inv(d[:, None] * G * d[None, :]) * d)
+    theta = np.full((N, r), np.nan)
+    eta = np.full((N, 2), np.nan)
+    _future_ls(
+        np.ascontiguousarray(Y, dtype=np.float64),
+        np.ascontiguousarray(psi, dtype=np.float64),
+        int(width),
+        np.ascontiguousarray(usable, dtype=np.bool_),
+        int(block),
+        int(stride),
+        AdT,
+        AdT_W,
+        G_inv,
+        theta,
+        eta,
+    )
+    return theta, eta

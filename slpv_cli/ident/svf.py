@@ -55,12 +55,21 @@ def transient_time(lambdas: F64) -> float:
 
 
 def impulse_response(lambdas: F64, t: F64) -> F64:
-    """f(t) = e0ᵀ exp(A t) b, the impulse response of F(s)."""
+    """f(t) = e0ᵀ exp(A t) b, the impulse response of F(s), on a uniform grid t (t[0] = 0).
+
+    Stepped with the exact transition matrix exp(A Δt) (one compiled pass), so repeated poles —
+    e.g. λ = [0.4, 0.04], (1 + s/5)² — need no eigen-decomposition."""
     A, b = filter_matrices(lambdas)
-    w, V = np.linalg.eig(A)
-    coef = np.linalg.solve(V, b.astype(np.complex128))
-    modes = np.exp(np.outer(t, w))  # (len(t), p)
-    return np.asarray((modes * (V[0, :] * coef)).sum(axis=1).real, dtype=np.float64)
+    p = len(lambdas)
+    if t.size < 2:
+        return np.asarray([float(b[0])] * t.size, dtype=np.float64)
+    dt = float(t[1] - t[0])
+    Phi = scipy.linalg.expm(A * dt)
+    impulse = np.zeros(t.size)
+    impulse[0] = 1.0
+    # x_{k+1} = Φ x_k + b w_k with w = δ: x_{k+1} = Φ^k b = exp(A t_k) b
+    states = lti_states(Phi, b, np.zeros(p), np.concatenate([impulse, [0.0]]))
+    return np.ascontiguousarray(states[1:, 0])
 
 
 def impulse_norms(lambdas: F64) -> tuple[float, float]:

@@ -1,0 +1,151 @@
+"""From the two one-sided readings to a mode sequence with a bracket per switch.
+
+σ̂_past (Algorithm 1 on causal windows) lags: it shows at k a mode that held at some time ≤ k.
+σ̂_future (Algorithm 1 run backwards on anti-causal windows) leads: a mode that held at some time
+≥ k. Where both show the same mode the mode is known (an anchor). Between two anchors the modes
+met are the old one, then those the leading side shows in order, then the new one; each switch
+lies in the span where the leading side already shows its new mode and the lagging side does
+not yet. Near the start of a gap-free piece only the leading side is defined, near its end only
+the lagging one. All loops run over runs of constant (past, future), never over samples.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+I16 = npt.NDArray[np.int16]
+B8 = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Bracket:
+    old: int  # mode index before
+    new: int  # mode index after
+    lo: int  # first candidate sample of the new mode
+    hi: int  # last candidate sample (inclusive)
+
+
+@dataclass(frozen=True)
+class PiecePlan:
+    start: int  # first sample of the gap-free piece
+    end: int  # one past its last sample
+    modes: list[int]  # the mode sequence met in the piece (len = len(brackets) + 1), may be []
+    brackets: list[Bracket]
+
+
+def pieces(missing: B8) -> list[tuple[int, int]]:
+    """Maximal runs of samples outside gaps, [start, end)."""
+    ok = ~missing
+    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def _runs(f: I16, b: I16) -> list[tuple[int, int, int, int]]:
+    """Runs of constant (f, b): (start, end, f, b), end exclusive."""
+    n = f.size
+    change = np.flatnonzero((f[1:] != f[:-1]) | (b[1:] != b[:-1])) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [n]])
+    return [(int(s), int(e), int(f[s]), int(b[s])) for s, e in zip(starts, ends, strict=True)]
+
+
+def _dedupe(seq: list[int]) -> list[int]:
+    out: list[int] = []
+    for v in seq:
+        if v >= 0 and (not out or out[-1] != v):
+            out.append(v)
+    return out
+
+
+def _region(
+    runs: list[tuple[int, int, int, int]],
+    lo: int,
+    hi: int,
+    old: int | None,
+    new: int | None,
+    reach: int,
+) -> tuple[list[int], list[Bracket]]:
+    """Modes and brackets in the span [lo, hi) between an anchor of `old` (None: the piece
+    start) and one of `new` (None: the piece end). `reach` (T + ξ in samples) bounds how far
+    either reading can trail the switch it reports."""
+    inner = [(max(s, lo), min(e, hi), f, b) for s, e, f, b in runs if e > lo and s < hi]
+    blocks: list[tuple[int, int, int]] = []  # the leading side's modes in order: (mode, start, end)
+    for s, e, _f, b in inner:
+        if b < 0:
+            continue
+        if blocks and blocks[-1][0] == b:
+            blocks[-1] = (b, blocks[-1][1], e)
+        else:
+            blocks.append((b, s, e))
+    if old is None and new is None and not blocks:
+        # only the lagging side decided: each of its changes trails its switch by ≤ reach
+        seq: list[int] = []
+        out: list[Bracket] = []
+        for s, _e, f, _b in inner:
+            if f < 0 or (seq and seq[-1] == f):
+                continue
+            if seq:
+                out.append(Bracket(seq[-1], f, max(lo, s - reach), s))
+            seq.append(f)
+        return seq, out
+    seq = _dedupe(
+        ([old] if old is not None else [])
+        + [m for m, _s, _e in blocks]
+        + ([new] if new is not None else [])
+    )
+    brackets: list[Bracket] = []
+    bi, cursor = 0, lo
+    for j in range(len(seq) - 1):
+        target = seq[j + 1]
+        while bi < len(blocks) and blocks[bi][0] != target:
+            bi += 1
+        if bi < len(blocks):  # the leading side moved to `target` here: the switch is later
+            b_lo, b_end = max(blocks[bi][1], cursor), blocks[bi][2]
+            bi += 1
+        else:  # only the anchor after shows `target`
+            b_lo, b_end = cursor, hi
+        # the lagging side's first sight of `target` is the upper bound
+        seen = [s for s, _e, f, _b in inner if f == target and s >= b_lo]
+        b_hi = seen[0] if seen else (hi if new is not None else b_end)
+        b_hi = min(b_hi, b_lo + reach)
+        if new is not None and j == len(seq) - 2:
+            b_hi = min(max(b_hi, b_lo), hi)
+        brackets.append(Bracket(seq[j], target, b_lo, max(b_lo, b_hi)))
+        cursor = max(b_lo, min(b_end, b_hi))
+    return seq, brackets
+
+
+def plan_piece(f: I16, b: I16, start: int, end: int, reach: int) -> PiecePlan:
+    """The modes and switch brackets of one gap-free piece [start, end) (global indices)."""
+    fp, bp = f[start:end], b[start:end]
+    runs = _runs(fp, bp)
+    anchors = [(s, e, fv) for s, e, fv, bv in runs if fv >= 0 and fv == bv]
+    modes: list[int] = []
+    brackets: list[Bracket] = []
+    n = end - start
+
+    def add(seq: list[int], brs: list[Bracket]) -> None:
+        for m in seq:
+            if not modes or modes[-1] != m:
+                modes.append(m)
+        brackets.extend(Bracket(x.old, x.new, x.lo + start, x.hi + start) for x in brs)
+
+    if not anchors:
+        seq, brs = _region(runs, 0, n, None, None, reach)
+        add(seq, brs)
+        return PiecePlan(start, end, modes, brackets)
+    first = anchors[0]
+    seq, brs = _region(runs, 0, first[0], None, first[2], reach)
+    add(seq, brs)
+    add([first[2]], [])
+    for (_s0, e0, m0), (s1, _e1, m1) in itertools.pairwise(anchors):
+        seq, brs = _region(runs, e0, s1, m0, m1, reach)
+        add(seq, brs)
+    last = anchors[-1]
+    seq, brs = _region(runs, last[1], n, last[2], None, reach)
+    add(seq, brs)
+    return PiecePlan(start, end, modes, brackets)

@@ -1,0 +1,68 @@
+"""The future-side reading (offline/future.py): windows [a, a + T) with the filter's free
+responses eliminated, against a slow per-window least squares, and the property that makes it a
+future-only estimate — what the filter carried in from before a does not change θ̂(a)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor
+from slpv_cli.offline.freeresp import free_response_basis
+from slpv_cli.offline.future import future_windows
+
+
+def _slow_future(Y: np.ndarray, psi: np.ndarray, g: np.ndarray, a: int, W: int) -> np.ndarray:
+    """θ of [Ψ, g] → Y over [a, a + W) by numpy's lstsq (the reference)."""
+    X = np.column_stack([psi[a : a + W], g[:W]])
+    coef, *_ = np.linalg.lstsq(X, Y[a : a + W], rcond=None)
+    return np.asarray(coef[: psi.shape[1]])
+
+
+@pytest.mark.parametrize(("disc", "n", "m"), [("zoh", 3, 0), ("foh", 2, 1), ("euler", 3, 1)])
+def test_future_windows_match_slow_reference(disc: str, n: int, m: int) -> None:
+    rng = np.random.default_rng(4)
+    N, W = 6000, 900
+    h = 1e-3
+    t = np.arange(N) * h
+    u = np.sin(3 * t) + 0.5 * np.sin(11 * t + 1) + 0.2 * rng.standard_normal(N)
+    y = np.cumsum(u) * h + 0.3 * np.sin(5 * t) + 0.01 * rng.standard_normal(N)
+    p = max(n, m + 1)
+    lam = butterworth_lambdas(p, 20.0)
+    filt = discretize(lam, h, disc)
+    Y, psi = filtered_regressor(y, u, lam, n, m, filt)
+    missing = np.zeros(N, dtype=bool)
+    missing[3000:3010] = True
+    ls = future_windows(Y, psi, missing, filt, W, 0.0, 1e12)
+    g = free_response_basis(filt, W)
+    for a in (0, 17, 1500, 2100, 3010, 4500, N - W):
+        assert ls.valid[a], a
+        np.testing.assert_allclose(ls.theta[a], _slow_future(Y, psi, g, a, W), rtol=1e-6, atol=1e-8)
+    # windows that touch the missing samples, or run past the end, are not given
+    assert not ls.valid[2200:3010].any()
+    assert not ls.valid[N - W + 1 :].any()
+
+
+def test_future_window_ignores_what_came_before() -> None:
+    """θ̂(a) must not depend on the data before a: change everything before a (another 'mode',
+    a burst), and θ̂ from a on stays the same to rounding."""
+    rng = np.random.default_rng(9)
+    N, W, a = 8000, 1500, 3000
+    h = 1e-3
+    t = np.arange(N) * h
+    u = np.sin(2 * t) + np.sin(7 * t)
+    y = np.sin(1.3 * t) + 0.4 * np.cos(6 * t)
+    y2, u2 = y.copy(), u.copy()
+    y2[:a] += 5 * rng.standard_normal(a)
+    u2[:a] *= -3
+    lam = butterworth_lambdas(3, 9.0)
+    filt = discretize(lam, h, "zoh")
+    missing = np.zeros(N, dtype=bool)
+    Y1, P1 = filtered_regressor(y, u, lam, 3, 0, filt)
+    Y2, P2 = filtered_regressor(y2, u2, lam, 3, 0, filt)
+    th1 = future_windows(Y1, P1, missing, filt, W, 0.0, 1e12).theta
+    th2 = future_windows(Y2, P2, missing, filt, W, 0.0, 1e12).theta
+    scale = np.abs(th1[a]).max()
+    np.testing.assert_allclose(th2[a : a + 500], th1[a : a + 500], atol=1e-6 * scale)
+    # the plain filtered signals do differ there: the filter does carry the past in
+    assert np.abs(P2[a] - P1[a]).max() > 1e-3
