@@ -26,7 +26,7 @@ def test_regressor_noise_matches_simulated_white_noise(disc: str) -> None:
     big = np.abs(nz.psi_psi[:3, :3]) > 1e-3 * np.abs(nz.psi_psi[:3, :3]).max()
     np.testing.assert_allclose(emp[:3, :3][big], nz.psi_psi[:3, :3][big], rtol=0.05)
     big_y = np.abs(nz.psi_y[:3]) > 1e-3 * np.abs(nz.psi_y[:3]).max()
-    np.testing.assert_allclose(emp_y[big_y], nz.psi_y[:3][big_y], rtol=0.05)
+    np.testing.assert_allclose(emp_y[:3][big_y], nz.psi_y[:3][big_y], rtol=0.05)
 
 
 def test_noise_variance_of_a_smooth_signal_with_white_noise() -> None:
