@@ -293,6 +293,7 @@ def analyze(
                 psi,
                 sigma,
                 fi.lambdas,
+                h,
                 cfg.n,
                 cfg.m,
                 disc,

@@ -68,10 +68,12 @@ def _region(
     old: int | None,
     new: int | None,
     reach: int,
+    min_block: int,
 ) -> tuple[list[int], list[Bracket]]:
     """Modes and brackets in the span [lo, hi) between an anchor of `old` (None: the piece
     start) and one of `new` (None: the piece end). `reach` (T + ξ in samples) bounds how far
-    either reading can trail the switch it reports."""
+    either reading can trail the switch it reports; `min_block` is the shortest dwell of a
+    mode between two others that is taken as a dwell (see below)."""
     inner = [(max(s, lo), min(e, hi), f, b) for s, e, f, b in runs if e > lo and s < hi]
     blocks: list[tuple[int, int, int]] = []  # the leading side's modes in order: (mode, start, end)
     for s, e, _f, b in inner:
@@ -81,6 +83,23 @@ def _region(
             blocks[-1] = (b, blocks[-1][1], e)
         else:
             blocks.append((b, s, e))
+    # a window straddling a switch blends the two modes, and the blend may fall in a third box
+    # (a mode "between" them): a mode the leading side shows for less than `min_block` between
+    # two others is such a blend, not a dwell
+    kept = [
+        blk
+        for k, blk in enumerate(blocks)
+        if blk[2] - blk[1] >= min_block
+        or blk[0] in (old, new)
+        or (k == 0 and old is None)
+        or (k == len(blocks) - 1 and new is None)
+    ]
+    blocks = []
+    for blk in kept:
+        if blocks and blocks[-1][0] == blk[0]:
+            blocks[-1] = (blk[0], blocks[-1][1], blk[2])
+        else:
+            blocks.append(blk)
     if old is None and new is None and not blocks:
         # only the lagging side decided: each of its changes trails its switch by ≤ reach
         seq: list[int] = []
@@ -92,9 +111,14 @@ def _region(
                 out.append(Bracket(seq[-1], f, max(lo, s - reach), s))
             seq.append(f)
         return seq, out
+    tail: list[int] = []
+    if new is None:  # the piece's end: the lagging side alone shows what came last
+        last_b = blocks[-1][2] if blocks else lo
+        tail = [f for s, _e, f, _b in inner if f >= 0 and s >= last_b]
     seq = _dedupe(
         ([old] if old is not None else [])
         + [m for m, _s, _e in blocks]
+        + tail
         + ([new] if new is not None else [])
     )
     brackets: list[Bracket] = []
@@ -119,7 +143,7 @@ def _region(
     return seq, brackets
 
 
-def plan_piece(f: I16, b: I16, start: int, end: int, reach: int) -> PiecePlan:
+def plan_piece(f: I16, b: I16, start: int, end: int, reach: int, min_block: int) -> PiecePlan:
     """The modes and switch brackets of one gap-free piece [start, end) (global indices)."""
     fp, bp = f[start:end], b[start:end]
     runs = _runs(fp, bp)
@@ -135,17 +159,17 @@ def plan_piece(f: I16, b: I16, start: int, end: int, reach: int) -> PiecePlan:
         brackets.extend(Bracket(x.old, x.new, x.lo + start, x.hi + start) for x in brs)
 
     if not anchors:
-        seq, brs = _region(runs, 0, n, None, None, reach)
+        seq, brs = _region(runs, 0, n, None, None, reach, min_block)
         add(seq, brs)
         return PiecePlan(start, end, modes, brackets)
     first = anchors[0]
-    seq, brs = _region(runs, 0, first[0], None, first[2], reach)
+    seq, brs = _region(runs, 0, first[0], None, first[2], reach, min_block)
     add(seq, brs)
     add([first[2]], [])
     for (_s0, e0, m0), (s1, _e1, m1) in itertools.pairwise(anchors):
-        seq, brs = _region(runs, e0, s1, m0, m1, reach)
+        seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block)
         add(seq, brs)
     last = anchors[-1]
-    seq, brs = _region(runs, last[1], n, last[2], None, reach)
+    seq, brs = _region(runs, last[1], n, last[2], None, reach, min_block)
     add(seq, brs)
     return PiecePlan(start, end, modes, brackets)

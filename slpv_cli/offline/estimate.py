@@ -18,13 +18,15 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.ident.kernels import box_candidates
-from slpv_cli.ident.svf import DiscreteFilter
+from slpv_cli.ident.noise import RegressorNoise, noise_variance, regressor_noise
+from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import WindowedLS
 from slpv_cli.modes.algorithm1 import classify
 from slpv_cli.offline.brackets import pieces, plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_windows
-from slpv_cli.offline.locate import Located, locate_switch
+from slpv_cli.offline.locate import Located, free_split_costs, locate_switch
+from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import refit_segment
 
 F64 = npt.NDArray[np.float64]
@@ -83,6 +85,7 @@ def offline_estimate(
     psi: F64,
     sigma_past: I16,
     lambdas: F64,
+    h: float,
     n: int,
     m: int,
     filt: DiscreteFilter,
@@ -104,13 +107,24 @@ def offline_estimate(
     f = np.where(missing, -1, sigma_past).astype(np.int16)
     b = np.where(missing, -1, sigma_b).astype(np.int16)
     reach = width + transient
-    Z = np.ascontiguousarray(np.column_stack([psi, Y]))
-    g = free_response_basis(filt, max(width, 10 * transient))
+    # locating and refitting use the exact first-order hold, whatever the classification used:
+    # its regression is exact on noise-free data (ZOH's half-sample lag moves a located switch
+    # by 0.1–0.3 s on the paper's system)
+    exact = filt if filt.method == "foh" else discretize(lambdas, h, "foh")
+    if exact is filt:
+        Yx, psix = Y, psi
+    else:
+        Yx, psix = filtered_regressor(y, u, lambdas, n, m, exact)
+    Z = np.ascontiguousarray(np.column_stack([psix, Yx]))
+    g = free_response_basis(exact, max(width, 10 * transient))
+    noise = regressor_noise(
+        exact, lambdas, n, m, noise_variance(y, missing), noise_variance(u, missing)
+    )
     min_len = max(4 * (r + p), width // 5)
     sigma = np.full(N, -1, dtype=np.int16)
     switches: list[Switch] = []
     notes: list[str] = []
-    plans = [plan_piece(f, b, s, e, reach) for s, e in pieces(missing)]
+    plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
     prev_last: tuple[int, int] | None = None  # (mode, end of the piece) of the last piece
     for plan in plans:
         if not plan.modes:
@@ -127,15 +141,19 @@ def offline_estimate(
             left = cuts[-1]
             right = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
             right = max(right, br.hi + 1)
-            th_old = _side_theta(Z, g, missing, max(left, br.lo - width), br.lo, transient)
-            th_new = _side_theta(Z, g, missing, br.hi + 1, min(right, br.hi + 1 + width), transient)
-            if th_old is None or th_new is None:
-                mid = (br.lo + br.hi) // 2
-                loc = Located(mid, br.lo, br.hi, "bracket")
-            else:
-                loc = locate_switch(
-                    Z, g, br.lo, br.hi, left, right, width, min_len, transient, th_old, th_new
-                )
+            loc = _locate(
+                Z,
+                g,
+                missing,
+                br.lo,
+                br.hi,
+                left,
+                right,
+                width,
+                min_len,
+                transient,
+                (y, u, h, n, m, noise.var_y),
+            )
             idx = min(max(loc.index, left + 1), plan.end - 1)
             located.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
             cuts.append(idx)
@@ -148,7 +166,7 @@ def offline_estimate(
     sigma[undecided | missing] = -1
     if undecided.any():
         notes.append("neither side decided")
-    segments = _segments(sigma, missing, switches, Z, g, transient)
+    segments = _segments(sigma, missing, switches, Z, g, transient, noise, 2 * width)
     return Offline(
         sigma=sigma,
         sigma_future=sigma_b.astype(np.int16),
@@ -160,6 +178,61 @@ def offline_estimate(
     )
 
 
+def _locate(
+    Z: F64,
+    g: F64,
+    missing: B8,
+    lo: int,
+    hi: int,
+    left: int,
+    right: int,
+    width: int,
+    min_len: int,
+    transient: int,
+    oe: tuple[F64, F64, float, int, int, float] | None = None,
+    rounds: int = 2,
+) -> Located:
+    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
+    from the spans of up to W on either side of the split found, split again with θ fixed,
+    `rounds` times (the parameters drift with ρ: the closer to the switch, the better its θ);
+    (3) the output-error refinement around it (output_error.py), whose interval is reported."""
+    # 1. the change-point fit: both sides' θ free, no prior needed
+    c_lo = max(lo, left + min_len)
+    c_hi = min(hi, right - min_len)
+    if c_hi < c_lo:
+        return Located((lo + hi) // 2, lo, hi, "bracket")
+    start = max(left, c_lo - width)
+    end = min(right, c_hi + width)
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end)
+    best = int(np.argmin(cost))
+    loc = Located(int(taus[best]), c_lo, c_hi, "fit")
+    th_old, th_new = th_l[best], th_r[best]
+    # 2. the modes' θ fixed from spans beside the split, split again
+    for _ in range(rounds):  # a fixed few refinements, not a loop over samples
+        if loc.method != "fit":
+            return loc
+        th_old = _side_theta(Z, g, missing, max(left, loc.index - width), loc.index, transient)
+        th_new = _side_theta(Z, g, missing, loc.index, min(right, loc.index + width), transient)
+        if th_old is None or th_new is None:
+            return loc
+        loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, transient, th_old, th_new)
+    if oe is None or loc.method != "fit":
+        return loc
+    # output error around the equation-error estimate (output_error.py)
+    y, u, h, n, m, noise_var = oe
+    half = transient
+    r_lo = max(loc.index - half, left + half // 2 + 1)
+    r_hi = min(loc.index + half, right - half // 2 - 1)
+    start = max(left, r_lo - half // 2)
+    end = min(right, r_hi + half // 2)
+    if r_hi <= r_lo or _spans_without(missing, start, end) != [(start, end)]:
+        return loc
+    res = refine_switch(y, u, h, n, m, r_lo, r_hi, start, end, th_old, th_new, noise_var)
+    if res is None:
+        return loc
+    return Located(res[0], res[1], res[2], "fit")
+
+
 def _side_theta(Z: F64, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
     """θ of one mode from the clean span [a, b) beside a bracket (its gap-free parts)."""
     fit = refit_segment(Z, g, _spans_without(missing, a, b), max_lag)
@@ -167,10 +240,19 @@ def _side_theta(Z: F64, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F6
 
 
 def _segments(
-    sigma: I16, missing: B8, switches: list[Switch], Z: F64, g: F64, max_lag: int
+    sigma: I16,
+    missing: B8,
+    switches: list[Switch],
+    Z: F64,
+    g: F64,
+    max_lag: int,
+    noise: RegressorNoise,
+    long: int,
 ) -> list[OfflineSegment]:
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
-    on its samples outside gaps and outside the uncertainty intervals of its switches."""
+    on its samples outside gaps and outside the uncertainty intervals of its switches; segments
+    of at least `long` samples with the noise bias removed (bias-compensated least squares:
+    on short spans its variance outweighs the bias it removes)."""
     N = sigma.size
     lab = sigma.astype(np.int64).copy()
     # a gap with the same mode on both sides is transparent for the segments
@@ -189,7 +271,12 @@ def _segments(
         s0, s1 = int(seg_start), int(seg_end)
         if lab[s0] < 0:
             continue
-        fit = refit_segment(Z, g, _spans_without(excluded, s0, s1), max_lag)
+        spans = _spans_without(excluded, s0, s1)
+        fit = None
+        if sum(b - a for a, b in spans) >= long:
+            fit = refit_segment(Z, g, spans, max_lag, noise)
+        if fit is None:
+            fit = refit_segment(Z, g, spans, max_lag)
         out.append(
             OfflineSegment(
                 mode=int(lab[s0]),

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.ident.noise import RegressorNoise
 from slpv_cli.offline.locate import long_run_factor
 
 F64 = npt.NDArray[np.float64]
@@ -26,9 +27,16 @@ class SegmentFit:
     samples: int
 
 
-def refit_segment(Z: F64, g: F64, spans: list[tuple[int, int]], max_lag: int) -> SegmentFit | None:
+def refit_segment(
+    Z: F64,
+    g: F64,
+    spans: list[tuple[int, int]],
+    max_lag: int,
+    noise: RegressorNoise | None = None,
+) -> SegmentFit | None:
     """One θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]); None when the spans hold
-    too few samples or do not excite every regressor."""
+    too few samples or do not excite every regressor. With `noise`, its covariances are removed
+    from the normal equations (bias-compensated least squares, ident/noise.py)."""
     r = Z.shape[1] - 1
     p = g.shape[1]
     total = sum(b - a for a, b in spans)
@@ -52,6 +60,11 @@ def refit_segment(Z: F64, g: F64, spans: list[tuple[int, int]], max_lag: int) ->
         N_th += red[:r, :r]
         rhs += red[:r, r]
         parts.append((a, b, gl, Ginv_C))
+    if noise is not None:
+        N_th = N_th - total * noise.psi_psi
+        rhs = rhs - total * noise.psi_y
+        if np.linalg.eigvalsh(N_th)[0] <= 0:
+            return None
     try:
         theta = np.linalg.solve(N_th, rhs)
         cov = np.linalg.inv(N_th)

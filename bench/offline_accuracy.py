@@ -1,0 +1,155 @@
+"""How well does the offline estimate (past and future) tell the modes, the switch times and the
+per-segment θ, against simulated truth? Not a test: prints the figures the README quotes.
+
+Logs (each for several seeds, none of them tuned to):
+- paper: the paper's system over 200 s, 11 switches at irregular times, the paper's noise
+  (input and output variance 0.003 at 1 kHz);
+- n2m1: an n = 2, m = 1 system with three modes, 120 s, 9 switches;
+- jitter: the paper's system with jittered stamps, 0.5 % dropped samples and two short gaps.
+
+    python bench/offline_accuracy.py [--seeds 3] [--disc zoh]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slpv_cli.config import parse_config
+from slpv_cli.io.grid import to_grid
+from slpv_cli.pipeline import analyze
+from slpv_cli.sim.simulate import simulate, spec_from_config
+from slpv_cli.types import RawLog
+
+ROOT = Path(__file__).resolve().parent.parent
+
+N2M1 = {
+    "model": {"n": 2, "m": 1},
+    "filter": {"cutoff": 9.0},
+    "identification": {"window": 4.0},
+    "modes": [
+        {"name": "slow", "a0": [-5, -3], "a1": [-3, -2], "b0": [1, 3], "b1": [0.5, 1.5]},
+        {"name": "mid", "a0": [-11, -9], "a1": [-5, -4], "b0": [5, 7], "b1": [2.5, 3.5]},
+        {"name": "fast", "a0": [-17, -15], "a1": [-7, -6], "b0": [9, 11], "b1": [4.5, 5.5]},
+    ],
+}
+N2M1_SIM = {
+    "duration": 120.0,
+    "sample_time": 0.001,
+    "input_noise_std": 0.05477,
+    "output_noise_std": 0.05477,
+    "rho": {"amplitude": 1.0, "omega": 0.2},
+    "input": {"amplitudes": [2, 2, 2, 2], "omegas": [7, 2.3, 0.7, 0.13]},
+    "modes": [
+        {"name": "slow", "a0": [-4, 0.6], "a1": [-2.5, 0.3], "b0": [2, 0.6], "b1": [1, 0.3]},
+        {"name": "mid", "a0": [-10, 0.6], "a1": [-4.5, 0.3], "b0": [6, 0.6], "b1": [3, 0.3]},
+        {"name": "fast", "a0": [-16, 0.6], "a1": [-6.5, 0.3], "b0": [10, 0.6], "b1": [5, 0.3]},
+    ],
+}
+
+
+def schedule(
+    duration: float, modes: list[str], rng: np.random.Generator, lo: float, hi: float
+) -> list[dict[str, Any]]:
+    """Irregular dwell times in [lo, hi], each switch to another mode."""
+    out = [{"start": 0.0, "mode": modes[0]}]
+    t, cur = 0.0, 0
+    while True:
+        t += float(rng.uniform(lo, hi))
+        if t > duration - lo / 2:
+            return out
+        cur = (cur + 1 + int(rng.integers(len(modes) - 1))) % len(modes)
+        out.append({"start": t, "mode": modes[cur]})
+
+
+def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    rng = np.random.default_rng(1000 + seed)
+    if kind == "n2m1":
+        doc = copy.deepcopy(N2M1)
+        sim = copy.deepcopy(N2M1_SIM)
+        sim["seed"] = seed
+        sim["schedule"] = schedule(120.0, ["slow", "mid", "fast"], rng, 8.0, 18.0)
+        return doc, sim
+    paper = tomllib.loads((ROOT / "sample_logs" / "paper_example.toml").read_text())
+    sim = dict(paper.pop("simulation"))
+    paper.pop("observer", None)
+    sim["seed"] = seed
+    sim["duration"] = 200.0
+    sim["output_noise_std"] = 0.05477
+    sim["schedule"] = schedule(200.0, ["1", "2"], rng, 10.0, 25.0)
+    if kind == "jitter":
+        sim["jitter_std"] = 0.0002
+        sim["drop_fraction"] = 0.005
+        sim["gaps"] = [[61.0, 61.026], [133.0, 133.061]]
+    return paper, sim
+
+
+def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
+    doc, sim = case(kind, seed)
+    n, m = doc["model"]["n"], doc["model"]["m"]
+    cols = simulate(spec_from_config(sim, n, m))
+    raw = RawLog("sim", "csv", cols["t"], cols["u"], cols["y"], truth=cols["sigma"])
+    sig = to_grid(raw, None, None)
+    doc = copy.deepcopy(doc)
+    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
+    doc["bound"] = {"method": "fixed", "delta": delta}
+    if disc:
+        doc["filter"] = {**doc["filter"], "discretization": disc}
+    cfg = parse_config(doc, Path(f"{kind}.toml"))
+    a = analyze(cfg, sig, offline=True)
+    assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
+    sw = a.offline_truth["switches"]
+    names = cfg.names
+    truth_theta = np.column_stack([cols[f"theta_{p}"] for p in names])
+    truth_theta = np.interp(sig.t, cols["t"], np.arange(cols["t"].size))  # row index on the grid
+    rows = np.clip(np.round(truth_theta).astype(int), 0, cols["t"].size - 1)
+    tt = np.column_stack([cols[f"theta_{p}"] for p in names])[rows]
+    a_delta = np.zeros(len(names))
+    a_delta[:n] = sim.get("a_delta", [0.0] * n)
+    seg_err = 0.0
+    for s in a.offline.segments:
+        if s.theta is None:
+            continue
+        true = tt[s.start : s.end].mean(axis=0) + a_delta
+        seg_err = max(seg_err, float(np.max(np.abs(s.theta - true))))
+    cover = [bool(r["inside_interval"]) for r in sw["matched"]]
+    return {
+        "causal_all": a.accuracy.accuracy_all,
+        "causal_steady": a.accuracy.accuracy,
+        "offline": a.offline_truth["accuracy"],
+        "mean_err": sw["mean_abs_error"],
+        "max_err": sw["max_abs_error"],
+        "missed": len(sw["missed"]),
+        "invented": len(sw["invented"]),
+        "switches": len(sw["matched"]) + len(sw["missed"]),
+        "coverage": float(np.mean(cover)) if cover else float("nan"),
+        "segment_theta_max_err": seg_err,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--disc", default=None, help="override the discretization (default: config)")
+    ap.add_argument("--cases", default="paper,n2m1,jitter")
+    args = ap.parse_args()
+    deltas = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}
+    for kind in args.cases.split(","):
+        for seed in range(args.seeds):
+            r = run(kind, seed, args.disc, deltas[kind])
+            print(
+                f"{kind:<7s} seed {seed}: causal {r['causal_all']:.4f} (steady {r['causal_steady']:.4f})"
+                f"  offline {r['offline']:.4f}  switches {r['switches']:2d} "
+                f"located err mean {r['mean_err'] or float('nan'):.3f} max {r['max_err'] or float('nan'):.3f} s"
+                f"  in interval {r['coverage']:.2f}  missed {r['missed']} invented {r['invented']}"
+                f"  segment θ max err {r['segment_theta_max_err']:.2f}"
+            )
+
+
+if __name__ == "__main__":
+    main()
