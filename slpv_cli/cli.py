@@ -27,6 +27,39 @@ err_console = Console(stderr=True)
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def package_version() -> str:
+    """The installed distribution's version (its metadata), else the source tree's."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("slpv")
+    except PackageNotFoundError:  # pragma: no cover - running from a bare source tree
+        from slpv_cli import __version__
+
+        return __version__
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        sys.stdout.write(f"slpv {package_version()}\n")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            callback=_show_version,
+            is_eager=True,
+            help="print the version and exit",
+        ),
+    ] = False,
+) -> None:
+    """Mode, parameter and state estimation for switched LPV systems from logged u and y."""
+
+
 def user_errors(fn: F) -> F:
     """Turn an SlpvError into one clear line on stderr and exit code 2."""
 
@@ -150,14 +183,19 @@ def simulate(
 def inspect(
     log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
     as_json: Annotated[bool, typer.Option("--json", help="print the same as JSON")] = False,
+    paths: Annotated[
+        bool, typer.Option("--paths", help="print only the numeric signal paths, one per line")
+    ] = False,
 ) -> None:
     """Show what is in a log: topics or columns, counts, rates, jitter, numeric field paths."""
     from slpv_cli.io.read_log import inspect_log
-    from slpv_cli.report.inspect_view import info_dict, print_info
+    from slpv_cli.report.inspect_view import info_dict, print_info, signal_paths
 
     info = info_dict(inspect_log(log))
     if as_json:
         sys.stdout.write(json.dumps(info, indent=2) + "\n")
+    elif paths:
+        sys.stdout.write("".join(p + "\n" for p in signal_paths(info)))
     else:
         print_info(Console(), info)
 
