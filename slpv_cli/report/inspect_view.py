@@ -99,7 +99,9 @@ def print_info(console: Console, d: dict[str, Any]) -> None:
 
     def out(text: str, style: str = "") -> None:
         body = escape(text)
-        console.print(f"[{style}]{body}[/{style}]" if style else body, highlight=False, soft_wrap=True)
+        console.print(
+            f"[{style}]{body}[/{style}]" if style else body, highlight=False, soft_wrap=True
+        )
 
     width = max(40, console.width)
     out(str(d["path"]), "bold")
@@ -122,7 +124,9 @@ def print_info(console: Console, d: dict[str, Any]) -> None:
         for line in lines[1:]:
             out(line)
     for note in d["notes"]:
-        console.print(f"[yellow]note:[/yellow] {escape(str(note))}", highlight=False, soft_wrap=True)
+        console.print(
+            f"[yellow]note:[/yellow] {escape(str(note))}", highlight=False, soft_wrap=True
+        )
 
 
 def signal_paths(d: dict[str, Any]) -> list[str]:
