@@ -244,10 +244,17 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
     if np.any(filter_poles(filt.resolved).real >= 0):
         raise ConfigError(f"{source}: filter.lambdas: 1/(1 + λ1 s + … + λp s^p) is not stable")
     xi = float(ident["transient"]) if "transient" in ident else transient_time(filt.resolved)
+    if "transient" in ident:
+        xi_from = f"identification.transient = {ident['transient']:g} s"
+    elif filt.cutoff is not None:
+        xi_from = f"from filter.cutoff = {filt.cutoff:g} rad/s"
+    else:
+        xi_from = "from filter.lambdas"
     if float(ident["window"]) <= xi:
         raise ConfigError(
-            f"{source}: identification.window: T = {ident['window']:g} s is not longer than the "
-            f"filter transient ξ = {xi:.4g} s; use a longer window or a higher filter.cutoff"
+            f"{source}: identification.window = {ident['window']:g} s is not longer than the "
+            f"filter transient ξ = {xi:.4g} s ({xi_from}); use a longer identification.window "
+            "or a higher filter.cutoff"
         )
     bnd = doc["bound"]
     bound = BoundConfig(

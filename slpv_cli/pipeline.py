@@ -21,6 +21,7 @@ from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.kernels import box_candidates
 from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
+from slpv_cli.io.grid import max_gap_text
 from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.observer.hybrid import POLICY, rmse, run_observer
@@ -190,12 +191,15 @@ def analyze(
     if W + Xi + 1 > N:
         raise DataError(
             f"{sig.source}: the log spans {span:.4g} s ({N} samples of {h:g} s); the analysis "
-            f"needs more than T + ξ = {cfg.window + fi.xi:.4g} s"
+            f"needs more than T + ξ = {cfg.window + fi.xi:.4g} s (identification.window = "
+            f"{cfg.window:g} s, filter transient ξ = {fi.xi:.4g} s): shorten "
+            "identification.window or raise filter.cutoff"
         )
     if 2 * cfg.r > W:
         raise ConfigError(
-            f"{cfg.path}: identification.window: T = {cfg.window:g} s holds only {W} samples "
-            f"of {h:g} s; at least {2 * cfg.r} are needed"
+            f"{cfg.path}: identification.window = {cfg.window:g} s holds only {W} samples "
+            f"of {h:g} s; at least {2 * cfg.r} are needed: set identification.window >= "
+            f"{2 * cfg.r * h:.4g} s"
         )
     with stage("state-variable filter"):
         disc = discretize(fi.lambdas, h, fi.discretization)
@@ -212,28 +216,35 @@ def analyze(
         where = f"{sig.t[0]:.4g}–{sig.t[-1]:.4g} s"
         if not usable.any():
             raise DataError(
-                f"{sig.source}: no window of T = {cfg.window:g} s free of gaps ({len(sig.gaps)} "
-                f"gaps longer than the max_gap) in {where}"
+                f"{sig.source}: no window of identification.window = {cfg.window:g} s is free "
+                f"of gaps in {where}: {len(sig.gaps)} silences are longer than "
+                f"{max_gap_text(sig)}, the longest {max(g.duration for g in sig.gaps):.4g} s; "
+                "command topics published on change need a larger signals.max_gap"
             )
         e1 = float(np.nanmax(ls.eta1[usable])) if np.isfinite(ls.eta1[usable]).any() else 0.0
         e1 = max(e1, 0.0)  # rounding makes a singular Υ's smallest eigenvalue ±1e-15
         raise DataError(
             f"{sig.source}: the log is not exciting enough in {where}: no window has "
-            f"η1 > {cfg.min_excitation:g} with η2/η1 ≤ {cfg.max_condition:g} (best η1 = "
-            f"{e1:.3g}); the input must excite all {cfg.r} regressors"
+            f"η1 > identification.min_excitation = {cfg.min_excitation:g} with η2/η1 ≤ "
+            f"identification.max_condition = {cfg.max_condition:g} (best η1 = {e1:.3g}); the "
+            f"input must excite all {cfg.r} regressors: a richer input, a longer "
+            f"identification.window (now {cfg.window:g} s) or a lower model.n"
         )
     if untrusted_spans:
         total = sum(b - a for a, b in untrusted_spans)
         worst = max(untrusted_spans, key=lambda s: s[1] - s[0])
         warnings.append(
             f"{total:.4g} s of windows are too poorly excited to trust (η1 ≤ "
-            f"{cfg.min_excitation:g} or η2/η1 > {cfg.max_condition:g}), longest "
+            f"identification.min_excitation = {cfg.min_excitation:g} or η2/η1 > "
+            f"identification.max_condition = {cfg.max_condition:g}), longest "
             f"{worst[0]:.4g}–{worst[1]:.4g} s; θ̂ is not given there"
         )
     for g in sig.gaps:
         warnings.append(
-            f"gap in the log {g.start:.6g}–{g.end:.6g} s ({g.duration:.4g} s): not bridged; "
-            f"windows touching it are invalid until {g.end + cfg.window + fi.xi:.6g} s"
+            f"gap in the log {g.start:.6g}–{g.end:.6g} s ({g.duration:.4g} s, longer than "
+            f"{max_gap_text(sig)}): not bridged; windows touching it are invalid until "
+            f"{g.end + cfg.window + fi.xi:.6g} s; raise signals.max_gap if such silences are "
+            "normal (a command published on change)"
         )
     after = clean
     after[:Xi] = False  # after the first transient, outside gaps
@@ -275,7 +286,9 @@ def analyze(
         warnings.append(
             f"θ̂ lies in no inflated box for {100 * unfit_steady:.3g} % of the valid windows "
             f"outside switch transitions (longest {longest[0]:.4g}–{longest[1]:.4g} s): the "
-            "model or the boxes do not fit the data there; σ̂ is held, not forced"
+            f"model or the boxes do not fit the data there (δ = {delta:.4g}, bound.method = "
+            f"'{cfg.bound.method}'): widen the [[modes]] boxes or check model.n, model.m; σ̂ "
+            "is held, not forced"
         )
     acc = None
     if sig.truth is not None:

@@ -70,3 +70,6 @@ class Signals:
     truth_states: F64 | None = None
     notes: list[str] = field(default_factory=list)
     epoch_start_ns: int | None = None
+    # the gap limit applied to each signal (s) and whether it is signals.max_gap or the default
+    gap_limits: dict[str, float] = field(default_factory=dict)
+    gap_limit_given: bool = False

@@ -167,7 +167,7 @@ def test_paper_design_at_3_1_raises_with_largest_feasible_delta_a(
         design_paper(name, *box, 3.1)
     err = info.value
     message = str(err)
-    assert message.startswith(f"mode '{name}': LMI (24) is infeasible at delta_A = 3.1")
+    assert message.startswith(f"mode '{name}': LMI (24) is infeasible at observer.delta_A = 3.1")
     assert "optimal" not in message
     found = LARGEST.search(message)
     assert found is not None, message

@@ -141,8 +141,12 @@ def to_grid(
     else:
         ug = np.interp(grid, uc.t, u)
     missing = np.zeros(count, dtype=bool)
-    gaps = _gaps(yc, grid, float(max_gap) if max_gap else 4.0 * max(h, yc.median_dt), missing)
-    gaps += _gaps(uc, grid, float(max_gap) if max_gap else 4.0 * max(h, uc.median_dt), missing)
+    limits = {
+        "u": float(max_gap) if max_gap else 4.0 * max(h, uc.median_dt),
+        "y": float(max_gap) if max_gap else 4.0 * max(h, yc.median_dt),
+    }
+    gaps = _gaps(yc, grid, limits["y"], missing)
+    gaps += _gaps(uc, grid, limits["u"], missing)
     gaps = sorted(set(gaps), key=lambda g: g.start)  # u and y of one row share their gaps
     truth_g = _labels(raw.truth)
     if truth_g is not None:
@@ -173,4 +177,21 @@ def to_grid(
         truth_states=states_g,
         notes=notes,
         epoch_start_ns=raw.epoch_start_ns,
+        gap_limits=limits,
+        gap_limit_given=bool(max_gap),
+    )
+
+
+def max_gap_text(sig: Signals) -> str:
+    """The gap limit as the config key and its value: `signals.max_gap = 0.064 s`, or the default
+    it fell back to (for messages that must say what to change)."""
+    if not sig.gap_limits:
+        return "signals.max_gap"
+    if sig.gap_limit_given:
+        return f"signals.max_gap = {sig.gap_limits['y']:.4g} s"
+    u, y = sig.gap_limits["u"], sig.gap_limits["y"]
+    value = f"{y:.4g} s" if abs(u - y) <= 1e-12 * max(u, y) else f"{u:.4g} s for u, {y:.4g} s for y"
+    return (
+        f"signals.max_gap = {value} (not set: 4 x the larger of the sample time and each "
+        "signal's median interval)"
     )

@@ -199,9 +199,9 @@ def design_decay(
     if not at_zero[-1].verified:
         raise LmiInfeasibleError(
             f"mode '{name}': the decay design has no verified solution even at alpha = 0 "
-            f"({'; '.join(a.describe() for a in at_zero)}) with kappa = {kappa:g}, mu = {mu:g}: "
-            "increase mu (the bound on ||L||) or kappa, and check that (A_i, C) is detectable "
-            "at every vertex",
+            f"({'; '.join(a.describe() for a in at_zero)}) with observer.kappa = {kappa:g}, "
+            f"observer.mu = {mu:g}: increase observer.mu (the bound on ||L||) or observer.kappa, "
+            "and check that (A_i, C) is detectable at every vertex",
             mode=name,
             design="decay",
             delta_a=delta_a,

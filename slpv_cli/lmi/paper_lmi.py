@@ -390,7 +390,7 @@ def design_paper(
     requested = "; ".join(a.describe() for a in attempts)
     claimed = any(a.status == cp.INFEASIBLE and a.solver == "CLARABEL" for a in attempts)
     verdict = "is infeasible" if claimed else "has no verified solution"
-    head = f"mode '{name}': LMI (24) {verdict} at delta_A = {delta_a:g} ({requested})"
+    head = f"mode '{name}': LMI (24) {verdict} at observer.delta_A = {delta_a:g} ({requested})"
     found = (
         None
         if delta_a == 0.0
@@ -430,7 +430,7 @@ def design_paper(
     raise LmiInfeasibleError(
         f"{head}; the largest delta_A for which a gain exists is {lo:.3f} (bisection, tol "
         f"{bisect_tol:g}: verified gain at {lo:.4f}, none at {hi:.4f}){theory}. Use "
-        "delta_A <= that value or the decay design",
+        "observer.delta_A <= that value or the decay design (observer.design = 'decay')",
         mode=name,
         design="paper",
         delta_a=delta_a,
