@@ -272,7 +272,7 @@ def _signal_lines(
         lines.append(Line("# max_gap", default_gap, gap_why))
     if hold:
         lines.append(
-            Line("u_interpolation", "hold", "u is a command published on change: held between")
+            Line("u_interpolation", "hold", "u is published on change: held between its messages")
         )
     return lines
 

@@ -287,7 +287,7 @@ def analyze(
             f"θ̂ lies in no inflated box for {100 * unfit_steady:.3g} % of the valid windows "
             f"outside switch transitions (longest {longest[0]:.4g}–{longest[1]:.4g} s): the "
             f"model or the boxes do not fit the data there (δ = {delta:.4g}, bound.method = "
-            f"'{cfg.bound.method}'): widen the [[modes]] boxes or check model.n, model.m; σ̂ "
+            f"{cfg.bound.method}): widen the [[modes]] boxes or check model.n, model.m; σ̂ "
             "is held, not forced"
         )
     acc = None

@@ -119,7 +119,7 @@ def test_unfit_warning_names_delta_and_bound(cli_files: dict[str, Path]) -> None
     for mode in doc["modes"]:  # boxes far from every θ of the log
         mode["b0"] = [mode["b0"][0] + 50, mode["b0"][1] + 50]
     warned = [w for w in _run(doc, _log(cli_files)) if "lies in no inflated box" in w]
-    assert warned and "δ = 0.1, bound.method = 'fixed'" in warned[0], warned
+    assert warned and "δ = 0.1, bound.method = fixed" in warned[0], warned
     assert "widen the [[modes]] boxes" in warned[0]
 
 

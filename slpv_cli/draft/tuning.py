@@ -86,14 +86,14 @@ def suggest_cutoff(y: F64, h: float, p: int, duration: float) -> CutoffChoice:
     hi = MAX_WC_H / h
     lo = xi_of(p, 1.0) / (MAX_XI_FRACTION * duration)  # ξ scales as 1/ωc
     if bw is None:
-        wc, why = hi, "y shows no spectral content over its noise floor; ωc·h at its ceiling"
+        wc, why = hi, "y shows no spectral content over its noise floor; omega_c*h at its ceiling"
     else:
         wc, why = bw, f"y's bandwidth: its spectrum stands {LINE_DB:g} dB over the noise up to"
         why += f" {bw:.3g} rad/s"
     if wc > hi:
-        wc, why = hi, why + f"; capped so that ωc·h = {MAX_WC_H:g} (accurate discretization)"
+        wc, why = hi, why + f"; capped so that omega_c*h = {MAX_WC_H:g} (accurate discretization)"
     if wc < lo:
-        wc, why = lo, why + f"; raised so that ξ ≤ {MAX_XI_FRACTION:g} of the log"
+        wc, why = lo, why + f"; raised so that xi <= {MAX_XI_FRACTION:g} of the log"
     wc = float(f"{min(max(wc, lo), max(hi, lo)):.3g}")
     return CutoffChoice(wc, bw, why)
 

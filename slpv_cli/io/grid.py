@@ -192,6 +192,6 @@ def max_gap_text(sig: Signals) -> str:
     u, y = sig.gap_limits["u"], sig.gap_limits["y"]
     value = f"{y:.4g} s" if abs(u - y) <= 1e-12 * max(u, y) else f"{u:.4g} s for u, {y:.4g} s for y"
     return (
-        f"signals.max_gap = {value} (not set: 4 x the larger of the sample time and each "
-        "signal's median interval)"
+        f"signals.max_gap = {value} (not set: 4 x the larger of the sample time and the median "
+        "interval of each signal)"
     )

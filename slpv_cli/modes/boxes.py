@@ -58,8 +58,8 @@ def distinguishability_warnings(
                 f"their inflated boxes overlap in every parameter (the widest separation is "
                 f"{names[best]}, gap {gaps[best]:.4g} ≤ 2δ = {2 * delta:.4g}); θ̂ in the overlap "
                 f"is ambiguous and σ̂ is held. δ must be below {gaps.max() / 2:.4g} to separate "
-                "them: bound.method = 'fixed' with a smaller bound.delta, or for 'separable' a "
-                "smaller bound.fraction"
+                "them: a smaller bound.delta (bound.method = fixed) or bound.fraction "
+                "(bound.method = separable)"
             )
             for x_name, y_name in inside:
                 msg += (
