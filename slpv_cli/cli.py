@@ -78,6 +78,68 @@ def user_errors(fn: F) -> F:
 
 @app.command()
 @user_errors
+def inspect(
+    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
+    as_json: Annotated[bool, typer.Option("--json", help="print the same as JSON")] = False,
+    paths: Annotated[
+        bool, typer.Option("--paths", help="print only the numeric signal paths, one per line")
+    ] = False,
+) -> None:
+    """Show what is in a log: topics or columns, counts, rates, jitter, numeric field paths."""
+    from slpv_cli.io.read_log import inspect_log
+    from slpv_cli.report.inspect_view import info_dict, print_info, signal_paths
+
+    info = info_dict(inspect_log(log))
+    if as_json:
+        sys.stdout.write(json.dumps(info, indent=2) + "\n")
+    elif paths:
+        sys.stdout.write("".join(p + "\n" for p in signal_paths(info)))
+    else:
+        print_info(Console(), info)
+
+
+@app.command()
+@user_errors
+def init(
+    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the config to write (TOML)")],
+    u: Annotated[str | None, typer.Option("--u", help="input signal (default: guessed)")] = None,
+    y: Annotated[str | None, typer.Option("--y", help="output signal (default: guessed)")] = None,
+    n: Annotated[int, typer.Option("--n", help="model order n (y^(n))", min=1, max=8)] = 1,
+    m: Annotated[int, typer.Option("--m", help="input derivative order m < n", min=0, max=7)] = 0,
+    modes: Annotated[
+        int, typer.Option("--modes", help="number of placeholder [[modes]] boxes", min=2)
+    ] = 2,
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+) -> None:
+    """Draft a commented config from a log: signals, sample time, max_gap, cut-off, window."""
+    from slpv_cli.init_run import InitOptions, run_init
+
+    d, _ = run_init(log, out, InitOptions(u, y, n, m, modes, force))
+    values = {ln.key: ln.value for ln in d.signals + d.filter + d.identification}
+    Console().print(
+        escape(
+            f"wrote {out}: u = {values['u']}, y = {values['y']}, sample_time = "
+            f"{values['sample_time']} s, cutoff = {values['cutoff']} rad/s, window = "
+            f"{values['window']} s"
+        ),
+        highlight=False,
+        soft_wrap=True,
+    )
+    for w in d.warnings:
+        err_console.print(f"[yellow]warning:[/yellow] {escape(w)}", highlight=False, soft_wrap=True)
+    Console().print(
+        escape(
+            f"next: replace the placeholder [[modes]] boxes in {out}, then "
+            f"slpv analyze {log} --config {out} --out <folder>"
+        ),
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+@app.command()
+@user_errors
 def analyze(
     logs: Annotated[
         list[Path],
@@ -175,68 +237,6 @@ def simulate(
         f"wrote {out} ({info['format']}): {info['samples']} samples, {info['duration']:g} s, "
         f"{info['switches']} switches",
         highlight=False,
-    )
-
-
-@app.command()
-@user_errors
-def inspect(
-    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
-    as_json: Annotated[bool, typer.Option("--json", help="print the same as JSON")] = False,
-    paths: Annotated[
-        bool, typer.Option("--paths", help="print only the numeric signal paths, one per line")
-    ] = False,
-) -> None:
-    """Show what is in a log: topics or columns, counts, rates, jitter, numeric field paths."""
-    from slpv_cli.io.read_log import inspect_log
-    from slpv_cli.report.inspect_view import info_dict, print_info, signal_paths
-
-    info = info_dict(inspect_log(log))
-    if as_json:
-        sys.stdout.write(json.dumps(info, indent=2) + "\n")
-    elif paths:
-        sys.stdout.write("".join(p + "\n" for p in signal_paths(info)))
-    else:
-        print_info(Console(), info)
-
-
-@app.command()
-@user_errors
-def init(
-    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="the config to write (TOML)")],
-    u: Annotated[str | None, typer.Option("--u", help="input signal (default: guessed)")] = None,
-    y: Annotated[str | None, typer.Option("--y", help="output signal (default: guessed)")] = None,
-    n: Annotated[int, typer.Option("--n", help="model order n (y^(n))", min=1, max=8)] = 1,
-    m: Annotated[int, typer.Option("--m", help="input derivative order m < n", min=0, max=7)] = 0,
-    modes: Annotated[
-        int, typer.Option("--modes", help="number of placeholder [[modes]] boxes", min=2)
-    ] = 2,
-    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
-) -> None:
-    """Draft a commented config from a log: signals, sample time, max_gap, cut-off, window."""
-    from slpv_cli.init_run import InitOptions, run_init
-
-    d, _ = run_init(log, out, InitOptions(u, y, n, m, modes, force))
-    values = {ln.key: ln.value for ln in d.signals + d.filter + d.identification}
-    Console().print(
-        escape(
-            f"wrote {out}: u = {values['u']}, y = {values['y']}, sample_time = "
-            f"{values['sample_time']} s, cutoff = {values['cutoff']} rad/s, window = "
-            f"{values['window']} s"
-        ),
-        highlight=False,
-        soft_wrap=True,
-    )
-    for w in d.warnings:
-        err_console.print(f"[yellow]warning:[/yellow] {escape(w)}", highlight=False, soft_wrap=True)
-    Console().print(
-        escape(
-            f"next: replace the placeholder [[modes]] boxes in {out}, then "
-            f"slpv analyze {log} --config {out} --out <folder>"
-        ),
-        highlight=False,
-        soft_wrap=True,
     )
 
 
