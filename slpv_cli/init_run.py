@@ -27,7 +27,7 @@ from slpv_cli.draft.tuning import (
 )
 from slpv_cli.errors import ConfigError, DataError, LogError, SlpvError
 from slpv_cli.io.atomic import check_writable, write_text
-from slpv_cli.io.grid import to_grid
+from slpv_cli.io.grid import max_gap_text, to_grid
 from slpv_cli.io.read_log import inspect_log, read_log
 from slpv_cli.types import RawLog
 
@@ -189,8 +189,10 @@ def draft(log: Path, opts: InitOptions) -> Draft:
     ident_notes: list[str] = []
     if best is not None:
         t_win = best.window
-        if len(tried) > 1:
+        if best.window > tried[0].window:
             t_why += f"; lengthened to {t_win:.3g} s by the excitation check"
+        elif len(tried) > 1:
+            t_why += "; longer windows were tried and were not better excited"
         ident_notes += [
             f"trial run (this filter, T = {tr.window:.3g} s): {100 * tr.fraction:.3g} % of "
             f"{tr.complete} complete windows excited (eta1 > 0)"
@@ -199,8 +201,8 @@ def draft(log: Path, opts: InitOptions) -> Draft:
         ]
         if best.complete == 0:
             warnings.append(
-                f"no window of T = {t_win:.3g} s is free of gaps (signals.max_gap = "
-                f"{gap if gap else 'default'}); raise signals.max_gap if the silences are normal"
+                f"no window of T = {t_win:.3g} s is free of gaps ({max_gap_text(sig)}); raise "
+                "signals.max_gap if the silences are normal"
             )
         elif best.excited == 0:
             warnings.append(
