@@ -142,10 +142,13 @@ def main() -> None:
     for kind in args.cases.split(","):
         for seed in range(args.seeds):
             r = run(kind, seed, args.disc, deltas[kind])
+            mean_err = r["mean_err"] if r["mean_err"] is not None else float("nan")
+            max_err = r["max_err"] if r["max_err"] is not None else float("nan")
             print(
-                f"{kind:<7s} seed {seed}: causal {r['causal_all']:.4f} (steady {r['causal_steady']:.4f})"
+                f"{kind:<7s} seed {seed}: causal {r['causal_all']:.4f}"
+                f" (steady {r['causal_steady']:.4f})"
                 f"  offline {r['offline']:.4f}  switches {r['switches']:2d} "
-                f"located err mean {r['mean_err'] or float('nan'):.3f} max {r['max_err'] or float('nan'):.3f} s"
+                f"located err mean {mean_err:.3f} max {max_err:.3f} s"
                 f"  in interval {r['coverage']:.2f}  missed {r['missed']} invented {r['invented']}"
                 f"  segment θ max err {r['segment_theta_max_err']:.2f}"
             )
