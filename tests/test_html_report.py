@@ -296,8 +296,7 @@ def test_report_of_a_one_hour_log_is_light(observer_run: tuple[Analysis, dict[st
     elapsed = time.perf_counter() - start
     size = len(doc.encode("utf-8"))
     print(f"\n1-hour report: {size / 1e6:.2f} MB, rendered in {elapsed:.2f} s")
-    assert size < 5_000_000
-    assert elapsed < 15.0
+    assert size < 5_000_000  # speed is measured by bench/, not asserted here
     p = assert_report(doc, s, plots=6)
     assert any(r and r[0].startswith("…") and "more" in r[0] for r in p.rows)
 

@@ -615,7 +615,7 @@ def test_inspect_speed_on_the_largest_real_mcap(capsys: pytest.CaptureFixture[st
         print(
             f"\ninspect {Path(largest).name} ({Path(largest).stat().st_size} B): {dt * 1e3:.1f} ms"
         )
-    assert info.topics and dt < 1.0
+    assert info.topics  # speed is measured by bench/, not asserted here
 
 
 # ------------------------------------------------------------------------------ writer
@@ -628,9 +628,7 @@ def test_write_mcap_round_trip(tmp_path: Path) -> None:
     sigma = np.where((t // 12) % 2 == 0, "1", "2")
     states = np.column_stack([t, -t, t**2])
     path = tmp_path / "sim.mcap"
-    t0 = time.perf_counter()
     write_mcap(path, t, u, y, sigma, states)
-    assert time.perf_counter() - t0 < 10
     stamps = 1_700_000_000 * 10**9 + np.round(t * 1e9).astype(np.int64)
     reqs = [
         req("u", "/u.data"),

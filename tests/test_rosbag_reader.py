@@ -105,8 +105,7 @@ def test_writer_payloads_are_what_rosbags_serializes() -> None:
         assert rw._multiarray_payloads(states, cdr) == want
 
 
-def test_writer_is_fast_and_readable_by_anyreader(tmp_path: Path) -> None:
-    import time
+def test_writer_is_readable_by_anyreader(tmp_path: Path) -> None:
 
     n = 60_000
     t = np.arange(n) * 1e-3
@@ -117,9 +116,7 @@ def test_writer_is_fast_and_readable_by_anyreader(tmp_path: Path) -> None:
         ("b2m", write_ros2_bag, {"storage": "mcap"}),
         ("b1.bag", write_ros1_bag, {}),
     ):
-        start = time.perf_counter()
         fn(tmp_path / name, t, np.sin(t), np.cos(t), sig, x, **kw)
-        assert time.perf_counter() - start < 8.0  # measured ~0.7-0.9 s
         with AnyReader([tmp_path / name]) as reader:
             counts = {k: v.msgcount for k, v in reader.topics.items()}
         assert counts == {"/u": n, "/y": n, "/truth/mode": n, "/truth/state": n}

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ from slpv_cli.ident.noise import RegressorNoise, noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import WindowedLS
 from slpv_cli.modes.algorithm1 import classify
-from slpv_cli.offline.brackets import pieces, plan_piece
+from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_windows
 from slpv_cli.offline.locate import Located, free_split_costs, locate_switch
@@ -125,18 +126,11 @@ def offline_estimate(
     switches: list[Switch] = []
     notes: list[str] = []
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
-    prev_last: tuple[int, int] | None = None  # (mode, end of the piece) of the last piece
+    done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
     for plan in plans:
         if not plan.modes:
-            prev_last = None
             continue
-        if prev_last is not None and prev_last[0] != plan.modes[0]:
-            # the mode changed while the log was silent: the switch is inside the gap
-            switches.append(
-                Switch(prev_last[1], prev_last[1], plan.start, prev_last[0], plan.modes[0], "gap")
-            )
         cuts = [plan.start]
-        located: list[Switch] = []
         for j, br in enumerate(plan.brackets):  # loop over switches, not samples
             left = cuts[-1]
             right = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
@@ -155,13 +149,42 @@ def offline_estimate(
                 (y, u, h, n, m, noise.var_y),
             )
             idx = min(max(loc.index, left + 1), plan.end - 1)
-            located.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
+            switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
             cuts.append(idx)
         cuts.append(plan.end)
         for k, mode in enumerate(plan.modes):
             sigma[cuts[k] : cuts[k + 1]] = mode
-        switches += located
-        prev_last = (plan.modes[-1], plan.end)
+        done.append((plan, cuts))
+    # a change of mode between two pieces: in the gap, or just after it (the future side holds
+    # the new mode back to the piece's start), or just before it (the past side holds the old)
+    for (pa, ca), (pb, cb) in itertools.pairwise(done):
+        old_m, new_m = pa.modes[-1], pb.modes[0]
+        if old_m == new_m:
+            continue
+        where = _across_gap(Z, g, (ca[-2], pa.end), (pb.start, cb[1]), min_len)
+        if where is None:
+            switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
+            continue
+        a_, b_ = where
+        loc = _locate(
+            Z,
+            g,
+            missing,
+            a_ + min_len,
+            b_ - min_len,
+            a_,
+            b_,
+            width,
+            min_len,
+            transient,
+            (y, u, h, n, m, noise.var_y),
+        )
+        switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
+        if a_ >= pb.start:  # in the head of the later piece
+            sigma[pb.start : loc.index] = old_m
+        else:  # in the tail of the earlier piece
+            sigma[loc.index : pa.end] = new_m
+    switches.sort(key=lambda sw: sw.index)
     undecided = (f < 0) & (b < 0) & ~missing
     sigma[undecided | missing] = -1
     if undecided.any():
@@ -231,6 +254,42 @@ def _locate(
     if res is None:
         return loc
     return Located(res[0], res[1], res[2], "fit")
+
+
+def _across_gap(
+    Z: F64, g: F64, tail: tuple[int, int], head: tuple[int, int], min_len: int
+) -> tuple[int, int] | None:
+    """Which span beside a gap holds the switch: the tail of the earlier piece or the head of
+    the later one, the span whose change-point fit beats a single fit by more than the BIC
+    penalty (r + p) ln M σ̂²; None when neither does (the switch is inside the gap)."""
+    best: tuple[float, tuple[int, int]] | None = None
+    r = Z.shape[1] - 1
+    p = g.shape[1]
+    for a_, b_ in (tail, head):  # two spans
+        M = b_ - a_
+        if 4 * min_len > M:
+            continue
+        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_)
+        split = float(np.min(cost))
+        whole = _whole_rss(Z, g, a_, b_)
+        var = split / max(1, M - 2 * (r + p))
+        score = (whole - split) / ((r + p) * np.log(M) * var)
+        if score > 1.0 and (best is None or score > best[0]):
+            best = (score, (a_, b_))
+    return None if best is None else best[1]
+
+
+def _whole_rss(Z: F64, g: F64, a: int, b: int) -> float:
+    """RSS of eq. (5) fitted on [a, b) with the free responses anchored at a."""
+    z = Z[a:b]
+    r = Z.shape[1] - 1
+    k = min(b - a, g.shape[0])
+    X = np.zeros((b - a, r + g.shape[1]))
+    X[:, :r] = z[:, :r]
+    X[:k, r:] = g[:k]
+    coef, *_ = np.linalg.lstsq(X, z[:, r], rcond=None)
+    e = z[:, r] - X @ coef
+    return float(e @ e)
 
 
 def _side_theta(Z: F64, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
