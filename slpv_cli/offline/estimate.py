@@ -1,0 +1,392 @@
+"""The offline estimate of σ and θ over the whole log (past and future).
+
+1. The future-side reading: anti-causal windows [t, t + T) (future.py), classified by the same
+   inflated boxes and Algorithm 1 run backwards; the past-side reading is the causal σ̂.
+2. Per gap-free piece, anchors where both agree, a bracket per switch between them
+   (brackets.py), and the switch located inside it by the two-sided fit (locate.py).
+3. σ_offline: the piece's modes between the located switches; null inside gaps and where
+   neither side decided. A change of mode across a gap is a switch inside the gap.
+4. θ refitted per segment on all its samples (refit.py), with standard errors.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.ident.kernels import box_candidates
+from slpv_cli.ident.noise import RegressorNoise, noise_variance, regressor_noise
+from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
+from slpv_cli.ident.windowed_ls import WindowedLS
+from slpv_cli.modes.algorithm1 import classify
+from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
+from slpv_cli.offline.freeresp import free_response_basis
+from slpv_cli.offline.future import future_windows
+from slpv_cli.offline.locate import Located, free_split_costs, locate_switch
+from slpv_cli.offline.output_error import refine_switch
+from slpv_cli.offline.refit import refit_segment
+
+F64 = npt.NDArray[np.float64]
+I16 = npt.NDArray[np.int16]
+B8 = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Switch:
+    index: int  # first sample of the new mode (for a switch in a gap: the gap's first sample)
+    lo: int  # uncertainty interval, samples, inclusive
+    hi: int
+    old: int
+    new: int
+    method: str  # "fit" | "bracket" | "gap"
+
+
+@dataclass(frozen=True)
+class OfflineSegment:
+    mode: int
+    start: int  # samples [start, end)
+    end: int
+    theta: F64 | None
+    stderr: F64 | None
+    samples: int
+
+
+@dataclass
+class Offline:
+    sigma: I16  # per sample, -1: null
+    sigma_future: I16  # the future-side reading (Algorithm 1 backwards on [t, t + T))
+    future: WindowedLS
+    switches: list[Switch]
+    segments: list[OfflineSegment]
+    undecided: B8  # outside gaps, neither side decided
+    notes: list[str] = field(default_factory=list)
+
+
+def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
+    """Runs of ~mask inside [a, b)."""
+    ok = ~mask[a:b]
+    if not ok.any():
+        return []
+    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return [
+        (a + int(s), a + int(e))
+        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
+
+
+def offline_estimate(
+    y: F64,
+    u: F64,
+    missing: B8,
+    Y: F64,
+    psi: F64,
+    sigma_past: I16,
+    lambdas: F64,
+    h: float,
+    n: int,
+    m: int,
+    filt: DiscreteFilter,
+    width: int,
+    transient: int,
+    lo_box: F64,
+    hi_box: F64,
+    confirm: int,
+    min_excitation: float,
+    max_condition: float,
+) -> Offline:
+    """σ_offline, the located switches and per-segment θ (see the module docstring)."""
+    N = y.size
+    r = n + m + 1
+    p = len(lambdas)
+    future = future_windows(Y, psi, missing, filt, width, min_excitation, max_condition)
+    cand_b = box_candidates(future.theta, lo_box, hi_box, future.valid)
+    sigma_b = classify(cand_b[::-1].copy(), confirm)[::-1].copy()
+    f = np.where(missing, -1, sigma_past).astype(np.int16)
+    b = np.where(missing, -1, sigma_b).astype(np.int16)
+    reach = width + transient
+    # locating and refitting use the exact first-order hold, whatever the classification used:
+    # its regression is exact on noise-free data (ZOH's half-sample lag moves a located switch
+    # by 0.1–0.3 s on the paper's system)
+    exact = filt if filt.method == "foh" else discretize(lambdas, h, "foh")
+    if exact is filt:
+        Yx, psix = Y, psi
+    else:
+        Yx, psix = filtered_regressor(y, u, lambdas, n, m, exact)
+    Z = np.ascontiguousarray(np.column_stack([psix, Yx]))
+    g = free_response_basis(exact, max(width, 10 * transient))
+    noise = regressor_noise(
+        exact, lambdas, n, m, noise_variance(y, missing), noise_variance(u, missing)
+    )
+    min_len = max(4 * (r + p), width // 5)
+    sigma = np.full(N, -1, dtype=np.int16)
+    switches: list[Switch] = []
+    notes: list[str] = []
+    plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
+    done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
+    for plan in plans:
+        if not plan.modes:
+            continue
+        cuts = [plan.start]
+        for j, br in enumerate(plan.brackets):  # loop over switches, not samples
+            left = cuts[-1]
+            right = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
+            right = max(right, br.hi + 1)
+            loc = _locate(
+                Z,
+                g,
+                missing,
+                br.lo,
+                br.hi,
+                left,
+                right,
+                width,
+                min_len,
+                transient,
+                (y, u, h, n, m, noise.var_y),
+            )
+            idx = min(max(loc.index, left + 1), plan.end - 1)
+            switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
+            cuts.append(idx)
+        cuts.append(plan.end)
+        for k, mode in enumerate(plan.modes):
+            sigma[cuts[k] : cuts[k + 1]] = mode
+        done.append((plan, cuts))
+    # a change of mode between two pieces: in the gap, or just after it (the future side holds
+    # the new mode back to the piece's start), or just before it (the past side holds the old)
+    for (pa, ca), (pb, cb) in itertools.pairwise(done):
+        old_m, new_m = pa.modes[-1], pb.modes[0]
+        if old_m == new_m:
+            continue
+        where = _across_gap(Z, g, (ca[-2], pa.end), (pb.start, cb[1]), min_len)
+        if where is None:
+            switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
+            continue
+        a_, b_ = where
+        loc = _locate(
+            Z,
+            g,
+            missing,
+            a_ + min_len,
+            b_ - min_len,
+            a_,
+            b_,
+            width,
+            min_len,
+            transient,
+            (y, u, h, n, m, noise.var_y),
+        )
+        switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
+        if a_ >= pb.start:  # in the head of the later piece
+            sigma[pb.start : loc.index] = old_m
+        else:  # in the tail of the earlier piece
+            sigma[loc.index : pa.end] = new_m
+    switches.sort(key=lambda sw: sw.index)
+    undecided = (f < 0) & (b < 0) & ~missing
+    sigma[undecided | missing] = -1
+    if undecided.any():
+        notes.append("neither side decided")
+    segments = _segments(sigma, missing, switches, Z, g, transient, noise, 2 * width)
+    return Offline(
+        sigma=sigma,
+        sigma_future=sigma_b.astype(np.int16),
+        future=future,
+        switches=switches,
+        segments=segments,
+        undecided=undecided,
+        notes=notes,
+    )
+
+
+def _locate(
+    Z: F64,
+    g: F64,
+    missing: B8,
+    lo: int,
+    hi: int,
+    left: int,
+    right: int,
+    width: int,
+    min_len: int,
+    transient: int,
+    oe: tuple[F64, F64, float, int, int, float] | None = None,
+    rounds: int = 2,
+) -> Located:
+    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
+    from the spans of up to W on either side of the split found, split again with θ fixed,
+    `rounds` times (the parameters drift with ρ: the closer to the switch, the better its θ);
+    (3) the output-error refinement around it (output_error.py), whose interval is reported."""
+    # 1. the change-point fit: both sides' θ free, no prior needed
+    c_lo = max(lo, left + min_len)
+    c_hi = min(hi, right - min_len)
+    if c_hi < c_lo:
+        return Located((lo + hi) // 2, lo, hi, "bracket")
+    start = max(left, c_lo - width)
+    end = min(right, c_hi + width)
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end)
+    best = int(np.argmin(cost))
+    loc = Located(int(taus[best]), c_lo, c_hi, "fit")
+    th_old, th_new = th_l[best], th_r[best]
+    # 2. the modes' θ fixed from spans beside the split, split again
+    for _ in range(rounds):  # a fixed few refinements, not a loop over samples
+        if loc.method != "fit":
+            return loc
+        th_old = _side_theta(Z, g, missing, max(left, loc.index - width), loc.index, transient)
+        th_new = _side_theta(Z, g, missing, loc.index, min(right, loc.index + width), transient)
+        if th_old is None or th_new is None:
+            return loc
+        loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, transient, th_old, th_new)
+    if oe is None or loc.method != "fit":
+        return loc
+    # output error around the equation-error estimate (output_error.py)
+    y, u, h, n, m, noise_var = oe
+    half = transient
+    r_lo = max(loc.index - half, left + half // 2 + 1)
+    r_hi = min(loc.index + half, right - half // 2 - 1)
+    start = max(left, r_lo - half // 2)
+    end = min(right, r_hi + half // 2)
+    if r_hi <= r_lo or _spans_without(missing, start, end) != [(start, end)]:
+        return loc
+    res = refine_switch(y, u, h, n, m, r_lo, r_hi, start, end, th_old, th_new, noise_var)
+    if res is None:
+        return loc
+    return Located(res[0], res[1], res[2], "fit")
+
+
+def _across_gap(
+    Z: F64, g: F64, tail: tuple[int, int], head: tuple[int, int], min_len: int
+) -> tuple[int, int] | None:
+    """Which span beside a gap holds the switch: the tail of the earlier piece or the head of
+    the later one, the span whose change-point fit beats a single fit by more than the BIC
+    penalty (r + p) ln M σ̂²; None when neither does (the switch is inside the gap)."""
+    best: tuple[float, tuple[int, int]] | None = None
+    r = Z.shape[1] - 1
+    p = g.shape[1]
+    for a_, b_ in (tail, head):  # two spans
+        M = b_ - a_
+        if 4 * min_len > M:
+            continue
+        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_)
+        split = float(np.min(cost))
+        whole = _whole_rss(Z, g, a_, b_)
+        var = split / max(1, M - 2 * (r + p))
+        score = (whole - split) / ((r + p) * np.log(M) * var)
+        if score > 1.0 and (best is None or score > best[0]):
+            best = (score, (a_, b_))
+    return None if best is None else best[1]
+
+
+def _whole_rss(Z: F64, g: F64, a: int, b: int) -> float:
+    """RSS of eq. (5) fitted on [a, b) with the free responses anchored at a."""
+    z = Z[a:b]
+    r = Z.shape[1] - 1
+    k = min(b - a, g.shape[0])
+    X = np.zeros((b - a, r + g.shape[1]))
+    X[:, :r] = z[:, :r]
+    X[:k, r:] = g[:k]
+    coef, *_ = np.linalg.lstsq(X, z[:, r], rcond=None)
+    e = z[:, r] - X @ coef
+    return float(e @ e)
+
+
+def _side_theta(Z: F64, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
+    """θ of one mode from the clean span [a, b) beside a bracket (its gap-free parts)."""
+    fit = refit_segment(Z, g, _spans_without(missing, a, b), max_lag)
+    return None if fit is None else fit.theta
+
+
+def _segments(
+    sigma: I16,
+    missing: B8,
+    switches: list[Switch],
+    Z: F64,
+    g: F64,
+    max_lag: int,
+    noise: RegressorNoise,
+    long: int,
+) -> list[OfflineSegment]:
+    """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
+    on its samples outside gaps and outside the uncertainty intervals of its switches; segments
+    of at least `long` samples with the noise bias removed (bias-compensated least squares:
+    on short spans its variance outweighs the bias it removes)."""
+    N = sigma.size
+    lab = sigma.astype(np.int64).copy()
+    # a gap with the same mode on both sides is transparent for the segments
+    d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
+    for a, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+        if a > 0 and e < N and lab[a - 1] >= 0 and lab[a - 1] == lab[e]:
+            lab[a:e] = lab[a - 1]
+    excluded = missing.copy()
+    for s in switches:
+        if s.method != "gap":
+            excluded[s.lo : s.hi + 1] = True
+    starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))
+    ends = np.concatenate([starts[1:], [N]])
+    out: list[OfflineSegment] = []
+    for seg_start, seg_end in zip(starts.tolist(), ends.tolist(), strict=True):  # segments
+        s0, s1 = int(seg_start), int(seg_end)
+        if lab[s0] < 0:
+            continue
+        spans = _spans_without(excluded, s0, s1)
+        fit = None
+        if sum(b - a for a, b in spans) >= long:
+            fit = refit_segment(Z, g, spans, max_lag, noise)
+        if fit is None:
+            fit = refit_segment(Z, g, spans, max_lag)
+        out.append(
+            OfflineSegment(
+                mode=int(lab[s0]),
+                start=s0,
+                end=s1,
+                theta=None if fit is None else fit.theta,
+                stderr=None if fit is None else fit.stderr,
+                samples=0 if fit is None else fit.samples,
+            )
+        )
+    return out
+
+
+def switch_errors(
+    switches: list[Switch], truth_idx: npt.NDArray[np.int64], t: F64, tolerance: float
+) -> dict[str, object]:
+    """Each true switch matched to the nearest located one with the same modes (within
+    `tolerance` s): location errors, the missed and the invented."""
+    change = np.flatnonzero(truth_idx[1:] != truth_idx[:-1]) + 1
+    true = [(float(t[k]), int(truth_idx[k - 1]), int(truth_idx[k])) for k in change.tolist()]
+    used: set[int] = set()
+    rows: list[dict[str, object]] = []
+    for i, s in enumerate(switches):
+        ts = float(t[min(s.index, t.size - 1)])
+        best, best_err = None, math.inf
+        for j, (tt, a, b_) in enumerate(true):
+            if j in used or (a, b_) != (s.old, s.new):
+                continue
+            err = ts - tt
+            if abs(err) < abs(best_err):
+                best, best_err = j, err
+        if best is not None and abs(best_err) <= tolerance:
+            used.add(best)
+            lo, hi = float(t[s.lo]), float(t[min(s.hi, t.size - 1)])
+            rows.append(
+                {
+                    "located": i,
+                    "true_time": true[best][0],
+                    "error": best_err,
+                    "inside_interval": lo <= true[best][0] <= hi + (t[1] - t[0]),
+                }
+            )
+    errors = [abs(float(r_["error"])) for r_ in rows]  # type: ignore[arg-type]
+    return {
+        "matched": rows,
+        "mean_abs_error": float(np.mean(errors)) if errors else None,
+        "max_abs_error": float(np.max(errors)) if errors else None,
+        "missed": [true[j][0] for j in range(len(true)) if j not in used],
+        "invented": [
+            i
+            for i in range(len(switches))
+            if i not in {int(r_["located"]) for r_ in rows}  # type: ignore[call-overload]
+        ],
+    }
