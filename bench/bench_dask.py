@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -54,15 +55,21 @@ def make_logs(count: int, hours: float) -> tuple[list[Path], Path]:
     return logs, cfg
 
 
-def run(logs: list[Path], cfg: Path, out: Path, extra: list[str]) -> float:
+def _child_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)  # includes the (waited-for) workers
+    return ru.ru_utime + ru.ru_stime
+
+
+def run(logs: list[Path], cfg: Path, out: Path, extra: list[str]) -> tuple[float, float]:
+    """Wall time and CPU time (user + sys, all processes) of `slpv analyze LOGS… EXTRA`."""
     cmd = [str(Path(sys.executable).with_name("slpv")), "analyze", *map(str, logs)]
     cmd += ["--config", str(cfg), "--out", str(out), "--force", "--quiet", *extra]
-    t0 = time.perf_counter()
+    c0, t0 = _child_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr}")
-    return wall
+    return wall, _child_cpu() - c0
 
 
 def _vm_hwm_mb() -> float:
@@ -115,12 +122,16 @@ def main() -> None:
     run(logs[:1], cfg, OUT / "warm", [])
     seq, par = [], []
     for r in range(args.repeat):
-        seq.append(run(logs, cfg, OUT / "sequential", []))
-        par.append(run(logs, cfg, OUT / "workers", ["--workers", str(args.workers)]))
+        (ws, cs), (wp, cp) = (
+            run(logs, cfg, OUT / "sequential", []),
+            run(logs, cfg, OUT / "workers", ["--workers", str(args.workers)]),
+        )
+        seq.append(ws)
+        par.append(wp)
         load = os.getloadavg()[0]  # other jobs on the machine take cores from both sides
         print(
-            f"round {r + 1}: sequential {seq[-1]:.1f} s, --workers {args.workers} "
-            f"{par[-1]:.1f} s ({seq[-1] / par[-1]:.2f}×); load average {load:.1f} on "
+            f"round {r + 1}: sequential {ws:.1f} s ({cs:.0f} CPU s), --workers {args.workers} "
+            f"{wp:.1f} s ({cp:.0f} CPU s): {ws / wp:.2f}×; load average {load:.1f} on "
             f"{os.cpu_count()} cores",
             flush=True,
         )

@@ -178,7 +178,7 @@ def analyze(
             "--workers",
             "-w",
             min=1,
-            help="several logs: start a local Dask cluster of N processes (slpv[dask])",
+            help="several logs: start a local Dask cluster of N processes (extra slpv\\[dask])",
         ),
     ] = None,
     scheduler: Annotated[
