@@ -112,9 +112,14 @@ def _region(
             seq.append(f)
         return seq, out
     tail: list[int] = []
-    if new is None:  # the piece's end: the lagging side alone shows what came last
-        last_b = blocks[-1][2] if blocks else lo
-        tail = [f for s, _e, f, _b in inner if f >= 0 and s >= last_b]
+    if new is None:  # the piece's end: the lagging side alone shows what came last, once it
+        # has caught up with the leading side's last mode (before that it shows older ones)
+        lag = _dedupe([f for _s, _e, f, _b in inner])
+        last = blocks[-1][0] if blocks else old
+        if last is None:
+            tail = lag
+        elif last in lag:
+            tail = lag[len(lag) - lag[::-1].index(last) :]
     seq = _dedupe(
         ([old] if old is not None else [])
         + [m for m, _s, _e in blocks]

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.ident.kernels import box_candidates
-from slpv_cli.ident.noise import RegressorNoise, noise_variance, regressor_noise
+from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import WindowedLS
 from slpv_cli.modes.algorithm1 import classify
@@ -161,24 +161,17 @@ def offline_estimate(
         old_m, new_m = pa.modes[-1], pb.modes[0]
         if old_m == new_m:
             continue
-        where = _across_gap(Z, g, (ca[-2], pa.end), (pb.start, cb[1]), min_len)
+        # only within T + ξ of the gap can a side still hold a stale decision
+        tail = (max(ca[-2], pa.end - reach), pa.end)
+        head = (pb.start, min(cb[1], pb.start + reach))
+        short = max(8 * (r + p), width // 20)
+        where = _across_gap(Z, g, tail, head, short)
         if where is None:
             switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
             continue
         a_, b_ = where
-        loc = _locate(
-            Z,
-            g,
-            missing,
-            a_ + min_len,
-            b_ - min_len,
-            a_,
-            b_,
-            width,
-            min_len,
-            transient,
-            (y, u, h, n, m, noise.var_y),
-        )
+        oe = (y, u, h, n, m, noise.var_y)
+        loc = _locate(Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe)
         switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
         if a_ >= pb.start:  # in the head of the later piece
             sigma[pb.start : loc.index] = old_m
@@ -189,7 +182,7 @@ def offline_estimate(
     sigma[undecided | missing] = -1
     if undecided.any():
         notes.append("neither side decided")
-    segments = _segments(sigma, missing, switches, Z, g, transient, noise, 2 * width)
+    segments = _segments(sigma, missing, switches, Z, g, transient, 2 * width)
     return Offline(
         sigma=sigma,
         sigma_future=sigma_b.astype(np.int16),
@@ -305,13 +298,11 @@ def _segments(
     Z: F64,
     g: F64,
     max_lag: int,
-    noise: RegressorNoise,
     long: int,
 ) -> list[OfflineSegment]:
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
     on its samples outside gaps and outside the uncertainty intervals of its switches; segments
-    of at least `long` samples with the noise bias removed (bias-compensated least squares:
-    on short spans its variance outweighs the bias it removes)."""
+    of at least `long` samples with θ drifting linearly along them (refit.py)."""
     N = sigma.size
     lab = sigma.astype(np.int64).copy()
     # a gap with the same mode on both sides is transparent for the segments
@@ -331,9 +322,8 @@ def _segments(
         if lab[s0] < 0:
             continue
         spans = _spans_without(excluded, s0, s1)
-        fit = None
-        if sum(b - a for a, b in spans) >= long:
-            fit = refit_segment(Z, g, spans, max_lag, noise)
+        # long segments: θ drifting linearly (LPV); short ones cannot carry the extra r columns
+        fit = refit_segment(Z, g, spans, max_lag, trend=True) if (s1 - s0) >= long else None
         if fit is None:
             fit = refit_segment(Z, g, spans, max_lag)
         out.append(
