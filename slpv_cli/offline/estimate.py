@@ -26,7 +26,7 @@ from slpv_cli.modes.algorithm1 import classify
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_windows
-from slpv_cli.offline.locate import Located, free_split_costs, locate_switch
+from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs, locate_switch
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import refit_segment
 
@@ -182,7 +182,9 @@ def offline_estimate(
     sigma[undecided | missing] = -1
     if undecided.any():
         notes.append("neither side decided")
-    segments = _segments(sigma, missing, switches, Z, g, transient, 2 * width)
+    Zc = np.ascontiguousarray(np.column_stack([psi, Y]))
+    gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
+    segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width)
     return Offline(
         sigma=sigma,
         sigma_future=sigma_b.astype(np.int16),
@@ -221,32 +223,54 @@ def _locate(
     end = min(right, c_hi + width)
     cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end)
     best = int(np.argmin(cost))
-    loc = Located(int(taus[best]), c_lo, c_hi, "fit")
+    estimates = [int(taus[best])]
     th_old, th_new = th_l[best], th_r[best]
     # 2. the modes' θ fixed from spans beside the split, split again
     for _ in range(rounds):  # a fixed few refinements, not a loop over samples
-        if loc.method != "fit":
-            return loc
-        th_old = _side_theta(Z, g, missing, max(left, loc.index - width), loc.index, transient)
-        th_new = _side_theta(Z, g, missing, loc.index, min(right, loc.index + width), transient)
-        if th_old is None or th_new is None:
-            return loc
+        tau = estimates[-1]
+        t_old = _side_theta(Z, g, missing, max(left, tau - width), tau, transient)
+        t_new = _side_theta(Z, g, missing, tau, min(right, tau + width), transient)
+        if t_old is None or t_new is None:
+            break
+        th_old, th_new = t_old, t_new
         loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, transient, th_old, th_new)
-    if oe is None or loc.method != "fit":
-        return loc
-    # output error around the equation-error estimate (output_error.py)
-    y, u, h, n, m, noise_var = oe
-    half = transient
-    r_lo = max(loc.index - half, left + half // 2 + 1)
-    r_hi = min(loc.index + half, right - half // 2 - 1)
-    start = max(left, r_lo - half // 2)
-    end = min(right, r_hi + half // 2)
-    if r_hi <= r_lo or _spans_without(missing, start, end) != [(start, end)]:
-        return loc
-    res = refine_switch(y, u, h, n, m, r_lo, r_hi, start, end, th_old, th_new, noise_var)
-    if res is None:
-        return loc
-    return Located(res[0], res[1], res[2], "fit")
+        estimates.append(loc.index)
+    # 3. output error around it (output_error.py)
+    if oe is not None:
+        y, u, h, n, m, noise_var = oe
+        half = transient
+        tau = estimates[-1]
+        r_lo = max(tau - half, left + half // 2 + 1)
+        r_hi = min(tau + half, right - half // 2 - 1)
+        s_ = max(left, r_lo - half // 2)
+        e_ = min(right, r_hi + half // 2)
+        if r_hi > r_lo and _spans_without(missing, s_, e_) == [(s_, e_)]:
+            res = refine_switch(y, u, h, n, m, r_lo, r_hi, s_, e_, th_old, th_new, noise_var)
+            if res is not None:
+                estimates.append(res[0])
+        # the interval: the stages' spread widened by the resolution the noise allows
+        reach = _resolution(Z, th_old, th_new, estimates[-1], n, m, h, noise_var)
+    else:
+        reach = 0
+    lo_i = max(lo, min(estimates) - reach)
+    hi_i = min(hi, max(estimates) + reach)
+    return Located(estimates[-1], min(lo_i, estimates[-1]), max(hi_i, estimates[-1]), "fit")
+
+
+def _resolution(
+    Z: F64, th_old: F64, th_new: F64, tau: int, n: int, m: int, h: float, noise_var: float
+) -> int:
+    """Samples within which white output noise of variance σ² hides a switch whose onset is a
+    jump J = (θ_new - θ_old)·φ(τ) in y⁽ⁿ⁾, i.e. J (t - τ)ⁿ / n! in y: the Δ at which the
+    evidence J² Δ^(2n+1) / ((n!)² (2n+1) h σ²) reaches χ²₁(0.95). φ(τ) is read from the
+    filtered regressors Ψ(τ) (the filter's low-pass view of y, y', …, u, …)."""
+    r = Z.shape[1] - 1
+    J = abs(float((th_new - th_old) @ Z[min(tau, Z.shape[0] - 1), :r]))
+    if J <= 0 or noise_var <= 0:
+        return 0
+    fact = float(math.factorial(n))
+    delta = (CHI2_1_95 * fact**2 * (2 * n + 1) * h * noise_var / J**2) ** (1.0 / (2 * n + 1))
+    return math.ceil(delta / h)
 
 
 def _across_gap(
