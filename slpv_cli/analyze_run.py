@@ -33,14 +33,33 @@ class AnalyzeOptions:
     report: bool = True
     annotate: bool | None = None  # None: for MCAP and bag inputs only
     stage: Stage = field(default=silent)
+    offline: bool = True  # the whole-log estimate beside the causal reading
 
 
 def segments_csv(summary: dict[str, Any]) -> str:
+    """The offline segments first (with their refitted θ and standard errors), then the causal
+    reading's (the paper's Algorithm 1) for comparison; `reading` says which."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["index", "mode", "start", "end", "duration"])
+    params = summary["model"]["parameters"]
+    w.writerow(
+        ["reading", "index", "mode", "start", "end", "duration"]
+        + [f"theta_{p}" for p in params]
+        + [f"stderr_{p}" for p in params]
+    )
+    blank = [""] * (2 * len(params))
+
+    def times(s: dict[str, Any]) -> list[str]:
+        return [repr(s["start"]), repr(s["end"]), repr(s["end"] - s["start"])]
+
+    for i, s in enumerate(summary.get("offline", {}).get("segments", [])):
+        th, se = s["theta"], s["theta_stderr"]
+        vals = (
+            blank if th is None else [repr(th[p]) for p in params] + [repr(se[p]) for p in params]
+        )
+        w.writerow(["offline", i, s["mode"], *times(s), *vals])
     for i, s in enumerate(summary["segments"]):
-        w.writerow([i, s["mode"], repr(s["start"]), repr(s["end"]), repr(s["end"] - s["start"])])
+        w.writerow(["causal", i, s["mode"], *times(s), *blank])
     return buf.getvalue()
 
 
@@ -72,7 +91,7 @@ def run_analyze(
         raw = read_log(log, cfg.signals, with_states=gains is not None)
         policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
         sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
-    result = analyze(cfg, sig, gains, opts.stage)
+    result = analyze(cfg, sig, gains, opts.stage, offline=opts.offline)
     summary = build_summary(result, str(log))
     summary["outputs"] = names
     out.mkdir(parents=True, exist_ok=True)

@@ -171,6 +171,13 @@ def analyze(
             help="show the stages as they run (default: for logs of 16 MB or more)",
         ),
     ] = None,
+    offline: Annotated[
+        bool,
+        typer.Option(
+            "--offline/--no-offline",
+            help="also the whole-log estimate: past and future, located switches, θ per segment",
+        ),
+    ] = True,
 ) -> None:
     """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
     from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze, run_many
@@ -179,7 +186,7 @@ def analyze(
     paths = expand_logs(logs)
     show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES
     stage = make_stage(Console(stderr=True), quiet or not show)
-    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage)
+    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage, offline)
     if len(paths) > 1:
         doc, written = run_many(paths, config, out, opts)
         if as_json:

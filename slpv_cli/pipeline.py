@@ -182,11 +182,11 @@ def analyze(
     sig: Signals,
     gains: F64 | None = None,
     stage: Callable[[str], AbstractContextManager[None]] = _no_stage,
-    offline: bool = False,
+    offline: bool = True,
 ) -> Analysis:
     """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂. `stage(name)`
     wraps each stage (the CLI shows progress with it). `offline` adds the whole-log estimate
-    (offline/: work in progress, not yet in the outputs)."""
+    (offline/: past and future readings, located switches, per-segment θ)."""
     fi = filter_info(cfg)
     h = sig.h
     W = round(cfg.window / h)

@@ -53,6 +53,7 @@ class OfflineSegment:
     theta: F64 | None
     stderr: F64 | None
     samples: int
+    slope: F64 | None = None  # dθ per sample, when the segment was long enough to fit a drift
 
 
 @dataclass
@@ -270,7 +271,7 @@ def _resolution(
         return 0
     fact = float(math.factorial(n))
     delta = (CHI2_1_95 * fact**2 * (2 * n + 1) * h * noise_var / J**2) ** (1.0 / (2 * n + 1))
-    return math.ceil(delta / h)
+    return math.ceil(float(delta) / h)
 
 
 def _across_gap(
@@ -358,6 +359,7 @@ def _segments(
                 theta=None if fit is None else fit.theta,
                 stderr=None if fit is None else fit.stderr,
                 samples=0 if fit is None else fit.samples,
+                slope=None if fit is None else fit.slope,
             )
         )
     return out

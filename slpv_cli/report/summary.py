@@ -10,6 +10,7 @@ import polars as pl
 from slpv_cli import __version__
 from slpv_cli.pipeline import Analysis
 from slpv_cli.report.jsonsafe import json_safe as _clean
+from slpv_cli.report.offline_summary import offline_summary
 
 
 def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
@@ -74,6 +75,9 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
         "unfit_spans": [list(s) for s in a.unfit_spans[:50]],
         "warnings": a.warnings,
     }
+    offline = offline_summary(a)
+    if offline is not None:
+        summary["offline"] = offline
     if a.observer is not None:
         summary["observer"] = a.observer
     if a.accuracy is not None:
@@ -91,7 +95,8 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
 
 
 def timeseries(a: Analysis) -> pl.DataFrame:
-    """One row per grid sample: t, u, y, θ̂ (null without a valid window), η1, σ̂ (mode name)."""
+    """One row per grid sample: t, u, y, θ̂ (null without a valid window), η1, σ̂ (mode name),
+    and σ_offline (the whole-log estimate) when it was made."""
     names = a.mode_names
     cols = [
         pl.Series("t", a.signals.t),
@@ -111,4 +116,7 @@ def timeseries(a: Analysis) -> pl.DataFrame:
     lut = pl.Series("sigma_hat", [*names, None], dtype=pl.Utf8)
     idx = np.where(a.sigma >= 0, a.sigma, len(names))
     cols.append(lut.gather(idx).cast(pl.Categorical).alias("sigma_hat"))
+    if a.offline is not None:
+        idx_off = np.where(a.offline.sigma >= 0, a.offline.sigma, len(names))
+        cols.append(lut.gather(idx_off).cast(pl.Categorical).alias("sigma_offline"))
     return pl.DataFrame(cols)

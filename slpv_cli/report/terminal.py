@@ -15,10 +15,33 @@ def _f(x: Any, fmt: str = ".4g") -> str:
 
 def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> None:
     log, flt, win = s["log"], s["filter"], s["window"]
-    seg = Table(title=f"Mode segments — {log['path']}", show_lines=False)
+    off = s.get("offline")
+    if off is not None:
+        params = s["model"]["parameters"]
+        seg = Table(title=f"Mode segments (offline: past and future) — {log['path']}")
+        for col in ("#", "mode", "start [s]", "end [s]", "duration [s]", "θ ± stderr"):
+            seg.add_column(col, justify="left" if col in ("mode", "θ ± stderr") else "right")
+        rows = off["segments"][:40]
+        for i, g in enumerate(rows):
+            th, se = g["theta"], g["theta_stderr"]
+            theta = "—" if th is None else ", ".join(f"{p} {th[p]:.3g}±{se[p]:.2g}" for p in params)
+            seg.add_row(
+                str(i),
+                g["mode"],
+                _f(g["start"], ".3f"),
+                _f(g["end"], ".3f"),
+                _f(g["end"] - g["start"], ".3f"),
+                theta,
+            )
+        if len(off["segments"]) > len(rows):
+            seg.add_row("…", f"{len(off['segments']) - len(rows)} more", "", "", "", "")
+        console.print(seg)
+    seg = Table(
+        title=f"Mode segments (causal: the paper's Algorithm 1) — {log['path']}", show_lines=False
+    )
     for col in ("#", "mode", "start [s]", "end [s]", "duration [s]"):
         seg.add_column(col, justify="right" if col != "mode" else "left")
-    shown = s["segments"][:40]
+    shown = s["segments"][: 40 if off is None else 12]
     for i, g in enumerate(shown):
         seg.add_row(
             str(i),
@@ -69,6 +92,20 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
                 "detection delay",
                 f"max {_f(max(delays) if delays else None, '.3f')} s, "
                 f"{missed} of {len(tr['switches'])} switches missed",
+            )
+    if off is not None:
+        ot = off["time_fraction"]
+        key.add_row(
+            "offline",
+            f"{len(off['switches'])} switches located; undecided {100 * ot['undecided']:.1f} %,"
+            f" gaps {100 * ot['gaps']:.1f} %",
+        )
+        if off.get("accuracy") is not None:
+            key.add_row(
+                "offline accuracy",
+                f"{100 * off['accuracy']:.2f} % of all samples outside gaps; switch location "
+                f"error mean {_f(off['mean_abs_error'], '.3f')} s, max "
+                f"{_f(off['max_abs_error'], '.3f')} s",
             )
     console.print(key)
     for w in s["warnings"]:
