@@ -55,6 +55,36 @@ def sample_indices(n: int, h: float, max_rate: float) -> npt.NDArray[np.intp]:
     return np.arange(0, n, stride)
 
 
+def _add_offline(
+    add: Any, a: Analysis, idx: npt.NDArray[np.intp], stamps_all: Any, modes: list[str]
+) -> None:
+    """/slpv/mode_offline: σ_offline at the sampled rows and at every change, with its offline
+    segment index (summary.json offline.segments) and whether the sample lies inside a located
+    switch's uncertainty interval."""
+    off = a.offline
+    assert off is not None
+    sigma = off.sigma.astype(np.int64)
+    change = np.flatnonzero(np.diff(sigma)) + 1
+    midx = np.union1d(idx, change)
+    starts = np.array([s.start for s in off.segments], dtype=np.int64)
+    seg = np.searchsorted(starts, midx, side="right") - 1
+    near = np.zeros(sigma.size, dtype=bool)
+    for sw in off.switches:  # loop over switches, not samples
+        near[sw.lo : sw.hi + 1] = True
+    pays = []
+    for k, sg in zip(midx.tolist(), seg.tolist(), strict=True):  # messages, ≤ 100 Hz
+        m = int(sigma[k])
+        body = {
+            "mode": modes[m] if m >= 0 else None,
+            "segment": int(sg) if m >= 0 and sg >= 0 else None,
+            "in_switch_interval": bool(near[k]),
+        }
+        pays.append(json.dumps(body).encode())
+    props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
+             "in_switch_interval": {"type": "boolean"}}  # fmt: skip
+    add("/slpv/mode_offline", "slpv.ModeOffline", props, stamps_all[midx], pays)
+
+
 def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0) -> int:
     """Write the annotated MCAP; returns the number of messages."""
     sig = a.signals
@@ -113,5 +143,7 @@ def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0) -> int:
     props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
              "status": {"type": "string"}}  # fmt: skip
     add("/slpv/mode", "slpv.Mode", props, stamps_all[midx], pays)
+    if a.offline is not None:
+        _add_offline(add, a, idx, stamps_all, modes)
     w.write(path)
     return total
