@@ -282,6 +282,9 @@ def fig_theta(c: _Ctx) -> tuple[str, str]:
         items.append(LegendItem(f"Ω{nm}", col, "rect", 0.38))
         items.append(LegendItem(f"Ω{nm}δ (inflated by δ)", col, "rect", 0.13))
     items.append(LegendItem("θ̂ (min/max per pixel)", plots.INK))
+    segs = c.s.get("offline", {}).get("segments", [])
+    if segs:
+        items.append(LegendItem("θ per offline segment ± 2 stderr", "#555555", "rect", 0.45))
     if c.truth is not None:
         items.append(LegendItem("top strip and background: true mode", "#999999", "rect", 0.5))
     top = c.legend_y(svg, items) + 4
@@ -302,6 +305,20 @@ def fig_theta(c: _Ctx) -> tuple[str, str]:
             svg.add(plots.band_rect(fr, lo, hi, col, 0.36, clip, stroke=col))
         plots.axes(svg, fr, f"{p} [{param_unit(p, c.n)}]", "time [s]" if i == r - 1 else None)
         svg.add(plots.line_path(fr, tt, vv, plots.INK, 1.0, clip))
+        for seg in segs:  # the offline refit: a bar per segment, ±2 standard errors around it
+            if seg["theta"] is None:
+                continue
+            k = c.names.index(seg["mode"]) if seg["mode"] in c.names else 0
+            v, e = float(seg["theta"][p]), 2.0 * float(seg["theta_stderr"][p])
+            xa, xb = fr.px(float(seg["start"])), fr.px(float(seg["end"]))
+            ya, yb = fr.py(v + e), fr.py(v - e)
+            svg.add(
+                f'<rect x="{xa:.1f}" y="{ya:.1f}" width="{max(xb - xa, 1.0):.1f}" '
+                f'height="{max(yb - ya, 1.0):.1f}" fill="{plots.mode_colour(k)}" '
+                f'fill-opacity="0.35" clip-path="url(#{clip})"/>'
+                f'<path d="M{xa:.1f} {fr.py(v):.1f}H{xb:.1f}" stroke="{plots.mode_colour(k)}" '
+                f'stroke-width="2.4" clip-path="url(#{clip})"/>'
+            )
     svg.height = top + r * (ph + gap) - gap + 46
     note = (
         f" Values of θ̂ beyond the axis of {', '.join(clipped_any)} are clipped at its edge."
@@ -318,6 +335,12 @@ def fig_theta(c: _Ctx) -> tuple[str, str]:
             else ""
         )
         + ". θ̂ is absent where no trusted window exists (start, gaps, poor excitation)."
+        + (
+            " The coloured bars are θ refitted on each offline segment (its average when θ "
+            "drifts), ± 2 standard errors."
+            if segs
+            else ""
+        )
         + note
     )
     return svg.render(), cap
@@ -418,7 +441,11 @@ def fig_modes(c: _Ctx) -> tuple[str, str]:
     lanes: list[tuple[str, str, float]] = []
     if c.truth is not None:
         lanes.append(("true σ", "truth", 26.0))
-    lanes.append(("σ̂", "sigma", 26.0))
+    off = c.s.get("offline")
+    if a.offline is not None and off is not None:
+        lanes.append(("σ offline", "offline", 26.0))
+        lanes.append(("located", "located", 14.0))
+    lanes.append(("σ̂ causal" if off is not None else "σ̂", "sigma", 26.0))
     switches = c.s.get("truth", {}).get("switches", []) if c.truth is not None else []
     if switches:
         lanes.append(("", "delays", 22.0))
@@ -475,6 +502,17 @@ def fig_modes(c: _Ctx) -> tuple[str, str]:
     if c.truth is not None:
         category_lane(c.truth, "truth")
     category_lane(a.sigma, "sigma")
+    if a.offline is not None and off is not None:
+        category_lane(a.offline.sigma, "offline")
+        ly, lh = rows["located"]
+        lo_t = [float(w["interval"][0]) for w in off["switches"]]
+        hi_t = [float(w["interval"][1]) for w in off["switches"]]
+        svg.add(plots.span_rects(fr, lo_t, hi_t, ly + 2, lh - 4, "#7A7A7A", 0.55, min_px=2.0))
+        ticks = "".join(
+            f"M{fr.px(float(w['time'])):.1f} {ly:.1f}v{lh:.1f}" for w in off["switches"]
+        )
+        if ticks:
+            svg.add(f'<path d="{ticks}" stroke="{plots.INK}" stroke-width="1.6" fill="none"/>')
     masks = {
         "ambiguous": a.candidate == -2,
         "unfit": a.candidate == -1,
@@ -537,10 +575,23 @@ def fig_modes(c: _Ctx) -> tuple[str, str]:
         f"pixel. Undecided {pct(tf['undecided'])}, ambiguous {pct(tf['ambiguous'])}, unfit "
         f"{pct(tf['unfit'])} of the time."
     )
+    if off is not None:
+        ot = off["time_fraction"]
+        cap += (
+            " <b>σ offline</b> uses the whole log (past and future windows, each switch located "
+            "by two-sided fits); <b>located</b>: each located switch (black tick) with the span "
+            f"where it may be given the noise (grey). Offline undecided {pct(ot['undecided'])}"
+            + (
+                f", accuracy {pct(off['accuracy'])} of all samples outside gaps"
+                if off.get("accuracy") is not None
+                else ""
+            )
+            + ". σ̂ causal is the paper's online reading."
+        )
     if switches:
         cap += (
             " Dashed lines: true switches; arrows: detection delay (from the switch to the "
-            "first sample where σ̂ equals the new mode)."
+            "first sample where σ̂ causal equals the new mode)."
         )
     return svg.render(), cap
 
@@ -817,9 +868,55 @@ def segments_section(s: dict[str, Any], names: list[str]) -> str:
             f"{len(unfit)} in summary.json): {shown}</p>"
         )
     return (
-        f"<h2 id='segments'>Mode segments ({len(segs)}, {s['switch_count']} switches)</h2>"
+        offline_segments_section(s, names)
+        + f"<h2 id='segments'>Mode segments, causal ({len(segs)}, {s['switch_count']} switches)"
+        "</h2>"
         f"<div class='cols'><div>{seg_table}</div><div><h3>Time fractions</h3>"
         f"{_kv(frac_rows)}</div></div>{spans}"
+    )
+
+
+def offline_segments_section(s: dict[str, Any], names: list[str]) -> str:
+    """The offline segments (whole log) with θ ± standard error, and the located switches."""
+    off = s.get("offline")
+    if off is None:
+        return ""
+    params = s["model"]["parameters"]
+    index = {nm: k for k, nm in enumerate(names)}
+    head = "".join(f"<th class='n'>{esc(p)}</th>" for p in params)
+    rows = []
+    for i, g in enumerate(off["segments"][:MAX_SEGMENT_ROWS]):
+        th, se = g["theta"], g["theta_stderr"]
+        cells = (
+            "".join(f"<td class='n'>{num(th[p], '.4g')} ± {num(se[p], '.2g')}</td>" for p in params)
+            if th is not None
+            else f"<td colspan='{len(params)}'>too short to refit</td>"
+        )
+        rows.append(
+            f"<tr><td class='n'>{i}</td><td>{swatch(index.get(g['mode'], -1))}"
+            f"{esc(g['mode'])}</td>{td(g['start'], '.6g')}{td(g['end'], '.6g')}{cells}</tr>"
+        )
+    more = len(off["segments"]) - MAX_SEGMENT_ROWS
+    if more > 0:
+        rows.append(
+            f"<tr class='more'><td colspan='{4 + len(params)}'>… {more} more (all in "
+            "segments.csv)</td></tr>"
+        )
+    sw_rows = [
+        f"<tr><td>{esc(w['from'])} → {esc(w['to'])}</td>{td(w['time'], '.6g')}"
+        f"<td class='n'>{num(w['interval'][0], '.6g')} – {num(w['interval'][1], '.6g')}</td>"
+        f"<td>{esc(w['method'])}</td></tr>"
+        for w in off["switches"][:MAX_SEGMENT_ROWS]
+    ]
+    return (
+        f"<h2 id='offline'>Mode segments, offline ({len(off['segments'])} segments, "
+        f"{len(off['switches'])} switches)</h2>"
+        "<p class='note'>From the whole log: past and future readings, each switch located "
+        "between them; θ refitted on each segment (± standard error).</p>"
+        "<table><tr><th class='n'>#</th><th>mode</th><th class='n'>start [s]</th>"
+        f"<th class='n'>end [s]</th>{head}</tr>" + "".join(rows) + "</table>"
+        "<h3>Located switches</h3><table><tr><th>switch</th><th class='n'>time [s]</th>"
+        "<th class='n'>interval [s]</th><th>how</th></tr>" + "".join(sw_rows) + "</table>"
     )
 
 
