@@ -16,7 +16,7 @@ import numpy.typing as npt
 from slpv_cli.errors import ConfigError
 from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
 
-Discretization = Literal["euler", "zoh", "foh"]
+Discretization = Literal["auto", "euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]
 
 
@@ -238,7 +238,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
     filt = FilterConfig(
         cutoff=flt.get("cutoff"),
         lambdas=lambdas,
-        discretization=flt.get("discretization", "foh"),
+        discretization=flt.get("discretization", "auto"),
         order=p,
     )
     if np.any(filter_poles(filt.resolved).real >= 0):

@@ -26,6 +26,7 @@ from slpv_cli.draft.tuning import (
     window_start,
 )
 from slpv_cli.errors import ConfigError, DataError, LogError, SlpvError
+from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.io.atomic import check_writable, write_text
 from slpv_cli.io.grid import max_gap_text, to_grid
 from slpv_cli.io.read_log import inspect_log, read_log
@@ -178,8 +179,11 @@ def draft(log: Path, opts: InitOptions) -> Draft:
         t_win = _r(max(1.5 * xi, 2 * r * h), 4)
     else:
         t_win = min(t_win, ceiling)
+        disc = str(base.filter.discretization)
+        if disc == "auto":
+            disc, _ = choose_discretization(lambdas, h, n)
         while True:
-            tr = trial(sig.y, sig.u, sig.missing, h, lambdas, base.filter.discretization, n, m,
+            tr = trial(sig.y, sig.u, sig.missing, h, lambdas, disc, n, m,
                        t_win, xi, base.min_excitation, base.max_condition)  # fmt: skip
             tried.append(tr)
             if tr.fraction >= MIN_EXCITED or t_win >= ceiling:

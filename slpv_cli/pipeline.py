@@ -18,6 +18,7 @@ import polars as pl
 from slpv_cli.config import Config
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
+from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.ident.kernels import box_candidates
 from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
@@ -39,6 +40,7 @@ class FilterInfo:
     lambdas: F64
     cutoff: float | None
     discretization: str
+    discretization_rule: str
     xi: float
     xi_source: str
     f_l1: float
@@ -73,14 +75,19 @@ class Analysis:
         return [b.name for b in self.config.modes]
 
 
-def filter_info(cfg: Config) -> FilterInfo:
-    """λ, ξ (validated against T by the config) and the impulse-response norms ‖f‖1, sup|f|."""
+def filter_info(cfg: Config, h: float | None = None) -> FilterInfo:
+    """λ, ξ (validated against T by the config), the impulse-response norms ‖f‖1, sup|f| and
+    the discretization (`auto` resolved for the sample time h: ident/discretization_rule.py)."""
     lambdas = cfg.filter.resolved
     f_l1, f_sup = impulse_norms(lambdas)
+    disc, rule = str(cfg.filter.discretization), "config"
+    if disc == "auto" and h is not None:
+        disc, rule = choose_discretization(lambdas, h, cfg.n)
     return FilterInfo(
         lambdas=lambdas,
         cutoff=cfg.filter.cutoff,
-        discretization=cfg.filter.discretization,
+        discretization=disc,
+        discretization_rule=rule,
         xi=cfg.xi,
         xi_source="config" if cfg.transient else "4 / min|Re pole|",
         f_l1=f_l1,
@@ -187,7 +194,7 @@ def analyze(
     """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂. `stage(name)`
     wraps each stage (the CLI shows progress with it). `offline` adds the whole-log estimate
     (offline/: past and future readings, located switches, per-segment θ)."""
-    fi = filter_info(cfg)
+    fi = filter_info(cfg, sig.h)
     h = sig.h
     W = round(cfg.window / h)
     Xi = math.ceil(fi.xi / h)

@@ -122,6 +122,9 @@ def offline_estimate(
     noise = regressor_noise(
         exact, lambdas, n, m, noise_variance(y, missing), noise_variance(u, missing)
     )
+    # the refits use the configured discretization, the windows' own
+    Zc = Z if exact is filt else np.ascontiguousarray(np.column_stack([psi, Y]))
+    gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
     min_len = max(4 * (r + p), width // 5)
     sigma = np.full(N, -1, dtype=np.int16)
     switches: list[Switch] = []
@@ -178,13 +181,40 @@ def offline_estimate(
             sigma[pb.start : loc.index] = old_m
         else:  # in the tail of the earlier piece
             sigma[loc.index : pa.end] = new_m
+    # the log's first and last T + ξ: one side's reading alone, held from further in — a switch
+    # there is found by the change-point fit, the mode beyond it by which mode's typical θ
+    # (the median of the future windows it holds) fits that short span best
+    typical = [
+        np.median(future.theta[cand_b == k], axis=0) if np.any(cand_b == k) else None
+        for k in range(lo_box.shape[0])
+    ]
+    if done:
+        short = max(8 * (r + p), width // 20)
+        oe = (y, u, h, n, m, noise.var_y)
+        first, cuts0 = done[0]
+        last, cuts1 = done[-1]
+        edges = [
+            ("head", (first.start, min(cuts0[1], first.start + reach)), first.modes[0]),
+            ("tail", (max(cuts1[-2], last.end - reach), last.end), last.modes[-1]),
+        ]
+        for side, (a_, b_), known in edges:  # two edges
+            if _across_gap(Z, g, (a_, a_), (a_, b_), short) is None:
+                continue
+            loc = _locate(
+                Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe
+            )
+            part = (a_, loc.index) if side == "head" else (loc.index, b_)
+            other = _best_mode(Zc, gc, missing, part, typical, known)
+            if other is None:
+                continue  # no other mode fits the edge clearly better: keep the reading
+            sigma[part[0] : part[1]] = other
+            old_m, new_m = (other, known) if side == "head" else (known, other)
+            switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
     switches.sort(key=lambda sw: sw.index)
     undecided = (f < 0) & (b < 0) & ~missing
     sigma[undecided | missing] = -1
     if undecided.any():
         notes.append("neither side decided")
-    Zc = np.ascontiguousarray(np.column_stack([psi, Y]))
-    gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
     segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width)
     return Offline(
         sigma=sigma,
@@ -272,6 +302,52 @@ def _resolution(
     fact = float(math.factorial(n))
     delta = (CHI2_1_95 * fact**2 * (2 * n + 1) * h * noise_var / J**2) ** (1.0 / (2 * n + 1))
     return math.ceil(float(delta) / h)
+
+
+def _best_mode(
+    Z: F64,
+    g: F64,
+    missing: B8,
+    part: tuple[int, int],
+    typical: list[F64 | None],
+    known: int,
+) -> int | None:
+    """The mode whose typical θ leaves the smallest residual of eq. (5) on `part` (free
+    responses anchored at its start), if it is not `known` and beats it by the BIC penalty."""
+    spans = _spans_without(missing, *part)
+    if not spans:
+        return None
+    r = Z.shape[1] - 1
+    rss = []
+    for th in typical:  # one per mode
+        if th is None:
+            rss.append(math.inf)
+            continue
+        total = 0.0
+        for a_, b_ in spans:
+            e = _residual_fixed(Z, g, a_, b_, th)
+            total += float(e @ e)
+        rss.append(total)
+    best = int(np.argmin(rss))
+    M = sum(b_ - a_ for a_, b_ in spans)
+    if best == known or not math.isfinite(rss[best]) or 2 * r >= M:
+        return None
+    var = rss[best] / max(1, M - g.shape[1] * len(spans))
+    if rss[known] - rss[best] <= r * math.log(M) * var:
+        return None
+    return best
+
+
+def _residual_fixed(Z: F64, g: F64, a: int, b: int, theta: F64) -> F64:
+    """Y - θΨ on [a, b) with the free responses anchored at a projected out."""
+    z = Z[a:b]
+    r = Z.shape[1] - 1
+    e = z[:, r] - z[:, :r] @ theta
+    k = min(b - a, g.shape[0])
+    coef, *_ = np.linalg.lstsq(g[:k], e[:k], rcond=None)
+    e = e.copy()
+    e[:k] -= g[:k] @ coef
+    return np.asarray(e, dtype=np.float64)
 
 
 def _across_gap(

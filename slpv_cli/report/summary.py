@@ -49,6 +49,7 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
             "cutoff": fi.cutoff,
             "order": int(fi.lambdas.size),
             "discretization": fi.discretization,
+            "discretization_rule": fi.discretization_rule,
             "xi": fi.xi,
             "xi_source": fi.xi_source,
             "f_l1": fi.f_l1,

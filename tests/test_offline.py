@@ -1,0 +1,236 @@
+"""The offline estimate (past and future) against simulated truth: the paper's system at its
+noise, an n = 2, m = 1 system with three modes, a jittered log with drops and short gaps, a dwell
+shorter than T, switches in the first and last T of the log; and the change-point fit against a
+slow per-split least squares."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import THREE_MODE_BOXES, THREE_MODE_SIM, make_config, signals_of, sim_columns
+
+from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor
+from slpv_cli.offline.freeresp import free_response_basis
+from slpv_cli.offline.locate import free_split_costs
+from slpv_cli.pipeline import Analysis, analyze
+
+PAPER_NOISE = 0.05477  # variance 0.003
+
+
+def _paper_doc(
+    base: dict[str, Any], schedule: list[tuple[float, str]], **sim: Any
+) -> dict[str, Any]:
+    doc = copy.deepcopy(base)
+    doc.pop("observer", None)
+    doc["bound"] = {"method": "fixed", "delta": 2.0}
+    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
+    doc["simulation"] |= {
+        "duration": 100.0,
+        "output_noise_std": PAPER_NOISE,
+        "schedule": [{"start": s, "mode": m} for s, m in schedule],
+        **sim,
+    }
+    return doc
+
+
+def _run(doc: dict[str, Any]) -> tuple[dict[str, np.ndarray], Analysis]:
+    cols = sim_columns(doc)
+    cfg = make_config({k: v for k, v in doc.items() if k != "simulation"})
+    return cols, analyze(cfg, signals_of(cols, cfg))
+
+
+def _true_switches(a: Analysis) -> list[float]:
+    assert a.signals.truth is not None
+    lab = a.signals.truth.to_numpy()
+    k = np.flatnonzero(lab[1:] != lab[:-1]) + 1
+    return [float(a.signals.t[i]) for i in k]
+
+
+PAPER_SCHEDULE = [(0.0, "1"), (14.3, "2"), (31.0, "1"), (43.7, "2"), (62.2, "1"), (80.5, "2")]
+
+
+@pytest.fixture(scope="module")
+def paper_run(paper_doc_base: dict[str, Any]) -> tuple[dict[str, np.ndarray], Analysis]:
+    return _run(_paper_doc(paper_doc_base, PAPER_SCHEDULE, seed=31))
+
+
+def test_paper_system_at_its_noise(paper_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
+    _, a = paper_run
+    assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
+    tr = a.offline_truth
+    sw = tr["switches"]
+    # every switch found, none invented, each with the right modes
+    assert not sw["missed"] and not sw["invented"]
+    assert len(sw["matched"]) == len(PAPER_SCHEDULE) - 1
+    # the whole-log reading is right almost everywhere; the causal one lags every switch
+    assert tr["accuracy"] >= 0.975
+    assert tr["accuracy"] > a.accuracy.accuracy_all + 0.1
+    # located to a few tenths of a second at this noise (the causal delays are seconds)
+    assert sw["mean_abs_error"] <= 0.4 and sw["max_abs_error"] <= 1.0
+    # nothing null outside gaps: the future side decides at the start, where the past cannot
+    assert not (a.offline.sigma < 0).any()
+
+
+def test_paper_segment_theta(paper_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
+    cols, a = paper_run
+    assert a.offline is not None
+    names = a.config.names
+    truth = np.column_stack([cols[f"theta_{p}"] for p in names])
+    a_delta = np.array([0.2, 0.2, 0.2, 0.0])  # the plant's constant uncertainty (sample toml)
+    errs = []
+    for seg in a.offline.segments:
+        assert seg.theta is not None and seg.stderr is not None
+        assert np.all(seg.stderr > 0)
+        errs.append(np.abs(seg.theta - (truth[seg.start : seg.end].mean(axis=0) + a_delta)))
+    # the sliding windows err by up to ~7 here; the per-segment fit (with θ's drift) by ≤ 3.5
+    assert np.max(errs) <= 3.5
+    windowed = np.nanmax(np.abs(a.ls.theta - truth - a_delta))
+    assert np.max(errs) < windowed
+
+
+@pytest.fixture(scope="module")
+def three_mode_run() -> tuple[dict[str, np.ndarray], Analysis]:
+    sim = {
+        "duration": 90.0,
+        "sample_time": 0.001,
+        "seed": 5,
+        "input_noise_std": PAPER_NOISE,
+        "output_noise_std": PAPER_NOISE,
+        "rho": {"amplitude": 1.0, "omega": 0.2},
+        "input": {"amplitudes": [2, 2, 2, 2], "omegas": [7, 2.3, 0.7, 0.13]},
+        "modes": [{"name": k, **v} for k, v in THREE_MODE_SIM.items()],
+        "schedule": [
+            {"start": 0.0, "mode": "slow"},
+            {"start": 11.4, "mode": "fast"},
+            {"start": 26.1, "mode": "mid"},
+            {"start": 38.9, "mode": "slow"},
+            {"start": 52.0, "mode": "mid"},
+            {"start": 66.6, "mode": "fast"},
+            {"start": 78.3, "mode": "slow"},
+        ],
+    }
+    doc = {
+        "model": {"n": 2, "m": 1},
+        "signals": {"time": "t", "u": "u", "y": "y", "truth": "sigma"},
+        "filter": {"cutoff": 9.0},
+        "identification": {"window": 4.0},
+        "bound": {"method": "fixed", "delta": 1.0},
+        "modes": [{"name": k, **v} for k, v in THREE_MODE_BOXES.items()],
+        "simulation": sim,
+    }
+    return _run(doc)
+
+
+def test_three_modes_n2_m1(three_mode_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
+    """q = 3, m > 0: a blend of slow and fast windows falls in mid's box; it must not be read
+    as a mid dwell."""
+    cols, a = three_mode_run
+    assert a.offline is not None and a.offline_truth is not None
+    tr = a.offline_truth
+    sw = tr["switches"]
+    assert not sw["missed"] and not sw["invented"]
+    assert tr["accuracy"] >= 0.99
+    assert sw["mean_abs_error"] <= 0.15 and sw["max_abs_error"] <= 0.4
+    names = a.config.names
+    truth = np.column_stack([cols[f"theta_{p}"] for p in names])
+    for seg in a.offline.segments:
+        assert seg.theta is not None
+        assert np.max(np.abs(seg.theta - truth[seg.start : seg.end].mean(axis=0))) <= 1.0
+
+
+def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
+    doc = _paper_doc(
+        paper_doc_base,
+        PAPER_SCHEDULE,
+        seed=8,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+        gaps=[[27.0, 27.026], [55.0, 55.061]],
+    )
+    _, a = _run(doc)
+    assert a.offline is not None and a.offline_truth is not None
+    sig = a.signals
+    assert len(sig.gaps) == 2
+    tr = a.offline_truth
+    assert not tr["switches"]["missed"] and not tr["switches"]["invented"]
+    assert tr["accuracy"] >= 0.97
+    # null only inside the gaps: no blind span after them (the causal reading has ≈ 6 s)
+    outside = ~sig.missing
+    assert not (a.offline.sigma[outside] < 0).any()
+    for gap in sig.gaps:
+        after = (sig.t >= gap.end) & (sig.t < gap.end + 5.0)
+        assert (a.sigma[after] < 0).mean() > 0.5  # the causal reading is blind there
+        assert (a.offline.sigma[after] >= 0).all()
+
+
+@pytest.mark.parametrize(("dwell", "resolved"), [(2.0, True), (0.4, False)])
+def test_dwell_shorter_than_the_window(
+    paper_doc_base: dict[str, Any], dwell: float, resolved: bool
+) -> None:
+    """Dwells shorter than T = 5 s: 2 s of a mode is still seen by both readings and located;
+    0.4 s cannot be told from the blend of its neighbours and is folded into the mode around
+    it — no switch is invented for it and the others stay in place."""
+    schedule = [(0.0, "1"), (20.0, "2"), (40.0, "1"), (40.0 + dwell, "2"), (60.0, "1"), (80.0, "2")]
+    _, a = _run(_paper_doc(paper_doc_base, schedule, seed=12))
+    assert a.offline is not None
+    times = [float(a.signals.t[s.index]) for s in a.offline.switches]
+    want = [20.0, 40.0, 40.0 + dwell, 60.0, 80.0] if resolved else [20.0, 60.0, 80.0]
+    assert len(times) == len(want)
+    for got, w in zip(times, want, strict=True):
+        assert abs(got - w) <= 1.0
+    if not resolved:
+        short = (a.signals.t >= 40.0) & (a.signals.t < 40.0 + dwell)
+        assert (a.offline.sigma[short] == 1).all()  # mode "2", the one around it
+
+
+def test_switches_in_the_first_and_last_window(paper_doc_base: dict[str, Any]) -> None:
+    """A switch 2.5 s before the end (T + ξ = 5.9 s: only the past reading sees it) is located.
+    One 2.5 s after the start of a plant at rest is not: the first seconds barely excite the
+    model, neither reading tells the modes apart there, and the first segment takes the mode
+    that follows (a known limit, stated in the README)."""
+    schedule = [(0.0, "2"), (2.5, "1"), (30.0, "2"), (57.5, "1")]
+    doc = _paper_doc(paper_doc_base, schedule, seed=4, duration=60.0)
+    _, a = _run(doc)
+    assert a.offline is not None and a.offline_truth is not None
+    sw = a.offline_truth["switches"]
+    assert not sw["invented"]
+    assert sw["missed"] == [pytest.approx(2.5, abs=2e-3)]
+    times = [float(a.signals.t[s.index]) for s in a.offline.switches]
+    for got, want in zip(times, [30.0, 57.5], strict=True):
+        assert abs(got - want) <= 0.6
+
+
+def test_change_point_fit_matches_a_slow_reference() -> None:
+    """free_split_costs against numpy's lstsq for each split of a small span."""
+    rng = np.random.default_rng(3)
+    N, h = 3000, 1e-3
+    t = np.arange(N) * h
+    u = np.sin(4 * t) + 0.3 * rng.standard_normal(N)
+    y = np.sin(2.2 * t) + 0.2 * np.cos(9 * t) + 0.01 * rng.standard_normal(N)
+    lam = butterworth_lambdas(3, 12.0)
+    filt = discretize(lam, h, "zoh")
+    Y, psi = filtered_regressor(y, u, lam, 3, 0, filt)
+    Z = np.column_stack([psi, Y])
+    g = free_response_basis(filt, N)
+    start, end, lo, hi = 200, 2800, 1000, 1040
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, lo, hi, end)
+    for j in (0, 13, 40):
+        tau = int(taus[j])
+        total = 0.0
+        for a_, b_, th in ((start, tau, th_l[j]), (tau, end, th_r[j])):
+            X = np.column_stack([psi[a_:b_], g[: b_ - a_]])
+            coef, *_ = np.linalg.lstsq(X, Y[a_:b_], rcond=None)
+            e = Y[a_:b_] - X @ coef
+            total += float(e @ e)
+            np.testing.assert_allclose(th, coef[:4], rtol=1e-5, atol=1e-6)
+        assert cost[j] == pytest.approx(total, rel=1e-6)
+
+
+def test_no_offline(paper_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
+    _, a = paper_run
+    b = analyze(a.config, a.signals, offline=False)
+    assert b.offline is None and b.offline_truth is None
+    np.testing.assert_array_equal(b.sigma, a.sigma)  # the causal reading is untouched
