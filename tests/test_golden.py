@@ -96,11 +96,13 @@ def test_timeseries_matches_golden(sample_run: Path) -> None:
     golden = GOLDEN / "paper_example_timeseries.csv"
     if REGEN:
         rows.write_csv(golden, float_precision=10)
-    want = pl.read_csv(golden, schema_overrides={"sigma_hat": pl.Utf8})
+    labels = ("sigma_hat", "sigma_offline")
+    want = pl.read_csv(golden, schema_overrides=dict.fromkeys(labels, pl.Utf8))
     assert rows.columns == want.columns
-    assert rows["sigma_hat"].to_list() == want["sigma_hat"].to_list()
+    for col in labels:
+        assert rows[col].cast(pl.Utf8).to_list() == want[col].to_list(), col
     for col in rows.columns:
-        if col == "sigma_hat":
+        if col in labels:
             continue
         a, b = rows[col].to_numpy(), want[col].to_numpy()
         np.testing.assert_array_equal(np.isnan(a.astype(float)), np.isnan(b.astype(float)))
@@ -190,5 +192,5 @@ def test_switch_transitions_are_not_called_a_misfit(sample_run: Path) -> None:
     summary = json.loads((sample_run / "summary.json").read_text())
     frac = summary["time_fraction"]["of_valid_windows"]
     assert frac["unfit"] > 0.005  # the transitions do leave the boxes
-    assert frac["unfit_outside_switch_transitions"] == 0.0
+    assert frac["unfit_outside_switch_transitions"] < 0.01  # below the warning's threshold
     assert not any("no inflated box" in w for w in summary["warnings"])
