@@ -97,16 +97,36 @@ def stages(log: Path, cfg_path: Path) -> None:
     t.append(time.perf_counter())
     sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap)
     t.append(time.perf_counter())
+    analyze(cfg, sig, offline=False)
+    t.append(time.perf_counter())
     a = analyze(cfg, sig)
     t.append(time.perf_counter())
     build_summary(a, str(log))
     timeseries(a).write_parquet(OUT / "ts.parquet")
     t.append(time.perf_counter())
-    names = ["read CSV", "grid", "filter+LS+delta+Algorithm 1", "summary+parquet"]
+    names = [
+        "read CSV",
+        "grid",
+        "filter+LS+delta+Algorithm 1 (causal)",
+        "the same + offline estimate",
+        "summary+parquet",
+    ]
     for name, a0, a1 in zip(names, t[:-1], t[1:], strict=True):
         print(f"  {name:<30s} {a1 - a0:6.2f} s")
+    causal, both = t[3] - t[2], t[4] - t[3]
+    print(
+        f"  offline estimate adds {both - causal:.2f} s = {(both - causal) / causal:.2f}x the "
+        "causal analysis"
+    )
     if a.accuracy is not None:
-        print(f"  accuracy outside settle: {100 * a.accuracy.accuracy:.3f} %")
+        print(f"  causal accuracy outside settle: {100 * a.accuracy.accuracy:.3f} %")
+    if a.offline_truth is not None:
+        sw = a.offline_truth["switches"]
+        print(
+            f"  offline accuracy (all samples outside gaps): "
+            f"{100 * a.offline_truth['accuracy']:.3f} %, switch location error mean "
+            f"{sw['mean_abs_error']:.3f} s, max {sw['max_abs_error']:.3f} s"
+        )
 
 
 def slow_baseline(log: Path, cfg_path: Path, seconds: float = 20.0) -> None:
@@ -119,7 +139,7 @@ def slow_baseline(log: Path, cfg_path: Path, seconds: float = 20.0) -> None:
 
     cfg = load_config(cfg_path)
     sig = to_grid(read_csv(log, cfg.signals), None, None)
-    fi = filter_info(cfg)
+    fi = filter_info(cfg, float(np.median(np.diff(read_csv(log, cfg.signals).t[:1000]))))
     h = sig.h
     n_slice = int(seconds / h)
     Y, psi = filtered_regressor(
@@ -150,10 +170,15 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     args = ap.parse_args()
     log, cfg = make_log(args.hours)
+    wall_c, peak_c = run_cli(log, cfg, extra=("--no-report", "--no-offline"))
+    print(
+        f"slpv analyze --no-report --no-offline, {args.hours:g} h at 1 kHz: {wall_c:.2f} s "
+        f"wall, peak RSS {peak_c:.0f} MB"
+    )
     wall, peak = run_cli(log, cfg, extra=("--no-report",))
     print(
-        f"slpv analyze --no-report, {args.hours:g} h at 1 kHz: {wall:.2f} s wall, "
-        f"peak RSS {peak:.0f} MB"
+        f"slpv analyze --no-report (with the offline estimate): {wall:.2f} s wall "
+        f"(+{wall - wall_c:.2f} s), peak RSS {peak:.0f} MB"
     )
     wall_r, peak_r = run_cli(log, cfg)
     print(

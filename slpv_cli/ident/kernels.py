@@ -376,6 +376,7 @@ def _future_ls(
     AdT: F64,
     AdT_W: F64,
     G_inv: F64,
+    every: int,
     theta: F64,
     eta: F64,
 ) -> None:  # pragma: no cover - compiled
@@ -437,7 +438,7 @@ def _future_ls(
                         for c in range(r):
                             S[i, c] += psi[j_in, i] * psi[j_in, c]
                         S[i, r] += psi[j_in, i] * Y[j_in]
-            if not usable[a]:
+            if not usable[a] or a % every != 0:
                 continue
             i0 = a - s0
             iw = a + width - s0
@@ -497,11 +498,13 @@ def future_ls(
     block: int,
     stride: int,
     Ad: F64,
+    every: int = 1,
 ) -> tuple[F64, F64]:
     """θ̂ (N, r) and [η1, η2] (N, 2) of every window [a, a + width) starting at a usable row, with
     the filter's p free responses e_0ᵀ Ad^j e_l anchored at a eliminated (Schur complement), so
     θ̂(a) depends on the data from a on only. The free-response correlations come from the
-    backward recursion R(a) = e_0 z(a)ᵀ + Adᵀ R(a + 1): C(a) = R(a) - (Adᵀ)^W R(a + W)."""
+    backward recursion R(a) = e_0 z(a)ᵀ + Adᵀ R(a + 1): C(a) = R(a) - (Adᵀ)^W R(a + W).
+    With `every` > 1 only the starts a ≡ 0 (mod every) are solved (NaN elsewhere)."""
     N, r = psi.shape
     p = Ad.shape[0]
     AdT = np.ascontiguousarray(Ad.T)
@@ -535,7 +538,33 @@ def future_ls(
         AdT,
         AdT_W,
         G_inv,
+        int(every),
         theta,
         eta,
     )
     return theta, eta
+
+
+@njit(cache=True)
+def _reverse_correlation(AdT: F64, z: F64) -> F64:  # pragma: no cover - compiled
+    M, k = z.shape
+    p = AdT.shape[0]
+    R = np.zeros((M + 1, p, k))
+    for i in range(M - 1, -1, -1):
+        for li in range(p):
+            for c in range(k):
+                acc = 0.0
+                for q in range(p):
+                    acc += AdT[li, q] * R[i + 1, q, c]
+                R[i, li, c] = acc
+        for c in range(k):
+            R[i, 0, c] += z[i, c]
+    return R[:M]
+
+
+def reverse_correlation(Ad: F64, z: F64) -> F64:
+    """C(i) = Σ_{j < M - i} g(j) z(i + j)ᵀ for every i, g(j) = (Adᵀ)^j e_0 (the filter's free
+    responses, component l = e_0ᵀ Ad^j e_l): by C(i) = e_0 z(i)ᵀ + Adᵀ C(i + 1). (M, p, k)."""
+    zz = np.ascontiguousarray(z if z.ndim == 2 else z[:, None], dtype=np.float64)
+    result: F64 = _reverse_correlation(np.ascontiguousarray(Ad.T), zz)
+    return result

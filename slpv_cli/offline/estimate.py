@@ -14,6 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -21,7 +22,7 @@ import numpy.typing as npt
 from slpv_cli.ident.kernels import box_candidates
 from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
-from slpv_cli.ident.windowed_ls import WindowedLS
+from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.modes.algorithm1 import classify
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
@@ -29,6 +30,7 @@ from slpv_cli.offline.future import future_windows
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs, locate_switch
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import refit_segment
+from slpv_cli.offline.stacked import Stacked
 
 F64 = npt.NDArray[np.float64]
 I16 = npt.NDArray[np.int16]
@@ -60,11 +62,56 @@ class OfflineSegment:
 class Offline:
     sigma: I16  # per sample, -1: null
     sigma_future: I16  # the future-side reading (Algorithm 1 backwards on [t, t + T))
-    future: WindowedLS
     switches: list[Switch]
     segments: list[OfflineSegment]
     undecided: B8  # outside gaps, neither side decided
     notes: list[str] = field(default_factory=list)
+
+
+class _LocalFilter:
+    """The exact (FOH) filtered regressors, made for a region when asked (`around`)."""
+
+    def __init__(
+        self,
+        y: F64,
+        u: F64,
+        lambdas: F64,
+        n: int,
+        m: int,
+        filt: DiscreteFilter,
+        whole: tuple[F64, F64] | None,
+    ) -> None:
+        self.y, self.u, self.lambdas, self.n, self.m, self.filt = y, u, lambdas, n, m, filt
+        self.whole = whole  # the log's own, when its discretization already is the exact one
+        self.shape = (int(y.size), n + m + 2)
+
+    def around(self, a: int, b: int) -> Stacked | _Shifted:
+        if self.whole is not None:
+            return Stacked(*self.whole)
+        a0, b0 = max(0, a - 1), min(self.y.size, b + 1)
+        Yl, psil = filtered_regressor(
+            self.y[a0:b0], self.u[a0:b0], self.lambdas, self.n, self.m, self.filt
+        )
+        return _Shifted(Stacked(psil, Yl), a0, self.shape)
+
+
+class _Shifted:
+    """A Stacked view of [a0, a0 + len) indexed in the log's sample numbers."""
+
+    def __init__(self, z: Stacked, a0: int, shape: tuple[int, int]) -> None:
+        self.z, self.a0, self.shape = z, a0, shape
+
+    def __getitem__(self, key: Any) -> F64:
+        if isinstance(key, tuple):
+            rows, cols = key
+            return np.asarray(self[rows][..., cols], dtype=np.float64)
+        if isinstance(key, (int, np.integer)):
+            return self.z[int(key) - self.a0]
+        start = 0 if key.start is None else key.start
+        stop = self.shape[0] if key.stop is None else key.stop
+        if start < self.a0 or stop > self.a0 + self.z.shape[0]:
+            raise IndexError(f"rows {start}:{stop} outside the filtered region")
+        return self.z[start - self.a0 : stop - self.a0]
 
 
 def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
@@ -103,28 +150,38 @@ def offline_estimate(
     N = y.size
     r = n + m + 1
     p = len(lambdas)
-    future = future_windows(Y, psi, missing, filt, width, min_excitation, max_condition)
-    cand_b = box_candidates(future.theta, lo_box, hi_box, future.valid)
-    sigma_b = classify(cand_b[::-1].copy(), confirm)[::-1].copy()
+    # the future reading only brackets the switches (they are located on the samples): one
+    # window every `every` starts, held over the starts in between
+    every = eta_stride(width)
+    future = future_windows(Y, psi, missing, filt, width, min_excitation, max_condition, every)
+    rows = np.arange(0, N, every)
+    cand_s = box_candidates(future.theta[rows], lo_box, hi_box, future.valid[rows])
+    sigma_s = classify(cand_s[::-1].copy(), confirm)[::-1]
+    # a sample takes the reading of the next solved start (the future side looks forward)
+    nxt = np.minimum((np.arange(N) + every - 1) // every, rows.size - 1)
+    sigma_b = sigma_s[nxt].astype(np.int16)
+    typical = [  # each mode's typical θ: the median of the future windows it alone holds
+        np.median(future.theta[rows][cand_s == k], axis=0) if np.any(cand_s == k) else None
+        for k in range(lo_box.shape[0])
+    ]
+    del future
     f = np.where(missing, -1, sigma_past).astype(np.int16)
     b = np.where(missing, -1, sigma_b).astype(np.int16)
     reach = width + transient
-    # locating and refitting use the exact first-order hold, whatever the classification used:
-    # its regression is exact on noise-free data (ZOH's half-sample lag moves a located switch
-    # by 0.1–0.3 s on the paper's system)
+    # locating uses the exact first-order hold, whatever the classification used: its
+    # regression is exact on noise-free data (ZOH's half-sample lag moves a located switch by
+    # 0.1–0.3 s on the paper's system); it is filtered around each switch only (the free
+    # responses absorb the state the local filter starts from)
     exact = filt if filt.method == "foh" else discretize(lambdas, h, "foh")
-    if exact is filt:
-        Yx, psix = Y, psi
-    else:
-        Yx, psix = filtered_regressor(y, u, lambdas, n, m, exact)
-    Z = np.ascontiguousarray(np.column_stack([psix, Yx]))
+    local = _LocalFilter(y, u, lambdas, n, m, exact, None if exact is not filt else (psi, Y))
     g = free_response_basis(exact, max(width, 10 * transient))
     noise = regressor_noise(
         exact, lambdas, n, m, noise_variance(y, missing), noise_variance(u, missing)
     )
-    # the refits use the configured discretization, the windows' own
-    Zc = Z if exact is filt else np.ascontiguousarray(np.column_stack([psi, Y]))
+    # the refits and the model comparisons use the configured discretization, the windows' own
+    Zc = Stacked(psi, Y)
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
+    Z = local
     min_len = max(4 * (r + p), width // 5)
     sigma = np.full(N, -1, dtype=np.int16)
     switches: list[Switch] = []
@@ -151,6 +208,7 @@ def offline_estimate(
                 min_len,
                 transient,
                 (y, u, h, n, m, noise.var_y),
+                Ad=exact.Ad,
             )
             idx = min(max(loc.index, left + 1), plan.end - 1)
             switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
@@ -169,25 +227,23 @@ def offline_estimate(
         tail = (max(ca[-2], pa.end - reach), pa.end)
         head = (pb.start, min(cb[1], pb.start + reach))
         short = max(8 * (r + p), width // 20)
-        where = _across_gap(Z, g, tail, head, short)
+        where = _across_gap(Zc, gc, tail, head, short, filt.Ad)
         if where is None:
             switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
             continue
         a_, b_ = where
         oe = (y, u, h, n, m, noise.var_y)
-        loc = _locate(Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe)
+        loc = _locate(
+            Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe, Ad=exact.Ad
+        )
         switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
         if a_ >= pb.start:  # in the head of the later piece
             sigma[pb.start : loc.index] = old_m
         else:  # in the tail of the earlier piece
             sigma[loc.index : pa.end] = new_m
     # the log's first and last T + ξ: one side's reading alone, held from further in — a switch
-    # there is found by the change-point fit, the mode beyond it by which mode's typical θ
-    # (the median of the future windows it holds) fits that short span best
-    typical = [
-        np.median(future.theta[cand_b == k], axis=0) if np.any(cand_b == k) else None
-        for k in range(lo_box.shape[0])
-    ]
+    # there is found by the change-point fit, the mode beyond it by which mode's typical θ fits
+    # that short span best
     if done:
         short = max(8 * (r + p), width // 20)
         oe = (y, u, h, n, m, noise.var_y)
@@ -198,10 +254,21 @@ def offline_estimate(
             ("tail", (max(cuts1[-2], last.end - reach), last.end), last.modes[-1]),
         ]
         for side, (a_, b_), known in edges:  # two edges
-            if _across_gap(Z, g, (a_, a_), (a_, b_), short) is None:
+            if _across_gap(Zc, gc, (a_, a_), (a_, b_), short, filt.Ad) is None:
                 continue
             loc = _locate(
-                Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe
+                Z,
+                g,
+                missing,
+                a_ + short,
+                b_ - short,
+                a_,
+                b_,
+                width,
+                short,
+                transient,
+                oe,
+                Ad=exact.Ad,
             )
             part = (a_, loc.index) if side == "head" else (loc.index, b_)
             other = _best_mode(Zc, gc, missing, part, typical, known)
@@ -219,7 +286,6 @@ def offline_estimate(
     return Offline(
         sigma=sigma,
         sigma_future=sigma_b.astype(np.int16),
-        future=future,
         switches=switches,
         segments=segments,
         undecided=undecided,
@@ -228,7 +294,7 @@ def offline_estimate(
 
 
 def _locate(
-    Z: F64,
+    Z: Any,
     g: F64,
     missing: B8,
     lo: int,
@@ -240,6 +306,7 @@ def _locate(
     transient: int,
     oe: tuple[F64, F64, float, int, int, float] | None = None,
     rounds: int = 2,
+    Ad: F64 | None = None,
 ) -> Located:
     """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
     from the spans of up to W on either side of the split found, split again with θ fixed,
@@ -250,10 +317,19 @@ def _locate(
     c_hi = min(hi, right - min_len)
     if c_hi < c_lo:
         return Located((lo + hi) // 2, lo, hi, "bracket")
+    if isinstance(Z, _LocalFilter):  # filtered on the region only (the free responses absorb
+        Z = Z.around(max(left, c_lo - width), min(right, c_hi + width))  # the start)
     start = max(left, c_lo - width)
     end = min(right, c_hi + width)
-    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end)
+    # coarse to fine: every `step`-th candidate, then every one around the best
+    step = max(1, (c_hi - c_lo) // 400)
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, step, Ad)
     best = int(np.argmin(cost))
+    if step > 1:
+        f_lo = max(c_lo, int(taus[best]) - 2 * step)
+        f_hi = min(c_hi, int(taus[best]) + 2 * step)
+        cost, th_l, th_r, taus = free_split_costs(Z, g, start, f_lo, f_hi, end, 1, Ad)
+        best = int(np.argmin(cost))
     estimates = [int(taus[best])]
     th_old, th_new = th_l[best], th_r[best]
     # 2. the modes' θ fixed from spans beside the split, split again
@@ -264,7 +340,7 @@ def _locate(
         if t_old is None or t_new is None:
             break
         th_old, th_new = t_old, t_new
-        loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, transient, th_old, th_new)
+        loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, th_old, th_new, Ad)
         estimates.append(loc.index)
     # 3. output error around it (output_error.py)
     if oe is not None:
@@ -289,7 +365,7 @@ def _locate(
 
 
 def _resolution(
-    Z: F64, th_old: F64, th_new: F64, tau: int, n: int, m: int, h: float, noise_var: float
+    Z: Any, th_old: F64, th_new: F64, tau: int, n: int, m: int, h: float, noise_var: float
 ) -> int:
     """Samples within which white output noise of variance σ² hides a switch whose onset is a
     jump J = (θ_new - θ_old)·φ(τ) in y⁽ⁿ⁾, i.e. J (t - τ)ⁿ / n! in y: the Δ at which the
@@ -305,7 +381,7 @@ def _resolution(
 
 
 def _best_mode(
-    Z: F64,
+    Z: Any,
     g: F64,
     missing: B8,
     part: tuple[int, int],
@@ -338,7 +414,7 @@ def _best_mode(
     return best
 
 
-def _residual_fixed(Z: F64, g: F64, a: int, b: int, theta: F64) -> F64:
+def _residual_fixed(Z: Any, g: F64, a: int, b: int, theta: F64) -> F64:
     """Y - θΨ on [a, b) with the free responses anchored at a projected out."""
     z = Z[a:b]
     r = Z.shape[1] - 1
@@ -351,7 +427,12 @@ def _residual_fixed(Z: F64, g: F64, a: int, b: int, theta: F64) -> F64:
 
 
 def _across_gap(
-    Z: F64, g: F64, tail: tuple[int, int], head: tuple[int, int], min_len: int
+    Z: Any,
+    g: F64,
+    tail: tuple[int, int],
+    head: tuple[int, int],
+    min_len: int,
+    Ad: F64 | None = None,
 ) -> tuple[int, int] | None:
     """Which span beside a gap holds the switch: the tail of the earlier piece or the head of
     the later one, the span whose change-point fit beats a single fit by more than the BIC
@@ -363,7 +444,8 @@ def _across_gap(
         M = b_ - a_
         if 4 * min_len > M:
             continue
-        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_)
+        step = max(1, (M - 2 * min_len) // 400)
+        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_, step, Ad)
         split = float(np.min(cost))
         whole = _whole_rss(Z, g, a_, b_)
         var = split / max(1, M - 2 * (r + p))
@@ -373,7 +455,7 @@ def _across_gap(
     return None if best is None else best[1]
 
 
-def _whole_rss(Z: F64, g: F64, a: int, b: int) -> float:
+def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
     """RSS of eq. (5) fitted on [a, b) with the free responses anchored at a."""
     z = Z[a:b]
     r = Z.shape[1] - 1
@@ -386,7 +468,7 @@ def _whole_rss(Z: F64, g: F64, a: int, b: int) -> float:
     return float(e @ e)
 
 
-def _side_theta(Z: F64, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
+def _side_theta(Z: Any, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
     """θ of one mode from the clean span [a, b) beside a bracket (its gap-free parts)."""
     fit = refit_segment(Z, g, _spans_without(missing, a, b), max_lag)
     return None if fit is None else fit.theta
@@ -396,7 +478,7 @@ def _segments(
     sigma: I16,
     missing: B8,
     switches: list[Switch],
-    Z: F64,
+    Z: Any,
     g: F64,
     max_lag: int,
     long: int,

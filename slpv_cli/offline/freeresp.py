@@ -20,7 +20,8 @@ F64 = npt.NDArray[np.float64]
 
 
 def free_response_basis(filt: DiscreteFilter, length: int) -> F64:
-    """(length, p): column l is g_l(j) = e_0ᵀ Ad^j e_l, scaled to unit peak."""
+    """(length, p): column l is g_l(j) = e_0ᵀ Ad^j e_l (the basis `reverse_correlation` of
+    ident/kernels.py recurses on; the fits normalize their Gram matrices themselves)."""
     p = filt.Ad.shape[0]
     impulse = np.zeros(length + 1)
     impulse[0] = 1.0
@@ -30,7 +31,5 @@ def free_response_basis(filt: DiscreteFilter, length: int) -> F64:
         e = np.zeros(p)
         e[li] = 1.0
         states = lti_states(filt.Ad, e, zero, impulse)  # states[j + 1] = Ad^j e_li
-        g = states[1:, 0]
-        peak = float(np.max(np.abs(g)))
-        cols.append(g / peak if peak > 0 else g)
+        cols.append(states[1:, 0])
     return np.ascontiguousarray(np.column_stack(cols))

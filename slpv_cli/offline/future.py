@@ -30,17 +30,23 @@ def future_windows(
     width: int,
     min_excitation: float,
     max_condition: float,
+    every: int = 1,
 ) -> WindowedLS:
-    """θ̂, η1, η2 of every window [a, a + W) that holds no missing sample, indexed by its start a."""
+    """θ̂, η1, η2 of every window [a, a + W) that holds no missing sample, indexed by its start a
+    (with `every` > 1, of every `every`-th start only; the others are not valid)."""
     N = Y.size
     ends_clean = sliding_count(missing, width) == 0  # window ending at k is clean
     usable = np.zeros(N, dtype=bool)
     if width <= N:
         usable[: N - width + 1] = ends_clean[width - 1 :]
-    theta, eta = future_ls(Y, psi, width, usable, max(width, BLOCK), eta_stride(width), filt.Ad)
+    theta, eta = future_ls(
+        Y, psi, width, usable, max(width, BLOCK), eta_stride(width), filt.Ad, every
+    )
     eta1, eta2 = eta[:, 0], eta[:, 1]
     with np.errstate(invalid="ignore"):
         trusted = (eta1 > min_excitation) & (eta1 > 0) & (eta2 <= max_condition * eta1)
     valid = usable & trusted & np.all(np.isfinite(theta), axis=1)
+    if every > 1:
+        valid[np.arange(N) % every != 0] = False
     theta[~valid] = np.nan
     return WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable)

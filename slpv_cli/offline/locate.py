@@ -1,24 +1,25 @@
 """Locating a switch inside its bracket: the two modes' models fitted on either side of every
 candidate instant, with the filter's memory modelled (freeresp.py).
 
-For a candidate τ, the left span [τ - L_l, τ) and the right span [τ, τ + L_r) each get their own
-least-squares fit of eq. (5), θ and the p free-response coefficients anchored at the span's start,
-so what the filter carries across τ (the old mode's data, a gap) is absorbed and not read as the
-new mode. The cost RSS_l(τ) + RSS_r(τ) is smallest where neither span mixes two modes; every
-candidate is evaluated at once (sliding sums and FFT correlations), never in a loop over τ.
-
-The interval is the set of τ whose cost is within χ²₁(0.95) · σ̂² · κ of the minimum, σ̂² the
-residual variance at the minimum and κ the residuals' long-run variance factor (they are
-filtered noise, not white).
+For a candidate τ of a fixed span [start, end), the part [start, τ) and the part [τ, end) each
+get a least-squares fit of eq. (5) with the p free-response coefficients anchored at the part's
+start, so what the filter carries across τ (the old mode's data, a gap) is absorbed and not read
+as the new mode; θ is either free on both parts (the change-point likelihood) or fixed to each
+mode's. The cost is smallest where neither part mixes two modes; every candidate is evaluated at
+once (cumulative sums and FFT correlations), never in a loop over τ.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import scipy.fft
 import scipy.signal
+
+from slpv_cli.ident.kernels import reverse_correlation
 
 F64 = npt.NDArray[np.float64]
 
@@ -35,7 +36,13 @@ def _projected(e2: F64, c: F64, G: F64) -> F64:
 
 
 def residual_split_costs(
-    e_old: F64, e_new: F64, g_left: F64, g_right: F64, first: int, last: int
+    e_old: F64,
+    e_new: F64,
+    g_left: F64,
+    g_right: F64,
+    first: int,
+    last: int,
+    Ad_right: F64 | None = None,
 ) -> tuple[F64, F64]:
     """For every split i in [first, last] of a span of M samples: Σ e_old² over [0, i) with the
     free responses g_left (anchored at 0) projected out, and Σ e_new² over [i, M) with g_right
@@ -53,14 +60,21 @@ def residual_split_costs(
     cgg_l = np.concatenate([np.zeros((1, p_l, p_l)), np.cumsum(gl[:, :, None] * gl[:, None, :], 0)])
     cgg_r = np.concatenate([np.zeros((1, p_r, p_r)), np.cumsum(gr[:, :, None] * gr[:, None, :], 0)])
     left = _projected(c2_old[i], cge[i], cgg_l[i])
-    padded = np.concatenate([e_new, np.zeros(M)])
-    corr = scipy.signal.fftconvolve(padded[None, :], gr.T[:, ::-1], mode="valid", axes=1)
-    right = _projected(c2_new[M] - c2_new[i], corr[:, i].T, cgg_r[M - i])
+    corr = _right_corr(e_new, gr, i, Ad_right)[:, :, 0]
+    right = _projected(c2_new[M] - c2_new[i], corr, cgg_r[M - i])
     return left, right
 
 
 def split_costs(
-    Z: F64, g: F64, start: int, lo: int, hi: int, end: int, theta_old: F64, theta_new: F64
+    Z: Any,
+    g: F64,
+    start: int,
+    lo: int,
+    hi: int,
+    end: int,
+    theta_old: F64,
+    theta_new: F64,
+    Ad: F64 | None = None,
 ) -> tuple[F64, F64, F64]:
     """Equation error (eq. 5): for every split τ in [lo, hi] of [start, end), the residual sums
     of squares with the old mode's θ on [start, τ) (the filter's free responses anchored at
@@ -70,8 +84,19 @@ def split_costs(
     r = Z.shape[1] - 1
     e_old = seg[:, r] - seg[:, :r] @ theta_old
     e_new = seg[:, r] - seg[:, :r] @ theta_new
-    left, right = residual_split_costs(e_old, e_new, g, g, lo - start, hi - start)
+    left, right = residual_split_costs(e_old, e_new, g, g, lo - start, hi - start, Ad)
     return left, right, np.arange(lo, hi + 1).astype(np.float64)
+
+
+def _right_corr(seg: F64, gl: F64, i: npt.NDArray[np.intp], Ad: F64 | None) -> F64:
+    """C(i) = Σ_{j < M - i} g(j) seg(i + j)ᵀ at the offsets i, (K, p, k): by the free responses'
+    backward recursion when their Ad is given (g must be that basis), else by FFT."""
+    z = seg if seg.ndim == 2 else seg[:, None]
+    if Ad is not None:
+        return np.asarray(reverse_correlation(Ad, z)[i], dtype=np.float64)
+    padded = np.concatenate([z, np.zeros_like(z)])
+    corr = scipy.signal.fftconvolve(padded[None, :, :], gl.T[:, ::-1, None], mode="valid", axes=1)
+    return np.asarray(np.moveaxis(corr[:, i, :], 0, 1), dtype=np.float64)
 
 
 def _fit_rss(S: F64, C: F64, Ggg: F64) -> tuple[F64, F64]:
@@ -94,11 +119,11 @@ def _fit_rss(S: F64, C: F64, Ggg: F64) -> tuple[F64, F64]:
 
 
 def free_split_costs(
-    Z: F64, g: F64, start: int, lo: int, hi: int, end: int
+    Z: Any, g: F64, start: int, lo: int, hi: int, end: int, step: int = 1, Ad: F64 | None = None
 ) -> tuple[F64, F64, F64, F64]:
-    """For every split τ in [lo, hi] of [start, end): eq. (5) fitted freely (θ and the free
-    responses) on [start, τ) and on [τ, end) — the change-point likelihood, which needs no prior
-    θ of either mode. Returns (cost, θ_left, θ_right, taus)."""
+    """For every `step`-th split τ in [lo, hi] of [start, end): eq. (5) fitted freely (θ and the
+    free responses) on [start, τ) and on [τ, end) — the change-point likelihood, which needs no
+    prior θ of either mode. Returns (cost, θ_left, θ_right, taus)."""
     seg = np.ascontiguousarray(Z[start:end])
     M = seg.shape[0]
     r = Z.shape[1] - 1
@@ -112,11 +137,9 @@ def free_split_costs(
     )
     cg = np.concatenate([np.zeros((1, p, r + 1)), np.cumsum(gl[:, :, None] * seg[:, None, :], 0)])
     cgg = np.concatenate([np.zeros((1, p, p)), np.cumsum(gl[:, :, None] * gl[:, None, :], 0)])
-    padded = np.concatenate([seg, np.zeros((M, r + 1))])
-    corr = scipy.signal.fftconvolve(padded[None, :, :], gl.T[:, ::-1, None], mode="valid", axes=1)
     left, th_l = _fit_rss(cs[i], cg[i], cgg[i])
-    right, th_r = _fit_rss(cs[M] - cs[i], np.moveaxis(corr[:, i, :], 0, 1), cgg[M - i])
-    return left + right, th_l, th_r, np.arange(lo, hi + 1).astype(np.float64)
+    right, th_r = _fit_rss(cs[M] - cs[i], _right_corr(seg, gl, i, Ad), cgg[M - i])
+    return left + right, th_l, th_r, (i + start).astype(np.float64)
 
 
 def long_run_factor(e: F64, max_lag: int) -> float:
@@ -126,8 +149,9 @@ def long_run_factor(e: F64, max_lag: int) -> float:
     if n < 4:
         return 1.0
     L = int(min(max_lag, n // 4))
-    spec = np.fft.rfft(e, 2 * n)
-    acov = np.fft.irfft(spec * np.conj(spec))[: L + 1] / n
+    size = scipy.fft.next_fast_len(n + L + 1, real=True)
+    spec = np.fft.rfft(e, size)
+    acov = np.fft.irfft(spec * np.conj(spec), size)[: L + 1] / n
     if acov[0] <= 0:
         return 1.0
     rho = acov[1:] / acov[0]
@@ -144,7 +168,7 @@ class Located:
 
 
 def locate_switch(
-    Z: F64,
+    Z: Any,
     g: F64,
     lo: int,
     hi: int,
@@ -152,13 +176,13 @@ def locate_switch(
     right_limit: int,
     width: int,
     min_len: int,
-    max_lag: int,
     theta_old: F64,
     theta_new: F64,
+    Ad: F64 | None = None,
 ) -> Located:
     """The switch in [lo, hi] (candidate first samples of the new mode): the split of the span
     [lo - W, hi + W) (kept inside [left_limit, right_limit)) where the old mode's model before
-    and the new mode's after leave the smallest residual, with its interval."""
+    and the new mode's after leave the smallest residual."""
     lo = max(lo, left_limit + min_len)
     hi = min(hi, right_limit - min_len)
     if hi < lo:
@@ -166,32 +190,6 @@ def locate_switch(
         return Located(mid, min(lo, hi), max(lo, hi), "bracket")
     start = max(left_limit, lo - width)
     end = min(right_limit, hi + width)
-    left, right, taus = split_costs(Z, g, start, lo, hi, end, theta_old, theta_new)
-    cost = left + right
-    best = int(np.argmin(cost))
-    r = Z.shape[1] - 1
-    p = g.shape[1]
-    dof = max(1, end - start - 2 * (r + p))
-    var = float(cost[best]) / dof
-    # the residuals are filtered noise: scale by their long-run variance factor, measured on the
-    # residual over the left part (the same noise)
-    e = _residual(Z, g, start, int(taus[best]), theta_old)
-    kappa = long_run_factor(e, max_lag) if e.size > 8 else 1.0
-    ok = cost - cost[best] <= CHI2_1_95 * var * kappa
-    out_l = np.flatnonzero(~ok[:best])
-    out_r = np.flatnonzero(~ok[best:])
-    a = int(out_l[-1]) + 1 if out_l.size else 0
-    b = best + int(out_r[0]) - 1 if out_r.size else cost.size - 1
-    return Located(int(taus[best]), int(taus[a]), int(taus[b]), "fit")
-
-
-def _residual(Z: F64, g: F64, start: int, end: int, theta: F64) -> F64:
-    """Residual of eq. (5) with θ on [start, end), the free responses anchored at start removed."""
-    z = Z[start:end]
-    r = Z.shape[1] - 1
-    e = z[:, r] - z[:, :r] @ theta
-    k = min(e.size, g.shape[0])
-    coef, *_ = np.linalg.lstsq(g[:k], e[:k], rcond=None)
-    e = e.copy()
-    e[:k] -= g[:k] @ coef
-    return np.asarray(e, dtype=np.float64)
+    left, right, taus = split_costs(Z, g, start, lo, hi, end, theta_old, theta_new, Ad)
+    tau = int(taus[int(np.argmin(left + right))])
+    return Located(tau, tau, tau, "fit")
