@@ -114,12 +114,23 @@ def test_timeseries_parquet(analyzed: dict[str, Any], cli_files: dict[str, Path]
 
 
 def test_segments_csv(analyzed: dict[str, Any]) -> None:
-    seg = pl.read_csv(analyzed["out"] / "segments.csv", schema_overrides={"mode": pl.Utf8})
+    table = pl.read_csv(analyzed["out"] / "segments.csv", schema_overrides={"mode": pl.Utf8})
     s = json.loads((analyzed["out"] / "summary.json").read_text())
-    assert seg.columns[:4] == ["index", "mode", "start", "end"]
-    assert seg["mode"].to_list() == [x["mode"] for x in s["segments"]]
-    np.testing.assert_allclose(seg["start"].to_numpy(), [x["start"] for x in s["segments"]])
-    np.testing.assert_allclose(seg["end"].to_numpy(), [x["end"] for x in s["segments"]])
+    assert table.columns[:5] == ["reading", "index", "mode", "start", "end"]
+    # the offline segments first (with θ and its standard errors), then the causal ones
+    assert table["reading"].to_list() == ["offline"] * len(s["offline"]["segments"]) + [
+        "causal"
+    ] * len(s["segments"])
+    for reading, segs in (("offline", s["offline"]["segments"]), ("causal", s["segments"])):
+        seg = table.filter(pl.col("reading") == reading)
+        assert seg["mode"].to_list() == [x["mode"] for x in segs]
+        np.testing.assert_allclose(seg["start"].to_numpy(), [x["start"] for x in segs])
+        np.testing.assert_allclose(seg["end"].to_numpy(), [x["end"] for x in segs])
+    off = table.filter(pl.col("reading") == "offline")
+    for p in s["model"]["parameters"]:
+        np.testing.assert_allclose(
+            off[f"theta_{p}"].to_numpy(), [x["theta"][p] for x in s["offline"]["segments"]]
+        )
 
 
 def test_no_overwrite_without_force(analyzed: dict[str, Any], cli_files: dict[str, Path]) -> None:

@@ -61,7 +61,7 @@ def test_message_log_run_writes_report_and_annotated_mcap(mcap_run: Path) -> Non
 
 def test_annotated_mcap_holds_the_estimates_on_the_logs_own_stamps(mcap_run: Path) -> None:
     topics = read_annotated(mcap_run / "annotated.mcap")
-    assert set(topics) == {"/slpv/u", "/slpv/y", "/slpv/theta", "/slpv/mode"}
+    assert set(topics) == {"/slpv/u", "/slpv/y", "/slpv/theta", "/slpv/mode", "/slpv/mode_offline"}
     ts = pl.read_parquet(mcap_run / "timeseries.parquet")
     summary = json.loads((mcap_run / "summary.json").read_text())
     # the sample MCAP's stamps start at 1.7e9 s (ns), every 1 ms: 100 Hz here
@@ -84,6 +84,15 @@ def test_annotated_mcap_holds_the_estimates_on_the_logs_own_stamps(mcap_run: Pat
     assert [s for s, _ in changes] == starts
     assert [m["segment"] for _, m in changes] == list(range(len(starts)))
     assert {m["status"] for _, m in modes} >= {"no_window", "assigned"}
+    # the offline reading too: every change at its exact sample, with its offline segment
+    off = topics["/slpv/mode_offline"]
+    changes = [(s, m) for (s0, m0), (s, m) in itertools.pairwise(off) if m["mode"] != m0["mode"]]
+    starts = [
+        round(seg["start"] * 1e9) + 1_700_000_000 * 10**9 for seg in summary["offline"]["segments"]
+    ][1:]
+    assert [s for s, _ in changes] == starts
+    assert [m["segment"] for _, m in changes] == list(range(1, len(starts) + 1))
+    assert any(m["in_switch_interval"] for _, m in off)
 
 
 def test_csv_run_annotates_only_on_request(tmp_path: Path) -> None:

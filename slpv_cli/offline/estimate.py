@@ -305,7 +305,7 @@ def _locate(
     min_len: int,
     transient: int,
     oe: tuple[F64, F64, float, int, int, float] | None = None,
-    rounds: int = 2,
+    rounds: int = 1,
     Ad: F64 | None = None,
 ) -> Located:
     """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
