@@ -1021,12 +1021,19 @@ def cards(s: dict[str, Any]) -> str:
         ("duration", f"{num(log['duration'], '.5g')} s"),
         ("grid samples", f"{count(log['samples'])} × {num(log['sample_time'], 'g')} s"),
         ("δ", f"{num(s['delta'], '.5g')} ({esc(s['bound']['method'])})"),
-        ("segments / switches", f"{len(s['segments'])} / {s['switch_count']}"),
-        ("σ̂ undecided", pct(tf["undecided"], 1)),
+        ("segments / switches (causal)", f"{len(s['segments'])} / {s['switch_count']}"),
+        ("σ̂ undecided (causal)", pct(tf["undecided"], 1)),
         ("θ̂ unfit / ambiguous", f"{pct(tf['unfit'], 1)} / {pct(tf['ambiguous'], 1)}"),
     ]
+    off = s.get("offline")
+    if off is not None:
+        items.insert(
+            3, ("offline segments / switches", f"{len(off['segments'])} / {len(off['switches'])}")
+        )
     if "truth" in s:
-        items.append(("mode accuracy", pct(s["truth"]["accuracy"])))
+        items.append(("causal accuracy, outside T + ξ", pct(s["truth"]["accuracy"])))
+    if off is not None and off.get("accuracy") is not None:
+        items.append(("offline accuracy, all samples", pct(off["accuracy"])))
     if "observer" in s and "rmse" in s["observer"]:
         items.append(("RMSE of ŷ", num(s["observer"]["rmse"][0], ".3g")))
     items.append(("warnings", str(len(s["warnings"]))))
