@@ -4,6 +4,7 @@ consistency (boxes, parameter names, window vs. filter transient)."""
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib.resources import files
@@ -120,12 +121,39 @@ def _key_path(parts: Any) -> str:
     return out or "(top level)"
 
 
-def validate_against_schema(doc: dict[str, Any], schema_name: str, source: str) -> None:
-    """Raise ConfigError naming the offending key and what the schema expects."""
+def _is_finite_number(_checker: Any, value: object) -> bool:
+    """JSON Schema's "number", finite: TOML writes nan and inf (and 1e400 overflows to inf),
+    which compare false against every minimum and maximum."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    return isinstance(value, int) or math.isfinite(value)
+
+
+def _range_text(schema: dict[str, Any]) -> str:
+    lo = schema.get("minimum", schema.get("exclusiveMinimum"))
+    hi = schema.get("maximum", schema.get("exclusiveMaximum"))
+    left = "(-inf" if lo is None else ("(" if "exclusiveMinimum" in schema else "[") + f"{lo:g}"
+    right = "inf)" if hi is None else f"{hi:g}" + (")" if "exclusiveMaximum" in schema else "]")
+    return f"{left}, {right}"
+
+
+def _validator(schema: dict[str, Any]) -> Any:
     import jsonschema
 
-    schema = load_schema(schema_name)
-    validator = jsonschema.Draft202012Validator(schema)
+    checker = jsonschema.Draft202012Validator.TYPE_CHECKER.redefine("number", _is_finite_number)
+    cls = jsonschema.validators.extend(jsonschema.Draft202012Validator, type_checker=checker)
+    return cls(schema)
+
+
+_RANGE = ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum")
+
+
+def validate_against_schema(doc: dict[str, Any], schema_name: str, source: str) -> None:
+    """Raise ConfigError naming the offending key and what the schema expects (every number
+    finite and inside the range the schema gives its key)."""
+    import jsonschema
+
+    validator = _validator(load_schema(schema_name))
     errors = sorted(validator.iter_errors(doc), key=lambda e: (len(e.path), list(e.path)))
     if not errors:
         return
@@ -133,7 +161,12 @@ def validate_against_schema(doc: dict[str, Any], schema_name: str, source: str) 
     best = jsonschema.exceptions.best_match(errors) or err
     key = _key_path(best.absolute_path)
     message = best.message
-    if best.validator == "additionalProperties":
+    value = best.instance
+    if isinstance(value, float) and not math.isfinite(value) and best.validator == "type":
+        message = f"{value!r} is not a finite number (NaN and inf, or a value beyond ±1.8e308)"
+    elif best.validator in _RANGE and isinstance(best.schema, dict):
+        message = f"{value!r} is outside the range {_range_text(best.schema)}"
+    elif best.validator == "additionalProperties":
         message = f"unknown key: {message}"
     elif best.validator == "minItems" and key == "modes":
         message = f"at least 2 modes are needed, {len(best.instance)} given"
@@ -154,6 +187,10 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text file (TOML expected)") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the config: {err.strerror or err}") from None
 
 
 def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[ModeBox, ...]:
@@ -278,3 +315,28 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
 
 def load_config(path: Path) -> Config:
     return parse_config(read_toml(path), path)
+
+
+def check_sampling(cfg: Config, h: float, samples: int) -> None:
+    """The config against the log's grid: the filter below the Nyquist rate π/h, and
+    confirm_samples within the log (the ranges that depend on the data, beside the schema's)."""
+    nyquist = math.pi / h
+    if cfg.filter.cutoff is not None and cfg.filter.cutoff >= nyquist:
+        raise ConfigError(
+            f"{cfg.path}: filter.cutoff = {cfg.filter.cutoff:g} rad/s is not below the Nyquist "
+            f"rate π/h = {nyquist:.4g} rad/s of the sample time h = {h:g} s (range: (0, "
+            f"{nyquist:.4g}) rad/s)"
+        )
+    if cfg.filter.lambdas is not None:
+        fastest = float(np.max(np.abs(filter_poles(cfg.filter.resolved))))
+        if fastest >= nyquist:
+            raise ConfigError(
+                f"{cfg.path}: filter.lambdas: the fastest pole of F, |s| = {fastest:.4g} rad/s, "
+                f"is not below the Nyquist rate π/h = {nyquist:.4g} rad/s of the sample time "
+                f"h = {h:g} s"
+            )
+    if cfg.confirm_samples > samples:
+        raise ConfigError(
+            f"{cfg.path}: classification.confirm_samples = {cfg.confirm_samples} is more than "
+            f"the log's {samples} samples (range: [1, {samples}])"
+        )

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from slpv_cli.config import Config
+from slpv_cli.config import Config, check_sampling
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.kernels import box_candidates
@@ -183,6 +183,7 @@ def analyze(
     wraps each stage (the CLI shows progress with it)."""
     fi = filter_info(cfg)
     h = sig.h
+    check_sampling(cfg, h, sig.t.size)
     W = round(cfg.window / h)
     Xi = math.ceil(fi.xi / h)
     N = sig.t.size

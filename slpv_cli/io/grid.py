@@ -10,6 +10,10 @@ Policy:
 - an interval between two samples of u or of y longer than `max_gap` (default 4 × the larger of h
   and that signal's median interval) is a gap: grid points inside it are marked missing, and every
   window that touches them is invalid downstream;
+- a gap too long to bridge sample by sample (more grid points than the log has samples, or than
+  a fixed budget) is not put on the grid: the grid jumps over it, keeping one missing point
+  inside it, so the log is analyzed as separate segments (the pipeline sees an ordinary gap);
+  a clock that jumps forward by more than the rest of the log's span is said so;
 - the true mode (a label) is held from its last sample; true states are interpolated.
 """
 
@@ -60,6 +64,15 @@ def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
     if back.size:
         i = int(back[0])
         k = i + 1 if keep is None else int(keep[i + 1])
+        jump = float(t[i] - t[i + 1])
+        own = float(np.max(t) - np.min(t)) - jump  # what the clock covers apart from the jump
+        if jump > max(own, 0.0):
+            raise LogError(
+                f"{source}: the clock jumps back by {jump:.6g} s at {what} sample {k} (t = "
+                f"{float(t[i + 1])!r} s after {float(t[i])!r} s), more than the log's own span "
+                f"({max(own, 0.0):.6g} s): a reset clock or a replayed log; split the log there "
+                "or choose another time source"
+            )
         raise LogError(
             f"{source}: time goes backwards at {what} sample {k}: t = {float(t[i + 1])!r} s "
             f"after {float(t[i])!r} s ({back.size} such places); sort the log or choose another "
@@ -86,11 +99,116 @@ def _snap(h: float) -> float:
     return nice if abs(nice - h) <= 5e-3 * h else h
 
 
-def _uniform(t: F64, t0: float, h: float, count: int) -> bool:
-    """The stamps already lie on the grid t0 + k h (to 1e-6 h): the grid is the log itself."""
-    if t.size != count or t[0] != t0:
+def _uniform(t: F64, grid: F64, h: float) -> bool:
+    """The stamps already lie on the grid (to 1e-6 h): the grid is the log itself."""
+    if t.size != grid.size or t[0] != grid[0]:
         return False
-    return bool(np.max(np.abs(t - (t0 + np.arange(count) * h))) <= 1e-6 * h)
+    return bool(np.max(np.abs(t - grid)) <= 1e-6 * h)
+
+
+# a gap is bridged point by point while all bridged gaps together hold at most this many grid
+# points (or as many as the log has samples, if more); longer gaps split the log into segments
+BRIDGE_BUDGET = 100_000
+
+
+def _gap_spans(c: _Clean, limit: float) -> list[tuple[float, float]]:
+    dt = np.diff(c.t)
+    idx = np.flatnonzero(dt > limit * (1 + 1e-9))
+    return list(zip(c.t[idx].tolist(), c.t[idx + 1].tolist(), strict=True))
+
+
+def _long_gaps(
+    spans: list[tuple[float, float]], t0: float, t1: float, h: float, samples: int
+) -> list[tuple[float, float]]:
+    """The gaps (u's and y's merged, inside [t0, t1]) the grid jumps over: the longest ones,
+    beyond what BRIDGE_BUDGET (or the log's sample count) allows to bridge point by point."""
+    merged: list[list[float]] = []
+    for a, b in sorted((max(a, t0), min(b, t1)) for a, b in spans if b > t0 and a < t1):
+        if merged and a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    if not merged:
+        return []
+    points = np.array([(b - a) / h for a, b in merged])
+    order = np.argsort(points, kind="stable")
+    bridged = np.cumsum(points[order]) <= max(BRIDGE_BUDGET, samples)
+    jump = np.zeros(len(merged), dtype=bool)
+    jump[order[~bridged]] = True
+    return [(a, b) for (a, b), j in zip(merged, jump.tolist(), strict=True) if j]
+
+
+def _lattice_ranges(
+    t0: float, t1: float, h: float, long: list[tuple[float, float]]
+) -> list[tuple[int, int]]:
+    """[k_start, k_end) ranges of the lattice t0 + k h over [t0, t1], skipping the inside of each
+    long gap but for its first point (kept, and marked missing, so no window spans the gap)."""
+    last = int(np.floor((t1 - t0) / h + 1e-9))
+    ranges: list[tuple[int, int]] = []
+    k = 0
+    for a, b in long:
+        ka = int(np.floor((a - t0) / h + 1e-9)) + 1  # first point after the gap starts
+        kb = int(np.ceil((b - t0) / h - 1e-9))  # first point at or after it ends
+        if kb - ka < 2:
+            continue
+        ranges.append((k, ka + 1))
+        k = kb
+    ranges.append((k, last + 1))
+    return ranges
+
+
+def _lattice(t0: float, h: float, ranges: list[tuple[int, int]]) -> F64:
+    k = np.concatenate([np.arange(a, b, dtype=np.int64) for a, b in ranges])
+    return np.asarray(t0 + k * h, dtype=np.float64)
+
+
+def _check_size(
+    source: str,
+    sample_time: float | None,
+    h: float,
+    count: int,
+    span: float,
+    ranges: list[tuple[int, int]],
+) -> None:
+    """Refuse a grid of fewer than 2 points or more than fits in memory, before allocating it."""
+    from slpv_cli.limits import GRID_BYTES_PER_SAMPLE, max_samples
+
+    what = (
+        f"signals.sample_time = {h:g} s"
+        if sample_time
+        else f"the sample time inferred from the log's median interval ({h:g} s)"
+    )
+    if count < 2:
+        raise LogError(
+            f"{source}: {what} is longer than the span u and y share ({span:.6g} s): fewer "
+            f"than 2 grid points (range of signals.sample_time: [1e-09, {span:.6g}] s)"
+        )
+    fits = max_samples(GRID_BYTES_PER_SAMPLE)
+    if count > fits:
+        covered = h * count
+        raise LogError(
+            f"{source}: {what} puts {count:.4g} grid points on the {covered:.6g} s of the log; "
+            f"about {fits:.3g} fit in memory: set signals.sample_time in the range "
+            f"[{covered / fits:.3g}, {span:.6g}] s"
+        )
+
+
+def _jump_notes(long: list[tuple[float, float]], t0: float, t1: float) -> list[str]:
+    notes = []
+    for a, b in long:
+        own = (t1 - t0) - (b - a)
+        if b - a > own:
+            notes.append(
+                f"the clock jumps forward by {b - a:.6g} s at t = {a:.6g} s, more than the rest "
+                f"of the log's span ({own:.6g} s): a reset clock or a replayed log? The parts "
+                "before and after are analyzed as separate segments"
+            )
+        else:
+            notes.append(
+                f"the gap {a:.6g}–{b:.6g} s is too long to put on the grid: the parts before "
+                "and after it are analyzed as separate segments"
+            )
+    return notes
 
 
 def _gaps(c: _Clean, grid: F64, limit: float, missing: npt.NDArray[np.bool_]) -> list[Gap]:
@@ -130,19 +248,25 @@ def to_grid(
             f"{raw.source}: u ({uc.t[0]:.6g}–{uc.t[-1]:.6g} s) and y ({yc.t[0]:.6g}–"
             f"{yc.t[-1]:.6g} s) were not logged over a common time span"
         )
-    count = int(np.floor((t1 - t0) / h + 1e-9)) + 1
-    grid = np.asarray(t0 + np.arange(count) * h, dtype=np.float64)
-    y_on = _uniform(yc.t, t0, h, count)
+    ylim = float(max_gap) if max_gap else 4.0 * max(h, yc.median_dt)
+    ulim = float(max_gap) if max_gap else 4.0 * max(h, uc.median_dt)
+    long = _long_gaps(_gap_spans(yc, ylim) + _gap_spans(uc, ulim), t0, t1, h, yc.t.size)
+    ranges = _lattice_ranges(t0, t1, h, long)
+    count = int(sum(b - a for a, b in ranges))
+    _check_size(raw.source, sample_time, h, count, t1 - t0, ranges)
+    grid = _lattice(t0, h, ranges)
+    notes += _jump_notes(long, t0, t1)
+    y_on = _uniform(yc.t, grid, h)
     yg = y if y_on else np.interp(grid, yc.t, y)
-    if _uniform(uc.t, t0, h, count):
+    if _uniform(uc.t, grid, h):
         ug = u
     elif u_policy == "hold":
         ug = u[_hold(uc.t, grid, h)]
     else:
         ug = np.interp(grid, uc.t, u)
     missing = np.zeros(count, dtype=bool)
-    gaps = _gaps(yc, grid, float(max_gap) if max_gap else 4.0 * max(h, yc.median_dt), missing)
-    gaps += _gaps(uc, grid, float(max_gap) if max_gap else 4.0 * max(h, uc.median_dt), missing)
+    gaps = _gaps(yc, grid, ylim, missing)
+    gaps += _gaps(uc, grid, ulim, missing)
     gaps = sorted(set(gaps), key=lambda g: g.start)  # u and y of one row share their gaps
     truth_g = _labels(raw.truth)
     if truth_g is not None:

@@ -106,6 +106,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slpv_cli.errors import ConfigError
+from slpv_cli.limits import max_samples
 from slpv_cli.sim.kernels import integrate_companion
 
 __all__ = ["SimMode", "SimSpec", "parameter_names", "simulate", "spec_from_config"]
@@ -208,6 +209,13 @@ class SimSpec:
             raise ConfigError(
                 f"simulation.duration: {self.duration} s holds fewer than two samples of "
                 f"simulation.sample_time = {self.sample_time} s"
+            )
+        fits = max_samples(64 * (8 + 3 * n + m + 1))  # the columns, their copies, the writer's
+        if self.num_samples > fits:
+            raise ConfigError(
+                f"simulation.duration: {self.duration:g} s at simulation.sample_time = "
+                f"{self.sample_time:g} s is {self.num_samples:.4g} samples; about {fits:.3g} fit "
+                f"in memory (range: (0, {fits * self.sample_time:.4g}] s at this sample time)"
             )
         if not _is_int(self.substeps) or self.substeps < 1:
             raise ConfigError(
