@@ -37,6 +37,9 @@ def _labels(values: pl.Series | npt.NDArray[np.object_] | None) -> pl.Series | N
     return pl.Series("truth", np.asarray(values).astype(str), dtype=pl.Utf8)
 
 
+HUGE = 1e100  # a value beyond this is corrupted (its square, in the least squares, overflows)
+
+
 @dataclass(frozen=True)
 class _Clean:
     t: F64
@@ -49,13 +52,23 @@ def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
     """Drop non-finite rows and repeated stamps (keep the last); refuse time going backwards."""
     notes: list[str] = []
     finite = np.isfinite(t) & np.isfinite(v)
+    huge = finite & (np.abs(v) > HUGE)
+    if huge.any():
+        k = int(np.argmax(huge))
+        notes.append(
+            f"{int(huge.sum())} {what} samples larger than {HUGE:g} in magnitude (e.g. "
+            f"{float(v[k]):g} at t = {float(t[k]):.6g} s) were skipped as corrupted: their "
+            "squares overflow"
+        )
+    bad = int((~finite).sum())
+    if bad:
+        notes.append(
+            f"{bad} {what} samples with a missing or non-finite value or time were skipped"
+        )
+    finite &= ~huge
     keep: npt.NDArray[np.intp] | None = None
     if not finite.all():
         keep = np.flatnonzero(finite)
-        notes.append(
-            f"{int((~finite).sum())} {what} samples with a missing or non-finite value "
-            "or time were skipped"
-        )
         t = t[keep]
     if t.size < 2:
         raise LogError(f"{source}: fewer than 2 usable {what} samples")
@@ -140,26 +153,26 @@ def _long_gaps(
 
 def _lattice_ranges(
     t0: float, t1: float, h: float, long: list[tuple[float, float]]
-) -> list[tuple[int, int]]:
-    """[k_start, k_end) ranges of the lattice t0 + k h over [t0, t1], skipping the inside of each
-    long gap but for its first point (kept, and marked missing, so no window spans the gap)."""
-    last = int(np.floor((t1 - t0) / h + 1e-9))
-    ranges: list[tuple[int, int]] = []
-    k = 0
+) -> list[tuple[float, int, int]]:
+    """(origin, k_start, k_end): the grid is origin + k h, k_start ≤ k < k_end, per segment. A
+    segment ends one point into a long gap (kept, and marked missing, so no window spans the
+    gap); the next starts where the gap ends, on its own origin (its stamps stay on the grid)."""
+    ranges: list[tuple[float, int, int]] = []
+    origin = t0
+    tol = max(1e-9, 8 * np.finfo(float).eps * max(abs(t0), abs(t1)) / h)  # stamps' rounding
     for a, b in long:
-        ka = int(np.floor((a - t0) / h + 1e-9)) + 1  # first point after the gap starts
-        kb = int(np.ceil((b - t0) / h - 1e-9))  # first point at or after it ends
-        if kb - ka < 2:
+        ka = int(np.floor((a - origin) / h + tol)) + 1  # the first point after the gap starts
+        if origin + ka * h >= b:
             continue
-        ranges.append((k, ka + 1))
-        k = kb
-    ranges.append((k, last + 1))
+        ranges.append((origin, 0, ka + 1))
+        origin = b
+    ranges.append((origin, 0, int(np.floor((t1 - origin) / h + tol)) + 1))
     return ranges
 
 
-def _lattice(t0: float, h: float, ranges: list[tuple[int, int]]) -> F64:
-    k = np.concatenate([np.arange(a, b, dtype=np.int64) for a, b in ranges])
-    return np.asarray(t0 + k * h, dtype=np.float64)
+def _lattice(h: float, ranges: list[tuple[float, int, int]]) -> F64:
+    parts = [o + np.arange(a, b, dtype=np.int64) * h for o, a, b in ranges]
+    return np.asarray(np.concatenate(parts), dtype=np.float64)
 
 
 def _check_size(
@@ -168,7 +181,7 @@ def _check_size(
     h: float,
     count: int,
     span: float,
-    ranges: list[tuple[int, int]],
+    ranges: list[tuple[float, int, int]],
 ) -> None:
     """Refuse a grid of fewer than 2 points or more than fits in memory, before allocating it."""
     from slpv_cli.limits import GRID_BYTES_PER_SAMPLE, max_samples
@@ -252,9 +265,9 @@ def to_grid(
     ulim = float(max_gap) if max_gap else 4.0 * max(h, uc.median_dt)
     long = _long_gaps(_gap_spans(yc, ylim) + _gap_spans(uc, ulim), t0, t1, h, yc.t.size)
     ranges = _lattice_ranges(t0, t1, h, long)
-    count = int(sum(b - a for a, b in ranges))
+    count = int(sum(b - a for _, a, b in ranges))
     _check_size(raw.source, sample_time, h, count, t1 - t0, ranges)
-    grid = _lattice(t0, h, ranges)
+    grid = _lattice(h, ranges)
     notes += _jump_notes(long, t0, t1)
     y_on = _uniform(yc.t, grid, h)
     yg = y if y_on else np.interp(grid, yc.t, y)
