@@ -17,9 +17,10 @@ from typing import Any
 
 from slpv_cli.config import load_config
 from slpv_cli.errors import LogError, SlpvError
-from slpv_cli.io.atomic import check_writable, write_text, write_with
+from slpv_cli.io.atomic import write_text, write_with
 from slpv_cli.io.grid import to_grid
 from slpv_cli.io.read_log import MESSAGE_FORMATS, detect_format, read_log
+from slpv_cli.io.result_folder import check_result_folder, staged_folder
 from slpv_cli.observer.gains_file import load_gains
 from slpv_cli.pipeline import analyze
 from slpv_cli.report.progress import Stage, silent
@@ -61,11 +62,8 @@ def run_analyze(
     cfg = load_config(config)
     fmt = detect_format(log)
     names = output_names(fmt, opts)
-    targets = {name: out / name for name in names}
-    if out.exists() and not out.is_dir():
-        raise LogError(f"{out}: exists and is not a folder")
     inputs = [log, config] + ([opts.gains] if opts.gains else [])
-    check_writable(list(targets.values()), opts.force, inputs)
+    check_result_folder(out, opts.force, inputs)
     gains = load_gains(opts.gains, cfg)[0] if opts.gains else None
     with opts.stage(f"reading {log.name}"):
         # the true states are only read when the observer runs (they cost memory on long logs)
@@ -75,8 +73,8 @@ def run_analyze(
     result = analyze(cfg, sig, gains, opts.stage)
     summary = build_summary(result, str(log))
     summary["outputs"] = names
-    out.mkdir(parents=True, exist_ok=True)
-    with opts.stage("writing the results"):
+    with opts.stage("writing the results"), staged_folder(out) as folder:
+        targets = {name: folder / name for name in names}
         write_with(
             targets["timeseries.parquet"],
             lambda p: timeseries(result).write_parquet(p, compression="lz4"),
@@ -91,7 +89,7 @@ def run_analyze(
 
             write_with(targets["annotated.mcap"], lambda p: write_annotated(p, result))
         write_text(targets["summary.json"], json.dumps(summary, indent=2) + "\n")
-    return summary, [str(t) for t in targets.values()]
+    return summary, [str(out / name) for name in names]
 
 
 def expand_logs(logs: list[Path]) -> list[Path]:
@@ -137,18 +135,18 @@ def run_many(
     """Analyze each log into out/<name>/ and write out/index.json and out/index.html."""
     from slpv_cli.report.index import index_document, render_index
 
-    targets = [out / "index.json", out / "index.html"]
-    check_writable(targets, opts.force, [*logs, config])
+    names = ["index.json", "index.html"]
+    check_result_folder(out, opts.force, [*logs, config])
     entries: list[dict[str, Any]] = []
-    for log, name in zip(logs, folder_names(logs), strict=True):
-        try:
-            summary, _ = run_analyze(log, config, out / name, opts)
-        except SlpvError as err:
-            entries.append({"log": str(log), "folder": name, "ok": False, "error": str(err)})
-            continue
-        entries.append({"log": str(log), "folder": name, "ok": True, "summary": summary})
-    doc = index_document(entries, str(config))
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(targets[0], json.dumps(doc, indent=2) + "\n")
-    write_text(targets[1], render_index(doc))
-    return doc, [str(t) for t in targets]
+    with staged_folder(out) as folder:
+        for log, name in zip(logs, folder_names(logs), strict=True):
+            try:
+                summary, _ = run_analyze(log, config, folder / name, opts)
+            except SlpvError as err:
+                entries.append({"log": str(log), "folder": name, "ok": False, "error": str(err)})
+                continue
+            entries.append({"log": str(log), "folder": name, "ok": True, "summary": summary})
+        doc = index_document(entries, str(config))
+        write_text(folder / names[0], json.dumps(doc, indent=2) + "\n")
+        write_text(folder / names[1], render_index(doc))
+    return doc, [str(out / n) for n in names]

@@ -27,20 +27,55 @@ err_console = Console(stderr=True)
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+BUG_EXIT = 3  # an unexpected exception: a bug (user errors exit 2)
+
+
+def _error_line(text: str) -> None:
+    line = f"[bold red]error:[/bold red] {escape(text)}"
+    err_console.print(line, highlight=False, soft_wrap=True)
+
+
 def user_errors(fn: F) -> F:
-    """Turn an SlpvError into one clear line on stderr and exit code 2."""
+    """An SlpvError → one clear line on stderr, exit code 2; running out of memory likewise; any
+    other exception is a bug → one line naming a file with the full traceback, exit code 3."""
 
     @wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
+        except (typer.Exit, typer.Abort, KeyboardInterrupt):
+            raise
         except SlpvError as err:
-            err_console.print(
-                f"[bold red]error:[/bold red] {escape(str(err))}", highlight=False, soft_wrap=True
+            _error_line(str(err))
+            raise typer.Exit(code=2) from None
+        except MemoryError:
+            _error_line(
+                "out of memory: the log (or the config's sample_time, window or duration) needs "
+                "more memory than this machine has free"
             )
             raise typer.Exit(code=2) from None
+        except Exception as err:
+            from slpv_cli.bug_report import write_traceback
+
+            _error_line(
+                f"this is a bug in slpv ({type(err).__name__}: {_first_line(err)}); please "
+                f"report it with the full traceback in {write_traceback(err)}"
+            )
+            raise typer.Exit(code=BUG_EXIT) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0][:200] if text else "no message"
+
+
+def nonempty_path(value: str) -> Path:
+    """An output path given on the command line: an empty one is refused (Path("") is ".")."""
+    if not value.strip():
+        raise typer.BadParameter("is empty; give an output path")
+    return Path(value)
 
 
 @app.command()
@@ -51,7 +86,7 @@ def analyze(
         typer.Argument(help="log(s): CSV, MCAP, ROS 1 .bag or ROS 2 bag folder; globs allowed"),
     ],
     config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder", parser=nonempty_path)],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing result")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     gains: Annotated[
@@ -115,7 +150,13 @@ def analyze(
 def simulate(
     config: Annotated[Path, typer.Argument(help="config with a [simulation] table (TOML)")],
     out: Annotated[
-        Path, typer.Option("--out", "-o", help="the log: .csv, .mcap, .bag or a folder (ROS 2 bag)")
+        Path,
+        typer.Option(
+            "--out",
+            "-o",
+            help="the log: .csv, .mcap, .bag or a folder (ROS 2 bag)",
+            parser=nonempty_path,
+        ),
     ],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing log")] = False,
     with_theta: Annotated[
@@ -166,7 +207,10 @@ def inspect(
 @user_errors
 def synth(
     config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="the gains file to write (.json)")],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="the gains file to write (.json)", parser=nonempty_path),
+    ],
     design: Annotated[
         str | None,
         typer.Option(

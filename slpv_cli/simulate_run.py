@@ -18,7 +18,7 @@ import polars as pl
 
 from slpv_cli.config import read_toml, validate_against_schema
 from slpv_cli.errors import ConfigError
-from slpv_cli.io.atomic import check_writable, write_with
+from slpv_cli.io.atomic import check_writable, os_error, write_with
 from slpv_cli.sim.simulate import simulate, spec_from_config
 
 FORMATS = ("csv", "mcap", "ros1bag", "ros2bag")
@@ -41,14 +41,19 @@ def output_format(out: Path, fmt: str | None) -> str:
 
 def _write_folder(out: Path, writer: Any) -> None:
     """Write a bag folder beside `out`, then move it into place (never half-written)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as err:
+        raise os_error(out, err) from None
     try:
         target = tmp / out.name
         writer(target)
         if out.exists():
             shutil.rmtree(out) if out.is_dir() else out.unlink()
         target.rename(out)
+    except OSError as err:
+        raise os_error(out, err) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

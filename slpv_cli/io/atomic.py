@@ -13,9 +13,13 @@ from slpv_cli.errors import OutputError
 
 @contextlib.contextmanager
 def atomic_path(target: Path) -> Iterator[Path]:
-    """Yield a temporary path beside `target`; on success rename it over `target`."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    """Yield a temporary path beside `target`; on success rename it over `target`. An OS error
+    (a parent that is a file, no permission, a full disk) → OutputError naming the path."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    except OSError as err:
+        raise os_error(target, err) from None
     os.close(fd)
     tmp_path = Path(tmp)
     umask = os.umask(0)
@@ -24,9 +28,23 @@ def atomic_path(target: Path) -> Iterator[Path]:
         yield tmp_path
         tmp_path.chmod(0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
         tmp_path.replace(target)
+    except OSError as err:
+        raise os_error(target, err) from None
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def os_error(path: Path, err: OSError) -> OutputError:
+    """An OS error on an output as one line: the path and the reason."""
+    if isinstance(err, OutputError):
+        return err
+    reason = err.strerror or str(err)
+    if isinstance(err, FileExistsError | NotADirectoryError):
+        blocker = next((p for p in [path, *path.parents] if p.exists() and not p.is_dir()), None)
+        if blocker is not None and blocker != path:
+            reason = f"{blocker} is a file, not a folder"
+    return OutputError(f"{path}: cannot write: {reason}")
 
 
 def write_text(target: Path, text: str) -> None:
@@ -57,3 +75,8 @@ def check_writable(
     for t in targets:
         if t.exists() and t.is_dir() != folders:
             raise OutputError(f"{t}: is a {'file' if folders else 'directory'}")
+        if folders and t.is_dir() and any(t.iterdir()) and not (t / "metadata.yaml").is_file():
+            raise OutputError(
+                f"{t}: is a folder with files but not a ROS 2 bag (no metadata.yaml): it is not "
+                "replaced; choose another --out"
+            )

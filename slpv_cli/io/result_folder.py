@@ -1,0 +1,113 @@
+"""One run's result per folder: outputs are written into a staging folder beside `--out` and
+moved in at the end, after every file of an earlier result there was removed.
+
+A crash (or an error) before the end leaves `--out` as it was; a crash while moving leaves it
+without summary.json / index.json (they go first and come last), i.e. visibly incomplete, never
+a mix of two runs. Files in `--out` that no slpv run writes are left alone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from slpv_cli.errors import OutputError
+from slpv_cli.io.atomic import os_error
+
+RESULT_FILES = (
+    "timeseries.parquet",
+    "segments.csv",
+    "report.html",
+    "annotated.mcap",
+    "summary.json",
+    "index.html",
+    "index.json",
+)
+MARKERS = ("summary.json", "index.json")  # removed first, moved in last
+
+
+def _old_folders(out: Path) -> list[Path]:
+    """The per-log folders of an earlier multi-log result (listed in its index.json)."""
+    try:
+        doc = json.loads((out / "index.json").read_text(encoding="utf-8"))
+        names = [str(e["folder"]) for e in doc["logs"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    found = []
+    for name in names:
+        p = out / name
+        plain = "/" not in name and name not in ("", ".", "..")
+        if plain and p.is_dir() and not p.is_symlink() and (p / "summary.json").is_file():
+            found.append(p)
+    return found
+
+
+def earlier_result(out: Path) -> list[Path]:
+    """Every file and folder of an earlier result in `out`."""
+    if not out.is_dir():
+        return []
+    return [out / n for n in RESULT_FILES if (out / n).exists()] + _old_folders(out)
+
+
+def check_result_folder(out: Path, force: bool, inputs: list[Path]) -> None:
+    """Refuse an output folder that is a file, an input or inside an input log folder, or that
+    holds an earlier result (without --force)."""
+    if str(out) == "":
+        raise OutputError("--out: is empty; give the output folder")
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    where = out.resolve()
+    for p in inputs:
+        src = p.resolve()
+        if where == src or (src.is_dir() and where.is_relative_to(src)):
+            raise OutputError(f"{out}: is inside the input log folder {p}; choose another --out")
+        if src.parent == where and src.name in RESULT_FILES:
+            raise OutputError(f"{out / src.name}: is one of the inputs; choose another --out")
+    old = earlier_result(out)
+    if old and not force:
+        raise OutputError(
+            f"{old[0]}: exists; pass --force to overwrite ({len(old)} existing output file(s))"
+        )
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    else:
+        p.unlink(missing_ok=True)
+
+
+def _commit(stage: Path, out: Path) -> None:
+    old = earlier_result(out)
+    out.mkdir(parents=True, exist_ok=True)
+    old.sort(key=lambda p: p.name not in MARKERS)  # the markers go first
+    for p in old:
+        _remove(p)
+    new = sorted(stage.iterdir(), key=lambda p: p.name in MARKERS)  # ... and come last
+    for p in new:
+        target = out / p.name
+        if target.exists():
+            _remove(target)  # a foreign file or folder of the same name as an output
+        p.replace(target)
+
+
+@contextlib.contextmanager
+def staged_folder(out: Path) -> Iterator[Path]:
+    """Yield an empty staging folder beside `out`; on success `out` holds exactly its entries
+    (plus what `out` held that no slpv run writes). OS errors → OutputError naming the path."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
+    except OSError as err:
+        raise os_error(out, err) from None
+    try:
+        yield stage
+        _commit(stage, out)
+    except OSError as err:
+        raise os_error(out, err) from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
