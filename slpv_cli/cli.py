@@ -31,6 +31,7 @@ BUG_EXIT = 3  # an unexpected exception: a bug (user errors exit 2)
 
 
 def _error_line(text: str) -> None:
+    text = " ".join(part.strip() for part in text.splitlines() if part.strip())  # one line
     line = f"[bold red]error:[/bold red] {escape(text)}"
     err_console.print(line, highlight=False, soft_wrap=True)
 

@@ -30,6 +30,7 @@ from slpv_cli.io.text_format import (
     numeric_strings,
     parse_datetimes,
     sniff,
+    split_fields,
     time_name_rank,
     to_time,
 )
@@ -50,12 +51,26 @@ def _check_file(path: Path) -> None:
         raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
     if not head.strip():
         raise LogError(f"{path}: the file is empty")
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        fh.seek(max(0, size - 4096))
+        end = fh.read()
+    if b"\x00" not in head and end.count(b"\x00") > len(end) // 2:  # text, then zeros
+        raise LogError(
+            f"{path}: the file ({size / 1e9:.3g} GB) ends in NUL bytes (zeros), not text: a "
+            "preallocated, sparse or damaged file; cut it where the data ends"
+        )
 
 
 def _source(path: Path, dialect: Dialect) -> str | bytes:
     """What polars reads: the file itself, or whitespace-delimited text rewritten with commas
     (in polars: lines as one text column, runs of blanks → ",", written back; reading a 3.6 M
     line file this way takes about 2.5 s in all, a Python regex alone takes 25 s)."""
+    if dialect.cr_only:  # polars knows no lone-CR line ends: rewrite them in memory
+        data = path.read_bytes().replace(b"\r", b"\n")
+        if not dialect.whitespace:
+            return data
+        return _WS_RUNS.sub(b",", _WS_EDGES.sub(b"", data.removeprefix(b"\xef\xbb\xbf")))
     if not dialect.whitespace:
         return str(path)
     encoding = "utf8-lossy" if dialect.lossy else "utf8"
@@ -95,7 +110,72 @@ def _options(dialect: Dialect) -> dict[str, Any]:
 
 
 def _cannot_read(path: Path, err: Exception) -> LogError:
-    return LogError(f"{path}: cannot be read as CSV: {str(err).splitlines()[0]}")
+    text = (str(err).strip().splitlines() or [type(err).__name__])[0]
+    if "os error 12" in text or "allocate" in text.lower():
+        size = path.stat().st_size
+        return LogError(
+            f"{path}: not enough memory to read this CSV ({size / 1e9:.3g} GB) ({text}); read "
+            "a part of it, or free memory"
+        )
+    return LogError(f"{path}: cannot be read as CSV: {text}")
+
+
+TAIL_BYTES = 1 << 20
+
+
+def _last_line(path: Path, dialect: Dialect, width: int) -> tuple[bool, str | None]:
+    """(drop the last row, a note): a last line without a line break, and with fewer fields
+    than the header, is what a file cut short looks like."""
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        fh.seek(max(0, size - TAIL_BYTES))
+        tail = fh.read()
+    eol = b"\r" if dialect.cr_only else b"\n"
+    if tail.endswith(eol) or not tail.strip() or (eol not in tail and size > len(tail)):
+        return False, None
+    last = tail.rsplit(eol, 1)[-1].decode("utf-8", errors="replace").strip("\r\ufeff")
+    if not last.strip() or last.lstrip().startswith("#"):
+        return False, None
+    fields = split_fields(last, dialect.delimiter)
+    if len(fields) < width:
+        return True, (
+            f"the last line has {len(fields)} of {width} fields and no line break: the file "
+            "looks cut short; that row is skipped"
+        )
+    return False, "the file does not end with a line break: it may have been cut short"
+
+
+def _footer(df: pl.DataFrame, names: list[str], dialect: Dialect) -> int:
+    """How many of the last rows (at most 3) are not data, e.g. an 'END OF LOG' line."""
+    rows: list[int] = []
+    if df.height < 10:
+        return 0  # too short to tell a footer from data
+    for name in names:
+        col = df.get_column(name)
+        if col.dtype != pl.Utf8:
+            continue
+        bad = np.flatnonzero(numeric_strings(col, dialect.decimal_comma)[1].to_numpy())
+        if bad.size > 3:
+            return 0  # not a footer: the column is not numeric (reported as such)
+        rows += bad.tolist()
+    if not rows or min(rows) < df.height - 3:
+        return 0
+    return df.height - min(rows)
+
+
+def _duplicates(path: Path, header: list[str], wanted: list[str]) -> None:
+    """Refuse a wanted column whose name the header holds twice (polars renames the second)."""
+    for name in wanted:
+        again = [
+            i for i, h in enumerate(header) if re.fullmatch(re.escape(name) + r"_duplicated_\d+", h)
+        ]
+        if again and name in header:
+            where = [header.index(name), *again]
+            raise LogError(
+                f"{path}: the header names {len(where)} columns '{name}' (columns "
+                f"{', '.join(str(i + 1) for i in where)}): the config cannot tell them apart; "
+                "rename them"
+            )
 
 
 _READ_ERRORS = (
@@ -219,14 +299,28 @@ def read_csv(
     header = _header(path, source, dialect)
     missing = [c for c in wanted if c not in header]
     if missing:
-        raise LogError(f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])})")
+        more = f", … ({len(header)} in all)" if len(header) > 20 else ""
+        raise LogError(
+            f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])}{more})"
+        )
+    _duplicates(path, header, wanted)
     overrides = {signals.truth: pl.Utf8} if signals.truth else None
     df = _read(path, source, dialect, columns=wanted, overrides=overrides)
+    notes = list(dialect.notes)
+    drop_last, tail_note = _last_line(path, dialect, len(header))
+    if tail_note:
+        notes.append(tail_note)
+    if drop_last and df.height:
+        df = df.head(df.height - 1)
+    footer = _footer(df, [c for c in (signals.time, signals.u, signals.y) if c], dialect)
+    if footer:
+        first = next(v for v in df.row(df.height - footer) if v is not None)
+        notes.append(f"the last {footer} row(s) are not data ({first!r} …): skipped")
+        df = df.head(df.height - footer)
     if df.height == 0:
         raise LogError(f"{path}: the log has no rows")
     u = _numeric(df, signals.u, path, dialect)
     y = _numeric(df, signals.y, path, dialect)
-    notes = list(dialect.notes)
     if signals.time:
         tc = _time(df, signals.time, path, dialect, time_unit)
         t = tc.seconds

@@ -942,7 +942,10 @@ class _Ros2Bag:
         try:
             doc = YAML(typ="safe").load(text)
         except YAMLError as err:
-            raise _err(meta, f"metadata.yaml is not valid YAML ({err})") from None
+            mark = getattr(err, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+            raise _err(meta, f"metadata.yaml is not valid YAML: {problem}{where}") from None
         info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
         if not isinstance(info, dict):
             raise _err(meta, "metadata.yaml has no 'rosbag2_bagfile_information'")

@@ -88,6 +88,7 @@ class Dialect:
     trailing_delimiter: bool = False  # every line ends with the delimiter (an empty last column)
     comments: bool = False  # "#" lines after the first table line (polars is slower with them)
     notes: tuple[str, ...] = ()
+    cr_only: bool = False  # lines end in a lone CR (classic Mac OS): read as line breaks
 
     @property
     def whitespace(self) -> bool:
@@ -178,7 +179,10 @@ def split_fields(line: str, delimiter: str) -> list[str]:
     if delimiter == " ":  # spaces and tabs only, as the reader does (str.split() takes more)
         text = line.strip(" \t\r")
         return [f.strip('"') for f in _BLANKS.split(text)] if text else []
-    return next(csv.reader([line], delimiter=delimiter, skipinitialspace=False), [])
+    try:
+        return next(csv.reader([line], delimiter=delimiter, skipinitialspace=False), [])
+    except csv.Error:  # a stray CR or NUL inside the line
+        return line.split(delimiter)
 
 
 def _consistency(counts: list[int]) -> tuple[int, float]:
@@ -246,6 +250,9 @@ def _has_header(rows: list[list[str]], decimal_comma: bool) -> bool:
 def sniff(path: Path) -> Dialect:
     """The dialect of the text table at `path` (LogError if it is binary or not a table)."""
     sample, complete = _read_sample(path)
+    cr_only = b"\r" in sample and b"\n" not in sample
+    if cr_only:
+        sample = sample.replace(b"\r", b"\n")
     text, lossy = _decode(path, sample, complete)
     all_lines = text.split("\n")
     if not complete and all_lines and all_lines[-1] == "":
@@ -289,6 +296,8 @@ def sniff(path: Path) -> Dialect:
         notes.append("the file is not valid UTF-8: undecodable bytes were replaced")
     if decimal_comma:
         notes.append("numbers use a decimal comma")
+    if cr_only:
+        notes.append("lines end in a lone CR (classic Mac OS line endings): read as line breaks")
     return Dialect(
         delimiter=delimiter,
         header=header,
@@ -299,6 +308,7 @@ def sniff(path: Path) -> Dialect:
         trailing_delimiter=trailing,
         comments=comments,
         notes=tuple(notes),
+        cr_only=cr_only,
     )
 
 

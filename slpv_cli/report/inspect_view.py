@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+from collections import Counter
 from typing import Any
 
 from rich.console import Console
@@ -14,6 +15,7 @@ from slpv_cli.io.messages import LogInfo
 from slpv_cli.report.jsonsafe import json_safe as _clean
 
 MAX_FIELDS = 12
+MAX_ROWS = 200  # a wider log's table shows the first 200 columns or topics (rich is slow)
 
 
 def _iso(ns: int | None) -> str | None:
@@ -26,7 +28,7 @@ def info_dict(info: LogInfo) -> dict[str, Any]:
     """LogInfo as JSON: times in ns and ISO-8601 UTC, duration in s."""
     topics = []
     for t in info.topics:
-        d = dataclasses.asdict(t)
+        d = {f.name: getattr(t, f.name) for f in dataclasses.fields(t)}  # flat: asdict is slow
         d["start"] = _iso(t.start_ns)
         d["end"] = _iso(t.end_ns)
         topics.append(d)
@@ -66,7 +68,9 @@ def print_info(console: Console, d: dict[str, Any]) -> None:
         table.add_column(
             col, justify="right" if col in ("count", "rate [Hz]", "jitter") else "left"
         )
-    for t in d["topics"]:
+    topics = d["topics"]
+    shown_topics = topics if len(topics) <= MAX_ROWS else topics[:MAX_ROWS]
+    for t in shown_topics:
         fields = t["numeric_fields"]
         shown = escape(", ".join(fields[:MAX_FIELDS]))
         if len(fields) > MAX_FIELDS:
@@ -81,6 +85,13 @@ def print_info(console: Console, d: dict[str, Any]) -> None:
             _fmt(t["rate_hz"], ".4g"),
             "—" if jitter is None else f"{100 * jitter:.1f} %",
             shown,
+        )
+    if len(shown_topics) < len(topics):
+        rest = topics[len(shown_topics) :]
+        kinds = Counter(str(t["type"]) for t in rest)
+        summary = ", ".join(f"{n} {escape(k)}" for k, n in kinds.most_common(4))
+        table.add_row(
+            f"… {len(rest)} more", "", "", "", "", f"[dim]({summary}; --json lists them)[/dim]"
         )
     console.print(table)
     for note in d["notes"]:
