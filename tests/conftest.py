@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 import pytest
+from fuzz_logs_setup import fuzz_logs  # noqa: F401 - the fuzzing suite's logs (a fixture)
 
 from slpv_cli.config import Config, parse_config
 from slpv_cli.io.grid import to_grid
