@@ -172,3 +172,26 @@ def test_a_bug_anywhere_is_exit_3(
     assert res.exit_code == 3
     assert res.output.count("\n") == 1 and "bug in slpv (ZeroDivisionError" in res.output
     Path(re.search(r"traceback in (\S+\.txt)", res.output).group(1)).unlink()  # type: ignore[union-attr]
+
+
+def test_concurrent_runs_leave_one_result(cli_files: dict[str, Path], tmp_path: Path) -> None:
+    """Two runs (a CSV and an MCAP) writing into the same --out at once: the folder ends up
+    holding exactly one of them, whole."""
+    import subprocess
+    import sys
+
+    slpv = str(Path(sys.executable).parent / "slpv")
+    out = tmp_path / "shared"
+    runs = [
+        [slpv, "analyze", str(cli_files["csv"]), "-c", str(cli_files["config"])],
+        [slpv, "analyze", str(MCAP), "-c", str(MCAP_TOML)],
+    ]
+    for _ in range(1):
+        procs = [
+            subprocess.Popen([*cmd, "-o", str(out), "--force", "-q", "--no-report"]) for cmd in runs
+        ]
+        assert [p.wait(timeout=300) for p in procs] == [0, 0]
+        summary = json.loads((out / "summary.json").read_text())
+        assert sorted(p.name for p in out.iterdir()) == sorted(summary["outputs"])
+        assert ("annotated.mcap" in summary["outputs"]) == (summary["log"]["format"] == "mcap")
+        no_staging_left(out)

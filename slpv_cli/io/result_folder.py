@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -81,7 +82,29 @@ def _remove(p: Path) -> None:
         p.unlink(missing_ok=True)
 
 
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """Hold an exclusive lock on `folder` (flock on the directory itself: no lock file is left
+    behind) so that two runs moving their results into the same place do not interleave."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def _commit(stage: Path, out: Path) -> None:
+    with _locked(out.parent):
+        _move_in(stage, out)
+
+
+def _move_in(stage: Path, out: Path) -> None:
     old = earlier_result(out)
     out.mkdir(parents=True, exist_ok=True)
     old.sort(key=lambda p: p.name not in MARKERS)  # the markers go first
