@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner, Result
 
@@ -34,9 +34,12 @@ TIMEOUT_S = 120  # an example running longer than this is a hang
 def fuzz_settings(ci_examples: int) -> settings:
     """`ci_examples` per test, derandomized (the same inputs on every CI run); with
     SLPV_FUZZ_EXAMPLES set, that many, random."""
+    phases = [Phase.explicit, Phase.reuse, Phase.generate, Phase.target]
     return settings(
         max_examples=LONG or ci_examples,
         derandomize=not LONG,
+        # the long run reports a failing input as found (shrinking a log mutant can take hours)
+        phases=phases if LONG else [*phases, Phase.shrink],
         deadline=None,
         database=None,
         suppress_health_check=[

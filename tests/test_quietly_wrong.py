@@ -129,3 +129,16 @@ def test_inspect_wide_csv(tmp_path: Path) -> None:
     res = invoke("inspect", log)
     assert res.exit_code == 0
     assert f"… {width - 200} more" in res.output
+
+
+def test_log_too_short_to_judge_accuracy(cli_files: dict[str, Path], tmp_path: Path) -> None:
+    """Found by the fuzzing suite: a log that ends within T + ξ + ζ of its start has no sample
+    to judge σ̂ against the truth; the terminal summary printed None * 100 (a TypeError)."""
+    lines = lines_of(cli_files)
+    log = tmp_path / "short.csv"
+    log.write_bytes(b"\n".join(lines[: 5_892 + 1]) + b"\n")  # t = 0 … 5.891 s
+    res = invoke("analyze", log, "--config", cli_files["config"], "--out", tmp_path / "r")
+    assert res.exit_code == 0, res.output
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["truth"]["accuracy"] is None
+    assert "accuracy" in res.output and "— outside" in res.output

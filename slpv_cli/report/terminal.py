@@ -61,8 +61,8 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
         missed = sum(1 for w in tr["switches"] if not w["detected"])
         key.add_row(
             "accuracy",
-            f"{100 * tr['accuracy']:.2f} % outside {tr['excluded_after_switch']:.4g}"
-            f" s after switches ({100 * tr['accuracy_all']:.2f} % overall)",
+            f"{_pct(tr['accuracy'])} outside {tr['excluded_after_switch']:.4g}"
+            f" s after switches ({_pct(tr['accuracy_all'])} overall)",
         )
         if tr["switches"]:
             key.add_row(
@@ -113,3 +113,8 @@ def print_index(console: Console, doc: dict[str, Any], written: list[str]) -> No
     console.print(table)
     for path in written:
         console.print(f"wrote {path}", highlight=False)
+
+
+def _pct(x: float | None) -> str:
+    """A fraction as a percentage; None (no sample to judge) as a dash."""
+    return "—" if x is None else f"{100 * x:.2f} %"
