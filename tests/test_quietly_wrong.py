@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from fuzzing import time_limit
 from test_cli import assert_user_error, invoke
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -142,3 +143,25 @@ def test_log_too_short_to_judge_accuracy(cli_files: dict[str, Path], tmp_path: P
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["truth"]["accuracy"] is None
     assert "accuracy" in res.output and "— outside" in res.output
+
+
+def test_sqlite_bag_with_a_huge_message_id(fuzz_logs: dict, tmp_path: Path) -> None:
+    """Found by the fuzzing suite: message ids need not be dense; one huge id made the reader
+    step through 2**20-id ranges for ever. Now it skips to the next id, and reads all."""
+    import sqlite3
+
+    bag = tmp_path / "bag"
+    shutil.copytree(fuzz_logs["ros2_sqlite3"].log, bag)
+    db = next(bag.glob("*.db3"))
+    with sqlite3.connect(db) as con:
+        (count,) = con.execute("SELECT count(*) FROM messages").fetchone()
+        con.execute(
+            "UPDATE messages SET id = 4000000000000000 WHERE id = (SELECT max(id) FROM messages)"
+        )
+    with time_limit(60):
+        res = invoke("inspect", bag, "--json")
+    assert res.exit_code == 0, res.output
+    assert sum(t["count"] for t in json.loads(res.stdout)["topics"]) == count
+    with time_limit(60):
+        summary = analyze_json(bag, fuzz_logs["ros2_sqlite3"].config, tmp_path / "r")
+    assert summary["log"]["raw_samples"] == 1400

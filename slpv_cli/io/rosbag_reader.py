@@ -759,6 +759,12 @@ class _SqliteStorage:
     def close(self) -> None:
         self.dbconn.close()
 
+    def _next_id(self, a: int) -> int:
+        """The first message id ≥ `a` (ids need not be dense: a damaged or edited table can
+        hold a huge one, and stepping through the empty range would take forever)."""
+        row = self.dbconn.execute("SELECT min(id) FROM messages WHERE id >= ?", (a,)).fetchone()
+        return a if row[0] is None else max(a, int(row[0]))
+
     def fetch(self, ids: list[int], data: bool = True) -> _Block:
         """Log times (and payloads) of the messages of connections `ids`, in rowid order.
 
@@ -802,6 +808,7 @@ class _SqliteStorage:
                 continue
             a = b
             if not row[1]:
+                a = self._next_id(a)
                 continue
             ts = np.fromstring(row[0], dtype=np.int64, sep=",")
             if ts.size != row[1]:
@@ -862,7 +869,9 @@ class _SqliteStorage:
                     self.first_from.setdefault(int(cid), a)
                 ids.append(tid)
                 times.append(ts)
-            a = b
+                a = b
+            else:
+                a = self._next_id(b)
         all_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
         all_ts = np.concatenate(times) if times else np.zeros(0, np.int64)
         out: dict[int, I64] = {}
