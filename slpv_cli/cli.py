@@ -36,6 +36,39 @@ def _error_line(text: str) -> None:
     err_console.print(line, highlight=False, soft_wrap=True)
 
 
+def package_version() -> str:
+    """The installed distribution's version (its metadata), else the source tree's."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("slpv")
+    except PackageNotFoundError:  # pragma: no cover - running from a bare source tree
+        from slpv_cli import __version__
+
+        return __version__
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        sys.stdout.write(f"slpv {package_version()}\n")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            callback=_show_version,
+            is_eager=True,
+            help="print the version and exit",
+        ),
+    ] = False,
+) -> None:
+    """Mode, parameter and state estimation for switched LPV systems from logged u and y."""
+
+
 def user_errors(fn: F) -> F:
     """An SlpvError → one clear line on stderr, exit code 2; running out of memory likewise; any
     other exception is a bug → one line naming a file with the full traceback, exit code 3."""
@@ -81,6 +114,71 @@ def nonempty_path(value: str) -> Path:
 
 @app.command()
 @user_errors
+def inspect(
+    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
+    as_json: Annotated[bool, typer.Option("--json", help="print the same as JSON")] = False,
+    paths: Annotated[
+        bool, typer.Option("--paths", help="print only the numeric signal paths, one per line")
+    ] = False,
+) -> None:
+    """Show what is in a log: topics or columns, counts, rates, jitter, numeric field paths."""
+    from slpv_cli.io.read_log import inspect_log
+    from slpv_cli.report.inspect_view import info_dict, print_info, signal_paths
+
+    info = info_dict(inspect_log(log))
+    if as_json:
+        sys.stdout.write(json.dumps(info, indent=2) + "\n")
+    elif paths:
+        sys.stdout.write("".join(p + "\n" for p in signal_paths(info)))
+    else:
+        print_info(Console(), info)
+
+
+@app.command()
+@user_errors
+def init(
+    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="the config to write (TOML)", parser=nonempty_path),
+    ],
+    u: Annotated[str | None, typer.Option("--u", help="input signal (default: guessed)")] = None,
+    y: Annotated[str | None, typer.Option("--y", help="output signal (default: guessed)")] = None,
+    n: Annotated[int, typer.Option("--n", help="model order n (y^(n))", min=1, max=8)] = 1,
+    m: Annotated[int, typer.Option("--m", help="input derivative order m < n", min=0, max=7)] = 0,
+    modes: Annotated[
+        int, typer.Option("--modes", help="number of placeholder [[modes]] boxes", min=2)
+    ] = 2,
+    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+) -> None:
+    """Draft a commented config from a log: signals, sample time, max_gap, cut-off, window."""
+    from slpv_cli.init_run import InitOptions, run_init
+
+    d, _ = run_init(log, out, InitOptions(u, y, n, m, modes, force))
+    values = {ln.key: ln.value for ln in d.signals + d.filter + d.identification}
+    Console().print(
+        escape(
+            f"wrote {out}: u = {values['u']}, y = {values['y']}, sample_time = "
+            f"{values['sample_time']} s, cutoff = {values['cutoff']} rad/s, window = "
+            f"{values['window']} s"
+        ),
+        highlight=False,
+        soft_wrap=True,
+    )
+    for w in d.warnings:
+        err_console.print(f"[yellow]warning:[/yellow] {escape(w)}", highlight=False, soft_wrap=True)
+    Console().print(
+        escape(
+            f"next: replace the placeholder [[modes]] boxes in {out}, then "
+            f"slpv analyze {log} --config {out} --out <folder>"
+        ),
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+@app.command()
+@user_errors
 def analyze(
     logs: Annotated[
         list[Path],
@@ -112,6 +210,13 @@ def analyze(
             help="show the stages as they run (default: for logs of 16 MB or more)",
         ),
     ] = None,
+    offline: Annotated[
+        bool,
+        typer.Option(
+            "--offline/--no-offline",
+            help="also the whole-log estimate: past and future, located switches, θ per segment",
+        ),
+    ] = True,
 ) -> None:
     """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
     from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze, run_many
@@ -120,7 +225,7 @@ def analyze(
     paths = expand_logs(logs)
     show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES
     stage = make_stage(Console(stderr=True), quiet or not show)
-    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage)
+    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage, offline)
     if len(paths) > 1:
         doc, written = run_many(paths, config, out, opts)
         if as_json:
@@ -185,23 +290,6 @@ def simulate(
         f"{info['switches']} switches",
         highlight=False,
     )
-
-
-@app.command()
-@user_errors
-def inspect(
-    log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
-    as_json: Annotated[bool, typer.Option("--json", help="print the same as JSON")] = False,
-) -> None:
-    """Show what is in a log: topics or columns, counts, rates, jitter, numeric field paths."""
-    from slpv_cli.io.read_log import inspect_log
-    from slpv_cli.report.inspect_view import info_dict, print_info
-
-    info = info_dict(inspect_log(log))
-    if as_json:
-        sys.stdout.write(json.dumps(info, indent=2) + "\n")
-    else:
-        print_info(Console(), info)
 
 
 @app.command()

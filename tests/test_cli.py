@@ -116,7 +116,11 @@ def test_timeseries_parquet(analyzed: dict[str, Any], cli_files: dict[str, Path]
 def test_segments_csv(analyzed: dict[str, Any]) -> None:
     seg = pl.read_csv(analyzed["out"] / "segments.csv", schema_overrides={"mode": pl.Utf8})
     s = json.loads((analyzed["out"] / "summary.json").read_text())
-    assert seg.columns[:4] == ["index", "mode", "start", "end"]
+    assert seg.columns[:5] == ["reading", "index", "mode", "start", "end"]
+    assert set(seg["reading"].to_list()) <= {"offline", "causal"}
+    off = seg.filter(pl.col("reading") == "offline")
+    assert off["mode"].to_list() == [x["mode"] for x in s.get("offline", {}).get("segments", [])]
+    seg = seg.filter(pl.col("reading") == "causal")
     assert seg["mode"].to_list() == [x["mode"] for x in s["segments"]]
     np.testing.assert_allclose(seg["start"].to_numpy(), [x["start"] for x in s["segments"]])
     np.testing.assert_allclose(seg["end"].to_numpy(), [x["end"] for x in s["segments"]])

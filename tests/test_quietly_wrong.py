@@ -129,7 +129,7 @@ def test_inspect_wide_csv(tmp_path: Path) -> None:
     assert info["topics"][-1]["name"] == f"c{width - 1}" and info["topics"][-1]["count"] == 5
     res = invoke("inspect", log)
     assert res.exit_code == 0
-    assert f"… {width - 200} more" in res.output
+    assert f"c{width - 1}  [Float64]" in res.output  # nothing truncated
 
 
 def test_log_too_short_to_judge_accuracy(cli_files: dict[str, Path], tmp_path: Path) -> None:

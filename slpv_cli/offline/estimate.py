@@ -1,0 +1,484 @@
+"""The offline estimate of σ and θ over the whole log (past and future).
+
+1. The future-side reading: anti-causal windows [t, t + T) (future.py), classified by the same
+   inflated boxes and Algorithm 1 run backwards; the past-side reading is the causal σ̂.
+2. Per gap-free piece, anchors where both agree, a bracket per switch between them
+   (brackets.py), and the switch located inside it by the two-sided fit (locate.py).
+3. σ_offline: the piece's modes between the located switches; null inside gaps and where
+   neither side decided. A change of mode across a gap is a switch inside the gap.
+4. θ refitted per segment on all its samples (refit.py), with standard errors.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.ident.kernels import box_candidates
+from slpv_cli.ident.noise import noise_variance, regressor_noise
+from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
+from slpv_cli.ident.windowed_ls import WindowedLS
+from slpv_cli.modes.algorithm1 import classify
+from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
+from slpv_cli.offline.freeresp import free_response_basis
+from slpv_cli.offline.future import future_windows
+from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs, locate_switch
+from slpv_cli.offline.output_error import refine_switch
+from slpv_cli.offline.refit import refit_segment
+
+F64 = npt.NDArray[np.float64]
+I16 = npt.NDArray[np.int16]
+B8 = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Switch:
+    index: int  # first sample of the new mode (for a switch in a gap: the gap's first sample)
+    lo: int  # uncertainty interval, samples, inclusive
+    hi: int
+    old: int
+    new: int
+    method: str  # "fit" | "bracket" | "gap"
+
+
+@dataclass(frozen=True)
+class OfflineSegment:
+    mode: int
+    start: int  # samples [start, end)
+    end: int
+    theta: F64 | None
+    stderr: F64 | None
+    samples: int
+    slope: F64 | None = None  # dθ per sample, when the segment was long enough to fit a drift
+
+
+@dataclass
+class Offline:
+    sigma: I16  # per sample, -1: null
+    sigma_future: I16  # the future-side reading (Algorithm 1 backwards on [t, t + T))
+    future: WindowedLS
+    switches: list[Switch]
+    segments: list[OfflineSegment]
+    undecided: B8  # outside gaps, neither side decided
+    notes: list[str] = field(default_factory=list)
+
+
+def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
+    """Runs of ~mask inside [a, b)."""
+    ok = ~mask[a:b]
+    if not ok.any():
+        return []
+    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return [
+        (a + int(s), a + int(e))
+        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
+
+
+def offline_estimate(
+    y: F64,
+    u: F64,
+    missing: B8,
+    Y: F64,
+    psi: F64,
+    sigma_past: I16,
+    lambdas: F64,
+    h: float,
+    n: int,
+    m: int,
+    filt: DiscreteFilter,
+    width: int,
+    transient: int,
+    lo_box: F64,
+    hi_box: F64,
+    confirm: int,
+    min_excitation: float,
+    max_condition: float,
+) -> Offline:
+    """σ_offline, the located switches and per-segment θ (see the module docstring)."""
+    N = y.size
+    r = n + m + 1
+    p = len(lambdas)
+    future = future_windows(Y, psi, missing, filt, width, min_excitation, max_condition)
+    cand_b = box_candidates(future.theta, lo_box, hi_box, future.valid)
+    sigma_b = classify(cand_b[::-1].copy(), confirm)[::-1].copy()
+    f = np.where(missing, -1, sigma_past).astype(np.int16)
+    b = np.where(missing, -1, sigma_b).astype(np.int16)
+    reach = width + transient
+    # locating and refitting use the exact first-order hold, whatever the classification used:
+    # its regression is exact on noise-free data (ZOH's half-sample lag moves a located switch
+    # by 0.1–0.3 s on the paper's system)
+    exact = filt if filt.method == "foh" else discretize(lambdas, h, "foh")
+    if exact is filt:
+        Yx, psix = Y, psi
+    else:
+        Yx, psix = filtered_regressor(y, u, lambdas, n, m, exact)
+    Z = np.ascontiguousarray(np.column_stack([psix, Yx]))
+    g = free_response_basis(exact, max(width, 10 * transient))
+    noise = regressor_noise(
+        exact, lambdas, n, m, noise_variance(y, missing), noise_variance(u, missing)
+    )
+    # the refits use the configured discretization, the windows' own
+    Zc = Z if exact is filt else np.ascontiguousarray(np.column_stack([psi, Y]))
+    gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
+    min_len = max(4 * (r + p), width // 5)
+    sigma = np.full(N, -1, dtype=np.int16)
+    switches: list[Switch] = []
+    notes: list[str] = []
+    plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
+    done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
+    for plan in plans:
+        if not plan.modes:
+            continue
+        cuts = [plan.start]
+        for j, br in enumerate(plan.brackets):  # loop over switches, not samples
+            left = cuts[-1]
+            right = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
+            right = max(right, br.hi + 1)
+            loc = _locate(
+                Z,
+                g,
+                missing,
+                br.lo,
+                br.hi,
+                left,
+                right,
+                width,
+                min_len,
+                transient,
+                (y, u, h, n, m, noise.var_y),
+            )
+            idx = min(max(loc.index, left + 1), plan.end - 1)
+            switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
+            cuts.append(idx)
+        cuts.append(plan.end)
+        for k, mode in enumerate(plan.modes):
+            sigma[cuts[k] : cuts[k + 1]] = mode
+        done.append((plan, cuts))
+    # a change of mode between two pieces: in the gap, or just after it (the future side holds
+    # the new mode back to the piece's start), or just before it (the past side holds the old)
+    for (pa, ca), (pb, cb) in itertools.pairwise(done):
+        old_m, new_m = pa.modes[-1], pb.modes[0]
+        if old_m == new_m:
+            continue
+        # only within T + ξ of the gap can a side still hold a stale decision
+        tail = (max(ca[-2], pa.end - reach), pa.end)
+        head = (pb.start, min(cb[1], pb.start + reach))
+        short = max(8 * (r + p), width // 20)
+        where = _across_gap(Z, g, tail, head, short)
+        if where is None:
+            switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
+            continue
+        a_, b_ = where
+        oe = (y, u, h, n, m, noise.var_y)
+        loc = _locate(Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe)
+        switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
+        if a_ >= pb.start:  # in the head of the later piece
+            sigma[pb.start : loc.index] = old_m
+        else:  # in the tail of the earlier piece
+            sigma[loc.index : pa.end] = new_m
+    # the log's first and last T + ξ: one side's reading alone, held from further in — a switch
+    # there is found by the change-point fit, the mode beyond it by which mode's typical θ
+    # (the median of the future windows it holds) fits that short span best
+    typical = [
+        np.median(future.theta[cand_b == k], axis=0) if np.any(cand_b == k) else None
+        for k in range(lo_box.shape[0])
+    ]
+    if done:
+        short = max(8 * (r + p), width // 20)
+        oe = (y, u, h, n, m, noise.var_y)
+        first, cuts0 = done[0]
+        last, cuts1 = done[-1]
+        edges = [
+            ("head", (first.start, min(cuts0[1], first.start + reach)), first.modes[0]),
+            ("tail", (max(cuts1[-2], last.end - reach), last.end), last.modes[-1]),
+        ]
+        for side, (a_, b_), known in edges:  # two edges
+            if _across_gap(Z, g, (a_, a_), (a_, b_), short) is None:
+                continue
+            loc = _locate(
+                Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe
+            )
+            part = (a_, loc.index) if side == "head" else (loc.index, b_)
+            other = _best_mode(Zc, gc, missing, part, typical, known)
+            if other is None:
+                continue  # no other mode fits the edge clearly better: keep the reading
+            sigma[part[0] : part[1]] = other
+            old_m, new_m = (other, known) if side == "head" else (known, other)
+            switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
+    switches.sort(key=lambda sw: sw.index)
+    undecided = (f < 0) & (b < 0) & ~missing
+    sigma[undecided | missing] = -1
+    if undecided.any():
+        notes.append("neither side decided")
+    segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width)
+    return Offline(
+        sigma=sigma,
+        sigma_future=sigma_b.astype(np.int16),
+        future=future,
+        switches=switches,
+        segments=segments,
+        undecided=undecided,
+        notes=notes,
+    )
+
+
+def _locate(
+    Z: F64,
+    g: F64,
+    missing: B8,
+    lo: int,
+    hi: int,
+    left: int,
+    right: int,
+    width: int,
+    min_len: int,
+    transient: int,
+    oe: tuple[F64, F64, float, int, int, float] | None = None,
+    rounds: int = 2,
+) -> Located:
+    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
+    from the spans of up to W on either side of the split found, split again with θ fixed,
+    `rounds` times (the parameters drift with ρ: the closer to the switch, the better its θ);
+    (3) the output-error refinement around it (output_error.py), whose interval is reported."""
+    # 1. the change-point fit: both sides' θ free, no prior needed
+    c_lo = max(lo, left + min_len)
+    c_hi = min(hi, right - min_len)
+    if c_hi < c_lo:
+        return Located((lo + hi) // 2, lo, hi, "bracket")
+    start = max(left, c_lo - width)
+    end = min(right, c_hi + width)
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end)
+    best = int(np.argmin(cost))
+    estimates = [int(taus[best])]
+    th_old, th_new = th_l[best], th_r[best]
+    # 2. the modes' θ fixed from spans beside the split, split again
+    for _ in range(rounds):  # a fixed few refinements, not a loop over samples
+        tau = estimates[-1]
+        t_old = _side_theta(Z, g, missing, max(left, tau - width), tau, transient)
+        t_new = _side_theta(Z, g, missing, tau, min(right, tau + width), transient)
+        if t_old is None or t_new is None:
+            break
+        th_old, th_new = t_old, t_new
+        loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, transient, th_old, th_new)
+        estimates.append(loc.index)
+    # 3. output error around it (output_error.py)
+    if oe is not None:
+        y, u, h, n, m, noise_var = oe
+        half = transient
+        tau = estimates[-1]
+        r_lo = max(tau - half, left + half // 2 + 1)
+        r_hi = min(tau + half, right - half // 2 - 1)
+        s_ = max(left, r_lo - half // 2)
+        e_ = min(right, r_hi + half // 2)
+        if r_hi > r_lo and _spans_without(missing, s_, e_) == [(s_, e_)]:
+            res = refine_switch(y, u, h, n, m, r_lo, r_hi, s_, e_, th_old, th_new, noise_var)
+            if res is not None:
+                estimates.append(res[0])
+        # the interval: the stages' spread widened by the resolution the noise allows
+        reach = _resolution(Z, th_old, th_new, estimates[-1], n, m, h, noise_var)
+    else:
+        reach = 0
+    lo_i = max(lo, min(estimates) - reach)
+    hi_i = min(hi, max(estimates) + reach)
+    return Located(estimates[-1], min(lo_i, estimates[-1]), max(hi_i, estimates[-1]), "fit")
+
+
+def _resolution(
+    Z: F64, th_old: F64, th_new: F64, tau: int, n: int, m: int, h: float, noise_var: float
+) -> int:
+    """Samples within which white output noise of variance σ² hides a switch whose onset is a
+    jump J = (θ_new - θ_old)·φ(τ) in y⁽ⁿ⁾, i.e. J (t - τ)ⁿ / n! in y: the Δ at which the
+    evidence J² Δ^(2n+1) / ((n!)² (2n+1) h σ²) reaches χ²₁(0.95). φ(τ) is read from the
+    filtered regressors Ψ(τ) (the filter's low-pass view of y, y', …, u, …)."""
+    r = Z.shape[1] - 1
+    J = abs(float((th_new - th_old) @ Z[min(tau, Z.shape[0] - 1), :r]))
+    if J <= 0 or noise_var <= 0:
+        return 0
+    fact = float(math.factorial(n))
+    delta = (CHI2_1_95 * fact**2 * (2 * n + 1) * h * noise_var / J**2) ** (1.0 / (2 * n + 1))
+    return math.ceil(float(delta) / h)
+
+
+def _best_mode(
+    Z: F64,
+    g: F64,
+    missing: B8,
+    part: tuple[int, int],
+    typical: list[F64 | None],
+    known: int,
+) -> int | None:
+    """The mode whose typical θ leaves the smallest residual of eq. (5) on `part` (free
+    responses anchored at its start), if it is not `known` and beats it by the BIC penalty."""
+    spans = _spans_without(missing, *part)
+    if not spans:
+        return None
+    r = Z.shape[1] - 1
+    rss = []
+    for th in typical:  # one per mode
+        if th is None:
+            rss.append(math.inf)
+            continue
+        total = 0.0
+        for a_, b_ in spans:
+            e = _residual_fixed(Z, g, a_, b_, th)
+            total += float(e @ e)
+        rss.append(total)
+    best = int(np.argmin(rss))
+    M = sum(b_ - a_ for a_, b_ in spans)
+    if best == known or not math.isfinite(rss[best]) or 2 * r >= M:
+        return None
+    var = rss[best] / max(1, M - g.shape[1] * len(spans))
+    if rss[known] - rss[best] <= r * math.log(M) * var:
+        return None
+    return best
+
+
+def _residual_fixed(Z: F64, g: F64, a: int, b: int, theta: F64) -> F64:
+    """Y - θΨ on [a, b) with the free responses anchored at a projected out."""
+    z = Z[a:b]
+    r = Z.shape[1] - 1
+    e = z[:, r] - z[:, :r] @ theta
+    k = min(b - a, g.shape[0])
+    coef, *_ = np.linalg.lstsq(g[:k], e[:k], rcond=None)
+    e = e.copy()
+    e[:k] -= g[:k] @ coef
+    return np.asarray(e, dtype=np.float64)
+
+
+def _across_gap(
+    Z: F64, g: F64, tail: tuple[int, int], head: tuple[int, int], min_len: int
+) -> tuple[int, int] | None:
+    """Which span beside a gap holds the switch: the tail of the earlier piece or the head of
+    the later one, the span whose change-point fit beats a single fit by more than the BIC
+    penalty (r + p) ln M σ̂²; None when neither does (the switch is inside the gap)."""
+    best: tuple[float, tuple[int, int]] | None = None
+    r = Z.shape[1] - 1
+    p = g.shape[1]
+    for a_, b_ in (tail, head):  # two spans
+        M = b_ - a_
+        if 4 * min_len > M:
+            continue
+        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_)
+        split = float(np.min(cost))
+        whole = _whole_rss(Z, g, a_, b_)
+        var = split / max(1, M - 2 * (r + p))
+        score = (whole - split) / ((r + p) * np.log(M) * var)
+        if score > 1.0 and (best is None or score > best[0]):
+            best = (score, (a_, b_))
+    return None if best is None else best[1]
+
+
+def _whole_rss(Z: F64, g: F64, a: int, b: int) -> float:
+    """RSS of eq. (5) fitted on [a, b) with the free responses anchored at a."""
+    z = Z[a:b]
+    r = Z.shape[1] - 1
+    k = min(b - a, g.shape[0])
+    X = np.zeros((b - a, r + g.shape[1]))
+    X[:, :r] = z[:, :r]
+    X[:k, r:] = g[:k]
+    coef, *_ = np.linalg.lstsq(X, z[:, r], rcond=None)
+    e = z[:, r] - X @ coef
+    return float(e @ e)
+
+
+def _side_theta(Z: F64, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
+    """θ of one mode from the clean span [a, b) beside a bracket (its gap-free parts)."""
+    fit = refit_segment(Z, g, _spans_without(missing, a, b), max_lag)
+    return None if fit is None else fit.theta
+
+
+def _segments(
+    sigma: I16,
+    missing: B8,
+    switches: list[Switch],
+    Z: F64,
+    g: F64,
+    max_lag: int,
+    long: int,
+) -> list[OfflineSegment]:
+    """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
+    on its samples outside gaps and outside the uncertainty intervals of its switches; segments
+    of at least `long` samples with θ drifting linearly along them (refit.py)."""
+    N = sigma.size
+    lab = sigma.astype(np.int64).copy()
+    # a gap with the same mode on both sides is transparent for the segments
+    d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
+    for a, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+        if a > 0 and e < N and lab[a - 1] >= 0 and lab[a - 1] == lab[e]:
+            lab[a:e] = lab[a - 1]
+    excluded = missing.copy()
+    for s in switches:
+        if s.method != "gap":
+            excluded[s.lo : s.hi + 1] = True
+    starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))
+    ends = np.concatenate([starts[1:], [N]])
+    out: list[OfflineSegment] = []
+    for seg_start, seg_end in zip(starts.tolist(), ends.tolist(), strict=True):  # segments
+        s0, s1 = int(seg_start), int(seg_end)
+        if lab[s0] < 0:
+            continue
+        spans = _spans_without(excluded, s0, s1)
+        # long segments: θ drifting linearly (LPV); short ones cannot carry the extra r columns
+        fit = refit_segment(Z, g, spans, max_lag, trend=True) if (s1 - s0) >= long else None
+        if fit is None:
+            fit = refit_segment(Z, g, spans, max_lag)
+        out.append(
+            OfflineSegment(
+                mode=int(lab[s0]),
+                start=s0,
+                end=s1,
+                theta=None if fit is None else fit.theta,
+                stderr=None if fit is None else fit.stderr,
+                samples=0 if fit is None else fit.samples,
+                slope=None if fit is None else fit.slope,
+            )
+        )
+    return out
+
+
+def switch_errors(
+    switches: list[Switch], truth_idx: npt.NDArray[np.int64], t: F64, tolerance: float
+) -> dict[str, object]:
+    """Each true switch matched to the nearest located one with the same modes (within
+    `tolerance` s): location errors, the missed and the invented."""
+    change = np.flatnonzero(truth_idx[1:] != truth_idx[:-1]) + 1
+    true = [(float(t[k]), int(truth_idx[k - 1]), int(truth_idx[k])) for k in change.tolist()]
+    used: set[int] = set()
+    rows: list[dict[str, object]] = []
+    for i, s in enumerate(switches):
+        ts = float(t[min(s.index, t.size - 1)])
+        best, best_err = None, math.inf
+        for j, (tt, a, b_) in enumerate(true):
+            if j in used or (a, b_) != (s.old, s.new):
+                continue
+            err = ts - tt
+            if abs(err) < abs(best_err):
+                best, best_err = j, err
+        if best is not None and abs(best_err) <= tolerance:
+            used.add(best)
+            lo, hi = float(t[s.lo]), float(t[min(s.hi, t.size - 1)])
+            rows.append(
+                {
+                    "located": i,
+                    "true_time": true[best][0],
+                    "error": best_err,
+                    "inside_interval": lo <= true[best][0] <= hi + (t[1] - t[0]),
+                }
+            )
+    errors = [abs(float(r_["error"])) for r_ in rows]  # type: ignore[arg-type]
+    return {
+        "matched": rows,
+        "mean_abs_error": float(np.mean(errors)) if errors else None,
+        "max_abs_error": float(np.max(errors)) if errors else None,
+        "missed": [true[j][0] for j in range(len(true)) if j not in used],
+        "invented": [
+            i
+            for i in range(len(switches))
+            if i not in {int(r_["located"]) for r_ in rows}  # type: ignore[call-overload]
+        ],
+    }
