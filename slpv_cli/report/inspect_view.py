@@ -97,11 +97,11 @@ def topic_lines(t: dict[str, Any], kind: str, width: int) -> list[str]:
 def print_info(console: Console, d: dict[str, Any]) -> None:
     """The readable listing: the log's head, then one block per topic (or CSV column)."""
 
+    buf: list[str] = []  # printed at once: one print per line takes ~1 ms (20,000 columns)
+
     def out(text: str, style: str = "") -> None:
         body = escape(text)
-        console.print(
-            f"[{style}]{body}[/{style}]" if style else body, highlight=False, soft_wrap=True
-        )
+        buf.append(f"[{style}]{body}[/{style}]" if style else body)
 
     width = max(40, console.width)
     out(str(d["path"]), "bold")
@@ -123,6 +123,7 @@ def print_info(console: Console, d: dict[str, Any]) -> None:
         out(lines[0], "bold")
         for line in lines[1:]:
             out(line)
+    console.print("\n".join(buf), highlight=False, soft_wrap=True)
     for note in d["notes"]:
         console.print(
             f"[yellow]note:[/yellow] {escape(str(note))}", highlight=False, soft_wrap=True
