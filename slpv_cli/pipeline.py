@@ -196,7 +196,6 @@ def analyze(
     (offline/: past and future readings, located switches, per-segment θ)."""
     fi = filter_info(cfg, sig.h)
     h = sig.h
-    check_sampling(cfg, h, sig.t.size)
     W = round(cfg.window / h)
     Xi = math.ceil(fi.xi / h)
     N = sig.t.size
@@ -214,6 +213,7 @@ def analyze(
             f"of {h:g} s; at least {2 * cfg.r} are needed: set identification.window >= "
             f"{2 * cfg.r * h:.4g} s"
         )
+    check_sampling(cfg, h, N)
     with stage("state-variable filter"):
         disc = discretize(fi.lambdas, h, fi.discretization)
         Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)
