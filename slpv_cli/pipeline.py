@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from slpv_cli.config import Config
+from slpv_cli.config import Config, check_sampling
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.discretization_rule import choose_discretization
@@ -213,6 +213,7 @@ def analyze(
             f"of {h:g} s; at least {2 * cfg.r} are needed: set identification.window >= "
             f"{2 * cfg.r * h:.4g} s"
         )
+    check_sampling(cfg, h, N)
     with stage("state-variable filter"):
         disc = discretize(fi.lambdas, h, fi.discretization)
         Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)

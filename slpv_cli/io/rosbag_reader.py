@@ -759,6 +759,12 @@ class _SqliteStorage:
     def close(self) -> None:
         self.dbconn.close()
 
+    def _next_id(self, a: int) -> int:
+        """The first message id ≥ `a` (ids need not be dense: a damaged or edited table can
+        hold a huge one, and stepping through the empty range would take forever)."""
+        row = self.dbconn.execute("SELECT min(id) FROM messages WHERE id >= ?", (a,)).fetchone()
+        return a if row[0] is None else max(a, int(row[0]))
+
     def fetch(self, ids: list[int], data: bool = True) -> _Block:
         """Log times (and payloads) of the messages of connections `ids`, in rowid order.
 
@@ -802,6 +808,7 @@ class _SqliteStorage:
                 continue
             a = b
             if not row[1]:
+                a = self._next_id(a)
                 continue
             ts = np.fromstring(row[0], dtype=np.int64, sep=",")
             if ts.size != row[1]:
@@ -862,7 +869,9 @@ class _SqliteStorage:
                     self.first_from.setdefault(int(cid), a)
                 ids.append(tid)
                 times.append(ts)
-            a = b
+                a = b
+            else:
+                a = self._next_id(b)
         all_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
         all_ts = np.concatenate(times) if times else np.zeros(0, np.int64)
         out: dict[int, I64] = {}
@@ -942,7 +951,10 @@ class _Ros2Bag:
         try:
             doc = YAML(typ="safe").load(text)
         except YAMLError as err:
-            raise _err(meta, f"metadata.yaml is not valid YAML ({err})") from None
+            mark = getattr(err, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+            raise _err(meta, f"metadata.yaml is not valid YAML: {problem}{where}") from None
         info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
         if not isinstance(info, dict):
             raise _err(meta, "metadata.yaml has no 'rosbag2_bagfile_information'")
