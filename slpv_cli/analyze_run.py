@@ -21,10 +21,11 @@ from slpv_cli.config import Config
 from slpv_cli.errors import LogError
 from slpv_cli.io.grid import to_grid
 from slpv_cli.io.read_log import detect_format, read_log
+from slpv_cli.io.result_folder import check_result_folder
 from slpv_cli.pipeline import analyze
 from slpv_cli.report.progress import Stage, silent
 from slpv_cli.report.summary import build_summary
-from slpv_cli.result import Result, check_folder, output_names
+from slpv_cli.result import Result, output_names
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class AnalyzeOptions:
     report: bool = True
     annotate: bool | None = None  # None: for MCAP and bag inputs only
     stage: Stage = field(default=silent)
+    offline: bool = True  # the whole-log estimate beside the causal reading
 
 
 def analyze_loaded(
@@ -45,9 +47,11 @@ def analyze_loaded(
     stage: Stage | None = None,
     inputs: list[Path] | None = None,
     label: str | None = None,
+    offline: bool = True,
 ) -> Result:
     """Read `log`, analyze it with a loaded config (and gains), summarize. `label`: the name of
-    the log in the summary and in messages (default: `log` as given)."""
+    the log in the summary and in messages (default: `log` as given); `offline`: also the
+    whole-log estimate."""
     stage = stage or silent
     name = label if label is not None else str(log)
     names = output_names(detect_format(log), report, annotate)
@@ -57,7 +61,7 @@ def analyze_loaded(
         raw = dataclasses.replace(raw, source=name)
         policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
         sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
-    result = analyze(cfg, sig, gains, stage)
+    result = analyze(cfg, sig, gains, stage, offline=offline)
     summary = build_summary(result, name)
     summary["outputs"] = names
     return Result(result, summary, tuple(inputs if inputs is not None else [log]))
@@ -71,12 +75,15 @@ def run_analyze(
 
     opts = opts or AnalyzeOptions()
     cfg = api.load_config(config)
-    names = output_names(detect_format(log), opts.report, opts.annotate)
+    detect_format(log)
     inputs = [log, config] + ([opts.gains] if opts.gains else [])
-    check_folder(out, names, opts.force, inputs)
+    check_result_folder(out, opts.force, inputs)
     gains = api.load_gains(opts.gains, cfg) if opts.gains else None
-    result = analyze_loaded(log, cfg, gains, opts.report, opts.annotate, opts.stage, inputs)
-    written = result.write(out, overwrite=opts.force)
+    result = analyze_loaded(
+        log, cfg, gains, opts.report, opts.annotate, opts.stage, inputs, offline=opts.offline
+    )
+    with opts.stage("writing the results"):
+        written = result.write(out, overwrite=opts.force)
     return result.summary, [str(t) for t in written]
 
 

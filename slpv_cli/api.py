@@ -77,13 +77,15 @@ def analyze(
     gains: GainsLike | None = None,
     report: bool = True,
     annotate: bool | None = None,
+    offline: bool = True,
     stage: Stage | None = None,
 ) -> Result:
     """Analyze one log (CSV, MCAP, ROS 1 .bag, ROS 2 bag folder) in memory.
 
     `config`: a TOML path or its tables as a dict. `gains`: GAINS.json (path or the dict of
     `synth`) to also run the hybrid observer. `report` / `annotate` choose the files `write`
-    produces (annotate None: for message logs); `stage(name)` wraps each stage (progress).
+    produces (annotate None: for message logs); `offline`: also the whole-log estimate;
+    `stage(name)` wraps each stage (progress).
     """
     from slpv_cli.analyze_run import analyze_loaded
 
@@ -95,7 +97,7 @@ def analyze(
         arr = load_gains(gains, cfg)
         if not isinstance(gains, Mapping):
             inputs.append(Path(gains))
-    return analyze_loaded(log, cfg, arr, report, annotate, stage, inputs=inputs)
+    return analyze_loaded(log, cfg, arr, report, annotate, stage, inputs=inputs, offline=offline)
 
 
 def inspect(log: PathLike) -> dict[str, Any]:
@@ -150,6 +152,7 @@ def analyze_many(
     report: bool = True,
     annotate: bool | None = None,
     overwrite: bool = False,
+    offline: bool = True,
     scheduler: Any = None,
     workers: int | None = None,
     progress: bool = False,
@@ -172,6 +175,7 @@ def analyze_many(
         report=report,
         annotate=annotate,
         overwrite=overwrite,
+        offline=offline,
         scheduler=scheduler,
         workers=workers,
         progress=progress,

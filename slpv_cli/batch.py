@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from slpv_cli import __version__
 from slpv_cli.errors import ConfigError, SlpvError
-from slpv_cli.io.atomic import check_writable, write_text
+from slpv_cli.io.atomic import write_text
 from slpv_cli.report.progress import Stage, silent
 
 OnDone = Callable[[dict[str, Any]], None]
@@ -41,7 +41,7 @@ class Job:
     inputs: tuple[str, ...]  # absolute paths never to write over
     report: bool
     annotate: bool | None
-    overwrite: bool
+    offline: bool = True
     version: str = __version__
 
 
@@ -75,9 +75,9 @@ def run_job(job: Job, stage: Stage = silent) -> dict[str, Any]:
         cfg = parse_config(job.config_doc, Path(job.config_name))
         result = analyze_loaded(
             Path(job.read_path), cfg, job.gains, job.report, job.annotate, stage,
-            inputs=[Path(p) for p in job.inputs], label=job.log,
+            inputs=[Path(p) for p in job.inputs], label=job.log, offline=job.offline,
         )  # fmt: skip
-        result.write(Path(job.out), overwrite=job.overwrite)
+        result.write(Path(job.out), overwrite=True)  # a fresh folder in the run's staging folder
     except SlpvError as err:
         message = str(err).replace(job.read_path, job.log).replace(job.out, job.out_given)
         return failed(job, message, time.perf_counter() - start)
@@ -89,12 +89,37 @@ def make_jobs(
     logs: list[Path],
     config: Any,
     out: Path,
+    stage_dir: Path,
     gains: Any,
     report: bool,
     annotate: bool | None,
-    overwrite: bool,
-) -> tuple[list[Job], str]:
-    """The jobs, and the config's name; config and gains are read (and checked) here, once."""
+    offline: bool,
+) -> list[Job]:
+    """The jobs (each writing stage_dir/<name>, named out/<name> in messages); config and gains
+    are read (and checked) here, once."""
+    jobs_inputs, doc, config_name, arr = _read_inputs(logs, config, gains)
+    return [
+        Job(
+            log=str(log),
+            read_path=str(log.resolve()),
+            folder=name,
+            out=str((stage_dir / name).resolve()),
+            out_given=str(out / name),
+            config_doc=doc,
+            config_name=config_name,
+            gains=arr,
+            inputs=jobs_inputs,
+            report=report,
+            annotate=annotate,
+            offline=offline,
+        )
+        for log, name in zip(logs, folder_names(logs), strict=True)
+    ]
+
+
+def _read_inputs(
+    logs: list[Path], config: Any, gains: Any
+) -> tuple[tuple[str, ...], dict[str, Any], str, npt.NDArray[np.float64] | None]:
     from slpv_cli import api
     from slpv_cli.config import parse_config
 
@@ -103,24 +128,7 @@ def make_jobs(
     arr = api.load_gains(gains, cfg) if gains is not None else None
     given = [p for p in (config_path, None if isinstance(gains, Mapping) else gains) if p]
     inputs = tuple(str(Path(p).resolve()) for p in [*logs, *given])
-    jobs = [
-        Job(
-            log=str(log),
-            read_path=str(log.resolve()),
-            folder=name,
-            out=str((out / name).resolve()),
-            out_given=str(out / name),
-            config_doc=doc,
-            config_name=config_name,
-            gains=arr,
-            inputs=inputs,
-            report=report,
-            annotate=annotate,
-            overwrite=overwrite,
-        )
-        for log, name in zip(logs, folder_names(logs), strict=True)
-    ]
-    return jobs, config_name
+    return inputs, doc, config_name, arr
 
 
 def run_batch(
@@ -132,12 +140,15 @@ def run_batch(
     report: bool = True,
     annotate: bool | None = None,
     overwrite: bool = False,
+    offline: bool = True,
     scheduler: Any = None,
     workers: int | None = None,
     progress: bool = False,
     on_done: OnDone | None = None,
 ) -> dict[str, Any]:
-    """Analyze every log (here, or on Dask), then write index.json and index.html."""
+    """Analyze every log (here, or on Dask) into a staging folder beside `out`, write
+    index.json and index.html there, then move it all into `out` (io/result_folder)."""
+    from slpv_cli.io.result_folder import check_result_folder, staged_folder
     from slpv_cli.report.index import index_document, render_index
     from slpv_cli.report.progress import log_counter
 
@@ -145,21 +156,21 @@ def run_batch(
         raise ConfigError("no log given")
     if workers is not None and scheduler is not None:
         raise ConfigError("give either workers (a local cluster) or scheduler (an existing one)")
-    targets = [out / "index.json", out / "index.html"]
-    jobs, config_name = make_jobs(logs, config, out, gains, report, annotate, overwrite)
-    check_writable(targets, overwrite, [Path(p) for p in jobs[0].inputs])
-    with log_counter(len(jobs), progress, on_done) as done:
-        if scheduler is None and workers is None:
-            entries = []
-            for job in jobs:
-                entries.append(run_job(job))
-                done(entries[-1])
-        else:
-            from slpv_cli.cluster import run_on_dask
+    inputs, _, config_name, _ = _read_inputs(logs, config, gains)
+    check_result_folder(out, overwrite, [Path(p) for p in inputs])
+    with staged_folder(out) as stage_dir:
+        jobs = make_jobs(logs, config, out, stage_dir, gains, report, annotate, offline)
+        with log_counter(len(jobs), progress, on_done) as done:
+            if scheduler is None and workers is None:
+                entries = []
+                for job in jobs:
+                    entries.append(run_job(job))
+                    done(entries[-1])
+            else:
+                from slpv_cli.cluster import run_on_dask
 
-            entries = run_on_dask(jobs, run_job, scheduler, workers, done)
-    doc = index_document(entries, config_name)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(targets[0], json.dumps(doc, indent=2) + "\n")
-    write_text(targets[1], render_index(doc))
+                entries = run_on_dask(jobs, run_job, scheduler, workers, done)
+        doc = index_document(entries, config_name)
+        write_text(stage_dir / "index.json", json.dumps(doc, indent=2) + "\n")
+        write_text(stage_dir / "index.html", render_index(doc))
     return doc

@@ -27,6 +27,15 @@ err_console = Console(stderr=True)
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+BUG_EXIT = 3  # an unexpected exception: a bug (user errors exit 2)
+
+
+def _error_line(text: str) -> None:
+    text = " ".join(part.strip() for part in text.splitlines() if part.strip())  # one line
+    line = f"[bold red]error:[/bold red] {escape(text)}"
+    err_console.print(line, highlight=False, soft_wrap=True)
+
+
 def package_version() -> str:
     """The installed distribution's version (its metadata), else the source tree's."""
     from importlib.metadata import PackageNotFoundError, version
@@ -61,19 +70,46 @@ def _root(
 
 
 def user_errors(fn: F) -> F:
-    """Turn an SlpvError into one clear line on stderr and exit code 2."""
+    """An SlpvError → one clear line on stderr, exit code 2; running out of memory likewise; any
+    other exception is a bug → one line naming a file with the full traceback, exit code 3."""
 
     @wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
+        except (typer.Exit, typer.Abort, KeyboardInterrupt):
+            raise
         except SlpvError as err:
-            err_console.print(
-                f"[bold red]error:[/bold red] {escape(str(err))}", highlight=False, soft_wrap=True
+            _error_line(str(err))
+            raise typer.Exit(code=2) from None
+        except MemoryError:
+            _error_line(
+                "out of memory: the log (or the config's sample_time, window or duration) needs "
+                "more memory than this machine has free"
             )
             raise typer.Exit(code=2) from None
+        except Exception as err:
+            from slpv_cli.bug_report import write_traceback
+
+            _error_line(
+                f"this is a bug in slpv ({type(err).__name__}: {_first_line(err)}); please "
+                f"report it with the full traceback in {write_traceback(err)}"
+            )
+            raise typer.Exit(code=BUG_EXIT) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0][:200] if text else "no message"
+
+
+def nonempty_path(value: str) -> Path:
+    """An output path given on the command line: an empty one is refused (Path("") is ".")."""
+    if not value.strip():
+        raise typer.BadParameter("is empty; give an output path")
+    return Path(value)
 
 
 @app.command()
@@ -102,7 +138,10 @@ def inspect(
 @user_errors
 def init(
     log: Annotated[Path, typer.Argument(help="a CSV, MCAP, ROS 1 .bag or ROS 2 bag folder")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="the config to write (TOML)")],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="the config to write (TOML)", parser=nonempty_path),
+    ],
     u: Annotated[str | None, typer.Option("--u", help="input signal (default: guessed)")] = None,
     y: Annotated[str | None, typer.Option("--y", help="output signal (default: guessed)")] = None,
     n: Annotated[int, typer.Option("--n", help="model order n (y^(n))", min=1, max=8)] = 1,
@@ -146,7 +185,7 @@ def analyze(
         typer.Argument(help="log(s): CSV, MCAP, ROS 1 .bag or ROS 2 bag folder; globs allowed"),
     ],
     config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder", parser=nonempty_path)],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing result")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     gains: Annotated[
@@ -189,6 +228,13 @@ def analyze(
             "must see the logs and the output folder at the same paths",
         ),
     ] = None,
+    offline: Annotated[
+        bool,
+        typer.Option(
+            "--offline/--no-offline",
+            help="also the whole-log estimate: past and future, located switches, θ per segment",
+        ),
+    ] = True,
 ) -> None:
     """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
     from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze
@@ -200,7 +246,7 @@ def analyze(
         doc = api.analyze_many(
             paths, config, out, gains=gains, report=not no_report, annotate=annotate,
             overwrite=force, scheduler=scheduler, workers=workers,
-            progress=not quiet and progress is not False,
+            progress=not quiet and progress is not False, offline=offline,
         )  # fmt: skip
         written = [str(out / "index.json"), str(out / "index.html")]
         if as_json:
@@ -221,7 +267,7 @@ def analyze(
 
     show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES
     stage = make_stage(Console(stderr=True), quiet or not show)
-    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage)
+    opts = AnalyzeOptions(force, gains, not no_report, annotate, stage, offline)
     summary, written = run_analyze(paths[0], config, out, opts)
     if as_json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
@@ -236,7 +282,13 @@ def analyze(
 def simulate(
     config: Annotated[Path, typer.Argument(help="config with a [simulation] table (TOML)")],
     out: Annotated[
-        Path, typer.Option("--out", "-o", help="the log: .csv, .mcap, .bag or a folder (ROS 2 bag)")
+        Path,
+        typer.Option(
+            "--out",
+            "-o",
+            help="the log: .csv, .mcap, .bag or a folder (ROS 2 bag)",
+            parser=nonempty_path,
+        ),
     ],
     force: Annotated[bool, typer.Option("--force", help="overwrite an existing log")] = False,
     with_theta: Annotated[
@@ -270,7 +322,10 @@ def simulate(
 @user_errors
 def synth(
     config: Annotated[Path, typer.Option("--config", "-c", help="experiment config (TOML)")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="the gains file to write (.json)")],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="the gains file to write (.json)", parser=nonempty_path),
+    ],
     design: Annotated[
         str | None,
         typer.Option(

@@ -1,8 +1,8 @@
 """One analyzed log as values (`Result`) and the files `slpv analyze` writes from it.
 
-DIR/{timeseries.parquet, segments.csv, report.html, annotated.mcap, summary.json}: each written
-atomically, summary.json last (its presence marks a complete result), nothing overwritten unless
-asked, no input ever a target.
+DIR/{timeseries.parquet, segments.csv, report.html, annotated.mcap, summary.json}: staged beside
+DIR and moved in at the end (io/result_folder), summary.json last (its presence marks a complete
+result), an earlier result replaced only when asked, no input ever a target.
 """
 
 from __future__ import annotations
@@ -17,13 +17,11 @@ from typing import Any
 
 import polars as pl
 
-from slpv_cli.errors import OutputError
-from slpv_cli.io.atomic import check_writable, write_text, write_with
+from slpv_cli.io.atomic import write_text, write_with
 from slpv_cli.io.read_log import MESSAGE_FORMATS
+from slpv_cli.io.result_folder import check_result_folder, staged_folder
 from slpv_cli.pipeline import Analysis
 from slpv_cli.report.summary import timeseries
-
-SEGMENT_COLUMNS = ["index", "mode", "start", "end", "duration"]
 
 
 def output_names(fmt: str, report: bool, annotate: bool | None) -> list[str]:
@@ -36,22 +34,30 @@ def output_names(fmt: str, report: bool, annotate: bool | None) -> list[str]:
     return [*names, "summary.json"]
 
 
-def check_folder(out: Path, names: list[str], overwrite: bool, inputs: list[Path]) -> list[Path]:
-    """The targets in `out`, after refusing a file in its place, existing outputs (unless
-    `overwrite`) and any input among them."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
-    targets = [out / name for name in names]
-    check_writable(targets, overwrite, inputs)
-    return targets
-
-
 def segments_csv(summary: dict[str, Any]) -> str:
+    """The offline segments first (with their refitted θ and standard errors), then the causal
+    reading's (the paper's Algorithm 1) for comparison; `reading` says which."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(SEGMENT_COLUMNS)
+    params = summary["model"]["parameters"]
+    w.writerow(
+        ["reading", "index", "mode", "start", "end", "duration"]
+        + [f"theta_{p}" for p in params]
+        + [f"stderr_{p}" for p in params]
+    )
+    blank = [""] * (2 * len(params))
+
+    def times(s: dict[str, Any]) -> list[str]:
+        return [repr(s["start"]), repr(s["end"]), repr(s["end"] - s["start"])]
+
+    for i, s in enumerate(summary.get("offline", {}).get("segments", [])):
+        th, se = s["theta"], s["theta_stderr"]
+        vals = (
+            blank if th is None else [repr(th[p]) for p in params] + [repr(se[p]) for p in params]
+        )
+        w.writerow(["offline", i, s["mode"], *times(s), *vals])
     for i, s in enumerate(summary["segments"]):
-        w.writerow([i, s["mode"], repr(s["start"]), repr(s["end"]), repr(s["end"] - s["start"])])
+        w.writerow(["causal", i, s["mode"], *times(s), *blank])
     return buf.getvalue()
 
 
@@ -75,19 +81,14 @@ class Result:
 
     @cached_property
     def segments(self) -> pl.DataFrame:
-        """The segments of σ̂: index, mode, start, end, duration (s)."""
-        segs = self.summary["segments"]
-        return pl.DataFrame(
-            {
-                "index": list(range(len(segs))),
-                "mode": [s["mode"] for s in segs],
-                "start": [float(s["start"]) for s in segs],
-                "end": [float(s["end"]) for s in segs],
-                "duration": [float(s["end"] - s["start"]) for s in segs],
-            },
-            schema={"index": pl.Int64, "mode": pl.Utf8, "start": pl.Float64,
-                    "end": pl.Float64, "duration": pl.Float64},
-        )  # fmt: skip
+        """The table of segments.csv: reading ("offline", then "causal"), index, mode, start,
+        end, duration (s), and for offline segments θ and its standard errors."""
+        params = self.summary["model"]["parameters"]
+        floats = ["start", "end", "duration"] + [f"{k}_{p}" for k in ("theta", "stderr")
+                                                 for p in params]  # fmt: skip
+        schema = {"reading": pl.Utf8, "index": pl.Int64, "mode": pl.Utf8}
+        schema |= dict.fromkeys(floats, pl.Float64)
+        return pl.read_csv(io.StringIO(segments_csv(self.summary)), schema=schema)
 
     @property
     def outputs(self) -> list[str]:
@@ -97,12 +98,17 @@ class Result:
     def write(self, out: str | Path, overwrite: bool = False) -> list[Path]:
         """Write the files of `slpv analyze` into the folder `out`; returns their paths.
 
-        Raises OutputError when a file exists (unless `overwrite`), `out` is a file, or a target
-        is one of the inputs."""
+        Like the CLI: the files are staged beside `out` and moved in at the end, replacing an
+        earlier result there only with `overwrite`; OutputError when `out` is a file, an input
+        or inside an input bag folder."""
         out = Path(out)
-        targets = check_folder(out, self.outputs, overwrite, list(self.inputs))
-        by_name = {t.name: t for t in targets}
-        out.mkdir(parents=True, exist_ok=True)
+        check_result_folder(out, overwrite, list(self.inputs))
+        with staged_folder(out) as folder:
+            self._write_into(folder)
+        return [out / name for name in self.outputs]
+
+    def _write_into(self, folder: Path) -> None:
+        by_name = {name: folder / name for name in self.outputs}
         a = self.analysis
         write_with(
             by_name["timeseries.parquet"],
@@ -118,4 +124,3 @@ class Result:
 
             write_with(by_name["annotated.mcap"], lambda p: write_annotated(p, a))
         write_text(by_name["summary.json"], json.dumps(self.summary, indent=2) + "\n")
-        return targets

@@ -52,7 +52,8 @@ def test_analyze_equals_the_cli(cli_run: Path, api_run: slpv.Result) -> None:
     assert r.timeseries.equals(pl.read_parquet(cli_run / "timeseries.parquet"), null_equal=True)
     assert r.timeseries.columns[:4] == ["t", "u", "y", "theta_a0"]
     assert r.segments.equals(read_segments(cli_run / "segments.csv"))
-    assert r.segments["mode"].to_list() == ["1", "2", "1", "2"]
+    causal = r.segments.filter(pl.col("reading") == "causal")
+    assert causal["mode"].to_list() == ["1", "2", "1", "2"]
     assert r.outputs == ["timeseries.parquet", "segments.csv", "report.html", "summary.json"]
 
 
