@@ -16,8 +16,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import scipy.fft
-import scipy.signal
 
 from slpv_cli.ident.kernels import reverse_correlation
 
@@ -94,6 +92,8 @@ def _right_corr(seg: F64, gl: F64, i: npt.NDArray[np.intp], Ad: F64 | None) -> F
     z = seg if seg.ndim == 2 else seg[:, None]
     if Ad is not None:
         return np.asarray(reverse_correlation(Ad, z)[i], dtype=np.float64)
+    import scipy.signal  # only on this fallback path: it costs ≈ 2 s to import
+
     padded = np.concatenate([z, np.zeros_like(z)])
     corr = scipy.signal.fftconvolve(padded[None, :, :], gl.T[:, ::-1, None], mode="valid", axes=1)
     return np.asarray(np.moveaxis(corr[:, i, :], 0, 1), dtype=np.float64)
@@ -149,6 +149,8 @@ def long_run_factor(e: F64, max_lag: int) -> float:
     if n < 4:
         return 1.0
     L = int(min(max_lag, n // 4))
+    import scipy.fft
+
     size = scipy.fft.next_fast_len(n + L + 1, real=True)
     spec = np.fft.rfft(e, size)
     acov = np.fft.irfft(spec * np.conj(spec), size)[: L + 1] / n
