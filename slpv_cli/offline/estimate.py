@@ -3,9 +3,11 @@
 1. The future-side reading: anti-causal windows [t, t + T) (future.py), classified by the same
    inflated boxes and Algorithm 1 run backwards; the past-side reading is the causal σ̂.
 2. Per gap-free piece, anchors where both agree, a bracket per switch between them
-   (brackets.py), and the switch located inside it by the two-sided fit (locate.py).
+   (brackets.py), and the switch located inside it (`_locate`: a change-point fit, fixed-θ
+   splits, output error; locate.py, output_error.py), with an interval.
 3. σ_offline: the piece's modes between the located switches; null inside gaps and where
-   neither side decided. A change of mode across a gap is a switch inside the gap.
+   neither side decided. A change of mode across a gap is searched within T + ξ on either side
+   of it (BIC), else placed inside the gap; the log's last T + ξ likewise.
 4. θ refitted per segment on all its samples (refit.py), with standard errors.
 """
 
