@@ -166,6 +166,22 @@ def _chol_solve(L: F64, inv: F64, b: F64, x: F64) -> None:  # pragma: no cover -
         x[i] = s * inv[i]
 
 
+@njit(cache=True)
+def _extreme_eigenvalues(a: F64, work: F64) -> tuple[float, float]:  # pragma: no cover
+    """(smallest, largest) eigenvalue of the symmetric a, by Jacobi on the scratch `work`."""
+    r = a.shape[0]
+    for i in range(r):
+        for c in range(r):
+            work[i, c] = a[i, c]
+    _jacobi(work)
+    e1 = work[0, 0]
+    e2 = work[0, 0]
+    for i in range(1, r):
+        e1 = min(e1, work[i, i])
+        e2 = max(e2, work[i, i])
+    return e1, e2
+
+
 @njit(cache=True, parallel=True)
 def _windowed_ls(
     Y: F64,
@@ -174,8 +190,6 @@ def _windowed_ls(
     usable: npt.NDArray[np.bool_],
     block: int,
     stride: int,
-    comp: F64,
-    comp_rhs: F64,
     theta: F64,
     eta: F64,
 ) -> None:  # pragma: no cover - compiled
@@ -234,22 +248,14 @@ def _windowed_ls(
             idx = 0
             for i in range(r):
                 for c in range(i, r):
-                    a[i, c] = S[idx] * inv_w - comp[i, c]
+                    a[i, c] = S[idx] * inv_w
                     a[c, i] = a[i, c]
                     idx += 1
             for i in range(r):
-                rhs[i] = S[nt + i] * inv_w - comp_rhs[i]
+                rhs[i] = S[nt + i] * inv_w
             ok = _cholesky(a, L, inv)
             if last_eig < 0 or k - last_eig >= stride:
-                for i in range(r):
-                    for c in range(r):
-                        work[i, c] = a[i, c]
-                _jacobi(work)
-                e1 = work[0, 0]
-                e2 = work[0, 0]
-                for i in range(1, r):
-                    e1 = min(e1, work[i, i])
-                    e2 = max(e2, work[i, i])
+                e1, e2 = _extreme_eigenvalues(a, work)
                 last_eig = k
             eta[k, 0] = e1
             eta[k, 1] = e2
@@ -266,17 +272,11 @@ def windowed_ls(
     usable: npt.NDArray[np.bool_],
     block: int,
     stride: int,
-    comp: F64 | None = None,
-    comp_rhs: F64 | None = None,
 ) -> tuple[F64, F64]:
     """θ̂ (N, r) and [η1, η2] (N, 2) of every window of `width` samples ending at a usable row
     (NaN elsewhere; θ̂ NaN where Υ is not positive definite). Sums re-anchored every `block`
-    samples; η evaluated exactly (Jacobi) every `stride` usable samples and held in between.
-    `comp`, `comp_rhs` are subtracted from Υ/W and Σ Ψ Y / W (bias compensation, noise.py);
-    η is that of the matrix actually solved."""
+    samples; η evaluated exactly (Jacobi) every `stride` usable samples and held in between."""
     N, r = psi.shape
-    comp = np.zeros((r, r)) if comp is None else np.ascontiguousarray(comp, dtype=np.float64)
-    comp_rhs = np.zeros(r) if comp_rhs is None else np.ascontiguousarray(comp_rhs, dtype=np.float64)
     theta = np.full((N, r), np.nan)
     eta = np.full((N, 2), np.nan)
     _windowed_ls(
@@ -286,8 +286,6 @@ def windowed_ls(
         np.ascontiguousarray(usable, dtype=np.bool_),
         int(block),
         int(stride),
-        comp,
-        comp_rhs,
         theta,
         eta,
     )
@@ -472,15 +470,7 @@ def _future_ls(
                     a_m[c, i] = v
             ok = _cholesky(a_m, L, inv)
             if last_eig < 0 or a - last_eig >= stride:
-                for i in range(r):
-                    for c in range(r):
-                        work[i, c] = a_m[i, c]
-                _jacobi(work)
-                e1 = work[0, 0]
-                e2 = work[0, 0]
-                for i in range(1, r):
-                    e1 = min(e1, work[i, i])
-                    e2 = max(e2, work[i, i])
+                e1, e2 = _extreme_eigenvalues(a_m, work)
                 last_eig = a
             eta[a, 0] = e1
             eta[a, 1] = e2

@@ -109,14 +109,20 @@ def discretize(lambdas: F64, h: float, method: str) -> DiscreteFilter:
         E = scipy.linalg.expm(M * h)
         return DiscreteFilter(E[:p, :p], E[:p, p].copy(), np.zeros(p), method)
     if method == "foh":
-        M = np.zeros((p + 2, p + 2))
-        M[:p, :p] = A * h
-        M[:p, p] = b * h
-        M[p, p + 1] = 1.0
-        E = scipy.linalg.expm(M)
-        phi, gam1, gam2 = E[:p, :p], E[:p, p], E[:p, p + 1]
-        return DiscreteFilter(phi, gam1 - gam2, gam2.copy(), method)
+        return first_order_hold(A, b, h)
     raise ValueError(f"unknown discretization {method!r}")
+
+
+def first_order_hold(A: F64, b: F64, h: float) -> DiscreteFilter:
+    """Exact discretization of x' = A x + b w for w linear between samples (triangle hold)."""
+    p = A.shape[0]
+    M = np.zeros((p + 2, p + 2))
+    M[:p, :p] = A * h
+    M[:p, p] = b * h
+    M[p, p + 1] = 1.0
+    E = scipy.linalg.expm(M)
+    phi, gam1, gam2 = E[:p, :p], E[:p, p], E[:p, p + 1]
+    return DiscreteFilter(phi, gam1 - gam2, gam2.copy(), "foh")
 
 
 def filter_signal(w: F64, filt: DiscreteFilter) -> F64:

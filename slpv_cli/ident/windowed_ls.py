@@ -20,7 +20,6 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.ident.kernels import windowed_ls
-from slpv_cli.ident.noise import RegressorNoise
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -58,21 +57,15 @@ def solve_windows(
     usable: B8,
     min_excitation: float = 0.0,
     max_condition: float = 1e8,
-    noise: RegressorNoise | None = None,
 ) -> WindowedLS:
     """θ̂, η1, η2 at every sample whose window of `width` samples is `usable` (eq. 6, Asm. 4).
 
     `usable[k]` says the window ending at k is complete and free of gaps (the caller accounts for
     the filter transient). Windows with η1 ≤ min_excitation or η2/η1 > max_condition are not
-    trusted: θ̂ is not solved there (NaN). With `noise`, its covariances are subtracted from each
-    window's normal equations (bias-compensated least squares, noise.py).
+    trusted: θ̂ is not solved there (NaN).
     """
     stride = eta_stride(width)
-    comp = None if noise is None else noise.psi_psi
-    comp_rhs = None if noise is None else noise.psi_y
-    theta, eta = windowed_ls(
-        Y, psi, width, usable, block=max(width, BLOCK), stride=stride, comp=comp, comp_rhs=comp_rhs
-    )
+    theta, eta = windowed_ls(Y, psi, width, usable, block=max(width, BLOCK), stride=stride)
     eta1, eta2 = eta[:, 0], eta[:, 1]
     with np.errstate(invalid="ignore"):
         trusted = (eta1 > min_excitation) & (eta1 > 0) & (eta2 <= max_condition * eta1)

@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.ident.kernels import box_candidates
-from slpv_cli.ident.noise import noise_variance, regressor_noise
+from slpv_cli.ident.noise import noise_variance
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.modes.algorithm1 import classify
@@ -177,9 +177,7 @@ def offline_estimate(
     exact = filt if filt.method == "foh" else discretize(lambdas, h, "foh")
     local = _LocalFilter(y, u, lambdas, n, m, exact, None if exact is not filt else (psi, Y))
     g = free_response_basis(exact, max(width, 10 * transient))
-    noise = regressor_noise(
-        exact, lambdas, n, m, noise_variance(y, missing), noise_variance(u, missing)
-    )
+    var_y = noise_variance(y, missing)  # white output noise, for the location's resolution
     # the refits and the model comparisons use the configured discretization, the windows' own
     Zc = Stacked(psi, Y)
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
@@ -209,7 +207,7 @@ def offline_estimate(
                 width,
                 min_len,
                 transient,
-                (y, u, h, n, m, noise.var_y),
+                (y, u, h, n, m, var_y),
                 Ad=exact.Ad,
             )
             idx = min(max(loc.index, left + 1), plan.end - 1)
@@ -234,7 +232,7 @@ def offline_estimate(
             switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
             continue
         a_, b_ = where
-        oe = (y, u, h, n, m, noise.var_y)
+        oe = (y, u, h, n, m, var_y)
         loc = _locate(
             Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe, Ad=exact.Ad
         )
@@ -248,7 +246,7 @@ def offline_estimate(
     # that short span best
     if done:
         short = max(8 * (r + p), width // 20)
-        oe = (y, u, h, n, m, noise.var_y)
+        oe = (y, u, h, n, m, var_y)
         first, cuts0 = done[0]
         last, cuts1 = done[-1]
         edges = [

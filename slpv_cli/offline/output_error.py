@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-import scipy.linalg
 
-from slpv_cli.ident.kernels import lti_states
+from slpv_cli.ident.svf import filter_signal, first_order_hold
 from slpv_cli.observer.realization import betas, companion
+from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.locate import CHI2_1_95, residual_split_costs
 
 F64 = npt.NDArray[np.float64]
@@ -30,29 +30,14 @@ def model_response(theta: F64, n: int, m: int, u: F64, h: float) -> tuple[F64, F
     """The model's output from zero state for the input u (exact first-order hold of u) and its
     n output free responses e_0ᵀ Ad^j e_l (unit peak); None when they do not stay finite."""
     A = companion(np.asarray(theta[:n], dtype=np.float64))
-    beta = betas(np.asarray(theta, dtype=np.float64), n, m)
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n] = A * h
-    M[:n, n] = beta * h
-    M[n, n + 1] = 1.0
-    E = scipy.linalg.expm(M)
-    Ad, g1, g2 = E[:n, :n], E[:n, n], E[:n, n + 1]
-    z = lti_states(Ad, g1 - g2, g2.copy(), np.ascontiguousarray(u, dtype=np.float64))
-    impulse = np.zeros(u.size + 1)
-    impulse[0] = 1.0
-    cols = []
-    for li in range(n):  # n columns, one compiled pass each
-        e = np.zeros(n)
-        e[li] = 1.0
-        col = lti_states(Ad, e, np.zeros(n), impulse)[1:, 0]
-        peak = float(np.max(np.abs(col)))
-        if not np.isfinite(peak) or peak > 1e12:
-            return None
-        cols.append(col / peak if peak > 0 else col)
-    out = z[:, 0]
-    if not np.all(np.isfinite(out)):
+    model = first_order_hold(A, betas(np.asarray(theta, dtype=np.float64), n, m), h)
+    out = filter_signal(u, model)[:, 0]
+    free = free_response_basis(model, u.size)
+    peak = np.max(np.abs(free), axis=0)
+    if not (np.all(np.isfinite(out)) and np.all(np.isfinite(peak)) and np.all(peak <= 1e12)):
         return None
-    return np.ascontiguousarray(out), np.ascontiguousarray(np.column_stack(cols))
+    free = free / np.where(peak > 0, peak, 1.0)
+    return np.ascontiguousarray(out), np.ascontiguousarray(free)
 
 
 def refine_switch(
