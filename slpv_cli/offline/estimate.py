@@ -22,13 +22,14 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.ident.kernels import box_candidates
-from slpv_cli.ident.noise import noise_variance
+from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.modes.algorithm1 import classify
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_windows
+from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs, locate_switch
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import refit_segment
@@ -178,6 +179,10 @@ def offline_estimate(
     local = _LocalFilter(y, u, lambdas, n, m, exact, None if exact is not filt else (psi, Y))
     g = free_response_basis(exact, max(width, 10 * transient))
     var_y = noise_variance(y, missing)  # white output noise, for the location's resolution
+    rn_exact = regressor_noise(exact, lambdas, n, m, var_y, 0.0)
+    ev = Evidence(y, u, missing, h, n, m, var_y, (rn_exact.psi_psi, rn_exact.psi_y))
+    rn_conf = regressor_noise(filt, lambdas, n, m, var_y, 0.0)
+    ev_conf = Evidence(y, u, missing, h, n, m, var_y, (rn_conf.psi_psi, rn_conf.psi_y))
     # the refits and the model comparisons use the configured discretization, the windows' own
     Zc = Stacked(psi, Y)
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
@@ -209,6 +214,7 @@ def offline_estimate(
                 transient,
                 (y, u, h, n, m, var_y),
                 Ad=exact.Ad,
+                ev=ev,
             )
             idx = min(max(loc.index, left + 1), plan.end - 1)
             switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
@@ -234,7 +240,19 @@ def offline_estimate(
         a_, b_ = where
         oe = (y, u, h, n, m, var_y)
         loc = _locate(
-            Z, g, missing, a_ + short, b_ - short, a_, b_, width, short, transient, oe, Ad=exact.Ad
+            Z,
+            g,
+            missing,
+            a_ + short,
+            b_ - short,
+            a_,
+            b_,
+            width,
+            short,
+            transient,
+            oe,
+            Ad=exact.Ad,
+            ev=ev,
         )
         switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
         if a_ >= pb.start:  # in the head of the later piece
@@ -269,6 +287,7 @@ def offline_estimate(
                 transient,
                 oe,
                 Ad=exact.Ad,
+                ev=ev,
             )
             part = (a_, loc.index) if side == "head" else (loc.index, b_)
             other = _best_mode(Zc, gc, missing, part, typical, known)
@@ -282,7 +301,7 @@ def offline_estimate(
     sigma[undecided | missing] = -1
     if undecided.any():
         notes.append("neither side decided")
-    segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width)
+    segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width, ev_conf)
     return Offline(
         sigma=sigma,
         sigma_future=sigma_b.astype(np.int16),
@@ -307,6 +326,7 @@ def _locate(
     oe: tuple[F64, F64, float, int, int, float] | None = None,
     rounds: int = 1,
     Ad: F64 | None = None,
+    ev: Evidence | None = None,
 ) -> Located:
     """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
     from the spans of up to W on either side of the split found, split again with θ fixed,
@@ -318,7 +338,9 @@ def _locate(
     if c_hi < c_lo:
         return Located((lo + hi) // 2, lo, hi, "bracket")
     if isinstance(Z, _LocalFilter):  # filtered on the region only (the free responses absorb
-        Z = Z.around(max(left, c_lo - width), min(right, c_hi + width))  # the start)
+        Z = Z.around(  # the start); the sides' spans reach ξ further (stage 3)
+            max(left, c_lo - width - 2 * transient), min(right, c_hi + width + 2 * transient)
+        )
     start = max(left, c_lo - width)
     end = min(right, c_hi + width)
     # coarse to fine: every `step`-th candidate, then every one around the best
@@ -342,7 +364,12 @@ def _locate(
         th_old, th_new = t_old, t_new
         loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, th_old, th_new, Ad)
         estimates.append(loc.index)
-    # 3. output error around it (output_error.py)
+    # 3. the likelihood of y, the state carried across the split (likelihood.py)
+    if ev is not None:
+        fits = relocate(Z, g, ev, estimates[-1], lo, hi, left, right, width, transient)
+        if fits:
+            f = fits[-1]
+            return Located(f.index, min(f.lo, f.index), max(f.hi, f.index), "fit")
     if oe is not None:
         y, u, h, n, m, noise_var = oe
         half = transient
@@ -482,6 +509,7 @@ def _segments(
     g: F64,
     max_lag: int,
     long: int,
+    ev: Evidence | None = None,
 ) -> list[OfflineSegment]:
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
     on its samples outside gaps and outside the uncertainty intervals of its switches; segments
@@ -506,9 +534,17 @@ def _segments(
             continue
         spans = _spans_without(excluded, s0, s1)
         # long segments: θ drifting linearly (LPV); short ones cannot carry the extra r columns
-        fit = refit_segment(Z, g, spans, max_lag, trend=True) if (s1 - s0) >= long else None
-        if fit is None:
-            fit = refit_segment(Z, g, spans, max_lag)
+        trend = (s1 - s0) >= long
+        fits = [refit_segment(Z, g, spans, max_lag, trend=True) if trend else None]
+        if fits[0] is None:
+            fits = [refit_segment(Z, g, spans, max_lag)]
+        fit = fits[0]
+        if ev is not None and ev.noise_gram is not None and fit is not None:
+            bc = refit_segment(Z, g, spans, max_lag, trend=trend, noise=ev.noise_gram)
+            if bc is None and trend:
+                bc = refit_segment(Z, g, spans, max_lag, noise=ev.noise_gram)
+            if bc is not None:
+                fit = likeliest([fit, bc], spans, ev)
         out.append(
             OfflineSegment(
                 mode=int(lab[s0]),

@@ -26,6 +26,7 @@ class SegmentFit:
     stderr: F64  # (r,)
     samples: int
     slope: F64 | None = None  # (r,) dθ/dt per sample, with `trend`
+    centre: float | None = None  # the sample θ refers to, with `trend`
 
 
 def refit_segment(
@@ -34,6 +35,7 @@ def refit_segment(
     spans: list[tuple[int, int]],
     max_lag: int,
     trend: bool = False,
+    noise: tuple[F64, F64] | None = None,
 ) -> SegmentFit | None:
     """θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]); None when the spans hold too
     few samples or do not excite every regressor.
@@ -53,6 +55,16 @@ def refit_segment(
     half = max(1.0, float(np.max(np.abs(idx - centre))))
     N_th = np.zeros((q, q))
     rhs = np.zeros(q)
+    if noise is not None:  # bias compensation (ident/noise.py): the noise's share of the Gram
+        S_pp, s_py = noise
+        tau_all = (idx - centre) / half
+        w = [float(idx.size), float(tau_all.sum()), float((tau_all**2).sum())]
+        if trend:
+            N_th -= np.block([[w[0] * S_pp, w[1] * S_pp], [w[1] * S_pp, w[2] * S_pp]])
+            rhs -= np.concatenate([w[0] * s_py, w[1] * s_py])
+        else:
+            N_th -= w[0] * S_pp
+            rhs -= w[0] * s_py
     parts = []
     for a, b in spans:  # loop over pieces of a segment, not samples
         z = Z[a:b]
@@ -93,4 +105,10 @@ def refit_segment(
     kappa = long_run_factor(e, max_lag)
     stderr = np.sqrt(np.maximum(np.diag(cov)[:r], 0.0) * var * kappa)
     slope = coef[r:] / half if trend else None
-    return SegmentFit(theta=coef[:r], stderr=stderr, samples=int(e.size), slope=slope)
+    return SegmentFit(
+        theta=coef[:r],
+        stderr=stderr,
+        samples=int(e.size),
+        slope=slope,
+        centre=centre if trend else None,
+    )

@@ -1,0 +1,528 @@
+"""Locating a switch by the likelihood of y itself: each mode's model with process noise, the
+state carried across the switch (a two-filter split).
+
+The equation error of eq. (5) sees the output noise through the filter with gain ≈ 1/λp
+(eq. 9), and an output-error fit from free initial states both forgets that the plant's state
+is continuous at a switch and lets the actuator noise b0 ν1 (and the parameters' drift with ρ)
+accumulate over its horizon. Here each mode j is the realization z' = A(θ_j) z + β(θ_j) u + w,
+y = z₁ + v (observer/realization.py, method.md §6), discretized with the first-order hold,
+w white of intensity q along z_n (the actuator noise and the model's error), v white of the
+variance the log's y shows (ident/noise.py). For a split at sample τ (σ = old before, new from
+τ on) the likelihood of y over the span factors as
+
+    p(y_{<τ} | old) · ∫ p(x_τ | y_{<τ}, old) p(y_{≥τ} | x_τ, new) dx_τ,
+
+the first two from a Kalman filter run forward with the old model, the last from a backward
+information filter with the new one (L_k(x) = exp(−½xᵀΛ_k x + η_kᵀx − γ_k)); the Gaussian
+integral joins them. Both passes run once over the span and give every candidate τ at once.
+The interval is the likelihood-ratio one: the τ within χ²₁(0.95)/2 of the maximum.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from slpv_cli.observer.realization import betas
+from slpv_cli.offline.locate import CHI2_1_95
+
+F64 = npt.NDArray[np.float64]
+B8 = npt.NDArray[np.bool_]
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class ModeModel:
+    """x_{k+1} = F x_k + G0 u_k + G1 u_{k+1} + w_k, w_k ~ N(0, q·Qd); y_k = x_k[0] + v_k, with
+    the matrices of block blk[k] for the transition k → k+1 (θ drifting along the span)."""
+
+    F: F64  # (B, n, n)
+    G0: F64  # (B, n)
+    G1: F64  # (B, n)
+    Qd: F64  # (B, n, n), the process noise's discrete covariance for q = 1
+    blk: npt.NDArray[np.int64]  # (M,) block of each sample's transition
+    scale: F64  # a rough prior spread of each state (for the forward pass's first sample)
+    beta: F64  # (B, n) the realization's β per block (the state's offset from y, y', …)
+    LQ: F64  # (B, n, n) lower Cholesky factors of Qd
+
+
+def expm_batch(M: F64) -> F64:
+    """e^M for a stack of small matrices (B, k, k): scaling and squaring with an 18-term Taylor
+    series (relative error ≈ 1e-16 once ‖M‖₁ ≤ 1/2). SciPy's expm costs ≈ 10 ms per 6 × 6 call
+    on a busy machine; the models here need hundreds."""
+    norm = float(np.max(np.sum(np.abs(M), axis=-2))) if M.size else 0.0
+    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    X = M / 2.0**s
+    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
+    E = eye + X
+    term = X
+    for j in range(2, 19):  # the series' terms, not samples
+        term = term @ X / j
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return np.asarray(E, dtype=np.float64)
+
+
+def mode_model(
+    theta: F64, n: int, m: int, h: float, blk: npt.NDArray[np.int64]
+) -> ModeModel | None:
+    """The discretized realization of θ per block (theta: (B, r), or (r,) for one block; blk:
+    the block of every sample); None when it is not finite. The first-order hold of u as in
+    svf.first_order_hold; Qd = ∫₀ʰ e^{As} e_n e_nᵀ e^{Aᵀs} ds by Van Loan's block exponential."""
+    th = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+    B = th.shape[0]
+    A = np.zeros((B, n, n))
+    A[:, np.arange(n - 1), np.arange(1, n)] = 1.0
+    A[:, -1, :] = th[:, :n]
+    beta = betas(th, n, m)
+    H = np.zeros((B, n + 2, n + 2))  # first-order hold (svf.first_order_hold)
+    H[:, :n, :n] = A * h
+    H[:, :n, n] = beta * h
+    H[:, n, n + 1] = 1.0
+    E = expm_batch(H)
+    F, gam1, gam2 = E[:, :n, :n], E[:, :n, n], E[:, :n, n + 1]
+    V = np.zeros((B, 2 * n, 2 * n))  # Van Loan
+    V[:, :n, :n] = -A * h
+    V[:, n - 1, 2 * n - 1] = h
+    V[:, n:, n:] = np.swapaxes(A, 1, 2) * h
+    EV = expm_batch(V)
+    Qd = np.swapaxes(EV[:, n:, n:], 1, 2) @ EV[:, :n, n:]
+    Qd = 0.5 * (Qd + np.swapaxes(Qd, 1, 2))
+    if not (np.all(np.isfinite(F)) and np.all(np.isfinite(Qd))):
+        return None
+    rho = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    blk = np.ascontiguousarray(np.clip(blk, 0, B - 1), dtype=np.int64)
+    try:  # Qd is positive definite but spans h … h^(2n-1): a relative jitter keeps it so
+        LQ = np.linalg.cholesky(Qd + 1e-15 * np.max(np.abs(Qd)) * np.eye(n))
+    except np.linalg.LinAlgError:
+        return None
+    return ModeModel(
+        np.ascontiguousarray(F),
+        np.ascontiguousarray(gam1 - gam2),
+        np.ascontiguousarray(gam2),
+        np.ascontiguousarray(Qd),
+        blk,
+        rho ** np.arange(n, dtype=np.float64),
+        np.ascontiguousarray(beta),
+        np.ascontiguousarray(LQ),
+    )
+
+
+@njit(cache=True)
+def _forward(
+    F3: F64,
+    G03: F64,
+    G13: F64,
+    Q3: F64,
+    blk: npt.NDArray[np.int64],
+    R: float,
+    y: F64,
+    u: F64,
+    ok: B8,
+    P0: F64,
+    lo: int,
+    hi: int,
+    ll: F64,
+    a: F64,
+    A: F64,
+) -> None:  # pragma: no cover - compiled
+    """Kalman filter from sample 0: for every k in [lo, hi], ll[k-lo] = log p(y_{<k}) and
+    (a, A)[k-lo] the predicted mean and covariance of x_k given y_{<k}."""
+    n = F3.shape[1]
+    x = np.zeros(n)
+    x[0] = y[0] if ok[0] else 0.0
+    P = P0.copy()
+    acc = 0.0
+    tmp = np.zeros((n, n))
+    xn = np.zeros(n)
+    for k in range(hi + 1):
+        if k >= lo:
+            ll[k - lo] = acc
+            a[k - lo, :] = x
+            A[k - lo, :, :] = P
+        if k == hi:
+            break
+        if ok[k]:
+            S = P[0, 0] + R
+            v = y[k] - x[0]
+            acc += -0.5 * (LOG_2PI + math.log(S) + v * v / S)
+            for i in range(n):
+                x[i] += P[i, 0] * v / S
+            for i in range(n):
+                for j in range(n):
+                    tmp[i, j] = P[i, j] - P[i, 0] * P[0, j] / S
+            for i in range(n):
+                for j in range(n):
+                    P[i, j] = 0.5 * (tmp[i, j] + tmp[j, i])
+        F = F3[blk[k]]
+        G0 = G03[blk[k]]
+        G1 = G13[blk[k]]
+        Q = Q3[blk[k]]
+        for i in range(n):
+            s = G0[i] * u[k] + G1[i] * u[k + 1]
+            for j in range(n):
+                s += F[i, j] * x[j]
+            xn[i] = s
+        x[:] = xn
+        for i in range(n):  # tmp = F P
+            for j in range(n):
+                s = 0.0
+                for l_ in range(n):
+                    s += F[i, l_] * P[l_, j]
+                tmp[i, j] = s
+        for i in range(n):  # P = tmp Fᵀ + Q
+            for j in range(i, n):
+                s = Q[i, j]
+                for l_ in range(n):
+                    s += tmp[i, l_] * F[j, l_]
+                P[i, j] = s
+                P[j, i] = s
+
+
+@njit(cache=True)
+def _cholesky(S: F64) -> bool:  # pragma: no cover - compiled
+    """S (symmetric positive definite, small) → its lower Cholesky factor, in place."""
+    n = S.shape[0]
+    for j in range(n):
+        d = S[j, j]
+        for k in range(j):
+            d -= S[j, k] * S[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        S[j, j] = d
+        for i in range(j + 1, n):
+            v = S[i, j]
+            for k in range(j):
+                v -= S[i, k] * S[j, k]
+            S[i, j] = v / d
+        for i in range(j):
+            S[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _absorb(
+    Lam: F64, eta: F64, L: F64, V: F64, S: F64, X: F64, z: F64, Lt: F64, et: F64
+) -> tuple[float, float, bool]:  # pragma: no cover - compiled
+    """For a Gaussian N(μ, LLᵀ) integrated against exp(−½xᵀΛx + ηᵀx): Λ̃ = Λ(I + LLᵀΛ)⁻¹ (Lt),
+    η̃ = (I + ΛLLᵀ)⁻¹η (et), and (ηᵀLLᵀ(I + ΛLLᵀ)⁻¹η, log det(I + LᵀΛL)), by Woodbury with
+    S = I + LᵀΛL (symmetric positive definite): Λ̃ = Λ − V S⁻¹ Vᵀ, V = ΛL. V, S, X, z are
+    work arrays."""
+    n = Lam.shape[0]
+    for i in range(n):
+        for j in range(n):
+            v = 0.0
+            for k in range(n):
+                v += Lam[i, k] * L[k, j]
+            V[i, j] = v
+    for i in range(n):
+        for j in range(n):
+            v = 1.0 if i == j else 0.0
+            for k in range(n):
+                v += L[k, i] * V[k, j]
+            S[i, j] = v
+    for i in range(n):
+        for j in range(i):
+            S[i, j] = S[j, i] = 0.5 * (S[i, j] + S[j, i])
+    if not _cholesky(S):
+        return 0.0, 0.0, False
+    logdet = 0.0
+    for i in range(n):
+        logdet += 2.0 * math.log(S[i, i])
+    # X = C⁻¹ Vᵀ (columns: the rows of V), z = C⁻¹ Lᵀη
+    for c in range(n):
+        for i in range(n):
+            v = V[c, i]
+            for k in range(i):
+                v -= S[i, k] * X[k, c]
+            X[i, c] = v / S[i, i]
+    for i in range(n):
+        v = 0.0
+        for k in range(n):
+            v += L[k, i] * eta[k]
+        for k in range(i):
+            v -= S[i, k] * z[k]
+        z[i] = v / S[i, i]
+    quad = 0.0
+    for i in range(n):
+        quad += z[i] * z[i]
+    for i in range(n):
+        v = eta[i]
+        for k in range(n):
+            v -= X[k, i] * z[k]
+        et[i] = v
+        for j in range(n):
+            w = Lam[i, j]
+            for k in range(n):
+                w -= X[k, i] * X[k, j]
+            Lt[i, j] = w
+    return quad, logdet, True
+
+
+@njit(cache=True)
+def _backward(
+    F3: F64,
+    G03: F64,
+    G13: F64,
+    LQ3: F64,
+    blk: npt.NDArray[np.int64],
+    R: float,
+    y: F64,
+    u: F64,
+    ok: B8,
+    lo: int,
+    hi: int,
+    Lam_out: F64,
+    eta_out: F64,
+    gam_out: F64,
+) -> bool:  # pragma: no cover - compiled
+    """Backward information filter from the span's end: for k in [lo, hi], p(y_{≥k} | x_k) =
+    exp(−½xᵀΛx + ηᵀx − γ) stored at k − lo. LQ3: the Cholesky factors of the process noise's
+    covariance per block. False when a step is not positive definite."""
+    n = F3.shape[1]
+    M = y.size
+    Lam = np.zeros((n, n))
+    eta = np.zeros(n)
+    gam = 0.0
+    V = np.zeros((n, n))
+    S = np.zeros((n, n))
+    X = np.zeros((n, n))
+    z = np.zeros(n)
+    Lt = np.zeros((n, n))
+    et = np.zeros(n)
+    g = np.zeros(n)
+    LF = np.zeros((n, n))
+    for k in range(M - 1, lo - 1, -1):
+        if k < M - 1:
+            # through the transition k → k+1: μ = F x + g
+            b_ = blk[k]
+            F = F3[b_]
+            quad, logdet, good = _absorb(Lam, eta, LQ3[b_], V, S, X, z, Lt, et)
+            if not good:
+                return False
+            for i in range(n):
+                g[i] = G03[b_, i] * u[k] + G13[b_, i] * u[k + 1]
+            c = 0.5 * logdet - 0.5 * quad
+            for i in range(n):
+                w = 0.0
+                for j in range(n):
+                    w += Lt[i, j] * g[j]
+                c += 0.5 * g[i] * w - et[i] * g[i]
+                z[i] = et[i] - w  # η̃ − Λ̃g
+            gam += c
+            for i in range(n):  # LF = Λ̃ F
+                for j in range(n):
+                    w = 0.0
+                    for l_ in range(n):
+                        w += Lt[i, l_] * F[l_, j]
+                    LF[i, j] = w
+            for i in range(n):  # Λ = Fᵀ Λ̃ F, η = Fᵀ(η̃ − Λ̃g)
+                w = 0.0
+                for l_ in range(n):
+                    w += F[l_, i] * z[l_]
+                eta[i] = w
+                for j in range(i, n):
+                    w = 0.0
+                    for l_ in range(n):
+                        w += F[l_, i] * LF[l_, j]
+                    Lam[i, j] = w
+                    Lam[j, i] = w
+        if ok[k]:
+            Lam[0, 0] += 1.0 / R
+            eta[0] += y[k] / R
+            gam += 0.5 * y[k] * y[k] / R + 0.5 * (LOG_2PI + math.log(R))
+        if k <= hi:
+            Lam_out[k - lo, :, :] = Lam
+            eta_out[k - lo, :] = eta
+            gam_out[k - lo] = gam
+    return True
+
+
+@njit(cache=True)
+def _join(
+    ll: F64, a: F64, A: F64, Lam: F64, eta: F64, gam: F64, out: F64
+) -> None:  # pragma: no cover - compiled
+    """out = ll + log ∫ N(x; a, A) exp(−½xᵀΛx + ηᵀx − γ) dx, per candidate (−inf where A is
+    not positive definite)."""
+    K, n = a.shape
+    L = np.zeros((n, n))
+    V = np.zeros((n, n))
+    S = np.zeros((n, n))
+    X = np.zeros((n, n))
+    z = np.zeros(n)
+    Lt = np.zeros((n, n))
+    et = np.zeros(n)
+    for k in range(K):
+        L[:, :] = A[k]
+        if not _cholesky(L):
+            out[k] = -np.inf
+            continue
+        quad, logdet, good = _absorb(Lam[k], eta[k], L, V, S, X, z, Lt, et)
+        if not good:
+            out[k] = -np.inf
+            continue
+        v = -0.5 * logdet + 0.5 * quad - gam[k]
+        for i in range(n):
+            w = 0.0
+            for j in range(n):
+                w += Lt[i, j] * a[k, j]
+            v += -0.5 * a[k, i] * w + et[i] * a[k, i]
+        out[k] = ll[k] + v
+
+
+def _state_offsets(old: ModeModel, new: ModeModel, u: F64, h: float, lo: int, hi: int) -> F64:
+    """z_new − z_old at every split τ in [lo, hi]: the plant's y, y', …, y⁽ⁿ⁻¹⁾ are continuous
+    across a switch, and y⁽ᵏ⁾ = z_{k+1} + Σ_{j=1}^{k} β_j u⁽ᵏ⁻ʲ⁾ (realization.py), so with input
+    derivatives in the model (m > 0) the realization's state jumps by Σ_j (β_j^old − β_j^new)
+    u⁽ᵏ⁻ʲ⁾(τ). u's derivatives by central differences."""
+    n = old.beta.shape[1]
+    K = hi - lo + 1
+    out = np.zeros((K, n))
+    taus = np.arange(lo, hi + 1)
+    d_beta = old.beta[old.blk[taus]] - new.beta[new.blk[taus]]  # (K, n)
+    if not np.any(d_beta):
+        return out
+    derivs = [u]
+    for _ in range(n - 2):  # orders of u, at most n - 2
+        derivs.append(np.gradient(derivs[-1], h))
+    for k in range(1, n):  # the state's components
+        for j in range(1, k + 1):
+            out[:, k] += d_beta[:, j - 1] * derivs[k - j][taus]
+    return out
+
+
+def split_loglik(
+    y: F64,
+    u: F64,
+    ok: B8,
+    old: ModeModel,
+    new: ModeModel,
+    q_old: float,
+    q_new: float,
+    R: float,
+    lo: int,
+    hi: int,
+    h: float,
+) -> F64:
+    """log p(y | old before τ, new from τ) for every τ in [lo, hi] (span-local samples; y, u,
+    ok cover the span, u finite everywhere)."""
+    K = hi - lo + 1
+    n = old.F.shape[1]
+    ll = np.empty(K)
+    a = np.empty((K, n))
+    A = np.empty((K, n, n))
+    sy = max(float(np.std(y[ok])) if ok.any() else 1.0, math.sqrt(R), 1e-9)
+    P0 = np.diag((100.0 * sy * old.scale) ** 2)
+    _forward(old.F, old.G0, old.G1, q_old * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A)
+    Lam = np.empty((K, n, n))
+    eta = np.empty((K, n))
+    gam = np.empty(K)
+    if not _backward(
+        new.F,
+        new.G0,
+        new.G1,
+        math.sqrt(q_new) * new.LQ,
+        new.blk,
+        R,
+        y,
+        u,
+        ok,
+        lo,
+        hi,
+        Lam,
+        eta,
+        gam,
+    ):
+        return np.full(K, -np.inf)
+    out = np.empty(K)
+    a += _state_offsets(old, new, u, h, lo, hi)
+    _join(ll, a, A, Lam, eta, gam, out)
+    return out
+
+
+def span_loglik(y: F64, u: F64, ok: B8, model: ModeModel, q: float, R: float) -> float:
+    """log p(y_1 … y_{M-1} | y_0, one mode) by the Kalman filter (the model's fit to a span)."""
+    M = y.size
+    n = model.F.shape[1]
+    K = M - 1
+    ll = np.empty(K)
+    a = np.empty((K, n))
+    A = np.empty((K, n, n))
+    sy = max(float(np.std(y[ok])) if ok.any() else 1.0, math.sqrt(R), 1e-9)
+    P0 = np.diag((100.0 * sy * model.scale) ** 2)
+    Q = q * model.Qd
+    _forward(model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, 1, M - 1, ll, a, A)
+    return float(ll[-1] - ll[0])
+
+
+def held_input(u: F64) -> F64:
+    """u with every non-finite sample replaced by the last finite one (the first by the next)."""
+    uu = np.asarray(u, dtype=np.float64).copy()
+    bad = ~np.isfinite(uu)
+    if bad.any() and not bad.all():
+        idx = np.where(~bad, np.arange(uu.size), 0)
+        np.maximum.accumulate(idx, out=idx)
+        first = int(np.argmax(~bad))
+        uu = uu[idx]
+        uu[:first] = uu[first]
+    return uu
+
+
+@dataclass(frozen=True)
+class InnovationFit:
+    index: int  # span-local τ
+    lo: int  # likelihood-ratio interval, span-local, inclusive
+    hi: int
+    q: float
+    loglik: float
+
+
+Q_GRID = tuple(10.0**k for k in range(-6, 3))
+
+
+def locate_by_innovations(
+    y: F64,
+    u: F64,
+    ok: B8,
+    old: ModeModel,
+    new: ModeModel,
+    R: float,
+    lo: int,
+    hi: int,
+    h: float,
+    q_grid: tuple[float, ...] = Q_GRID,
+) -> InnovationFit | None:
+    """The split τ in [lo, hi] of the span (y, u, ok) of greatest likelihood, the process
+    noise's intensity q chosen by the same likelihood over `q_grid` (one q for both modes)."""
+    if hi < lo or R <= 0:
+        return None
+    uu = held_input(u)
+    if not np.all(np.isfinite(uu)):
+        return None
+    okk = ok & np.isfinite(y)
+    yy = np.where(okk, y, 0.0)
+    best: tuple[float, float, F64] | None = None
+    for q in q_grid:  # a few process-noise levels, not a loop over samples
+        ll = split_loglik(yy, uu, okk, old, new, q, q, R, lo, hi, h)
+        if not np.all(np.isfinite(ll)):
+            continue
+        top = float(np.max(ll))
+        if best is None or top > best[0]:
+            best = (top, q, ll)
+    if best is None:
+        return None
+    top, q, ll = best
+    k = int(np.argmax(ll))
+    inside = ll >= top - 0.5 * CHI2_1_95
+    out_l = np.flatnonzero(~inside[:k])
+    out_r = np.flatnonzero(~inside[k:])
+    a = int(out_l[-1]) + 1 if out_l.size else 0
+    b = k + int(out_r[0]) - 1 if out_r.size else ll.size - 1
+    return InnovationFit(lo + k, lo + a, lo + b, q, top)

@@ -1,0 +1,196 @@
+"""The likelihood stage of the offline estimate: each mode's θ beside a switch, the split of
+greatest likelihood of y between them (innovation.py), and the choice between fits of a
+segment by the same likelihood.
+
+θ beside a switch comes from eq. (5) fitted on up to W of clean samples on each side (refit.py),
+twice: by plain least squares, biased by the output noise (errors in variables, ident/noise.py),
+and bias-compensated, unbiased but of larger variance, which can blow up on a poorly excited
+span; the Kalman filter's likelihood of y on that span says which model is the better one.
+Measured on the paper's system at its noise (bench/offline_accuracy.py), the choice halves the
+location error against plain least squares.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.offline.innovation import (
+    InnovationFit,
+    held_input,
+    locate_by_innovations,
+    mode_model,
+    span_loglik,
+)
+from slpv_cli.offline.refit import SegmentFit, refit_segment
+
+F64 = npt.NDArray[np.float64]
+B8 = npt.NDArray[np.bool_]
+
+BLOCK = 100  # samples per block of a drifting θ in the likelihood's models
+SIDE_Q = (0.01, 0.1, 1.0)  # process-noise levels tried when judging a side's fits
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """The log's own samples and what the likelihood needs about them."""
+
+    y: F64
+    u: F64
+    missing: B8
+    h: float
+    n: int
+    m: int
+    noise_var: float  # white output noise on y (ident/noise.py)
+    noise_gram: tuple[F64, F64] | None  # (Σ_ΨΨ, Σ_ΨY) of the regressors Z is built from
+
+
+def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
+    """Runs of ~mask inside [a, b)."""
+    ok = ~mask[a:b]
+    if not ok.any():
+        return []
+    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return [
+        (a + int(s), a + int(e))
+        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
+
+
+def side_theta(Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int) -> F64 | None:
+    """One mode's θ on [a, b) beside a switch: the plain or the bias-compensated least
+    squares, whichever model gives y there the greater likelihood."""
+    spans = _spans_without(ev.missing, a, b)
+    fits = [refit_segment(Z, g, spans, max_lag)]
+    if ev.noise_gram is not None:
+        fits.append(refit_segment(Z, g, spans, max_lag, noise=ev.noise_gram))
+    cands = [f.theta for f in fits if f is not None]
+    if len(cands) <= 1 or ev.noise_var <= 0 or b - a < 8:
+        return cands[0] if cands else None
+    ok = ~ev.missing[a:b]
+    uu = held_input(ev.u[a:b])
+    yy = np.where(ok, ev.y[a:b], 0.0)
+    blk = np.zeros(b - a, dtype=np.int64)
+    best, best_ll = cands[0], -math.inf
+    for th in cands:  # two candidates, a few process-noise levels
+        model = mode_model(th, ev.n, ev.m, ev.h, blk)
+        if model is None:
+            continue
+        for q in SIDE_Q:
+            ll = span_loglik(yy, uu, ok, model, q, ev.noise_var)
+            if math.isfinite(ll) and ll > best_ll:
+                best, best_ll = th, ll
+    return best
+
+
+def split_by_likelihood(
+    ev: Evidence,
+    lo: int,
+    hi: int,
+    left: int,
+    right: int,
+    margin: int,
+    theta_old: F64,
+    theta_new: F64,
+    q_grid: tuple[float, ...] | None = None,
+) -> InnovationFit | None:
+    """The split of greatest likelihood of y in [lo, hi], the span reaching `margin` beyond it
+    on either side (inside [left, right)); log sample numbers."""
+    s_ = max(left, lo - margin)
+    e_ = min(right, hi + margin + 1)
+    lo_c, hi_c = max(lo, s_ + 1), min(hi, e_ - 2)
+    if hi_c < lo_c:
+        return None
+    blk = np.zeros(e_ - s_, dtype=np.int64)
+    old = mode_model(theta_old, ev.n, ev.m, ev.h, blk)
+    new = mode_model(theta_new, ev.n, ev.m, ev.h, blk)
+    if old is None or new is None:
+        return None
+    kw = {} if q_grid is None else {"q_grid": q_grid}
+    fit = locate_by_innovations(
+        ev.y[s_:e_],
+        ev.u[s_:e_],
+        ~ev.missing[s_:e_],
+        old,
+        new,
+        ev.noise_var,
+        lo_c - s_,
+        hi_c - s_,
+        ev.h,
+        **kw,
+    )
+    if fit is None:
+        return None
+    return InnovationFit(fit.index + s_, fit.lo + s_, fit.hi + s_, fit.q, fit.loglik)
+
+
+def relocate(
+    Z: Any,
+    g: F64,
+    ev: Evidence,
+    tau: int,
+    lo: int,
+    hi: int,
+    left: int,
+    right: int,
+    width: int,
+    transient: int,
+) -> list[InnovationFit]:
+    """The switch near a first estimate τ located by likelihood, twice: the sides' θ from up
+    to W beyond τ ± ξ (the first estimate may be off by about ξ) and the split searched over
+    the whole bracket [lo, hi]; then the sides' θ from beside the interval found and the split
+    searched within ξ/2 of it, on a shorter span (the parameters drift with ρ: the nearer the
+    switch, the better a constant θ holds). Returns the rounds' fits (empty when none)."""
+    a_lo, a_hi = tau - transient, tau + transient
+    c_lo, c_hi = lo, hi
+    q_grid: tuple[float, ...] | None = None
+    fits: list[InnovationFit] = []
+    for _ in range(2):  # two rounds, not a loop over samples
+        th_old = side_theta(Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient)
+        th_new = side_theta(Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), transient)
+        if th_old is None or th_new is None:
+            break
+        fit = split_by_likelihood(ev, c_lo, c_hi, left, right, transient, th_old, th_new, q_grid)
+        if fit is None:
+            break
+        fits.append(fit)
+        small = max(1, transient // 16)
+        a_lo, a_hi = fit.lo - small, fit.hi + small
+        c_lo, c_hi = max(lo, fit.lo - transient // 2), min(hi, fit.hi + transient // 2)
+        q_grid = (fit.q / 10.0, fit.q, fit.q * 10.0)  # the level found, a decade either way
+    return fits
+
+
+def likeliest(fits: list[SegmentFit], spans: list[tuple[int, int]], ev: Evidence) -> SegmentFit:
+    """Of a segment's fits, the one whose model (θ drifting as fitted) gives y on the spans the
+    greatest likelihood (q = 0.1)."""
+    if ev.noise_var <= 0 or len(fits) == 1:
+        return fits[0]
+    best, best_ll = fits[0], -math.inf
+    for fit in fits:  # two candidates
+        total = 0.0
+        for a_, b_ in spans:  # the segment's gap-free pieces
+            M = b_ - a_
+            if M < 8:
+                continue
+            blk = np.arange(M, dtype=np.int64) // BLOCK
+            if fit.slope is None or fit.centre is None:
+                th = fit.theta[None, :]
+                blk[:] = 0
+            else:
+                mids = a_ + np.arange(int(blk[-1]) + 1) * BLOCK + BLOCK / 2.0
+                th = fit.theta + np.outer(mids - fit.centre, fit.slope)
+            model = mode_model(th, ev.n, ev.m, ev.h, blk)
+            if model is None:
+                total = -math.inf
+                break
+            ok = ~ev.missing[a_:b_]
+            yy = np.where(ok, ev.y[a_:b_], 0.0)
+            total += span_loglik(yy, held_input(ev.u[a_:b_]), ok, model, 0.1, ev.noise_var)
+        if math.isfinite(total) and total > best_ll:
+            best, best_ll = fit, total
+    return best
