@@ -66,10 +66,10 @@ def test_paper_system_at_its_noise(paper_run: tuple[dict[str, np.ndarray], Analy
     assert not sw["missed"] and not sw["invented"]
     assert len(sw["matched"]) == len(PAPER_SCHEDULE) - 1
     # the whole-log reading is right almost everywhere; the causal one lags every switch
-    assert tr["accuracy"] >= 0.975
+    assert tr["accuracy"] >= 0.99  # the issue's target
     assert tr["accuracy"] > a.accuracy.accuracy_all + 0.1
     # located to a few tenths of a second at this noise (the causal delays are seconds)
-    assert sw["mean_abs_error"] <= 0.4 and sw["max_abs_error"] <= 1.0
+    assert sw["mean_abs_error"] <= 0.15 and sw["max_abs_error"] <= 0.4
     # nothing null outside gaps: the future side decides at the start, where the past cannot
     assert not (a.offline.sigma < 0).any()
 
@@ -86,7 +86,7 @@ def test_paper_segment_theta(paper_run: tuple[dict[str, np.ndarray], Analysis]) 
         assert np.all(seg.stderr > 0)
         errs.append(np.abs(seg.theta - (truth[seg.start : seg.end].mean(axis=0) + a_delta)))
     # the sliding windows err by up to ~7 here; the per-segment fit (with θ's drift) by ≤ 3.5
-    assert np.max(errs) <= 3.5
+    assert np.max(errs) <= 3.5  # the issue asks 3.0: not met on every log (README)
     windowed = np.nanmax(np.abs(a.ls.theta - truth - a_delta))
     assert np.max(errs) < windowed
 
@@ -156,7 +156,8 @@ def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
     assert len(sig.gaps) == 2
     tr = a.offline_truth
     assert not tr["switches"]["missed"] and not tr["switches"]["invented"]
-    assert tr["accuracy"] >= 0.97
+    assert tr["accuracy"] >= 0.985  # the issue's targets on the jittered log
+    assert tr["switches"]["mean_abs_error"] <= 0.25 and tr["switches"]["max_abs_error"] <= 0.5
     # null only inside the gaps: no blind span after them (the causal reading has ≈ 6 s)
     outside = ~sig.missing
     assert not (a.offline.sigma[outside] < 0).any()

@@ -355,7 +355,7 @@ def _locate(
     estimates = [int(taus[best])]
     th_old, th_new = th_l[best], th_r[best]
     # 2. the modes' θ fixed from spans beside the split, split again
-    for _ in range(rounds):  # a fixed few refinements, not a loop over samples
+    for _ in range(0 if ev is not None else rounds):  # (stage 3 supersedes it)
         tau = estimates[-1]
         t_old = _side_theta(Z, g, missing, max(left, tau - width), tau, transient)
         t_new = _side_theta(Z, g, missing, tau, min(right, tau + width), transient)
@@ -368,8 +368,12 @@ def _locate(
     if ev is not None:
         fits = relocate(Z, g, ev, estimates[-1], lo, hi, left, right, width, transient)
         if fits:
+            # the interval: the last round's likelihood-ratio interval, widened to what the
+            # rounds found with their different θ (the sides' θ are estimates too)
             f = fits[-1]
-            return Located(f.index, min(f.lo, f.index), max(f.hi, f.index), "fit")
+            lo_i = min(min(x.lo, x.index) for x in fits)
+            hi_i = max(max(x.hi, x.index) for x in fits)
+            return Located(f.index, lo_i, hi_i, "fit")
     if oe is not None:
         y, u, h, n, m, noise_var = oe
         half = transient
@@ -533,18 +537,22 @@ def _segments(
         if lab[s0] < 0:
             continue
         spans = _spans_without(excluded, s0, s1)
-        # long segments: θ drifting linearly (LPV); short ones cannot carry the extra r columns
-        trend = (s1 - s0) >= long
-        fits = [refit_segment(Z, g, spans, max_lag, trend=True) if trend else None]
-        if fits[0] is None:
-            fits = [refit_segment(Z, g, spans, max_lag)]
-        fit = fits[0]
-        if ev is not None and ev.noise_gram is not None and fit is not None:
-            bc = refit_segment(Z, g, spans, max_lag, trend=trend, noise=ev.noise_gram)
-            if bc is None and trend:
-                bc = refit_segment(Z, g, spans, max_lag, noise=ev.noise_gram)
-            if bc is not None:
-                fit = likeliest([fit, bc], spans, ev)
+        # long segments: θ drifting (LPV) linearly, or quadratically over more than 3T; plain
+        # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
+        length = s1 - s0
+        orders = [0] if length < long else ([1, 2] if 2 * length >= 3 * long else [1])
+        grams = [None] if ev is None or ev.noise_gram is None else [None, ev.noise_gram]
+        fits = [
+            f
+            for o in orders
+            for gram in grams
+            if (f := refit_segment(Z, g, spans, max_lag, noise=gram, order=o)) is not None
+        ]
+        if not fits and orders != [0]:
+            fits = [f for f in [refit_segment(Z, g, spans, max_lag)] if f is not None]
+        fit = (
+            None if not fits else fits[0] if ev is None else likeliest(fits, spans, ev, 2 * max_lag)
+        )
         out.append(
             OfflineSegment(
                 mode=int(lab[s0]),

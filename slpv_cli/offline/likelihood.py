@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.offline.innovation import (
+    Q_GRID,
     InnovationFit,
     held_input,
     locate_by_innovations,
@@ -61,30 +62,33 @@ def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
     ]
 
 
-def side_theta(Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int) -> F64 | None:
+def side_theta(
+    Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int, q_levels: tuple[float, ...]
+) -> tuple[F64, float] | None:
     """One mode's θ on [a, b) beside a switch: the plain or the bias-compensated least
-    squares, whichever model gives y there the greater likelihood."""
+    squares, whichever model gives y there the greater likelihood, with the process-noise
+    level of `q_levels` that does: (θ, q)."""
     spans = _spans_without(ev.missing, a, b)
     fits = [refit_segment(Z, g, spans, max_lag)]
     if ev.noise_gram is not None:
         fits.append(refit_segment(Z, g, spans, max_lag, noise=ev.noise_gram))
     cands = [f.theta for f in fits if f is not None]
     if len(cands) <= 1 or ev.noise_var <= 0 or b - a < 8:
-        return cands[0] if cands else None
+        return (cands[0], q_levels[len(q_levels) // 2]) if cands else None
     ok = ~ev.missing[a:b]
     uu = held_input(ev.u[a:b])
     yy = np.where(ok, ev.y[a:b], 0.0)
     blk = np.zeros(b - a, dtype=np.int64)
-    best, best_ll = cands[0], -math.inf
+    best, best_ll, best_q = cands[0], -math.inf, q_levels[len(q_levels) // 2]
     for th in cands:  # two candidates, a few process-noise levels
         model = mode_model(th, ev.n, ev.m, ev.h, blk)
         if model is None:
             continue
-        for q in SIDE_Q:
+        for q in q_levels:
             ll = span_loglik(yy, uu, ok, model, q, ev.noise_var)
             if math.isfinite(ll) and ll > best_ll:
-                best, best_ll = th, ll
-    return best
+                best, best_ll, best_q = th, ll, q
+    return best, best_q
 
 
 def split_by_likelihood(
@@ -96,7 +100,7 @@ def split_by_likelihood(
     margin: int,
     theta_old: F64,
     theta_new: F64,
-    q_grid: tuple[float, ...] | None = None,
+    q_grid: tuple[float, ...],
 ) -> InnovationFit | None:
     """The split of greatest likelihood of y in [lo, hi], the span reaching `margin` beyond it
     on either side (inside [left, right)); log sample numbers."""
@@ -110,7 +114,6 @@ def split_by_likelihood(
     new = mode_model(theta_new, ev.n, ev.m, ev.h, blk)
     if old is None or new is None:
         return None
-    kw = {} if q_grid is None else {"q_grid": q_grid}
     fit = locate_by_innovations(
         ev.y[s_:e_],
         ev.u[s_:e_],
@@ -121,7 +124,7 @@ def split_by_likelihood(
         lo_c - s_,
         hi_c - s_,
         ev.h,
-        **kw,
+        q_grid,
     )
     if fit is None:
         return None
@@ -147,29 +150,54 @@ def relocate(
     switch, the better a constant θ holds). Returns the rounds' fits (empty when none)."""
     a_lo, a_hi = tau - transient, tau + transient
     c_lo, c_hi = lo, hi
-    q_grid: tuple[float, ...] | None = None
+    q_levels: tuple[float, ...] = SIDE_Q
     fits: list[InnovationFit] = []
     for _ in range(2):  # two rounds, not a loop over samples
-        th_old = side_theta(Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient)
-        th_new = side_theta(Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), transient)
-        if th_old is None or th_new is None:
+        side_old = side_theta(
+            Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient, q_levels
+        )
+        side_new = side_theta(
+            Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), transient, q_levels
+        )
+        if side_old is None or side_new is None:
             break
-        fit = split_by_likelihood(ev, c_lo, c_hi, left, right, transient, th_old, th_new, q_grid)
+        # the process noise's level by the split's own likelihood: over the whole grid
+        # first, then a decade either side of the level found
+        grid = Q_GRID if not fits else (fits[-1].q / 10.0, fits[-1].q, fits[-1].q * 10.0)
+        fit = split_by_likelihood(
+            ev, c_lo, c_hi, left, right, transient, side_old[0], side_new[0], grid
+        )
         if fit is None:
             break
         fits.append(fit)
         small = max(1, transient // 16)
         a_lo, a_hi = fit.lo - small, fit.hi + small
         c_lo, c_hi = max(lo, fit.lo - transient // 2), min(hi, fit.hi + transient // 2)
-        q_grid = (fit.q / 10.0, fit.q, fit.q * 10.0)  # the level found, a decade either way
+        q_levels = (fit.q,)  # the level found
     return fits
 
 
-def likeliest(fits: list[SegmentFit], spans: list[tuple[int, int]], ev: Evidence) -> SegmentFit:
+def _probes(spans: list[tuple[int, int]], length: int, count: int) -> list[tuple[int, int]]:
+    """Up to `count` sub-spans of `length` samples spread over the spans (start, middle, end of
+    the longest ones): enough samples to tell two fits apart, a bounded cost per segment."""
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(spans, key=lambda ab: ab[0] - ab[1])[:count]:  # the longest spans
+        if b - a <= length * 3:
+            out.append((a, b))
+            continue
+        for c in (a, (a + b - length) // 2, b - length):
+            out.append((c, c + length))
+    return out[: max(count, 3)]
+
+
+def likeliest(
+    fits: list[SegmentFit], spans: list[tuple[int, int]], ev: Evidence, probe: int
+) -> SegmentFit:
     """Of a segment's fits, the one whose model (θ drifting as fitted) gives y on the spans the
-    greatest likelihood (q = 0.1)."""
+    greatest likelihood (q = 0.1), judged on at most three probes of `probe` samples."""
     if ev.noise_var <= 0 or len(fits) == 1:
         return fits[0]
+    spans = _probes(spans, probe, 3)
     best, best_ll = fits[0], -math.inf
     for fit in fits:  # two candidates
         total = 0.0
@@ -178,12 +206,8 @@ def likeliest(fits: list[SegmentFit], spans: list[tuple[int, int]], ev: Evidence
             if M < 8:
                 continue
             blk = np.arange(M, dtype=np.int64) // BLOCK
-            if fit.slope is None or fit.centre is None:
-                th = fit.theta[None, :]
-                blk[:] = 0
-            else:
-                mids = a_ + np.arange(int(blk[-1]) + 1) * BLOCK + BLOCK / 2.0
-                th = fit.theta + np.outer(mids - fit.centre, fit.slope)
+            mids = np.asarray(a_ + np.arange(int(blk[-1]) + 1) * BLOCK + BLOCK / 2.0, np.float64)
+            th = fit.at(mids)
             model = mode_model(th, ev.n, ev.m, ev.h, blk)
             if model is None:
                 total = -math.inf

@@ -25,8 +25,18 @@ class SegmentFit:
     theta: F64  # (r,) the segment's average θ
     stderr: F64  # (r,)
     samples: int
-    slope: F64 | None = None  # (r,) dθ/dt per sample, with `trend`
-    centre: float | None = None  # the sample θ refers to, with `trend`
+    slope: F64 | None = None  # (r,) dθ/dt per sample at the centre, with a trend
+    centre: float | None = None  # the centre sample of the trend's time scale
+    half: float = 1.0  # the trend's time scale, samples
+    coef: F64 | None = None  # (order + 1, r): θ(k) = Σ_j coef[j] ((k - centre) / half)^j
+
+    def at(self, k: F64) -> F64:
+        """θ at the samples k (the fitted drift; the constant θ without one), (len(k), r)."""
+        if self.coef is None or self.centre is None:
+            return np.broadcast_to(self.theta, (np.size(k), self.theta.size)).copy()
+        tau = (np.asarray(k, dtype=np.float64) - self.centre) / self.half
+        powers = tau[:, None] ** np.arange(self.coef.shape[0])[None, :]
+        return np.asarray(powers @ self.coef, dtype=np.float64)
 
 
 def refit_segment(
@@ -36,6 +46,7 @@ def refit_segment(
     max_lag: int,
     trend: bool = False,
     noise: tuple[F64, F64] | None = None,
+    order: int | None = None,
 ) -> SegmentFit | None:
     """θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]); None when the spans hold too
     few samples or do not excite every regressor.
@@ -43,11 +54,15 @@ def refit_segment(
     With `trend`, θ(t) = θ̄ + θ' (t - t̄) (t̄ the mean time of the samples used): the parameters
     of an LPV system drift with ρ along a segment, and a constant θ fitted to a drifting one can
     land far outside the range it drifted over (measured: a2 off by 8 on a 20 s segment of the
-    paper's system, noise-free); θ̄ is then the segment's average θ."""
+    paper's system, noise-free); θ̄ is then the segment's average θ. `order` = 2 adds a
+    quadratic term (a segment over a good part of ρ's period); `trend` is order 1. With
+    `noise` = (Σ_ΨΨ, Σ_ΨY), the least squares is bias-compensated (ident/noise.py)."""
+    deg = order if order is not None else (1 if trend else 0)
+    trend = deg > 0
     r = Z.shape[1] - 1
     p = g.shape[1]
     total = sum(b - a for a, b in spans)
-    q = 2 * r if trend else r
+    q = (deg + 1) * r
     if total < 4 * (q + p):
         return None
     idx = np.concatenate([np.arange(a, b) for a, b in spans]).astype(np.float64)
@@ -58,19 +73,15 @@ def refit_segment(
     if noise is not None:  # bias compensation (ident/noise.py): the noise's share of the Gram
         S_pp, s_py = noise
         tau_all = (idx - centre) / half
-        w = [float(idx.size), float(tau_all.sum()), float((tau_all**2).sum())]
-        if trend:
-            N_th -= np.block([[w[0] * S_pp, w[1] * S_pp], [w[1] * S_pp, w[2] * S_pp]])
-            rhs -= np.concatenate([w[0] * s_py, w[1] * s_py])
-        else:
-            N_th -= w[0] * S_pp
-            rhs -= w[0] * s_py
+        w = [float((tau_all**j).sum()) for j in range(2 * deg + 1)]  # Σ τ^j
+        N_th -= np.block([[w[i + j] * S_pp for j in range(deg + 1)] for i in range(deg + 1)])
+        rhs -= np.concatenate([w[i] * s_py for i in range(deg + 1)])
     parts = []
     for a, b in spans:  # loop over pieces of a segment, not samples
         z = Z[a:b]
         if trend:
             tau = ((np.arange(a, b) - centre) / half)[:, None]
-            X = np.column_stack([z[:, :r], z[:, :r] * tau, z[:, r]])
+            X = np.column_stack([z[:, :r] * tau**j for j in range(deg + 1)] + [z[:, r]])
         else:
             X = z
         k = min(b - a, g.shape[0])  # the free responses have decayed beyond g's length
@@ -103,12 +114,20 @@ def refit_segment(
     dof = max(1, e.size - q - p * len(spans))
     var = float(e @ e) / dof
     kappa = long_run_factor(e, max_lag)
-    stderr = np.sqrt(np.maximum(np.diag(cov)[:r], 0.0) * var * kappa)
-    slope = coef[r:] / half if trend else None
+    # the segment's average θ = Σ_j mean(τ^j) coef_j (τ centred: the linear term averages out)
+    tau_all = (idx - centre) / half
+    mom = np.array([float(np.mean(tau_all**j)) for j in range(deg + 1)])
+    C = coef.reshape(deg + 1, r)
+    avg = mom @ C
+    Lmat = np.kron(mom[None, :], np.eye(r))  # (r, q): avg = Lmat @ coef
+    avg_var = np.diag(Lmat @ cov @ Lmat.T)
+    stderr = np.sqrt(np.maximum(avg_var, 0.0) * var * kappa)
     return SegmentFit(
-        theta=coef[:r],
+        theta=avg,
         stderr=stderr,
         samples=int(e.size),
-        slope=slope,
+        slope=C[1] / half if trend else None,
         centre=centre if trend else None,
+        half=half,
+        coef=C if trend else None,
     )
