@@ -16,23 +16,10 @@ import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError
 from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
+from slpv_cli.types import ModeBox, param_names
 
 Discretization = Literal["auto", "euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]
-
-
-def param_names(n: int, m: int) -> list[str]:
-    """θ's entries in the order of eq. (2): a0 … a_{n-1}, b0 … b_m."""
-    return [f"a{i}" for i in range(n)] + [f"b{j}" for j in range(m + 1)]
-
-
-@dataclass(frozen=True)
-class ModeBox:
-    """Ω_σ: one interval per parameter (plus-sign convention of method.md §1)."""
-
-    name: str
-    lo: npt.NDArray[np.float64]
-    hi: npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

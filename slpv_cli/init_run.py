@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slpv_cli.config import SignalsConfig, param_names, parse_config
+from slpv_cli.config import SignalsConfig, parse_config
 from slpv_cli.draft.boxes import placeholder_boxes
 from slpv_cli.draft.pick import Pick, pick_signals
 from slpv_cli.draft.render import Draft, Line, render
@@ -30,7 +30,7 @@ from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.io.atomic import check_writable, write_text
 from slpv_cli.io.grid import max_gap_text, to_grid
 from slpv_cli.io.read_log import inspect_log, read_log
-from slpv_cli.types import RawLog
+from slpv_cli.types import RawLog, param_names
 
 NO_TIME_STEP = 1.0  # a CSV without a time column: rows are taken 1 s apart until told otherwise
 MIN_SAMPLES = 20  # on the common grid: below this no window can be judged

@@ -15,6 +15,21 @@ F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
 
 
+def param_names(n: int, m: int) -> list[str]:
+    """θ's entries in the order of eq. (2): a0 … a_{n-1}, b0 … b_m."""
+    return [f"a{i}" for i in range(n)] + [f"b{j}" for j in range(m + 1)]
+
+
+@dataclass(frozen=True)
+class ModeBox:
+    """Ω_σ: one interval per parameter (plus-sign convention of method.md §1), in the order of
+    `param_names`."""
+
+    name: str
+    lo: F64
+    hi: F64
+
+
 @dataclass(frozen=True)
 class RawLog:
     """Signals as read from a log, on the log's own (possibly irregular) time stamps (s).

@@ -9,7 +9,6 @@ import pytest
 import scipy.signal
 from conftest import PAPER_BOXES
 
-from slpv_cli.config import ModeBox
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.svf import (
     butterworth_lambdas,
@@ -22,6 +21,7 @@ from slpv_cli.ident.svf import (
     transient_time,
 )
 from slpv_cli.modes.boxes import distinguishability_warnings
+from slpv_cli.types import ModeBox
 
 PAPER_LAMBDAS_ROUNDED = np.array([0.2222, 0.0247, 0.00137])
 NAMES = ["a0", "a1", "a2", "b0"]

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from slpv_cli.config import ModeBox
+from slpv_cli.types import ModeBox
 
 
 @dataclass(frozen=True)

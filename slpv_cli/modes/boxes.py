@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.config import ModeBox
 from slpv_cli.ident.bound import pair_gaps
+from slpv_cli.types import ModeBox
 
 F64 = npt.NDArray[np.float64]
 
