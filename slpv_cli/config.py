@@ -12,10 +12,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError
-from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
+from slpv_cli.filter_design import filter_lambdas, filter_poles, transient_time
 from slpv_cli.types import ModeBox, param_names
 
 Discretization = Literal["auto", "euler", "zoh", "foh"]
@@ -40,14 +39,6 @@ class FilterConfig:
     lambdas: tuple[float, ...] | None  # as given
     discretization: Discretization
     order: int  # p = max(n, m + 1)
-
-    @property
-    def resolved(self) -> npt.NDArray[np.float64]:
-        """λ1 … λp used: as given, or the Butterworth λ of `cutoff` (eq. 4)."""
-        if self.lambdas is not None:
-            return np.array(self.lambdas)
-        assert self.cutoff is not None
-        return butterworth_lambdas(self.order, float(self.cutoff))
 
 
 @dataclass(frozen=True)
@@ -88,11 +79,6 @@ class Config:
     def p(self) -> int:
         """Filter order, eq. (4): p = max(n, m + 1)."""
         return max(self.n, self.m + 1)
-
-    @property
-    def xi(self) -> float:
-        """ξ: as given (`identification.transient`), else 4 / slowest |Re pole| of the filter."""
-        return float(self.transient) if self.transient else transient_time(self.filter.resolved)
 
 
 def load_schema(name: str) -> dict[str, Any]:
@@ -265,9 +251,10 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         discretization=flt.get("discretization", "auto"),
         order=p,
     )
-    if np.any(filter_poles(filt.resolved).real >= 0):
+    lam = filter_lambdas(filt)
+    if np.any(filter_poles(lam).real >= 0):
         raise ConfigError(f"{source}: filter.lambdas: 1/(1 + λ1 s + … + λp s^p) is not stable")
-    xi = float(ident["transient"]) if "transient" in ident else transient_time(filt.resolved)
+    xi = float(ident["transient"]) if "transient" in ident else transient_time(lam)
     if "transient" in ident:
         xi_from = f"identification.transient = {ident['transient']:g} s"
     elif filt.cutoff is not None:
@@ -322,7 +309,7 @@ def check_sampling(cfg: Config, h: float, samples: int) -> None:
             f"{nyquist:.4g}) rad/s)"
         )
     if cfg.filter.lambdas is not None:
-        fastest = float(np.max(np.abs(filter_poles(cfg.filter.resolved))))
+        fastest = float(np.max(np.abs(filter_poles(filter_lambdas(cfg.filter)))))
         if fastest >= nyquist:
             raise ConfigError(
                 f"{cfg.path}: filter.lambdas: the fastest pole of F, |s| = {fastest:.4g} rad/s, "

@@ -26,6 +26,7 @@ from slpv_cli.draft.tuning import (
     window_start,
 )
 from slpv_cli.errors import ConfigError, DataError, LogError, SlpvError
+from slpv_cli.filter_design import filter_lambdas, transient
 from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.io.atomic import check_writable, write_text
 from slpv_cli.io.grid import max_gap_text, to_grid
@@ -166,8 +167,8 @@ def draft(log: Path, opts: InitOptions) -> Draft:
     # the config's own defaults (discretization, ξ, excitation limits) for the trial
     probe = _doc(pick, h, gap, hold, n, m, cut.cutoff, None, [])
     base = parse_config(probe, Path("<draft>"))
-    lambdas = base.filter.resolved
-    xi = base.xi
+    lambdas = filter_lambdas(base.filter)
+    xi = transient(base)
     t_win, t_why = window_start(sig.u, h, duration, cut.cutoff, xi, r)
     ceiling = window_ceiling(duration, xi)
     tried: list[Trial] = []

@@ -17,6 +17,7 @@ import polars as pl
 
 from slpv_cli.config import Config, check_sampling
 from slpv_cli.errors import ConfigError, DataError
+from slpv_cli.filter_design import filter_lambdas, transient
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.ident.kernels import box_candidates
@@ -78,7 +79,7 @@ class Analysis:
 def filter_info(cfg: Config, h: float | None = None) -> FilterInfo:
     """λ, ξ (validated against T by the config), the impulse-response norms ‖f‖1, sup|f| and
     the discretization (`auto` resolved for the sample time h: ident/discretization_rule.py)."""
-    lambdas = cfg.filter.resolved
+    lambdas = filter_lambdas(cfg.filter)
     f_l1, f_sup = impulse_norms(lambdas)
     disc, rule = str(cfg.filter.discretization), "config"
     if disc == "auto" and h is not None:
@@ -88,7 +89,7 @@ def filter_info(cfg: Config, h: float | None = None) -> FilterInfo:
         cutoff=cfg.filter.cutoff,
         discretization=disc,
         discretization_rule=rule,
-        xi=cfg.xi,
+        xi=transient(cfg),
         xi_source="config" if cfg.transient else "4 / min|Re pole|",
         f_l1=f_l1,
         f_sup=f_sup,

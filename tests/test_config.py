@@ -232,3 +232,29 @@ def test_not_toml(tmp_path: Path) -> None:
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no such config file"):
         load_config(tmp_path / "absent.toml")
+
+
+def test_reading_a_config_and_a_csv_loads_no_identification_stack() -> None:
+    """config.py imports nothing from ident/: loading a config and reading a CSV log leave
+    scipy, numba and slpv_cli.ident out of the process (they cost seconds to import)."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1] / "sample_logs"
+    code = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from slpv_cli.config import load_config\n"
+        "from slpv_cli.io.read_log import read_log\n"
+        f"cfg = load_config(Path({str(root / 'paper_example.toml')!r}))\n"
+        f"raw = read_log(Path({str(root / 'paper_example.csv')!r}), cfg.signals)\n"
+        "assert raw.y.size > 0\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'numba')\n"
+        "               or m.startswith('slpv_cli.ident'))\n"
+        "print(' '.join(heavy))\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=False, timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == ""

@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.noise import noise_variance, regressor_noise
-from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor
+from slpv_cli.ident.svf import discretize, filtered_regressor
 
 
 @pytest.mark.parametrize("disc", ["euler", "zoh", "foh"])

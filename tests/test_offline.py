@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from conftest import THREE_MODE_BOXES, THREE_MODE_SIM, make_config, signals_of, sim_columns
 
-from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor
+from slpv_cli.filter_design import butterworth_lambdas
+from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.locate import free_split_costs
 from slpv_cli.pipeline import Analysis, analyze

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor
+from slpv_cli.filter_design import butterworth_lambdas
+from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_windows
 

@@ -9,16 +9,14 @@ import pytest
 import scipy.signal
 from conftest import PAPER_BOXES
 
+from slpv_cli.filter_design import butterworth_lambdas, filter_poles, transient_time
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.svf import (
-    butterworth_lambdas,
     discretize,
     filter_matrices,
-    filter_poles,
     filter_signal,
     impulse_norms,
     impulse_response,
-    transient_time,
 )
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.types import ModeBox

@@ -18,8 +18,9 @@ from conftest import (
     sim_columns,
 )
 
+from slpv_cli.filter_design import butterworth_lambdas, transient_time
 from slpv_cli.ident.bound import TheoremTerms, theorem1
-from slpv_cli.ident.svf import butterworth_lambdas, impulse_norms, transient_time
+from slpv_cli.ident.svf import impulse_norms
 from slpv_cli.io.grid import to_grid
 from slpv_cli.pipeline import Analysis
 from slpv_cli.report.summary import build_summary, timeseries

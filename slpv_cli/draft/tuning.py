@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor, transient_time
+from slpv_cli.filter_design import butterworth_lambdas, transient_time
+from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import sliding_count, solve_windows
 
 F64 = npt.NDArray[np.float64]

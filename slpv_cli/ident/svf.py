@@ -1,4 +1,4 @@
-"""State-variable filter, eqs. (4), (7)–(9) (method.md §2).
+"""State-variable filter, eqs. (7)–(9) (method.md §2); its design, eq. (4), is filter_design.py.
 
 F(s) = 1 / (1 + λ1 s + … + λp s^p), realized in controllable canonical form so that the states
 are yf_i = s^i F(s) y, i = 0 … p-1. Y = yf_n = s^n F(s) y (eq. 9 when n = p).
@@ -12,21 +12,10 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 
+from slpv_cli.filter_design import filter_poles
 from slpv_cli.ident.kernels import lti_states, svf_regressor
 
 F64 = npt.NDArray[np.float64]
-
-
-def butterworth_lambdas(p: int, cutoff: float) -> F64:
-    """λ1 … λp of eq. (4): the normalized Butterworth polynomial in s/ωc, constant term 1.
-
-    For ωc = 9 rad/s, p = 3: [2/9, 2/81, 1/729] (method.md §2, *checked*).
-    """
-    k = np.arange(1, p + 1)
-    poles = np.exp(1j * np.pi * (2 * k + p - 1) / (2 * p))  # unit circle, left half plane
-    den = np.real(np.poly(poles))  # descending powers, leading 1, constant term 1
-    coeffs = den[::-1]  # ascending powers, c0 = 1
-    return np.array([coeffs[j] / cutoff**j for j in range(1, p + 1)])
 
 
 def filter_matrices(lambdas: F64) -> tuple[F64, F64]:
@@ -40,18 +29,6 @@ def filter_matrices(lambdas: F64) -> tuple[F64, F64]:
     b = np.zeros(p)
     b[-1] = 1.0 / lam[p]
     return A, b
-
-
-def filter_poles(lambdas: F64) -> npt.NDArray[np.complex128]:
-    """Roots of 1 + λ1 s + … + λp s^p."""
-    lam = np.concatenate([[1.0], lambdas])
-    return np.asarray(np.roots(lam[::-1]), dtype=np.complex128)
-
-
-def transient_time(lambdas: F64) -> float:
-    """ξ: 2 % settling time of the slowest pole, 4 / min |Re pole| (method.md §2; 0.8889 s for
-    ωc = 9, p = 3, *checked*)."""
-    return float(4.0 / np.min(np.abs(filter_poles(lambdas).real)))
 
 
 def impulse_response(lambdas: F64, t: F64) -> F64:
