@@ -20,15 +20,15 @@ from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.filter_design import filter_lambdas, transient
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.discretization_rule import choose_discretization
-from slpv_cli.ident.kernels import box_candidates
 from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
 from slpv_cli.io.grid import max_gap_text
 from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
+from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import POLICY, rmse, run_observer
 from slpv_cli.offline.estimate import Offline, offline_estimate, switch_errors
-from slpv_cli.types import Signals
+from slpv_cli.types import Candidate, Signals
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -272,7 +272,7 @@ def analyze(
         sigma = classify(cand, cfg.confirm_samples)
     names = [b.name for b in cfg.modes]
     segs = segments(sigma, sig.t, h, names)
-    unfit = cand == -1
+    unfit = cand == Candidate.NO_BOX
     unfit_spans = spans(unfit, sig.t, h)
     valid_n = int(ls.valid.sum())
     # windows that end within T + ξ after a detected switch began mix two modes: a θ̂ outside
@@ -285,12 +285,12 @@ def analyze(
     fractions: dict[str, Any] = {
         "modes": {nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
         "undecided": float(np.mean(sigma < 0)),
-        "ambiguous": float(np.mean(cand == -2)),
+        "ambiguous": float(np.mean(cand == Candidate.AMBIGUOUS)),
         "unfit": float(np.mean(unfit)),
         "untrusted": float(np.mean(untrusted)),
         "no_window": float(np.mean(~usable)),
         "of_valid_windows": {
-            "ambiguous": float(np.sum(cand == -2) / valid_n),
+            "ambiguous": float(np.sum(cand == Candidate.AMBIGUOUS) / valid_n),
             "unfit": float(np.sum(unfit) / valid_n),
             "unfit_outside_switch_transitions": unfit_steady,
         },

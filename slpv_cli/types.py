@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,6 +19,17 @@ B8 = npt.NDArray[np.bool_]
 def param_names(n: int, m: int) -> list[str]:
     """θ's entries in the order of eq. (2): a0 … a_{n-1}, b0 … b_m."""
     return [f"a{i}" for i in range(n)] + [f"b{j}" for j in range(m + 1)]
+
+
+class Candidate(IntEnum):
+    """Algorithm 1's per-sample candidate when it is no mode index (mode indices are ≥ 0)."""
+
+    NO_BOX = -1  # θ̂ lies in no inflated box Ω_σδ (the model or the boxes do not fit)
+    AMBIGUOUS = -2  # θ̂ lies in several inflated boxes
+    INVALID = -3  # no valid θ̂ (no complete window, a gap, or too poorly excited)
+
+
+UNDECIDED = -1  # σ̂ where no mode is decided (before the first decision, after an invalid θ̂)
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,15 @@
-"""Compiled kernels for the sequential recursions (numba): the LTI filter of eqs. (7)–(8)."""
+"""Compiled kernels for the sequential recursions (numba): the LTI filter of eqs. (7)–(8), the
+windowed least squares of eq. (6) (causal and future windows) and the free-response
+correlations. Algorithm 1's kernels are in modes/kernels.py (`box_candidates` re-exported here
+for the offline code)."""
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
 from numba import njit, prange
+
+from slpv_cli.modes.kernels import box_candidates as box_candidates
 
 F64 = npt.NDArray[np.float64]
 
@@ -290,77 +295,6 @@ def windowed_ls(
         eta,
     )
     return theta, eta
-
-
-@njit(cache=True)
-def _box_candidates(
-    theta: F64, lo: F64, hi: F64, valid: npt.NDArray[np.bool_]
-) -> npt.NDArray[np.int16]:  # pragma: no cover - compiled
-    N, r = theta.shape
-    q = lo.shape[0]
-    out = np.empty(N, dtype=np.int16)
-    for k in range(N):
-        if not valid[k]:
-            out[k] = -3
-            continue
-        found = -1
-        count = 0
-        for s in range(q):
-            inside = True
-            for i in range(r):
-                v = theta[k, i]
-                if not (v >= lo[s, i] and v <= hi[s, i]):
-                    inside = False
-                    break
-            if inside:
-                count += 1
-                found = s
-        out[k] = found if count == 1 else (-1 if count == 0 else -2)
-    return out
-
-
-def box_candidates(
-    theta: F64, lo: F64, hi: F64, valid: npt.NDArray[np.bool_]
-) -> npt.NDArray[np.int16]:
-    """Per sample: the index of the only box [lo, hi] (shape (q, r)) holding θ̂, -1 when none
-    holds it, -2 when several do, -3 where θ̂ is not valid."""
-    result: npt.NDArray[np.int16] = _box_candidates(
-        np.ascontiguousarray(theta),
-        np.ascontiguousarray(lo, dtype=np.float64),
-        np.ascontiguousarray(hi, dtype=np.float64),
-        np.ascontiguousarray(valid, dtype=np.bool_),
-    )
-    return result
-
-
-@njit(cache=True)
-def _algorithm1(
-    cand: npt.NDArray[np.int16], confirm: int
-) -> npt.NDArray[np.int16]:  # pragma: no cover
-    N = cand.shape[0]
-    sigma = np.empty(N, dtype=np.int16)
-    current = -1
-    run = 0
-    for k in range(N):
-        c = cand[k]
-        if k > 0 and c == cand[k - 1]:
-            run += 1
-        else:
-            run = 1
-        if c == -3:
-            current = -1  # θ̂ invalid: the decision is not carried across
-        elif c >= 0 and run >= confirm:
-            current = c
-        sigma[k] = current
-    return sigma
-
-
-def algorithm1(cand: npt.NDArray[np.int16], confirm: int) -> npt.NDArray[np.int16]:
-    """σ̂ per sample (-1 undefined) from the per-sample unique-box candidates (Algorithm 1)."""
-    result: npt.NDArray[np.int16] = _algorithm1(
-        np.ascontiguousarray(cand, dtype=np.int16), int(confirm)
-    )
-    return result
 
 
 @njit(cache=True, parallel=True)

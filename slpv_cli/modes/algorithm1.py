@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.ident.kernels import algorithm1
+from slpv_cli.modes.kernels import algorithm1
+from slpv_cli.types import Candidate
 
 I64 = npt.NDArray[np.int64]
 Ints = npt.NDArray[np.signedinteger[Any]]
@@ -33,16 +34,18 @@ def run_starts(values: npt.NDArray[np.int64]) -> I64:
 
 
 def candidates(inbox: B8, valid: B8) -> I64:
-    """The unique box per sample from a membership table (N, q): its index, -1 when no box
-    holds θ̂, -2 when several do (ambiguous), -3 where θ̂ is invalid. (Reference for
-    `kernels.box_candidates`, which computes the same without the table.)"""
+    """The unique box per sample from a membership table (N, q): its index, else a `Candidate`
+    state: NO_BOX when no box holds θ̂, AMBIGUOUS when several do, INVALID where θ̂ is invalid.
+    (Reference for `kernels.box_candidates`, which computes the same without the table.)"""
     count = inbox.sum(axis=1)
-    cand = np.where(count == 1, np.argmax(inbox, axis=1), np.where(count == 0, -1, -2))
-    return np.where(valid, cand, -3).astype(np.int64)
+    none_or_many = np.where(count == 0, Candidate.NO_BOX, Candidate.AMBIGUOUS)
+    cand = np.where(count == 1, np.argmax(inbox, axis=1), none_or_many)
+    return np.where(valid, cand, Candidate.INVALID).astype(np.int64)
 
 
 def classify(cand: npt.NDArray[np.integer], confirm: int = 2) -> npt.NDArray[np.int16]:
-    """σ̂ index per sample (-1: undefined) from the per-sample candidates (see `candidates`);
+    """σ̂ index per sample (UNDECIDED, -1: undefined) from the per-sample candidates (see
+    `candidates`);
     one compiled pass (``kernels.algorithm1``)."""
     return algorithm1(np.asarray(cand, dtype=np.int16), confirm)
 

@@ -27,8 +27,13 @@ import numpy.typing as npt
 
 from slpv_cli.io.mcap_writer import BatchWriter
 from slpv_cli.pipeline import Analysis
+from slpv_cli.types import Candidate
 
-STATUS = {-1: "unfit", -2: "ambiguous", -3: "untrusted"}
+STATUS = {
+    Candidate.NO_BOX: "unfit",
+    Candidate.AMBIGUOUS: "ambiguous",
+    Candidate.INVALID: "untrusted",
+}
 
 
 def _num(v: float) -> str:
@@ -135,10 +140,10 @@ def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0) -> int:
             body = {"mode": None, "segment": None}
         if c >= 0:
             body["status"] = "assigned" if s == c else "held"
-        elif c == -3 and not a.ls.complete[k]:
+        elif c == Candidate.INVALID and not a.ls.complete[k]:
             body["status"] = "no_window"  # warm-up, or a window touching a gap
         else:
-            body["status"] = STATUS[c]
+            body["status"] = STATUS[Candidate(c)]
         pays.append(json.dumps(body).encode())
     props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
              "status": {"type": "string"}}  # fmt: skip

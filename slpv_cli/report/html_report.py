@@ -17,6 +17,7 @@ import polars as pl
 from slpv_cli.pipeline import Analysis
 from slpv_cli.report import plots
 from slpv_cli.report.plots import F64, I64, Frame, LegendItem, Svg, esc
+from slpv_cli.types import Candidate
 
 WIDTH = 1100.0
 LEFT = 84.0
@@ -514,8 +515,8 @@ def fig_modes(c: _Ctx) -> tuple[str, str]:
         if ticks:
             svg.add(f'<path d="{ticks}" stroke="{plots.INK}" stroke-width="1.6" fill="none"/>')
     masks = {
-        "ambiguous": a.candidate == -2,
-        "unfit": a.candidate == -1,
+        "ambiguous": a.candidate == Candidate.AMBIGUOUS,
+        "unfit": a.candidate == Candidate.NO_BOX,
         "nowin": ~a.ls.complete,
     }
     for key, mask in masks.items():
