@@ -121,11 +121,11 @@ def stages(log: Path, cfg_path: Path) -> None:
     if a.accuracy is not None:
         print(f"  causal accuracy outside settle: {100 * a.accuracy.accuracy:.3f} %")
     if a.offline_truth is not None:
-        sw = a.offline_truth["switches"]
+        sw = a.offline_truth.switches
         print(
             f"  offline accuracy (all samples outside gaps): "
-            f"{100 * a.offline_truth['accuracy']:.3f} %, switch location error mean "
-            f"{sw['mean_abs_error']:.3f} s, max {sw['max_abs_error']:.3f} s"
+            f"{100 * a.offline_truth.accuracy:.3f} %, switch location error mean "
+            f"{sw.mean_abs_error:.3f} s, max {sw.max_abs_error:.3f} s"
         )
 
 

@@ -103,7 +103,7 @@ def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
     cfg = parse_config(doc, Path(f"{kind}.toml"))
     a = analyze(cfg, sig, offline=True)
     assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
-    sw = a.offline_truth["switches"]
+    sw = a.offline_truth.switches
     names = cfg.names
     truth_theta = np.column_stack([cols[f"theta_{p}"] for p in names])
     truth_theta = np.interp(sig.t, cols["t"], np.arange(cols["t"].size))  # row index on the grid
@@ -117,16 +117,16 @@ def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
             continue
         true = tt[s.start : s.end].mean(axis=0) + a_delta
         seg_err = max(seg_err, float(np.max(np.abs(s.theta - true))))
-    cover = [bool(r["inside_interval"]) for r in sw["matched"]]
+    cover = [r.inside_interval for r in sw.matched]
     return {
         "causal_all": a.accuracy.accuracy_all,
         "causal_steady": a.accuracy.accuracy,
-        "offline": a.offline_truth["accuracy"],
-        "mean_err": sw["mean_abs_error"],
-        "max_err": sw["max_abs_error"],
-        "missed": len(sw["missed"]),
-        "invented": len(sw["invented"]),
-        "switches": len(sw["matched"]) + len(sw["missed"]),
+        "offline": a.offline_truth.accuracy,
+        "mean_err": sw.mean_abs_error,
+        "max_err": sw.max_abs_error,
+        "missed": len(sw.missed),
+        "invented": len(sw.invented),
+        "switches": len(sw.matched) + len(sw.missed),
         "coverage": float(np.mean(cover)) if cover else float("nan"),
         "segment_theta_max_err": seg_err,
     }

@@ -8,13 +8,31 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import polars as pl
 
+from slpv_cli.analysis import (
+    Analysis,
+    AnalysisWarning,
+    BoundInfo,
+    FilterInfo,
+    LogNote,
+    ObserverNeverRan,
+    ObserverRun,
+    OfflineTruth,
+    SwitchErrors,
+    SwitchMatch,
+    TheoremInfo,
+    TimeFractions,
+    UnbridgedGap,
+    UnfitWindows,
+    UnknownTruthLabels,
+    UntrustedWindows,
+    ValidWindowFractions,
+)
 from slpv_cli.config import Config, check_sampling
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.filter_design import filter_lambdas, transient
@@ -23,57 +41,19 @@ from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
 from slpv_cli.io.grid import max_gap_text
-from slpv_cli.modes.algorithm1 import Accuracy, Segment, accuracy, classify, segments, spans
+from slpv_cli.modes.algorithm1 import accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
-from slpv_cli.observer.hybrid import POLICY, rmse, run_observer
-from slpv_cli.offline.estimate import Offline, offline_estimate, switch_errors
+from slpv_cli.observer.hybrid import rmse, run_observer
+from slpv_cli.offline.estimate import offline_estimate, switch_errors
 from slpv_cli.types import Candidate, Signals
+
+__all__ = ["ZETA_SAMPLES", "Analysis", "FilterInfo", "analyze", "filter_info"]
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
 
 ZETA_SAMPLES = 3  # ζ = 3h (Assumption 5, footnote 6)
-
-
-@dataclass(frozen=True)
-class FilterInfo:
-    lambdas: F64
-    cutoff: float | None
-    discretization: str
-    discretization_rule: str
-    xi: float
-    xi_source: str
-    f_l1: float
-    f_sup: float
-
-
-@dataclass
-class Analysis:
-    config: Config
-    signals: Signals
-    filter: FilterInfo
-    window_samples: int
-    transient_samples: int
-    ls: WindowedLS
-    delta: float
-    bound: dict[str, Any]
-    sigma: npt.NDArray[np.int16]
-    candidate: npt.NDArray[np.int16]
-    segments: list[Segment]
-    fractions: dict[str, Any]
-    unfit_spans: list[tuple[float, float]]
-    untrusted_spans: list[tuple[float, float]]
-    accuracy: Accuracy | None
-    warnings: list[str] = field(default_factory=list)
-    x_hat: F64 | None = None  # (N, n) hybrid observer estimates of y … y^(n-1)
-    observer: dict[str, Any] | None = None
-    offline: Offline | None = None  # the whole-log estimate (past and future)
-    offline_truth: dict[str, Any] | None = None  # its accuracy and switch errors, with a truth
-
-    @property
-    def mode_names(self) -> list[str]:
-        return [b.name for b in self.config.modes]
 
 
 def filter_info(cfg: Config, h: float | None = None) -> FilterInfo:
@@ -96,13 +76,13 @@ def filter_info(cfg: Config, h: float | None = None) -> FilterInfo:
     )
 
 
-def _delta(
-    cfg: Config, fi: FilterInfo, sig: Signals, ls: WindowedLS, psi_norm: float
-) -> tuple[float, dict[str, Any]]:
+def _delta(cfg: Config, fi: FilterInfo, ls: WindowedLS, psi_norm: float, stride: int) -> BoundInfo:
+    """δ by bound.method: fixed, a fraction of the separability limit, or Theorem 1 / Remark 2
+    with the terms measured on the log (η1 min, η2 max over the valid windows, ‖Ψ‖2)."""
     b = cfg.bound
     if b.method == "fixed":
         assert b.delta is not None
-        return float(b.delta), {"method": "fixed", "delta": float(b.delta)}
+        return BoundInfo("fixed", float(b.delta), stride)
     limit = separability_limit(cfg.modes)
     if b.method == "separable":
         if limit <= 0:
@@ -110,12 +90,9 @@ def _delta(
                 f"{cfg.path}: bound.method = 'separable': some pair of boxes overlaps in every "
                 "parameter, so no δ keeps them apart; give bound.delta with method = 'fixed'"
             )
-        return b.fraction * limit, {
-            "method": "separable",
-            "delta": b.fraction * limit,
-            "fraction": b.fraction,
-            "separability_limit": limit,
-        }
+        return BoundInfo(
+            "separable", b.fraction * limit, stride, fraction=b.fraction, separability_limit=limit
+        )
     assert b.eps_theta is not None and b.eps_plus is not None
     ok = ls.valid
     eta1 = float(np.nanmin(ls.eta1[ok]))
@@ -133,52 +110,48 @@ def _delta(
         r=cfg.r,
     )
     res = theorem1(terms)
-    info: dict[str, Any] = {
-        "method": "theorem",
-        "delta": res.delta,
-        "terms": {
-            "T": terms.T,
-            "f_l1": terms.f_l1,
-            "psi_norm": terms.psi_norm,
-            "eta1_min": terms.eta1,
-            "eta2_max": terms.eta2,
-            "eps_theta": terms.eps_theta,
-            "phi_plus": terms.phi_plus,
-            "phi_plus_source": "config" if b.phi_plus else "max ||Psi||_2 (phi is not measured)",
-            "eps_plus": terms.eps_plus,
-            "r": terms.r,
-        },
-        **res.to_dict(),
-        "separability_limit": limit,
-        "caveats": [
-            "Theorem 1 as printed uses eta2 where its proof needs eta1: it is not a guaranteed "
-            "bound (theta_err_2_eta1 is the proof's own bound)",
-            "Remark 2 divides by sqrt(r), inverting ||x||_inf <= ||x||_2; the sound reading is "
-            "delta_inf_correct",
-        ],
-    }
-    return res.delta, info
+    theorem = TheoremInfo(terms=terms, phi_plus_given=bool(b.phi_plus), result=res)
+    return BoundInfo("theorem", res.delta, stride, separability_limit=limit, theorem=theorem)
 
 
 def _observer(
     cfg: Config, sig: Signals, ls: WindowedLS, sigma: npt.NDArray[np.int16], gains: F64
-) -> tuple[F64, dict[str, Any]]:
-    """The hybrid observer (16)–(17) over the log, and its summary (gains, policy, RMSE)."""
+) -> tuple[F64, ObserverRun]:
+    """The hybrid observer (16)–(17) over the log, and its summary (gains, start, RMSE)."""
     run = run_observer(
         ls.theta, ls.valid, sigma, sig.missing, sig.u, sig.y, sig.h, gains, cfg.n, cfg.m
     )
-    info: dict[str, Any] = {
-        "policy": POLICY,
-        "gains": {b.name: [float(v) for v in gains[k]] for k, b in enumerate(cfg.modes)},
-        "start": None if run.start_index is None else float(sig.t[run.start_index]),
-        "running_fraction": float(run.running.mean()),
-    }
+    err, rms = None, None
     if run.start_index is not None and sig.truth_states is not None:
         err, rms = rmse(run.x_hat, sig.truth_states, run.running)
-        info["rmse"] = err
-        info["state_rms"] = rms
-        info["rmse_over"] = "every sample where x_hat is given (from the first decision)"
+    info = ObserverRun(
+        gains={b.name: [float(v) for v in gains[k]] for k, b in enumerate(cfg.modes)},
+        start=None if run.start_index is None else float(sig.t[run.start_index]),
+        running_fraction=float(run.running.mean()),
+        rmse=err,
+        state_rms=rms,
+    )
     return run.x_hat, info
+
+
+def _switch_errors(found: dict[str, object]) -> SwitchErrors:
+    """offline.estimate.switch_errors' record as typed values."""
+    f: Any = found
+    return SwitchErrors(
+        matched=[
+            SwitchMatch(
+                located=int(r["located"]),
+                true_time=float(r["true_time"]),
+                error=float(r["error"]),
+                inside_interval=bool(r["inside_interval"]),
+            )
+            for r in f["matched"]
+        ],
+        mean_abs_error=f["mean_abs_error"],
+        max_abs_error=f["max_abs_error"],
+        missed=list(f["missed"]),
+        invented=list(f["invented"]),
+    )
 
 
 def _no_stage(_name: str) -> AbstractContextManager[None]:
@@ -223,7 +196,7 @@ def analyze(
     usable = clean & (np.arange(N) >= W + Xi - 1)
     with stage("windowed least squares"):
         ls = solve_windows(Y, psi, W, usable, cfg.min_excitation, cfg.max_condition)
-    warnings = list(sig.notes)
+    warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
     untrusted = usable & ~ls.valid
     untrusted_spans = spans(untrusted, sig.t, h)
     if not ls.valid.any():
@@ -247,23 +220,14 @@ def analyze(
     if untrusted_spans:
         total = sum(b - a for a, b in untrusted_spans)
         worst = max(untrusted_spans, key=lambda s: s[1] - s[0])
-        warnings.append(
-            f"{total:.4g} s of windows are too poorly excited to trust (η1 ≤ "
-            f"identification.min_excitation = {cfg.min_excitation:g} or η2/η1 > "
-            f"identification.max_condition = {cfg.max_condition:g}), longest "
-            f"{worst[0]:.4g}–{worst[1]:.4g} s; θ̂ is not given there"
-        )
+        warnings.append(UntrustedWindows(total, worst, cfg.min_excitation, cfg.max_condition))
     for g in sig.gaps:
-        warnings.append(
-            f"gap in the log {g.start:.6g}–{g.end:.6g} s ({g.duration:.4g} s, longer than "
-            f"{max_gap_text(sig)}): not bridged; windows touching it are invalid until "
-            f"{g.end + cfg.window + fi.xi:.6g} s; raise signals.max_gap if such silences are "
-            "normal (a command published on change)"
-        )
+        warnings.append(UnbridgedGap(g.start, g.end, g.duration, g.end + cfg.window + fi.xi))
     after = clean
     after[:Xi] = False  # after the first transient, outside gaps
     psi_norm = float(np.sqrt(np.max(np.einsum("ij,ij->i", psi, psi)[after])))
-    delta, bound = _delta(cfg, fi, sig, ls, psi_norm)
+    bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W))
+    delta = bound.delta
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
     with stage("Algorithm 1"):
         lo = np.stack([b.lo for b in cfg.modes]) - delta
@@ -282,28 +246,22 @@ def analyze(
     for k in moved.tolist():  # loop over detected switches, not samples
         transition[max(0, k - W - Xi) : k] = True
     unfit_steady = float(np.sum(unfit & ~transition) / valid_n)
-    fractions: dict[str, Any] = {
-        "modes": {nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
-        "undecided": float(np.mean(sigma < 0)),
-        "ambiguous": float(np.mean(cand == Candidate.AMBIGUOUS)),
-        "unfit": float(np.mean(unfit)),
-        "untrusted": float(np.mean(untrusted)),
-        "no_window": float(np.mean(~usable)),
-        "of_valid_windows": {
-            "ambiguous": float(np.sum(cand == Candidate.AMBIGUOUS) / valid_n),
-            "unfit": float(np.sum(unfit) / valid_n),
-            "unfit_outside_switch_transitions": unfit_steady,
-        },
-    }
+    fractions = TimeFractions(
+        modes={nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
+        undecided=float(np.mean(sigma < 0)),
+        ambiguous=float(np.mean(cand == Candidate.AMBIGUOUS)),
+        unfit=float(np.mean(unfit)),
+        untrusted=float(np.mean(untrusted)),
+        no_window=float(np.mean(~usable)),
+        of_valid_windows=ValidWindowFractions(
+            ambiguous=float(np.sum(cand == Candidate.AMBIGUOUS) / valid_n),
+            unfit=float(np.sum(unfit) / valid_n),
+            unfit_outside_switch_transitions=unfit_steady,
+        ),
+    )
     if unfit_steady > 0.01:
         longest = max(spans(unfit & ~transition, sig.t, h), key=lambda s: s[1] - s[0])
-        warnings.append(
-            f"θ̂ lies in no inflated box for {100 * unfit_steady:.3g} % of the valid windows "
-            f"outside switch transitions (longest {longest[0]:.4g}–{longest[1]:.4g} s): the "
-            f"model or the boxes do not fit the data there (δ = {delta:.4g}, bound.method = "
-            f"{cfg.bound.method}): widen the [[modes]] boxes or check model.n, model.m; σ̂ "
-            "is held, not forced"
-        )
+        warnings.append(UnfitWindows(unfit_steady, longest, delta, cfg.bound.method))
     off = None
     if offline:
         with stage("offline estimate (past and future)"):
@@ -334,24 +292,22 @@ def analyze(
         truth_idx = sig.truth.replace_strict(lookup, default=-1, return_dtype=pl.Int64).to_numpy()
         unknown = sorted(set(sig.truth.unique().drop_nulls().to_list()) - set(names))
         if unknown:
-            warnings.append(
-                f"truth column holds labels that are no configured mode: {', '.join(unknown[:5])}"
-            )
+            warnings.append(UnknownTruthLabels(tuple(unknown[:5])))
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names)
         if off is not None:
             outside = ~sig.missing
-            off_truth = {
-                "accuracy": float(np.mean((off.sigma == truth_idx)[outside])),
-                "over": "every sample outside gaps",
-                "switches": switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi),
-            }
+            found = switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi)
+            off_truth = OfflineTruth(
+                accuracy=float(np.mean((off.sigma == truth_idx)[outside])),
+                switches=_switch_errors(found),
+            )
     x_hat, observer = None, None
     if gains is not None:
         with stage("hybrid observer"):
             x_hat, observer = _observer(cfg, sig, ls, sigma, gains)
-    if observer is not None and observer["start"] is None:
-        warnings.append("the observer never ran: σ̂ was never decided")
+    if observer is not None and observer.start is None:
+        warnings.append(ObserverNeverRan())
     return Analysis(
         config=cfg,
         signals=sig,
@@ -360,7 +316,7 @@ def analyze(
         transient_samples=Xi,
         ls=ls,
         delta=delta,
-        bound=bound | {"eta_stride_samples": eta_stride(W)},
+        bound=bound,
         sigma=sigma,
         candidate=cand,
         segments=segs,

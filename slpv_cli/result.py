@@ -17,10 +17,10 @@ from typing import Any
 
 import polars as pl
 
+from slpv_cli.analysis import Analysis
 from slpv_cli.io.atomic import write_text, write_with
 from slpv_cli.io.read_log import MESSAGE_FORMATS
 from slpv_cli.io.result_folder import check_result_folder, staged_folder
-from slpv_cli.pipeline import Analysis
 from slpv_cli.report.summary import timeseries
 
 

@@ -66,6 +66,15 @@ class RawLog:
 
 
 @dataclass(frozen=True)
+class Segment:
+    """A run of one decided mode σ̂ over [start, end) (s)."""
+
+    mode: str
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
 class Gap:
     """A span with no samples longer than max_gap: never bridged."""
 

@@ -28,6 +28,7 @@ import polars as pl
 import pytest
 from conftest import PaperRuns, make_config, sim_columns
 
+from slpv_cli.analysis import LogNote
 from slpv_cli.config import Config
 from slpv_cli.ident.windowed_ls import WindowedLS
 from slpv_cli.io.grid import to_grid
@@ -283,7 +284,7 @@ def tile_analysis(a: Analysis, samples: int) -> tuple[Analysis, dict[str, Any]]:
         untrusted_spans=spans(untrusted, t, h),
         accuracy=accuracy(sigma, truth_idx, t, settle, names),
         x_hat=x_hat,
-        warnings=[*a.warnings, "synthetic 1-hour log for the report size test"],
+        warnings=[*a.warnings, LogNote("synthetic 1-hour log for the report size test")],
     )
     return long, build_summary(long, "one_hour.csv")
 

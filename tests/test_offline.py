@@ -62,15 +62,15 @@ def test_paper_system_at_its_noise(paper_run: tuple[dict[str, np.ndarray], Analy
     _, a = paper_run
     assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
     tr = a.offline_truth
-    sw = tr["switches"]
+    sw = tr.switches
     # every switch found, none invented, each with the right modes
-    assert not sw["missed"] and not sw["invented"]
-    assert len(sw["matched"]) == len(PAPER_SCHEDULE) - 1
+    assert not sw.missed and not sw.invented
+    assert len(sw.matched) == len(PAPER_SCHEDULE) - 1
     # the whole-log reading is right almost everywhere; the causal one lags every switch
-    assert tr["accuracy"] >= 0.975
-    assert tr["accuracy"] > a.accuracy.accuracy_all + 0.1
+    assert tr.accuracy >= 0.975
+    assert tr.accuracy > a.accuracy.accuracy_all + 0.1
     # located to a few tenths of a second at this noise (the causal delays are seconds)
-    assert sw["mean_abs_error"] <= 0.4 and sw["max_abs_error"] <= 1.0
+    assert sw.mean_abs_error <= 0.4 and sw.max_abs_error <= 1.0
     # nothing null outside gaps: the future side decides at the start, where the past cannot
     assert not (a.offline.sigma < 0).any()
 
@@ -131,10 +131,10 @@ def test_three_modes_n2_m1(three_mode_run: tuple[dict[str, np.ndarray], Analysis
     cols, a = three_mode_run
     assert a.offline is not None and a.offline_truth is not None
     tr = a.offline_truth
-    sw = tr["switches"]
-    assert not sw["missed"] and not sw["invented"]
-    assert tr["accuracy"] >= 0.99
-    assert sw["mean_abs_error"] <= 0.15 and sw["max_abs_error"] <= 0.4
+    sw = tr.switches
+    assert not sw.missed and not sw.invented
+    assert tr.accuracy >= 0.99
+    assert sw.mean_abs_error <= 0.15 and sw.max_abs_error <= 0.4
     names = a.config.names
     truth = np.column_stack([cols[f"theta_{p}"] for p in names])
     for seg in a.offline.segments:
@@ -156,8 +156,8 @@ def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
     sig = a.signals
     assert len(sig.gaps) == 2
     tr = a.offline_truth
-    assert not tr["switches"]["missed"] and not tr["switches"]["invented"]
-    assert tr["accuracy"] >= 0.97
+    assert not tr.switches.missed and not tr.switches.invented
+    assert tr.accuracy >= 0.97
     # null only inside the gaps: no blind span after them (the causal reading has ≈ 6 s)
     outside = ~sig.missing
     assert not (a.offline.sigma[outside] < 0).any()
@@ -196,9 +196,9 @@ def test_switches_in_the_first_and_last_window(paper_doc_base: dict[str, Any]) -
     doc = _paper_doc(paper_doc_base, schedule, seed=4, duration=60.0)
     _, a = _run(doc)
     assert a.offline is not None and a.offline_truth is not None
-    sw = a.offline_truth["switches"]
-    assert not sw["invented"]
-    assert sw["missed"] == [pytest.approx(2.5, abs=2e-3)]
+    sw = a.offline_truth.switches
+    assert not sw.invented
+    assert sw.missed == [pytest.approx(2.5, abs=2e-3)]
     times = [float(a.signals.t[s.index]) for s in a.offline.switches]
     for got, want in zip(times, [30.0, 57.5], strict=True):
         assert abs(got - want) <= 0.6

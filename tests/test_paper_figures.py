@@ -9,6 +9,7 @@ import pytest
 import scipy.signal
 from conftest import PAPER_BOXES
 
+from slpv_cli.analysis import Indistinguishable
 from slpv_cli.filter_design import butterworth_lambdas, filter_poles, transient_time
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.svf import (
@@ -19,6 +20,7 @@ from slpv_cli.ident.svf import (
     impulse_response,
 )
 from slpv_cli.modes.boxes import distinguishability_warnings
+from slpv_cli.report.warning_text import warning_text
 from slpv_cli.types import ModeBox
 
 PAPER_LAMBDAS_ROUNDED = np.array([0.2222, 0.0247, 0.00137])
@@ -156,9 +158,10 @@ def test_eps_theta_from_rho() -> None:
 
 def test_paper_delta_makes_modes_indistinguishable() -> None:
     boxes = paper_boxes()
-    warnings = distinguishability_warnings(boxes, 11.6974, NAMES)
-    assert warnings, "δ = 11.6974 must be reported as making the modes indistinguishable"
-    text = " ".join(warnings)
+    found = distinguishability_warnings(boxes, 11.6974, NAMES)
+    assert found, "δ = 11.6974 must be reported as making the modes indistinguishable"
+    assert [type(w) for w in found] == [Indistinguishable]
+    text = " ".join(warning_text(w) for w in found)
     assert "'1'" in text and "'2'" in text
     assert "not distinguishable" in text
     # each true box lies inside the other's inflated box (method.md §4)

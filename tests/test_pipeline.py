@@ -23,7 +23,8 @@ from slpv_cli.ident.bound import TheoremTerms, theorem1
 from slpv_cli.ident.svf import impulse_norms
 from slpv_cli.io.grid import to_grid
 from slpv_cli.pipeline import Analysis
-from slpv_cli.report.summary import build_summary, timeseries
+from slpv_cli.report.summary import bound_dict, build_summary, timeseries
+from slpv_cli.report.warning_text import warning_texts
 from slpv_cli.types import RawLog
 
 H = 0.001
@@ -90,9 +91,9 @@ def test_paper_every_switch_detected(clean: tuple[dict, Analysis]) -> None:
     assert a.accuracy is not None
     assert len(a.accuracy.switches) == len(PAPER_SWITCHES)
     for sw, s in zip(a.accuracy.switches, PAPER_SWITCHES, strict=True):
-        assert sw["time"] == pytest.approx(s, abs=H)
-        assert sw["detected"], sw
-        assert sw["delay"] is not None and sw["delay"] < limit, sw
+        assert sw.time == pytest.approx(s, abs=H)
+        assert sw.detected, sw
+        assert sw.delay is not None and sw.delay < limit, sw
     for d in detection_delays(a, PAPER_SWITCHES)[1:]:
         assert d is not None and d < limit
 
@@ -120,8 +121,9 @@ def test_paper_filter_figures(clean: tuple[dict, Analysis]) -> None:
 
 def test_theorem_terms_reported(clean: tuple[dict, Analysis]) -> None:
     _, a = clean
-    b = a.bound
-    assert b["method"] == "theorem"
+    b = bound_dict(a.bound)
+    assert a.bound.method == "theorem" and a.bound.theorem is not None
+    assert a.bound.theorem.result.delta == a.delta
     terms = b["terms"]
     for key in (
         "T",
@@ -186,13 +188,15 @@ def test_psi_norm_is_max_of_filtered_regressor(clean: tuple[dict, Analysis]) -> 
     _, psi = filtered_regressor(sig.y, sig.u, a.filter.lambdas, 3, 0, disc)
     after = np.arange(sig.t.size) >= a.transient_samples
     expected = float(np.sqrt(np.max(np.sum(psi[after] ** 2, axis=1))))
-    assert a.bound["terms"]["psi_norm"] == pytest.approx(expected, rel=1e-12)
+    assert a.bound.theorem is not None
+    assert a.bound.theorem.terms.psi_norm == pytest.approx(expected, rel=1e-12)
 
 
 def test_summary_serializes_bound(clean: tuple[dict, Analysis]) -> None:
     _, a = clean
     s = build_summary(a, "simulated.csv")
-    assert s["bound"]["terms"]["eta2_max"] == pytest.approx(a.bound["terms"]["eta2_max"])
+    assert a.bound.theorem is not None
+    assert s["bound"]["terms"]["eta2_max"] == pytest.approx(a.bound.theorem.terms.eta2)
     assert s["delta"] == pytest.approx(a.delta)
     assert s["log"]["gaps"] == []
     assert s["truth"]["accuracy"] >= 0.99
@@ -290,7 +294,7 @@ def test_gap_reported(gapped: tuple[dict, Analysis]) -> None:
     assert s["log"]["gaps"][0]["start"] == pytest.approx(g.start)
     assert s["log"]["gaps"][0]["end"] == pytest.approx(g.end)
     assert s["log"]["gaps"][0]["duration"] == pytest.approx(g.end - g.start)
-    assert any("gap" in w for w in a.warnings)
+    assert any("gap" in w for w in warning_texts(a))
 
 
 def test_gap_invalidates_touching_windows(
@@ -381,11 +385,11 @@ def test_unfit_reported_not_forced(unfit_run: tuple[dict, Analysis]) -> None:
     for s0, s1 in a.unfit_spans:
         covered |= (t >= s0) & (t < s1)
     assert covered[in_x].mean() >= 0.99
-    assert a.fractions["unfit"] >= 0.9 * in_x.mean()
-    assert any("no inflated box" in w for w in a.warnings)
-    assert any("truth" in w and w.rstrip().endswith("X") for w in a.warnings)  # unknown label
+    assert a.fractions.unfit >= 0.9 * in_x.mean()
+    assert any("no inflated box" in w for w in warning_texts(a))
+    assert any("truth" in w and w.rstrip().endswith("X") for w in warning_texts(a))  # unknown label
     s = build_summary(a, "unfit.csv")
-    assert s["unfit_spans"] and s["time_fraction"]["unfit"] == pytest.approx(a.fractions["unfit"])
+    assert s["unfit_spans"] and s["time_fraction"]["unfit"] == pytest.approx(a.fractions.unfit)
     # the fitting segments are still classified
     ok = (~settle_mask(t, [14.0, 27.0], settle)) & (t >= 14.0)
     assert np.mean(a.sigma[ok] == truth_index(a)[ok]) >= 0.99

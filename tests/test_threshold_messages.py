@@ -19,6 +19,7 @@ from slpv_cli.errors import ConfigError, DataError, InfeasibleError
 from slpv_cli.io.grid import to_grid
 from slpv_cli.lmi import design_decay
 from slpv_cli.pipeline import analyze
+from slpv_cli.report.warning_text import warning_texts
 from slpv_cli.types import RawLog
 
 REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "real_logs"
@@ -49,7 +50,7 @@ def _run(doc: dict[str, Any], df: pl.DataFrame, max_gap: float | None = None) ->
         y=df["y"].to_numpy(),
     )
     sig = to_grid(raw, cfg.signals.sample_time, max_gap or cfg.signals.max_gap)
-    return analyze(cfg, sig).warnings
+    return warning_texts(analyze(cfg, sig))
 
 
 def _err(doc: dict[str, Any], df: pl.DataFrame, exc: type[Exception]) -> str:

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.modes.kernels import algorithm1
-from slpv_cli.types import Candidate
+from slpv_cli.types import Candidate, Segment
 
 I64 = npt.NDArray[np.int64]
 Ints = npt.NDArray[np.signedinteger[Any]]
@@ -50,13 +50,6 @@ def classify(cand: npt.NDArray[np.integer], confirm: int = 2) -> npt.NDArray[np.
     return algorithm1(np.asarray(cand, dtype=np.int16), confirm)
 
 
-@dataclass(frozen=True)
-class Segment:
-    mode: str
-    start: float
-    end: float
-
-
 def segments(sigma: Ints, t: F64, h: float, names: list[str]) -> list[Segment]:
     """Runs of a defined σ̂ as [start, end) in seconds."""
     if sigma.size == 0:
@@ -81,11 +74,23 @@ def spans(mask: B8, t: F64, h: float) -> list[tuple[float, float]]:
 
 
 @dataclass(frozen=True)
+class TruthSwitch:
+    """A true switch (`old` → `new`, None: a label that is no configured mode) and whether σ̂
+    reached the new mode before the next true switch, after `delay` s."""
+
+    time: float
+    old: str | None
+    new: str | None
+    detected: bool
+    delay: float | None
+
+
+@dataclass(frozen=True)
 class Accuracy:
     accuracy: float  # outside the T + ξ + ζ after the start and after each switch
     accuracy_all: float  # over every sample
     excluded_fraction: float
-    switches: list[dict[str, object]]
+    switches: list[TruthSwitch]
 
 
 def accuracy(sigma: Ints, truth_idx: Ints, t: F64, settle: float, names: list[str]) -> Accuracy:
@@ -103,20 +108,20 @@ def accuracy(sigma: Ints, truth_idx: Ints, t: F64, settle: float, names: list[st
     ok = sigma == truth_idx
     keep = ~excluded
     acc = float(ok[keep].mean()) if keep.any() else float("nan")
-    switches: list[dict[str, object]] = []
+    switches: list[TruthSwitch] = []
     bounds = np.concatenate([change, [n]])
     for k, s in enumerate(change):
         e = bounds[k + 1]
         hit = np.flatnonzero(ok[s:e])
         to = int(truth_idx[s])
         switches.append(
-            {
-                "time": float(t[s]),
-                "from": names[int(truth_idx[s - 1])] if truth_idx[s - 1] >= 0 else None,
-                "to": names[to] if to >= 0 else None,
-                "detected": bool(hit.size),
-                "delay": float(t[s + hit[0]] - t[s]) if hit.size else None,
-            }
+            TruthSwitch(
+                time=float(t[s]),
+                old=names[int(truth_idx[s - 1])] if truth_idx[s - 1] >= 0 else None,
+                new=names[to] if to >= 0 else None,
+                detected=bool(hit.size),
+                delay=float(t[s + hit[0]] - t[s]) if hit.size else None,
+            )
         )
     return Accuracy(
         accuracy=acc,

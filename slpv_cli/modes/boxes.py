@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.analysis import BoxesIntersect, CommonIntersection, Indistinguishable
 from slpv_cli.ident.bound import pair_gaps
 from slpv_cli.types import ModeBox
 
@@ -28,51 +29,35 @@ def membership(theta: F64, boxes: tuple[ModeBox, ...], delta: float) -> npt.NDAr
 
 def distinguishability_warnings(
     boxes: tuple[ModeBox, ...], delta: float, names: list[str]
-) -> list[str]:
-    """Definitions 1–2 with the inflated boxes: name the modes and parameters that δ makes
-    indistinguishable. Empty when every pair of inflated boxes is disjoint."""
-    warnings: list[str] = []
+) -> list[BoxesIntersect | Indistinguishable | CommonIntersection]:
+    """Definitions 1–2 with the inflated boxes: the pairs of modes whose true boxes intersect in
+    every parameter, the pairs δ makes indistinguishable (with the parameter of their widest
+    separation, and the boxes that lie whole inside the other's inflated box), and whether all
+    boxes (q > 2) share a common intersection. Empty when every pair of inflated boxes is
+    disjoint. The texts are made in report/warning_text.py."""
+    found: list[BoxesIntersect | Indistinguishable | CommonIntersection] = []
     q = len(boxes)
     for i in range(q):
         for j in range(i + 1, q):
             a, b = boxes[i], boxes[j]
             gaps = pair_gaps(a, b)
-            true_overlap = [names[k] for k in range(len(names)) if gaps[k] <= 0]
-            if len(true_overlap) == len(names):
-                warnings.append(
-                    f"modes '{a.name}' and '{b.name}': the true boxes Ω intersect in every "
-                    "parameter; while θ stays in the intersection the mode is not observable "
-                    "(Definition 2)"
-                )
+            if np.all(gaps <= 0):
+                found.append(BoxesIntersect(a.name, b.name))
                 continue
-            separating = [names[k] for k in range(len(names)) if gaps[k] > 2 * delta]
-            if separating:
+            if np.any(gaps > 2 * delta):
                 continue
-            inside = []
-            for x, y in ((a, b), (b, a)):
-                if np.all(x.lo >= y.lo - delta) and np.all(x.hi <= y.hi + delta):
-                    inside.append((x.name, y.name))
-            best = int(np.argmax(gaps))
-            msg = (
-                f"modes '{a.name}' and '{b.name}' are not distinguishable with δ = {delta:.4g}: "
-                f"their inflated boxes overlap in every parameter (the widest separation is "
-                f"{names[best]}, gap {gaps[best]:.4g} ≤ 2δ = {2 * delta:.4g}); θ̂ in the overlap "
-                f"is ambiguous and σ̂ is held. δ must be below {gaps.max() / 2:.4g} to separate "
-                "them: a smaller bound.delta (bound.method = fixed) or bound.fraction "
-                "(bound.method = separable)"
+            nested = tuple(
+                (x.name, y.name)
+                for x, y in ((a, b), (b, a))
+                if np.all(x.lo >= y.lo - delta) and np.all(x.hi <= y.hi + delta)
             )
-            for x_name, y_name in inside:
-                msg += (
-                    f"; the whole box Ω of mode '{x_name}' lies inside Ω_δ of mode '{y_name}', "
-                    f"so mode '{x_name}' can never be told from '{y_name}'"
-                )
-            warnings.append(msg)
+            best = int(np.argmax(gaps))
+            found.append(
+                Indistinguishable(a.name, b.name, delta, names[best], float(gaps[best]), nested)
+            )
     if q > 2:
         lo = np.max(np.stack([b.lo for b in boxes]), axis=0)
         hi = np.min(np.stack([b.hi for b in boxes]), axis=0)
         if np.all(lo <= hi):
-            warnings.append(
-                "all true boxes share a common intersection: the discrete state is not "
-                "observable while θ stays in it (Definition 2)"
-            )
-    return warnings
+            found.append(CommonIntersection())
+    return found

@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.analysis import Analysis
 from slpv_cli.io.mcap_writer import BatchWriter
-from slpv_cli.pipeline import Analysis
 from slpv_cli.types import Candidate
 
 STATUS = {

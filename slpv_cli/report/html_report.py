@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from slpv_cli.pipeline import Analysis
+from slpv_cli.analysis import Analysis
 from slpv_cli.report import plots
 from slpv_cli.report.plots import F64, I64, Frame, LegendItem, Svg, esc
 from slpv_cli.types import Candidate

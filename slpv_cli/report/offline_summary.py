@@ -6,7 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from slpv_cli.pipeline import Analysis
+from slpv_cli.analysis import Analysis
+
+OFFLINE_ACCURACY_OVER = "every sample outside gaps"
 
 
 def _time(t: np.ndarray, k: int, h: float) -> float:
@@ -80,20 +82,20 @@ def offline_summary(a: Analysis) -> dict[str, Any] | None:
     }
     if a.offline_truth is not None:
         tr = a.offline_truth
-        sw = tr["switches"]
-        out["accuracy"] = tr["accuracy"]
-        out["accuracy_over"] = tr["over"]
+        sw = tr.switches
+        out["accuracy"] = tr.accuracy
+        out["accuracy_over"] = OFFLINE_ACCURACY_OVER
         out["switch_errors"] = [
             {
-                "time": switches[int(r["located"])]["time"],
-                "true_time": r["true_time"],
-                "error": r["error"],
-                "inside_interval": bool(r["inside_interval"]),
+                "time": switches[r.located]["time"],
+                "true_time": r.true_time,
+                "error": r.error,
+                "inside_interval": r.inside_interval,
             }
-            for r in sw["matched"]
+            for r in sw.matched
         ]
-        out["mean_abs_error"] = sw["mean_abs_error"]
-        out["max_abs_error"] = sw["max_abs_error"]
-        out["missed_switches"] = sw["missed"]
-        out["invented_switches"] = [switches[int(i)]["time"] for i in sw["invented"]]
+        out["mean_abs_error"] = sw.mean_abs_error
+        out["max_abs_error"] = sw.max_abs_error
+        out["missed_switches"] = sw.missed
+        out["invented_switches"] = [switches[i]["time"] for i in sw.invented]
     return out

@@ -2,15 +2,78 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 import polars as pl
 
 from slpv_cli import __version__
-from slpv_cli.pipeline import Analysis
+from slpv_cli.analysis import Analysis, BoundInfo, ObserverRun
+from slpv_cli.modes.algorithm1 import Accuracy
+from slpv_cli.observer.hybrid import POLICY
 from slpv_cli.report.jsonsafe import json_safe as _clean
 from slpv_cli.report.offline_summary import offline_summary
+from slpv_cli.report.warning_text import warning_texts
+
+THEOREM_CAVEATS = [
+    "Theorem 1 as printed uses eta2 where its proof needs eta1: it is not a guaranteed "
+    "bound (theta_err_2_eta1 is the proof's own bound)",
+    "Remark 2 divides by sqrt(r), inverting ||x||_inf <= ||x||_2; the sound reading is "
+    "delta_inf_correct",
+]
+PHI_PLUS_MEASURED = "max ||Psi||_2 (phi is not measured)"
+RMSE_OVER = "every sample where x_hat is given (from the first decision)"
+
+
+def bound_dict(b: BoundInfo) -> dict[str, Any]:
+    """summary.json's `bound`: the method, δ and what it rests on."""
+    out: dict[str, Any] = {"method": b.method, "delta": b.delta}
+    if b.method == "separable":
+        out |= {"fraction": b.fraction, "separability_limit": b.separability_limit}
+    th = b.theorem
+    if th is not None:
+        t = th.terms
+        out["terms"] = {
+            "T": t.T,
+            "f_l1": t.f_l1,
+            "psi_norm": t.psi_norm,
+            "eta1_min": t.eta1,
+            "eta2_max": t.eta2,
+            "eps_theta": t.eps_theta,
+            "phi_plus": t.phi_plus,
+            "phi_plus_source": "config" if th.phi_plus_given else PHI_PLUS_MEASURED,
+            "eps_plus": t.eps_plus,
+            "r": t.r,
+        }
+        out |= th.result.to_dict()
+        out["separability_limit"] = b.separability_limit
+        out["caveats"] = list(THEOREM_CAVEATS)
+    out["eta_stride_samples"] = b.eta_stride_samples
+    return out
+
+
+def observer_dict(o: ObserverRun) -> dict[str, Any]:
+    """summary.json's `observer`: policy, gains per mode, start, and the RMSE with a truth."""
+    out: dict[str, Any] = {
+        "policy": POLICY,
+        "gains": o.gains,
+        "start": o.start,
+        "running_fraction": o.running_fraction,
+    }
+    if o.rmse is not None:
+        out["rmse"] = o.rmse
+        out["state_rms"] = o.state_rms
+        out["rmse_over"] = RMSE_OVER
+    return out
+
+
+def truth_switches(acc: Accuracy) -> list[dict[str, Any]]:
+    """summary.json's `truth.switches`: each true switch and its detection delay."""
+    return [
+        {"time": w.time, "from": w.old, "to": w.new, "detected": w.detected, "delay": w.delay}
+        for w in acc.switches
+    ]
 
 
 def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
@@ -67,20 +130,20 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
             "untrusted_spans": [list(s) for s in a.untrusted_spans],
         },
         "delta": a.delta,
-        "bound": a.bound,
+        "bound": bound_dict(a.bound),
         "classification": {"confirm_samples": cfg.confirm_samples, "rule": "unique inflated box"},
         "modes": modes,
         "segments": [{"mode": s.mode, "start": s.start, "end": s.end} for s in a.segments],
         "switch_count": max(0, len(a.segments) - 1),
-        "time_fraction": a.fractions,
+        "time_fraction": asdict(a.fractions),
         "unfit_spans": [list(s) for s in a.unfit_spans[:50]],
-        "warnings": a.warnings,
+        "warnings": warning_texts(a),
     }
     offline = offline_summary(a)
     if offline is not None:
         summary["offline"] = offline
     if a.observer is not None:
-        summary["observer"] = a.observer
+        summary["observer"] = observer_dict(a.observer)
     if a.accuracy is not None:
         settle = cfg.window + fi.xi + 3 * sig.h
         summary["truth"] = {
@@ -89,7 +152,7 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
             "accuracy_all": a.accuracy.accuracy_all,
             "excluded_after_switch": settle,
             "excluded_fraction": a.accuracy.excluded_fraction,
-            "switches": a.accuracy.switches,
+            "switches": truth_switches(a.accuracy),
         }
     out: dict[str, Any] = _clean(summary)
     return out
