@@ -19,6 +19,7 @@ from slpv_cli.types import ModeBox, param_names
 
 Discretization = Literal["auto", "euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]
+ObserverDesign = Literal["paper", "decay"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,25 @@ class BoundConfig:
 
 
 @dataclass(frozen=True)
+class ObserverConfig:
+    """[observer]: the gain design of `slpv synth` (the defaults of a missing key are here)."""
+
+    design: ObserverDesign = "paper"  # paper: LMI (24); decay: the decay-rate design
+    delta_a: float | None = None  # observer.delta_A: bound on ‖A - Â‖ (Assumption 7), LMI (24)
+    kappa: float = 100.0  # decay design: bound on cond(P)
+    mu: float = 1000.0  # decay design: bound on ‖P L‖
+
+
+def _parse_observer(table: dict[str, Any]) -> ObserverConfig:
+    """The [observer] table (schema-checked): the keys given, the dataclass defaults else."""
+    names = {"delta_A": "delta_a", "kappa": "kappa", "mu": "mu"}
+    given: dict[str, Any] = {names[k]: float(v) for k, v in table.items() if k in names}
+    if "design" in table:
+        given["design"] = table["design"]
+    return ObserverConfig(**given)
+
+
+@dataclass(frozen=True)
 class Config:
     path: Path
     n: int
@@ -66,6 +86,7 @@ class Config:
     confirm_samples: int
     modes: tuple[ModeBox, ...]
     raw: dict[str, Any]
+    observer: ObserverConfig = ObserverConfig()
 
     @property
     def names(self) -> list[str]:
@@ -291,6 +312,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         confirm_samples=int(doc.get("classification", {}).get("confirm_samples", 2)),
         modes=modes,
         raw=doc,
+        observer=_parse_observer(doc.get("observer", {})),
     )
 
 

@@ -2,46 +2,44 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from slpv_cli import __version__
-from slpv_cli.config import Config
+from slpv_cli.config import Config, ObserverConfig, ObserverDesign
 from slpv_cli.errors import ConfigError, InfeasibleError
 from slpv_cli.lmi import LmiInfeasibleError, ObserverGain, design_decay, design_paper
 
 
-def synth_settings(cfg: Config, design: str | None) -> dict[str, Any]:
-    obs = cfg.raw.get("observer", {})
-    chosen = design or obs.get("design", "paper")
-    if chosen == "paper" and "delta_A" not in obs:
+def synth_settings(cfg: Config, design: str | None) -> ObserverConfig:
+    """The [observer] settings with the design chosen (`design` overrides observer.design);
+    delta_A is required by the paper's design and 0 for the decay design when not given."""
+    obs = cfg.observer
+    chosen: ObserverDesign = "paper" if (design or obs.design) == "paper" else "decay"
+    if chosen == "paper" and obs.delta_a is None:
         raise ConfigError(
             f"{cfg.path}: observer.delta_A: required by the paper's design (LMI 24): the bound "
             "on ||A - A_hat|| the gains must tolerate"
         )
-    return {
-        "design": chosen,
-        "delta_A": float(obs.get("delta_A", 0.0)),
-        "kappa": float(obs.get("kappa", 100.0)),
-        "mu": float(obs.get("mu", 1000.0)),
-    }
+    delta_a = obs.delta_a if obs.delta_a is not None else 0.0
+    return dataclasses.replace(obs, design=chosen, delta_a=delta_a)
 
 
-def synthesize(cfg: Config, design: str | None) -> tuple[list[ObserverGain], dict[str, Any]]:
+def synthesize(cfg: Config, design: str | None) -> tuple[list[ObserverGain], ObserverConfig]:
     """One verified gain per mode, in the config's mode order (raises LmiInfeasibleError)."""
     st = synth_settings(cfg, design)
+    delta_a = st.delta_a if st.delta_a is not None else 0.0
     n = cfg.n
     gains = []
     failures: list[str] = []
     for box in cfg.modes:  # every mode, so the message covers all infeasible ones
         a_lo, a_hi = box.lo[:n], box.hi[:n]
         try:
-            if st["design"] == "paper":
-                gains.append(design_paper(box.name, a_lo, a_hi, st["delta_A"]))
+            if st.design == "paper":
+                gains.append(design_paper(box.name, a_lo, a_hi, delta_a))
             else:
                 gains.append(
-                    design_decay(
-                        box.name, a_lo, a_hi, delta_a=st["delta_A"], kappa=st["kappa"], mu=st["mu"]
-                    )
+                    design_decay(box.name, a_lo, a_hi, delta_a=delta_a, kappa=st.kappa, mu=st.mu)
                 )
         except LmiInfeasibleError as err:
             failures.append(str(err))
@@ -50,7 +48,7 @@ def synthesize(cfg: Config, design: str | None) -> tuple[list[ObserverGain], dic
     return gains, st
 
 
-def gains_document(cfg: Config, gains: list[ObserverGain], st: dict[str, Any]) -> dict[str, Any]:
+def gains_document(cfg: Config, gains: list[ObserverGain], st: ObserverConfig) -> dict[str, Any]:
     modes = []
     for box, g in zip(cfg.modes, gains, strict=True):
         entry = g.to_json_dict()
@@ -63,8 +61,8 @@ def gains_document(cfg: Config, gains: list[ObserverGain], st: dict[str, Any]) -
         "config": str(cfg.path),
         "n": cfg.n,
         "m": cfg.m,
-        "design": st["design"],
-        "delta_A": st["delta_A"],
+        "design": st.design,
+        "delta_A": st.delta_a,
         "convention": "A: ones above the diagonal, last row [a0 ... a_{n-1}]; C = [1 0 ... 0]; "
         "observer z' = A(theta_hat) z + beta(theta_hat) u + L (y - C z)",
         "modes": modes,

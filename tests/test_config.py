@@ -258,3 +258,20 @@ def test_reading_a_config_and_a_csv_loads_no_identification_stack() -> None:
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == ""
+
+
+def test_observer_table_parsed_into_the_config(tmp_path: Path) -> None:
+    from slpv_cli.config import ObserverConfig
+    from slpv_cli.synth_run import synth_settings
+
+    plain = load_config(write(tmp_path, BASE))
+    assert plain.observer == ObserverConfig()
+    assert plain.observer.design == "paper" and plain.observer.delta_a is None
+    with pytest.raises(ConfigError, match=r"observer\.delta_A: required by the paper's design"):
+        synth_settings(plain, None)
+    decay = synth_settings(plain, "decay")
+    assert (decay.design, decay.delta_a, decay.kappa, decay.mu) == ("decay", 0.0, 100.0, 1000.0)
+    text = BASE + '\n[observer]\ndesign = "decay"\ndelta_A = 0.3\nmu = 50\n'
+    cfg = load_config(write(tmp_path, text, "obs.toml"))
+    assert cfg.observer == ObserverConfig(design="decay", delta_a=0.3, kappa=100.0, mu=50.0)
+    assert synth_settings(cfg, "paper").design == "paper"  # --design overrides the table
