@@ -15,6 +15,7 @@ import numpy as np
 
 from slpv_cli.errors import ConfigError
 from slpv_cli.filter_design import filter_lambdas, filter_poles, transient_time
+from slpv_cli.sim.spec import SimSpec, spec_from_config
 from slpv_cli.types import ModeBox, param_names
 
 Discretization = Literal["auto", "euler", "zoh", "foh"]
@@ -87,6 +88,7 @@ class Config:
     modes: tuple[ModeBox, ...]
     raw: dict[str, Any]
     observer: ObserverConfig = ObserverConfig()
+    simulation: SimSpec | None = None  # the [simulation] table (`slpv simulate`), if given
 
     @property
     def names(self) -> list[str]:
@@ -223,6 +225,18 @@ def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[Mode
     return tuple(boxes)
 
 
+def simulation_spec(doc: dict[str, Any], source: str) -> SimSpec | None:
+    """The [simulation] table of a schema-checked document as a SimSpec (None without one);
+    a ConfigError names the file and the key."""
+    if "simulation" not in doc:
+        return None
+    n, m = int(doc["model"]["n"]), int(doc["model"]["m"])
+    try:
+        return spec_from_config(doc["simulation"], n, m)
+    except ConfigError as err:
+        raise ConfigError(f"{source}: {err}") from err
+
+
 def parse_config(doc: dict[str, Any], path: Path) -> Config:
     """Validate a parsed TOML document and build the Config (schema first, then consistency)."""
     source = str(path)
@@ -313,6 +327,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         modes=modes,
         raw=doc,
         observer=_parse_observer(doc.get("observer", {})),
+        simulation=simulation_spec(doc, source),
     )
 
 

@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from slpv_cli.config import read_toml, validate_against_schema
+from slpv_cli.config import read_toml, simulation_spec, validate_against_schema
 from slpv_cli.errors import ConfigError
 from slpv_cli.io.atomic import check_writable, os_error, write_with
-from slpv_cli.sim.simulate import simulate, spec_from_config
+from slpv_cli.sim.simulate import simulate
 
 FORMATS = ("csv", "mcap", "ros1bag", "ros2bag")
 
@@ -74,11 +74,13 @@ def run_simulate(
         raise ConfigError(f"{config}: no [simulation] table: nothing to simulate")
     kind = output_format(out, fmt)
     check_writable([out], force, [config], folders=kind == "ros2bag")
-    n, m = int(doc["model"]["n"]), int(doc["model"]["m"])
+    spec = simulation_spec(doc, str(config))
+    assert spec is not None
     try:
-        spec = spec_from_config(doc["simulation"], n, m)
+        spec.check_memory()
     except ConfigError as err:
-        raise ConfigError(f"{config}: {err}") from None
+        raise ConfigError(f"{config}: {err}") from err
+    n = spec.n
     cols = simulate(spec)
     states = np.column_stack([cols[f"x{i}"] for i in range(n)])
     t, u, y, sigma = cols["t"], cols["u"], cols["y"], cols["sigma"]

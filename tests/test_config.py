@@ -275,3 +275,46 @@ def test_observer_table_parsed_into_the_config(tmp_path: Path) -> None:
     cfg = load_config(write(tmp_path, text, "obs.toml"))
     assert cfg.observer == ObserverConfig(design="decay", delta_a=0.3, kappa=100.0, mu=50.0)
     assert synth_settings(cfg, "paper").design == "paper"  # --design overrides the table
+
+
+SIM_TABLE = """
+[simulation]
+duration = 10.0
+sample_time = 0.001
+
+[simulation.input]
+amplitudes = [3]
+omegas = [10]
+
+[[simulation.modes]]
+name = "slow"
+a0 = [-5, 0]
+a1 = [-2, 0]
+a2 = [-9, 0]
+b0 = [4, 0]
+
+[[simulation.schedule]]
+start = 0.0
+mode = "slow"
+"""
+
+
+def test_simulation_table_parsed_into_the_config(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert load_config(write(tmp_path, BASE)).simulation is None
+    cfg = load_config(write(tmp_path, BASE + SIM_TABLE, "sim.toml"))
+    spec = cfg.simulation
+    assert spec is not None and (spec.n, spec.m) == (3, 0)
+    assert (spec.duration, spec.sample_time, spec.num_samples) == (10.0, 0.001, 10_000)
+    assert (spec.substeps, spec.seed, spec.rho_amplitude) == (10, 0, 0.0)  # the defaults
+    assert [md.name for md in spec.modes] == ["slow"]
+    bad = BASE + SIM_TABLE.replace('start = 0.0\nmode = "slow"', 'start = 0.0\nmode = "fast"')
+    msg = config_error(tmp_path, bad)
+    assert "simulation.schedule[0].mode: 'fast' is not a mode" in msg and "cfg.toml" in msg
+    # the memory a simulation needs is checked when it runs, not when a config is read
+    monkeypatch.setattr("slpv_cli.limits.available_memory", lambda: 1 << 20)
+    cfg = load_config(write(tmp_path, BASE + SIM_TABLE, "sim.toml"))
+    assert cfg.simulation is not None
+    with pytest.raises(ConfigError, match="fit in memory"):
+        cfg.simulation.check_memory()
