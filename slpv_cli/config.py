@@ -180,13 +180,13 @@ def read_toml(path: Path) -> dict[str, Any]:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text file (TOML expected)") from None
-    except RecursionError:
-        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
+        raise ConfigError(f"{path}: not valid TOML: {err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text file (TOML expected)") from err
+    except RecursionError as err:
+        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deeply") from err
     except OSError as err:
-        raise ConfigError(f"{path}: cannot read the config: {err.strerror or err}") from None
+        raise ConfigError(f"{path}: cannot read the config: {err.strerror or err}") from err
 
 
 def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[ModeBox, ...]:

@@ -324,6 +324,6 @@ def run_init(log: Path, out: Path, opts: InitOptions) -> tuple[Draft, str]:
     try:
         parse_config(tomllib.loads(text), out)
     except (tomllib.TOMLDecodeError, SlpvError) as err:  # pragma: no cover - a bug, not the user
-        raise LogError(f"{log}: the drafted config does not validate ({err})") from None
+        raise LogError(f"{log}: the drafted config does not validate ({err})") from err
     write_text(out, text)
     return d, text

@@ -45,7 +45,7 @@ def _write_folder(out: Path, writer: Any) -> None:
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     except OSError as err:
-        raise os_error(out, err) from None
+        raise os_error(out, err) from err
     try:
         target = tmp / out.name
         writer(target)
@@ -53,7 +53,7 @@ def _write_folder(out: Path, writer: Any) -> None:
             shutil.rmtree(out) if out.is_dir() else out.unlink()
         target.rename(out)
     except OSError as err:
-        raise os_error(out, err) from None
+        raise os_error(out, err) from err
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

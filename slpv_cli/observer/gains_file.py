@@ -20,7 +20,7 @@ def load_gains(path: Path, cfg: Config) -> tuple[npt.NDArray[np.float64], dict[s
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: not a JSON gains file: {err}") from None
+        raise ConfigError(f"{path}: not a JSON gains file: {err}") from err
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: not a JSON gains file (expected an object)")
     return gains_from_document(doc, cfg, str(path)), doc
