@@ -74,6 +74,8 @@ def _parse_observer(table: dict[str, Any]) -> ObserverConfig:
 
 @dataclass(frozen=True)
 class Config:
+    """The experiment config, validated: every table of the TOML as typed values."""
+
     path: Path
     n: int
     m: int
@@ -86,7 +88,6 @@ class Config:
     bound: BoundConfig
     confirm_samples: int
     modes: tuple[ModeBox, ...]
-    raw: dict[str, Any]
     observer: ObserverConfig = ObserverConfig()
     simulation: SimSpec | None = None  # the [simulation] table (`slpv simulate`), if given
 
@@ -325,7 +326,6 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         bound=bound,
         confirm_samples=int(doc.get("classification", {}).get("confirm_samples", 2)),
         modes=modes,
-        raw=doc,
         observer=_parse_observer(doc.get("observer", {})),
         simulation=simulation_spec(doc, source),
     )
