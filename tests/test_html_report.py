@@ -37,7 +37,7 @@ from slpv_cli.pipeline import Analysis, analyze
 from slpv_cli.report.html_report import best_pair, render_report
 from slpv_cli.report.plots import PALETTE, categorical_runs, minmax_decimate, thin_points
 from slpv_cli.report.summary import build_summary
-from slpv_cli.types import Gap, RawLog
+from slpv_cli.types import Candidate, Gap, RawLog
 
 F64 = npt.NDArray[np.float64]
 
@@ -280,7 +280,7 @@ def tile_analysis(a: Analysis, samples: int) -> tuple[Analysis, dict[str, Any]]:
         sigma=sigma,
         candidate=cand,
         segments=segments(sigma, t, h, names),
-        unfit_spans=spans(cand == -1, t, h),
+        unfit_spans=spans(cand == Candidate.NO_BOX, t, h),
         untrusted_spans=spans(untrusted, t, h),
         accuracy=accuracy(sigma, truth_idx, t, settle, names),
         x_hat=x_hat,

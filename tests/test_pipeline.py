@@ -25,7 +25,7 @@ from slpv_cli.io.grid import to_grid
 from slpv_cli.pipeline import Analysis
 from slpv_cli.report.summary import bound_dict, build_summary, timeseries
 from slpv_cli.report.warning_text import warning_texts
-from slpv_cli.types import RawLog
+from slpv_cli.types import UNDECIDED, Candidate, RawLog
 
 H = 0.001
 
@@ -107,7 +107,7 @@ def test_paper_segments(clean: tuple[dict, Analysis]) -> None:
     assert starts[0] == pytest.approx(a.config.window + a.filter.xi, abs=0.5)
     for st, sw in zip(starts[1:], PAPER_SWITCHES, strict=True):
         assert sw < st < sw + a.config.window + a.filter.xi + 1.0
-    assert np.all(a.sigma[a.signals.t < a.config.window + a.filter.xi - 2 * H] == -1)
+    assert np.all(a.sigma[a.signals.t < a.config.window + a.filter.xi - 2 * H] == UNDECIDED)
 
 
 def test_paper_filter_figures(clean: tuple[dict, Analysis]) -> None:
@@ -309,7 +309,7 @@ def test_gap_invalidates_touching_windows(
     assert blind.sum() > (g.end - g.start + T + xi - 0.1) / H
     assert not a.ls.valid[blind].any(), "a θ̂ is given from a window that touches the gap"
     assert np.all(np.isnan(a.ls.theta[blind]))
-    assert np.all(a.sigma[blind] == -1), "σ̂ is carried across the gap"
+    assert np.all(a.sigma[blind] == UNDECIDED), "σ̂ is carried across the gap"
     ts = timeseries(a)
     assert ts.height == t.size
     assert ts.filter((ts["t"] > g.start) & (ts["t"] < g.end + T + xi - 2 * H))[
@@ -374,8 +374,8 @@ def test_unfit_reported_not_forced(unfit_run: tuple[dict, Analysis]) -> None:
         assert not inside[in_x].any()
     assert a.ls.valid[in_x].all()
     # θ̂ in no box: candidate -1, σ̂ undefined (not forced into a mode)
-    assert np.mean(a.candidate[in_x] == -1) >= 0.99
-    assert np.all(a.sigma[in_x] == -1), "σ̂ was assigned while θ̂ fits no box"
+    assert np.mean(a.candidate[in_x] == Candidate.NO_BOX) >= 0.99
+    assert np.all(a.sigma[in_x] == UNDECIDED), "σ̂ was assigned while θ̂ fits no box"
     th = a.ls.theta[in_x]
     in_any = np.zeros(th.shape[0], dtype=bool)
     for b in cfg.modes:
