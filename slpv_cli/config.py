@@ -12,27 +12,15 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError
-from slpv_cli.ident.svf import butterworth_lambdas, filter_poles, transient_time
+from slpv_cli.filter_design import filter_lambdas, filter_poles, transient_time
+from slpv_cli.sim.spec import SimSpec, spec_from_config
+from slpv_cli.types import ModeBox, param_names
 
 Discretization = Literal["auto", "euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]
-
-
-def param_names(n: int, m: int) -> list[str]:
-    """θ's entries in the order of eq. (2): a0 … a_{n-1}, b0 … b_m."""
-    return [f"a{i}" for i in range(n)] + [f"b{j}" for j in range(m + 1)]
-
-
-@dataclass(frozen=True)
-class ModeBox:
-    """Ω_σ: one interval per parameter (plus-sign convention of method.md §1)."""
-
-    name: str
-    lo: npt.NDArray[np.float64]
-    hi: npt.NDArray[np.float64]
+ObserverDesign = Literal["paper", "decay"]
 
 
 @dataclass(frozen=True)
@@ -54,14 +42,6 @@ class FilterConfig:
     discretization: Discretization
     order: int  # p = max(n, m + 1)
 
-    @property
-    def resolved(self) -> npt.NDArray[np.float64]:
-        """λ1 … λp used: as given, or the Butterworth λ of `cutoff` (eq. 4)."""
-        if self.lambdas is not None:
-            return np.array(self.lambdas)
-        assert self.cutoff is not None
-        return butterworth_lambdas(self.order, float(self.cutoff))
-
 
 @dataclass(frozen=True)
 class BoundConfig:
@@ -74,7 +54,28 @@ class BoundConfig:
 
 
 @dataclass(frozen=True)
+class ObserverConfig:
+    """[observer]: the gain design of `slpv synth` (the defaults of a missing key are here)."""
+
+    design: ObserverDesign = "paper"  # paper: LMI (24); decay: the decay-rate design
+    delta_a: float | None = None  # observer.delta_A: bound on ‖A - Â‖ (Assumption 7), LMI (24)
+    kappa: float = 100.0  # decay design: bound on cond(P)
+    mu: float = 1000.0  # decay design: bound on ‖P L‖
+
+
+def _parse_observer(table: dict[str, Any]) -> ObserverConfig:
+    """The [observer] table (schema-checked): the keys given, the dataclass defaults else."""
+    names = {"delta_A": "delta_a", "kappa": "kappa", "mu": "mu"}
+    given: dict[str, Any] = {names[k]: float(v) for k, v in table.items() if k in names}
+    if "design" in table:
+        given["design"] = table["design"]
+    return ObserverConfig(**given)
+
+
+@dataclass(frozen=True)
 class Config:
+    """The experiment config, validated: every table of the TOML as typed values."""
+
     path: Path
     n: int
     m: int
@@ -87,7 +88,8 @@ class Config:
     bound: BoundConfig
     confirm_samples: int
     modes: tuple[ModeBox, ...]
-    raw: dict[str, Any]
+    observer: ObserverConfig = ObserverConfig()
+    simulation: SimSpec | None = None  # the [simulation] table (`slpv simulate`), if given
 
     @property
     def names(self) -> list[str]:
@@ -101,11 +103,6 @@ class Config:
     def p(self) -> int:
         """Filter order, eq. (4): p = max(n, m + 1)."""
         return max(self.n, self.m + 1)
-
-    @property
-    def xi(self) -> float:
-        """ξ: as given (`identification.transient`), else 4 / slowest |Re pole| of the filter."""
-        return float(self.transient) if self.transient else transient_time(self.filter.resolved)
 
 
 def load_schema(name: str) -> dict[str, Any]:
@@ -184,13 +181,13 @@ def read_toml(path: Path) -> dict[str, Any]:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text file (TOML expected)") from None
-    except RecursionError:
-        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
+        raise ConfigError(f"{path}: not valid TOML: {err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text file (TOML expected)") from err
+    except RecursionError as err:
+        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deeply") from err
     except OSError as err:
-        raise ConfigError(f"{path}: cannot read the config: {err.strerror or err}") from None
+        raise ConfigError(f"{path}: cannot read the config: {err.strerror or err}") from err
 
 
 def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[ModeBox, ...]:
@@ -227,6 +224,18 @@ def _parse_modes(doc: dict[str, Any], n: int, m: int, source: str) -> tuple[Mode
             raise ConfigError(f"{where}: interval bounds must be finite numbers")
         boxes.append(ModeBox(name=name, lo=lo, hi=hi))
     return tuple(boxes)
+
+
+def simulation_spec(doc: dict[str, Any], source: str) -> SimSpec | None:
+    """The [simulation] table of a schema-checked document as a SimSpec (None without one);
+    a ConfigError names the file and the key."""
+    if "simulation" not in doc:
+        return None
+    n, m = int(doc["model"]["n"]), int(doc["model"]["m"])
+    try:
+        return spec_from_config(doc["simulation"], n, m)
+    except ConfigError as err:
+        raise ConfigError(f"{source}: {err}") from err
 
 
 def parse_config(doc: dict[str, Any], path: Path) -> Config:
@@ -278,9 +287,10 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         discretization=flt.get("discretization", "auto"),
         order=p,
     )
-    if np.any(filter_poles(filt.resolved).real >= 0):
+    lam = filter_lambdas(filt)
+    if np.any(filter_poles(lam).real >= 0):
         raise ConfigError(f"{source}: filter.lambdas: 1/(1 + λ1 s + … + λp s^p) is not stable")
-    xi = float(ident["transient"]) if "transient" in ident else transient_time(filt.resolved)
+    xi = float(ident["transient"]) if "transient" in ident else transient_time(lam)
     if "transient" in ident:
         xi_from = f"identification.transient = {ident['transient']:g} s"
     elif filt.cutoff is not None:
@@ -316,7 +326,8 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         bound=bound,
         confirm_samples=int(doc.get("classification", {}).get("confirm_samples", 2)),
         modes=modes,
-        raw=doc,
+        observer=_parse_observer(doc.get("observer", {})),
+        simulation=simulation_spec(doc, source),
     )
 
 
@@ -335,7 +346,7 @@ def check_sampling(cfg: Config, h: float, samples: int) -> None:
             f"{nyquist:.4g}) rad/s)"
         )
     if cfg.filter.lambdas is not None:
-        fastest = float(np.max(np.abs(filter_poles(cfg.filter.resolved))))
+        fastest = float(np.max(np.abs(filter_poles(filter_lambdas(cfg.filter)))))
         if fastest >= nyquist:
             raise ConfigError(
                 f"{cfg.path}: filter.lambdas: the fastest pole of F, |s| = {fastest:.4g} rad/s, "

@@ -232,3 +232,89 @@ def test_not_toml(tmp_path: Path) -> None:
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no such config file"):
         load_config(tmp_path / "absent.toml")
+
+
+def test_reading_a_config_and_a_csv_loads_no_identification_stack() -> None:
+    """config.py imports nothing from ident/: loading a config and reading a CSV log leave
+    scipy, numba and slpv_cli.ident out of the process (they cost seconds to import)."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1] / "sample_logs"
+    code = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from slpv_cli.config import load_config\n"
+        "from slpv_cli.io.read_log import read_log\n"
+        f"cfg = load_config(Path({str(root / 'paper_example.toml')!r}))\n"
+        f"raw = read_log(Path({str(root / 'paper_example.csv')!r}), cfg.signals)\n"
+        "assert raw.y.size > 0\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'numba')\n"
+        "               or m.startswith('slpv_cli.ident'))\n"
+        "print(' '.join(heavy))\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=False, timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == ""
+
+
+def test_observer_table_parsed_into_the_config(tmp_path: Path) -> None:
+    from slpv_cli.config import ObserverConfig
+    from slpv_cli.synth_run import synth_settings
+
+    plain = load_config(write(tmp_path, BASE))
+    assert plain.observer == ObserverConfig()
+    assert plain.observer.design == "paper" and plain.observer.delta_a is None
+    with pytest.raises(ConfigError, match=r"observer\.delta_A: required by the paper's design"):
+        synth_settings(plain, None)
+    decay = synth_settings(plain, "decay")
+    assert (decay.design, decay.delta_a, decay.kappa, decay.mu) == ("decay", 0.0, 100.0, 1000.0)
+    text = BASE + '\n[observer]\ndesign = "decay"\ndelta_A = 0.3\nmu = 50\n'
+    cfg = load_config(write(tmp_path, text, "obs.toml"))
+    assert cfg.observer == ObserverConfig(design="decay", delta_a=0.3, kappa=100.0, mu=50.0)
+    assert synth_settings(cfg, "paper").design == "paper"  # --design overrides the table
+
+
+SIM_TABLE = """
+[simulation]
+duration = 10.0
+sample_time = 0.001
+
+[simulation.input]
+amplitudes = [3]
+omegas = [10]
+
+[[simulation.modes]]
+name = "slow"
+a0 = [-5, 0]
+a1 = [-2, 0]
+a2 = [-9, 0]
+b0 = [4, 0]
+
+[[simulation.schedule]]
+start = 0.0
+mode = "slow"
+"""
+
+
+def test_simulation_table_parsed_into_the_config(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert load_config(write(tmp_path, BASE)).simulation is None
+    cfg = load_config(write(tmp_path, BASE + SIM_TABLE, "sim.toml"))
+    spec = cfg.simulation
+    assert spec is not None and (spec.n, spec.m) == (3, 0)
+    assert (spec.duration, spec.sample_time, spec.num_samples) == (10.0, 0.001, 10_000)
+    assert (spec.substeps, spec.seed, spec.rho_amplitude) == (10, 0, 0.0)  # the defaults
+    assert [md.name for md in spec.modes] == ["slow"]
+    bad = BASE + SIM_TABLE.replace('start = 0.0\nmode = "slow"', 'start = 0.0\nmode = "fast"')
+    msg = config_error(tmp_path, bad)
+    assert "simulation.schedule[0].mode: 'fast' is not a mode" in msg and "cfg.toml" in msg
+    # the memory a simulation needs is checked when it runs, not when a config is read
+    monkeypatch.setattr("slpv_cli.limits.available_memory", lambda: 1 << 20)
+    cfg = load_config(write(tmp_path, BASE + SIM_TABLE, "sim.toml"))
+    assert cfg.simulation is not None
+    with pytest.raises(ConfigError, match="fit in memory"):
+        cfg.simulation.check_memory()

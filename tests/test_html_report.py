@@ -28,6 +28,7 @@ import polars as pl
 import pytest
 from conftest import PaperRuns, make_config, sim_columns
 
+from slpv_cli.analysis import LogNote
 from slpv_cli.config import Config
 from slpv_cli.ident.windowed_ls import WindowedLS
 from slpv_cli.io.grid import to_grid
@@ -36,7 +37,7 @@ from slpv_cli.pipeline import Analysis, analyze
 from slpv_cli.report.html_report import best_pair, render_report
 from slpv_cli.report.plots import PALETTE, categorical_runs, minmax_decimate, thin_points
 from slpv_cli.report.summary import build_summary
-from slpv_cli.types import Gap, RawLog
+from slpv_cli.types import Candidate, Gap, RawLog
 
 F64 = npt.NDArray[np.float64]
 
@@ -279,11 +280,11 @@ def tile_analysis(a: Analysis, samples: int) -> tuple[Analysis, dict[str, Any]]:
         sigma=sigma,
         candidate=cand,
         segments=segments(sigma, t, h, names),
-        unfit_spans=spans(cand == -1, t, h),
+        unfit_spans=spans(cand == Candidate.NO_BOX, t, h),
         untrusted_spans=spans(untrusted, t, h),
         accuracy=accuracy(sigma, truth_idx, t, settle, names),
         x_hat=x_hat,
-        warnings=[*a.warnings, "synthetic 1-hour log for the report size test"],
+        warnings=[*a.warnings, LogNote("synthetic 1-hour log for the report size test")],
     )
     return long, build_summary(long, "one_hour.csv")
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from conftest import THREE_MODE_BOXES, THREE_MODE_SIM, make_config, signals_of, sim_columns
 
-from slpv_cli.ident.svf import butterworth_lambdas, discretize, filtered_regressor
+from slpv_cli.filter_design import butterworth_lambdas
+from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.locate import free_split_costs
 from slpv_cli.pipeline import Analysis, analyze
@@ -61,15 +62,15 @@ def test_paper_system_at_its_noise(paper_run: tuple[dict[str, np.ndarray], Analy
     _, a = paper_run
     assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
     tr = a.offline_truth
-    sw = tr["switches"]
+    sw = tr.switches
     # every switch found, none invented, each with the right modes
-    assert not sw["missed"] and not sw["invented"]
-    assert len(sw["matched"]) == len(PAPER_SCHEDULE) - 1
+    assert not sw.missed and not sw.invented
+    assert len(sw.matched) == len(PAPER_SCHEDULE) - 1
     # the whole-log reading is right almost everywhere; the causal one lags every switch
-    assert tr["accuracy"] >= 0.99  # the target
-    assert tr["accuracy"] > a.accuracy.accuracy_all + 0.1
-    # located to a few tenths of a second at this noise (the causal delays are seconds)
-    assert sw["mean_abs_error"] <= 0.15 and sw["max_abs_error"] <= 0.4
+    assert tr.accuracy >= 0.99  # the target
+    assert tr.accuracy > a.accuracy.accuracy_all + 0.1
+    # located to about a tenth of a second at this noise (the causal delays are seconds)
+    assert sw.mean_abs_error <= 0.15 and sw.max_abs_error <= 0.4
     # nothing null outside gaps: the future side decides at the start, where the past cannot
     assert not (a.offline.sigma < 0).any()
 
@@ -130,10 +131,10 @@ def test_three_modes_n2_m1(three_mode_run: tuple[dict[str, np.ndarray], Analysis
     cols, a = three_mode_run
     assert a.offline is not None and a.offline_truth is not None
     tr = a.offline_truth
-    sw = tr["switches"]
-    assert not sw["missed"] and not sw["invented"]
-    assert tr["accuracy"] >= 0.99
-    assert sw["mean_abs_error"] <= 0.15 and sw["max_abs_error"] <= 0.4
+    sw = tr.switches
+    assert not sw.missed and not sw.invented
+    assert tr.accuracy >= 0.99
+    assert sw.mean_abs_error <= 0.15 and sw.max_abs_error <= 0.4
     names = a.config.names
     truth = np.column_stack([cols[f"theta_{p}"] for p in names])
     for seg in a.offline.segments:
@@ -155,9 +156,9 @@ def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
     sig = a.signals
     assert len(sig.gaps) == 2
     tr = a.offline_truth
-    assert not tr["switches"]["missed"] and not tr["switches"]["invented"]
-    assert tr["accuracy"] >= 0.985  # the targets on the jittered log
-    assert tr["switches"]["mean_abs_error"] <= 0.25 and tr["switches"]["max_abs_error"] <= 0.5
+    assert not tr.switches.missed and not tr.switches.invented
+    assert tr.accuracy >= 0.985  # the targets on the jittered log
+    assert tr.switches.mean_abs_error <= 0.25 and tr.switches.max_abs_error <= 0.5
     # null only inside the gaps: no blind span after them (the causal reading has ≈ 6 s)
     outside = ~sig.missing
     assert not (a.offline.sigma[outside] < 0).any()
@@ -196,9 +197,9 @@ def test_switches_in_the_first_and_last_window(paper_doc_base: dict[str, Any]) -
     doc = _paper_doc(paper_doc_base, schedule, seed=4, duration=60.0)
     _, a = _run(doc)
     assert a.offline is not None and a.offline_truth is not None
-    sw = a.offline_truth["switches"]
-    assert not sw["invented"]
-    assert sw["missed"] == [pytest.approx(2.5, abs=2e-3)]
+    sw = a.offline_truth.switches
+    assert not sw.invented
+    assert sw.missed == [pytest.approx(2.5, abs=2e-3)]
     times = [float(a.signals.t[s.index]) for s in a.offline.switches]
     for got, want in zip(times, [30.0, 57.5], strict=True):
         assert abs(got - want) <= 0.6
