@@ -32,7 +32,7 @@ from slpv_cli.offline.future import future_windows
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs, locate_switch
 from slpv_cli.offline.output_error import refine_switch
-from slpv_cli.offline.refit import refit_segment
+from slpv_cli.offline.refit import refit_segment, refit_variants
 from slpv_cli.offline.stacked import Stacked
 
 F64 = npt.NDArray[np.float64]
@@ -541,13 +541,10 @@ def _segments(
         # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
         length = s1 - s0
         orders = [0] if length < long else ([1, 2] if 2 * length >= 3 * long else [1])
-        grams = [None] if ev is None or ev.noise_gram is None else [None, ev.noise_gram]
-        fits = [
-            f
-            for o in orders
-            for gram in grams
-            if (f := refit_segment(Z, g, spans, max_lag, noise=gram, order=o)) is not None
-        ]
+        grams: list[tuple[F64, F64] | None] = [None]
+        if ev is not None and ev.noise_gram is not None:
+            grams.append(ev.noise_gram)
+        fits = [f for o in orders for f in refit_variants(Z, g, spans, max_lag, o, grams)]
         if not fits and orders != [0]:
             fits = [f for f in [refit_segment(Z, g, spans, max_lag)] if f is not None]
         fit = (

@@ -484,7 +484,7 @@ class InnovationFit:
     loglik: float
 
 
-Q_GRID = tuple(10.0**k for k in range(-6, 3))
+Q_GRID = tuple(10.0**k for k in range(-5, 2))  # the process noise intensities tried
 
 
 def locate_by_innovations(

@@ -27,7 +27,7 @@ from slpv_cli.offline.innovation import (
     mode_model,
     span_loglik,
 )
-from slpv_cli.offline.refit import SegmentFit, refit_segment
+from slpv_cli.offline.refit import SegmentFit, refit_variants
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -69,10 +69,10 @@ def side_theta(
     squares, whichever model gives y there the greater likelihood, with the process-noise
     level of `q_levels` that does: (θ, q)."""
     spans = _spans_without(ev.missing, a, b)
-    fits = [refit_segment(Z, g, spans, max_lag)]
+    grams: list[tuple[F64, F64] | None] = [None]
     if ev.noise_gram is not None:
-        fits.append(refit_segment(Z, g, spans, max_lag, noise=ev.noise_gram))
-    cands = [f.theta for f in fits if f is not None]
+        grams.append(ev.noise_gram)
+    cands = [f.theta for f in refit_variants(Z, g, spans, max_lag, 0, grams)]
     if len(cands) <= 1 or ev.noise_var <= 0 or b - a < 8:
         return (cands[0], q_levels[len(q_levels) // 2]) if cands else None
     ok = ~ev.missing[a:b]

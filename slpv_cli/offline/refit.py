@@ -39,6 +39,107 @@ class SegmentFit:
         return np.asarray(powers @ self.coef, dtype=np.float64)
 
 
+@dataclass
+class _Normal:
+    """The normal equations of a segment with the free responses eliminated piece by piece."""
+
+    N_th: F64
+    rhs: F64
+    parts: list[tuple[F64, F64, F64]]
+    idx: F64
+    centre: float
+    half: float
+    deg: int
+    r: int
+    p: int
+
+
+def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal | None:
+    r = Z.shape[1] - 1
+    p = g.shape[1]
+    total = sum(b - a for a, b in spans)
+    q = (deg + 1) * r
+    if total < 4 * (q + p):
+        return None
+    idx = np.concatenate([np.arange(a, b) for a, b in spans]).astype(np.float64)
+    centre = float(idx.mean())
+    half = max(1.0, float(np.max(np.abs(idx - centre))))
+    N_th = np.zeros((q, q))
+    rhs = np.zeros(q)
+    parts = []
+    for a, b in spans:  # loop over pieces of a segment, not samples
+        z = Z[a:b]
+        if deg > 0:
+            tau = ((np.arange(a, b) - centre) / half)[:, None]
+            X = np.column_stack([z[:, :r] * tau**j for j in range(deg + 1)] + [z[:, r]])
+        else:
+            X = z
+        k = min(b - a, g.shape[0])  # the free responses have decayed beyond g's length
+        gl = g[:k]
+        Ggg = gl.T @ gl
+        C = gl.T @ X[:k]  # (p, q+1)
+        S = X.T @ X
+        try:
+            Ginv_C = np.linalg.solve(Ggg + 1e-12 * np.trace(Ggg) * np.eye(p), C)
+        except np.linalg.LinAlgError:
+            return None
+        red = S - C.T @ Ginv_C  # the Gram with the free responses projected out
+        N_th += red[:q, :q]
+        rhs += red[:q, q]
+        parts.append((X, gl, Ginv_C))
+    return _Normal(N_th, rhs, parts, idx, centre, half, deg, r, p)
+
+
+def _solve(
+    ne: _Normal, noise: tuple[F64, F64] | None, max_lag: int, kappa: float | None
+) -> tuple[SegmentFit, float] | None:
+    """The fit from the normal equations (bias-compensated with `noise`), and the residuals'
+    long-run variance factor κ (computed unless given)."""
+    deg, r, p = ne.deg, ne.r, ne.p
+    q = (deg + 1) * r
+    N_th, rhs = ne.N_th.copy(), ne.rhs.copy()
+    tau_all = (ne.idx - ne.centre) / ne.half
+    if noise is not None:  # bias compensation (ident/noise.py): the noise's share of the Gram
+        S_pp, s_py = noise
+        w = [float((tau_all**j).sum()) for j in range(2 * deg + 1)]  # Σ τ^j
+        N_th -= np.block([[w[i + j] * S_pp for j in range(deg + 1)] for i in range(deg + 1)])
+        rhs -= np.concatenate([w[i] * s_py for i in range(deg + 1)])
+    try:
+        coef = np.linalg.solve(N_th, rhs)
+        cov = np.linalg.inv(N_th)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(coef)):
+        return None
+    res = []
+    for X, gl, Ginv_C in ne.parts:
+        c_free = Ginv_C[:, q] - Ginv_C[:, :q] @ coef
+        e_part = X[:, q] - X[:, :q] @ coef
+        e_part[: gl.shape[0]] -= gl @ c_free
+        res.append(e_part)
+    e = np.concatenate(res)
+    dof = max(1, e.size - q - p * len(ne.parts))
+    var = float(e @ e) / dof
+    if kappa is None:
+        kappa = long_run_factor(e, max_lag)
+    # the segment's average θ = Σ_j mean(τ^j) coef_j (τ centred: the linear term averages out)
+    mom = np.array([float(np.mean(tau_all**j)) for j in range(deg + 1)])
+    C = np.asarray(coef.reshape(deg + 1, r), dtype=np.float64)
+    Lmat = np.kron(mom[None, :], np.eye(r))  # (r, q): the average = Lmat @ coef
+    avg_var = np.diag(Lmat @ cov @ Lmat.T)
+    stderr = np.sqrt(np.maximum(avg_var, 0.0) * var * kappa)
+    fit = SegmentFit(
+        theta=mom @ C,
+        stderr=stderr,
+        samples=int(e.size),
+        slope=C[1] / ne.half if deg > 0 else None,
+        centre=ne.centre if deg > 0 else None,
+        half=ne.half,
+        coef=C if deg > 0 else None,
+    )
+    return fit, kappa
+
+
 def refit_segment(
     Z: F64,
     g: F64,
@@ -58,76 +159,30 @@ def refit_segment(
     quadratic term (a segment over a good part of ρ's period); `trend` is order 1. With
     `noise` = (Σ_ΨΨ, Σ_ΨY), the least squares is bias-compensated (ident/noise.py)."""
     deg = order if order is not None else (1 if trend else 0)
-    trend = deg > 0
-    r = Z.shape[1] - 1
-    p = g.shape[1]
-    total = sum(b - a for a, b in spans)
-    q = (deg + 1) * r
-    if total < 4 * (q + p):
-        return None
-    idx = np.concatenate([np.arange(a, b) for a, b in spans]).astype(np.float64)
-    centre = float(idx.mean())
-    half = max(1.0, float(np.max(np.abs(idx - centre))))
-    N_th = np.zeros((q, q))
-    rhs = np.zeros(q)
-    if noise is not None:  # bias compensation (ident/noise.py): the noise's share of the Gram
-        S_pp, s_py = noise
-        tau_all = (idx - centre) / half
-        w = [float((tau_all**j).sum()) for j in range(2 * deg + 1)]  # Σ τ^j
-        N_th -= np.block([[w[i + j] * S_pp for j in range(deg + 1)] for i in range(deg + 1)])
-        rhs -= np.concatenate([w[i] * s_py for i in range(deg + 1)])
-    parts = []
-    for a, b in spans:  # loop over pieces of a segment, not samples
-        z = Z[a:b]
-        if trend:
-            tau = ((np.arange(a, b) - centre) / half)[:, None]
-            X = np.column_stack([z[:, :r] * tau**j for j in range(deg + 1)] + [z[:, r]])
-        else:
-            X = z
-        k = min(b - a, g.shape[0])  # the free responses have decayed beyond g's length
-        gl = g[:k]
-        Ggg = gl.T @ gl
-        C = gl.T @ X[:k]  # (p, q+1)
-        S = X.T @ X
-        try:
-            Ginv_C = np.linalg.solve(Ggg + 1e-12 * np.trace(Ggg) * np.eye(p), C)
-        except np.linalg.LinAlgError:
-            return None
-        red = S - C.T @ Ginv_C  # the Gram with the free responses projected out
-        N_th += red[:q, :q]
-        rhs += red[:q, q]
-        parts.append((X, gl, Ginv_C))
-    try:
-        coef = np.linalg.solve(N_th, rhs)
-        cov = np.linalg.inv(N_th)
-    except np.linalg.LinAlgError:
-        return None
-    if not np.all(np.isfinite(coef)):
-        return None
-    res = []
-    for X, gl, Ginv_C in parts:
-        c_free = Ginv_C[:, q] - Ginv_C[:, :q] @ coef
-        e_part = X[:, q] - X[:, :q] @ coef
-        e_part[: gl.shape[0]] -= gl @ c_free
-        res.append(e_part)
-    e = np.concatenate(res)
-    dof = max(1, e.size - q - p * len(spans))
-    var = float(e @ e) / dof
-    kappa = long_run_factor(e, max_lag)
-    # the segment's average θ = Σ_j mean(τ^j) coef_j (τ centred: the linear term averages out)
-    tau_all = (idx - centre) / half
-    mom = np.array([float(np.mean(tau_all**j)) for j in range(deg + 1)])
-    C = coef.reshape(deg + 1, r)
-    avg = mom @ C
-    Lmat = np.kron(mom[None, :], np.eye(r))  # (r, q): avg = Lmat @ coef
-    avg_var = np.diag(Lmat @ cov @ Lmat.T)
-    stderr = np.sqrt(np.maximum(avg_var, 0.0) * var * kappa)
-    return SegmentFit(
-        theta=avg,
-        stderr=stderr,
-        samples=int(e.size),
-        slope=C[1] / half if trend else None,
-        centre=centre if trend else None,
-        half=half,
-        coef=C if trend else None,
-    )
+    ne = _normal(Z, g, spans, deg)
+    out = None if ne is None else _solve(ne, noise, max_lag, None)
+    return None if out is None else out[0]
+
+
+def refit_variants(
+    Z: F64,
+    g: F64,
+    spans: list[tuple[int, int]],
+    max_lag: int,
+    order: int,
+    noises: list[tuple[F64, F64] | None],
+) -> list[SegmentFit]:
+    """refit_segment for each of `noises` (plain: None) at one drift order, the normal
+    equations built once; κ from the first fit's residuals for all (the residual series
+    differ only by the small change of θ)."""
+    ne = _normal(Z, g, spans, order)
+    if ne is None:
+        return []
+    fits: list[SegmentFit] = []
+    kappa: float | None = None
+    for noise in noises:  # plain, bias-compensated
+        out = _solve(ne, noise, max_lag, kappa)
+        if out is not None:
+            fits.append(out[0])
+            kappa = out[1]
+    return fits
