@@ -144,12 +144,13 @@ def relocate(
     transient: int,
 ) -> list[InnovationFit]:
     """The switch near a first estimate τ located by likelihood, twice: the sides' θ from up
-    to W beyond τ ± ξ (the first estimate may be off by about ξ) and the split searched over
-    the whole bracket [lo, hi]; then the sides' θ from beside the interval found and the split
-    searched within ξ/2 of it, on a shorter span (the parameters drift with ρ: the nearer the
-    switch, the better a constant θ holds). Returns the rounds' fits (empty when none)."""
+    to W beyond τ ± ξ (the first estimate may be off by about ξ) and the split searched within
+    1.5ξ of τ inside the bracket [lo, hi]; then the sides' θ from beside the interval found
+    and the split searched within ξ/2 of it, on a shorter span (the parameters drift with ρ:
+    the nearer the switch, the better a constant θ holds). Returns the rounds' fits."""
     a_lo, a_hi = tau - transient, tau + transient
-    c_lo, c_hi = lo, hi
+    reach = 3 * transient // 2  # the change-point fit was measured off by up to ≈ ξ
+    c_lo, c_hi = max(lo, tau - reach), min(hi, tau + reach)
     q_levels: tuple[float, ...] = SIDE_Q
     fits: list[InnovationFit] = []
     for _ in range(2):  # two rounds, not a loop over samples
