@@ -19,10 +19,10 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
 from slpv_cli.errors import LogError
-from slpv_cli.io import mcap_reader
 from slpv_cli.io.mcap_reader import inspect_mcap, read_mcap
 from slpv_cli.io.mcap_writer import BatchWriter, float64_payloads, ros2_msgdef, write_mcap
 from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
+from slpv_cli.io.ros.columns import TopicRead
 
 REAL = Path("/work/shared/real_logs")
 DEMO = REAL / "mcap/reductstore__reductstore_agent/demo.mcap"
@@ -253,23 +253,22 @@ def test_fast_path_equals_library_path(files: dict[str, Path], comp: str) -> Non
     )
 
 
-def test_fixed_layouts_use_numpy_and_variable_ones_fall_back(
+def test_layouts_are_read_by_offset_class_by_class(
     files: dict[str, Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """Every message of a fixed layout, and of each class of a variable one (another frame_id
+    or string length), is read by byte offset; the deserializer only cross-checks."""
     slow: dict[str, int] = {}
-    original = mcap_reader._CdrChannel.add_payloads
+    original = TopicRead._library
 
-    def spy(self: Any, payloads: Any, logt: Any) -> None:
-        slow[self.topic] = slow.get(self.topic, 0) + len(payloads)
-        original(self, payloads, logt)
+    def spy(self: Any, block: Any, idx: Any, *args: Any) -> None:
+        slow[self.topic.name] = slow.get(self.topic.name, 0) + len(idx)
+        original(self, block, idx, *args)
 
-    monkeypatch.setattr(mcap_reader._CdrChannel, "add_payloads", spy)
+    monkeypatch.setattr(TopicRead, "_library", spy)
     out = read_mcap([files["zstd"]], ROS2_REQUESTS)
     check_expected(out)
-    # constant frame_id / constant-length strings: fixed layout, numpy only
-    assert not {"/f64", "/vec", "/js", "/mode"} & slow.keys(), slow
-    # the frame_id (JointState) or the string length changes: library decoding, same values
-    assert slow.get("/js_var", 0) > 0 and slow.get("/mode_var", 0) > 0
+    assert not slow, slow
 
 
 @pytest.mark.parametrize("kind", ["unindexed", "unchunked", "unchunked_indexed", "big_endian"])
@@ -398,27 +397,31 @@ def test_request_errors(files: dict[str, Path]) -> None:
         lambda: read_mcap(p, [req("x", "/nope.data")]),
     )
     raises(
-        r"/vec has no field 'vector.w'; the numeric fields of /vec.vector .*/vec.vector.x",
+        r"/vec.vector.w: .*has no field 'w'.*numeric fields of /vec .*/vec.vector.x",
         lambda: read_mcap(p, [req("x", "/vec.vector.w")]),
     )
     raises(
-        r"/vec has no field 'speed'; .*/vec.header.stamp.sec",
+        r"has no field 'speed'.*/vec.header.stamp.sec",
         lambda: read_mcap(p, [req("x", "/vec.speed")]),
     )
     raises(
-        r"field data of /mode is a string, not numeric",
+        r"field 'data' of /mode is a string, not numeric",
         lambda: read_mcap(p, [req("x", "/mode.data")]),
     )
     raises(
-        r"/f64 \(std_msgs/msg/Float64\) has no header",
+        r"/f64 \(std_msgs/msg/Float64\) has no std_msgs/Header",
         lambda: read_mcap(p, [req("x", "/f64.data", "header")]),
     )
-    raises(r"is an array: add an index", lambda: read_mcap(p, [req("x", "/js.position")]))
     raises(
-        r"is a message .*its numeric fields: /vec.vector.x",
+        r"'position' is an array .*position\[0\]", lambda: read_mcap(p, [req("x", "/js.position")])
+    )
+    raises(
+        r"'vector' of /vec is a geometry_msgs/msg/Vector3 message.*numeric fields: .*/vec.vector.x",
         lambda: read_mcap(p, [req("x", "/vec.vector")]),
     )
-    raises(r"only 3 elements", lambda: read_mcap(p, [req("x", "/js.position[5]")]))
+    raises(
+        r"no message of /js holds this field", lambda: read_mcap(p, [req("x", "/js.position[5]")])
+    )
     raises(r"not a time", lambda: read_mcap(p, [req("x", "/vec.vector.x", "header.frame_id")]))
     raises(
         r"string, not numeric", lambda: read_mcap([files["json"]], [req("x", "/js/sample.name")])
@@ -581,7 +584,7 @@ def test_demo_steering_and_speed() -> None:
     offset_s = (out["w_log"].stamps_ns[0] - out["w"].stamps_ns[0]) * 1e-9
     assert 72_586_000 < offset_s < 72_587_500  # header.stamp 2023, log_time 2026 (README)
     raises(
-        r"has 9 elements, no \[9\]",
+        r"index \[9\] is out of range: .* has 9 elements",
         lambda: read_mcap([DEMO], [req("x", "/nissan/gps/duro/imu.orientation_covariance[9]")]),
     )
 

@@ -20,7 +20,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from slpv_cli.errors import ConfigError, LogError
+from slpv_cli.errors import LogError
 from slpv_cli.io import rosbag_writer as rw
 from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
 from slpv_cli.io.rosbag_reader import inspect_bag, read_bag
@@ -448,7 +448,7 @@ def test_request_errors(
         read_bag(path, [req("a", "/joints.position[7]")])
     with pytest.raises(LogError, match=re.escape(str(path))):
         read_bag(path, [req("a", "/vec.vector.x", "vector")])  # a struct that is no time
-    with pytest.raises(ConfigError, match=r"time 'header\.\.stamp'"):
+    with pytest.raises(LogError, match=r"time source 'header\.\.stamp' is not"):
         read_bag(path, [req("a", "/vec.vector.x", "header..stamp")])
     with pytest.raises(LogError, match=r"/truth/mode.data.*is a string, not numeric"):
         read_bag(paper_bags["ros2-"], [req("a", "/truth/mode.data")])

@@ -35,6 +35,18 @@ class SignalPath:
         return out
 
 
+def parse_fields(text: str) -> tuple[str | int, ...] | None:
+    """The one grammar of field paths: ``a.b[2].c`` → ("a", "b", 2, "c"); None if malformed."""
+    out: list[str | int] = []
+    for part in text.split("."):
+        m = _PART.match(part)
+        if not m:
+            return None
+        out.append(m.group(1))
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return tuple(out)
+
+
 def parse_signal_path(text: str, key: str = "signals") -> SignalPath:
     """Parse ``/topic.a.b[2]``; raise ConfigError naming `key` when malformed."""
     if "." not in text:
@@ -45,14 +57,11 @@ def parse_signal_path(text: str, key: str = "signals") -> SignalPath:
     topic, rest = text.split(".", 1)
     if not topic:
         raise ConfigError(f"{key}: '{text}': empty topic name")
-    fields: list[str | int] = []
-    for part in rest.split("."):
-        m = _PART.match(part)
-        if not m:
-            raise ConfigError(f"{key}: '{text}': '{part}' is not a field name (optionally [index])")
-        fields.append(m.group(1))
-        fields += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
-    return SignalPath(topic=topic, fields=tuple(fields))
+    fields = parse_fields(rest)
+    if fields is None:
+        bad = next(p for p in rest.split(".") if not _PART.match(p))
+        raise ConfigError(f"{key}: '{text}': '{bad}' is not a field name (optionally [index])")
+    return SignalPath(topic=topic, fields=fields)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,6 @@ import sqlite3
 import struct
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path, PurePath
 from typing import Any, Protocol
@@ -44,8 +43,8 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.errors import ConfigError, LogError
-from slpv_cli.io import ros_fields as rf
+from slpv_cli.errors import LogError
+from slpv_cli.io.mcap_file import CorruptError, McapFile
 from slpv_cli.io.messages import LFS_PREFIX as _LFS
 from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
@@ -57,12 +56,23 @@ from slpv_cli.io.messages import (
     TopicInfo,
     rate_and_jitter,
 )
+from slpv_cli.io.ros import fields as rf
+from slpv_cli.io.ros.columns import (
+    EPOCH_NEAR_NS,
+    Block,
+    TopicRead,
+    block_from_payloads,
+    fmt_ns,
+    plural,
+)
+from slpv_cli.io.ros.fields import short_list
+from slpv_cli.io.ros.locate import gather
+from slpv_cli.io.ros.typesys import Topic, Types, ros1_md5
 
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 U8 = npt.NDArray[np.uint8]
 
-_EPOCH_NEAR_NS = 365 * 86400 * 10**9  # stamps before 1971: relative or simulated time
 _QOS_TOPIC_NOTE = "metadata.yaml's QoS differs from the storage's: read from the storage directly"
 # ROS 1 record ops
 _OP_MSGDATA, _OP_BAGHEADER, _OP_IDXDATA = 2, 3, 4
@@ -73,237 +83,7 @@ def _err(path: Path | str, msg: str) -> LogError:
     return LogError(f"{path}: {msg}")
 
 
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" + ("" if n == 1 else "s")
-
-
-def _short_list(items: list[str], limit: int = 12) -> str:
-    shown = ", ".join(items[:limit])
-    return shown + (f", … ({len(items)} in all)" if len(items) > limit else "")
-
-
-def _fmt_ns(ns: int) -> str:
-    return f"{ns} ns" if abs(ns) < 10**6 else f"{ns * 1e-9:.3f} s"
-
-
-# =============================================================================== types
-
-
-@dataclass
-class _Decoder:
-    """One topic's message type in one typestore."""
-
-    store: Any  # rosbags Typestore
-    msgtype: str
-    source: str
-    ros1: bool
-
-    def decode(self, raw: bytes | memoryview) -> object:
-        if self.ros1:
-            return self.store.deserialize_ros1(raw, self.msgtype)
-        return self.store.deserialize_cdr(raw, self.msgtype)
-
-    @property
-    def fielddefs(self) -> rf.Fielddefs:
-        defs: rf.Fielddefs = self.store.fielddefs
-        return defs
-
-
-@dataclass
-class _Topic:
-    """A topic of the container (its connections merged)."""
-
-    name: str
-    msgtype: str
-    count: int
-    msgdef: Any = None  # rosbags MessageDefinition (the first non-empty one) or None
-    digest: str = ""
-    problem: str | None = None  # cannot be decoded at all (e.g. unknown serialization format)
-    notes: list[str] = field(default_factory=list)
-
-
-class _Types:
-    """Typestores built from the bag's definitions, with the default typestore as fallback."""
-
-    def __init__(self, ros1: bool) -> None:
-        from rosbags.typesys import Stores, get_typestore
-
-        self.ros1 = ros1
-        self._get = get_typestore
-        self._stores = Stores
-        self.default_name = "ROS1_NOETIC" if ros1 else "ROS2_FOXY"
-        self._default: Any = None
-        self._latest: Any = None
-        self._shared: Any = get_typestore(Stores.EMPTY)
-        self._embedded: dict[tuple[str, str], Any] = {}
-        self.defaulted: set[str] = set()  # topics without a definition of their own
-
-    def defaulted_note(self) -> str | None:
-        if not self.defaulted:
-            return None
-        return (
-            f"no message definitions in the bag for {_short_list(sorted(self.defaulted), 6)}: "
-            f"decoded with the default {self.default_name} typestore"
-        )
-
-    @property
-    def default(self) -> Any:
-        if self._default is None:
-            self._default = self._get(
-                self._stores.ROS1_NOETIC if self.ros1 else self._stores.ROS2_FOXY
-            )
-        return self._default
-
-    @property
-    def latest(self) -> Any:
-        if self._latest is None:
-            self._latest = self._get(self._stores.LATEST)
-        return self._latest
-
-    def embedded(self, msgtype: str, msgdef: Any) -> Any:
-        """A typestore holding the bag's definition of `msgtype`, or an error string."""
-        key = (msgtype, msgdef.data)
-        if key not in self._embedded:
-            self._embedded[key] = self._build(msgtype, msgdef)
-        return self._embedded[key]
-
-    def _build(self, msgtype: str, msgdef: Any) -> Any:
-        from rosbags.interfaces import MessageDefinitionFormat
-        from rosbags.typesys import get_types_from_idl, get_types_from_msg
-
-        try:
-            if msgdef.format == MessageDefinitionFormat.MSG:
-                typs = get_types_from_msg(msgdef.data, msgtype)
-            else:
-                typs = {}
-                sep = "=" * 80 + "\n"
-                if msgdef.data.startswith(f"{sep}IDL: "):
-                    for part in msgdef.data.split(sep)[1:]:
-                        typs.update(get_types_from_idl(part.split("\n", 1)[1]))
-                else:
-                    typs = get_types_from_idl(msgdef.data)
-        except Exception as err:  # rosbags parse errors of all kinds
-            first = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
-            return f"cannot parse the bag's definition ({type(err).__name__}: {first})"
-        if msgtype not in typs:
-            return f"the bag's definition does not define {msgtype}"
-        for store in (self._shared, None):
-            target = store if store is not None else self._get(self._stores.EMPTY)
-            try:
-                target.register(typs)
-                target.get_msgdef(msgtype)
-            except Exception as err:  # conflicting or incomplete definitions
-                if store is None:
-                    return f"the bag's definition is incomplete ({type(err).__name__}: {err})"
-                continue
-            return target
-        return "unreachable"  # pragma: no cover
-
-    def _usable(self, store: Any, msgtype: str) -> bool:
-        if msgtype not in store.fielddefs:
-            return False
-        try:
-            store.get_msgdef(msgtype)
-        except Exception:
-            return False
-        return True
-
-    def candidates(self, topic: _Topic) -> tuple[list[_Decoder], list[str], bool]:
-        """Decoders to try in order, why the bag's own definition is not usable (or suspect),
-        and whether the bag has a definition at all."""
-        out: list[_Decoder] = []
-        why: list[str] = []
-        msgtype = topic.msgtype
-        emb: Any = None
-        has_def = topic.msgdef is not None and bool(topic.msgdef.data.strip())
-        if has_def:
-            emb = self.embedded(msgtype, topic.msgdef)
-            if isinstance(emb, str):
-                if "\n---" in topic.msgdef.data:
-                    emb += " (a service or action definition with '---' sections)"
-                why.append(emb)
-                emb = None
-        elif topic.msgdef is not None and self.ros1:
-            why.append("the bag's message definition is empty")
-        default: Any = self.default if self._usable(self.default, msgtype) else None
-        if default is None and not self.ros1 and self._usable(self.latest, msgtype):
-            default = self.latest
-        dname = self.default_name if default is self._default else "ROS2 LATEST"
-        emb_dec = _Decoder(emb, msgtype, "the bag's definition", self.ros1) if emb else None
-        def_dec = (
-            _Decoder(default, msgtype, f"the default {dname} definition", self.ros1)
-            if default is not None
-            else None
-        )
-        if emb_dec and self.ros1 and topic.digest and _ros1_md5(emb, msgtype) != topic.digest:
-            why.append(f"the bag's definition does not match its md5 {topic.digest}")
-            if def_dec is not None and _ros1_md5(default, msgtype) == topic.digest:
-                emb_dec, def_dec = def_dec, emb_dec
-        if emb_dec is not None:
-            out.append(emb_dec)
-        if def_dec is not None:
-            out.append(def_dec)
-        elif default is None and emb_dec is None:
-            why.append(f"the default {self.default_name} typestore does not know {msgtype}")
-        return out, why, has_def
-
-    def choose(self, topic: _Topic, first: bytes | None) -> tuple[_Decoder | None, str | None]:
-        """The first candidate that decodes the topic's first message (without a message: the
-        first candidate), with a note when the bag's own definition was not usable."""
-        cands, why, has_def = self.candidates(topic)
-        for dec in cands:
-            if first is not None:
-                try:
-                    dec.decode(first)
-                except Exception as err:
-                    msg = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
-                    why.append(f"{dec.source} does not decode the first message ({msg})")
-                    continue
-            if why:
-                return dec, f"decoded with {dec.source} ({'; '.join(why)})"
-            if not has_def:
-                self.defaulted.add(topic.name)
-            return dec, None
-        if not why:
-            why.append(f"no definition of {topic.msgtype}")
-        return None, "cannot be decoded: " + "; ".join(why)
-
-
-def _ros1_md5(store: Any, msgtype: str) -> str:
-    try:
-        return str(store.generate_msgdef(msgtype)[1])
-    except Exception:
-        return ""
-
-
 # =============================================================================== containers
-
-
-@dataclass
-class _Block:
-    """Serialized messages of one topic, in one buffer."""
-
-    data: bytes
-    starts: I64
-    lengths: I64
-    times: I64
-
-    @property
-    def size(self) -> int:
-        return int(self.starts.size)
-
-    def raw(self, i: int) -> memoryview:
-        s = int(self.starts[i])
-        return memoryview(self.data)[s : s + int(self.lengths[i])]
-
-
-def _block_from_payloads(times: list[int] | I64, payloads: list[bytes]) -> _Block:
-    n = len(payloads)
-    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
-    starts = np.zeros(n, dtype=np.int64)
-    if n > 1:
-        np.cumsum(lengths[:-1], out=starts[1:])
-    return _Block(b"".join(payloads), starts, lengths, np.asarray(times, dtype=np.int64))
 
 
 class _Bag(Protocol):
@@ -313,7 +93,7 @@ class _Bag(Protocol):
     notes: list[str]  # for LogInfo.notes
     common_notes: list[str]  # also for every Series
     details: dict[str, object]
-    topics: dict[str, _Topic]
+    topics: dict[str, Topic]
 
     meta: dict[str, Any] | None
     qos_differs: set[str]  # topics whose metadata.yaml QoS differs from the storage's
@@ -326,13 +106,13 @@ class _Bag(Protocol):
 
     def first_raw(self, topic: str) -> bytes | None: ...
 
-    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, _Block]]: ...
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]: ...
 
     def close(self) -> None: ...
 
 
 def _u32(buf: U8, at: I64) -> npt.NDArray[np.uint32]:
-    return rf.gather(buf, at, 4).view("<u4").ravel()
+    return gather(buf, at, 4).view("<u4").ravel()
 
 
 def _parse_fields(hb: bytes) -> dict[str, tuple[int, int]]:
@@ -370,7 +150,7 @@ class _Ros1Bag:
         self.notes: list[str] = []
         self.common_notes: list[str] = []
         self.details: dict[str, object] = {}
-        self.topics: dict[str, _Topic] = {}
+        self.topics: dict[str, Topic] = {}
         self.qos_differs: set[str] = set()  # (a ROS 2 notion)
         self.size = path.stat().st_size
         self.f = path.open("rb")
@@ -540,7 +320,7 @@ class _Ros1Bag:
             src = conns[with_def[0]] if with_def else conns[first]
             from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
 
-            self.topics[topic] = _Topic(
+            self.topics[topic] = Topic(
                 topic,
                 msgtype,
                 int(order.size),
@@ -553,8 +333,8 @@ class _Ros1Bag:
             self.topics[t].notes.append(f"{len(by_topic[t])} connections, merged")
         if multi:
             self.notes.append(
-                f"{_plural(len(multi), 'topic')} recorded over several connections, "
-                f"merged: {_short_list(sorted(multi))}"
+                f"{plural(len(multi), 'topic')} recorded over several connections, "
+                f"merged: {short_list(sorted(multi))}"
             )
 
     meta: dict[str, Any] | None = None
@@ -675,7 +455,7 @@ class _Ros1Bag:
         s, n = self._record_at(data, int(offsets[0]), int(ids[0]), int(chunk_nos[0]))
         return data[s : s + n]
 
-    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, _Block]]:
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
         """One pass over the chunks; per chunk one block per requested topic."""
         per_chunk: dict[int, list[tuple[str, I64]]] = {}
         for topic in topics:
@@ -691,7 +471,7 @@ class _Ros1Bag:
                 sel = np.sort(sel)
                 times, _, offsets, ids = self._entries[topic]
                 starts, lengths = self._records(data, offsets[sel], ids[sel], times[sel], chunk_no)
-                yield topic, _Block(data, starts, lengths, times[sel])
+                yield topic, Block(data, starts, lengths, times[sel])
 
 
 class _SqliteStorage:
@@ -765,7 +545,7 @@ class _SqliteStorage:
         row = self.dbconn.execute("SELECT min(id) FROM messages WHERE id >= ?", (a,)).fetchone()
         return a if row[0] is None else max(a, int(row[0]))
 
-    def fetch(self, ids: list[int], data: bool = True) -> _Block:
+    def fetch(self, ids: list[int], data: bool = True) -> Block:
         """Log times (and payloads) of the messages of connections `ids`, in rowid order.
 
         The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
@@ -776,7 +556,7 @@ class _SqliteStorage:
         import apsw
 
         lo, hi = self.dbconn.execute("SELECT min(id), max(id) FROM messages").fetchone()
-        empty = _Block(b"", np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        empty = Block(b"", np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
         if lo is None or not ids:
             return empty
         where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
@@ -825,12 +605,12 @@ class _SqliteStorage:
             return empty
         t = np.concatenate(times)
         if not data:
-            return _Block(b"", np.zeros(t.size, np.int64), np.zeros(t.size, np.int64), t)
+            return Block(b"", np.zeros(t.size, np.int64), np.zeros(t.size, np.int64), t)
         ln = np.concatenate(lengths)
         starts = np.zeros(ln.size, dtype=np.int64)
         if ln.size > 1:
             np.cumsum(ln[:-1], out=starts[1:])
-        return _Block(b"".join(blobs), starts, ln, t)
+        return Block(b"".join(blobs), starts, ln, t)
 
     def scan_times(self) -> dict[int, I64]:
         """Log times of every connection in one pass over the table (rowid order); remembers
@@ -886,14 +666,14 @@ class _SqliteStorage:
             out[cid] = all_ts[order[a0:b0]]
         return out
 
-    def _fetch_rows(self, where: str, data: bool) -> _Block:
+    def _fetch_rows(self, where: str, data: bool) -> Block:
         rows = self.dbconn.execute(
             f"SELECT timestamp{', data' if data else ''} FROM messages WHERE {where} ORDER BY id"
         ).fetchall()
         ts = np.fromiter(map(itemgetter(0), rows), dtype=np.int64, count=len(rows))
         if not data:
-            return _Block(b"", np.zeros(ts.size, np.int64), np.zeros(ts.size, np.int64), ts)
-        return _block_from_payloads(ts, [bytes(r[1]) for r in rows])
+            return Block(b"", np.zeros(ts.size, np.int64), np.zeros(ts.size, np.int64), ts)
+        return block_from_payloads(ts, [bytes(r[1]) for r in rows])
 
 
 class _Ros2Bag:
@@ -908,7 +688,7 @@ class _Ros2Bag:
         self.notes: list[str] = []
         self.common_notes: list[str] = []
         self.details: dict[str, object] = {}
-        self.topics: dict[str, _Topic] = {}
+        self.topics: dict[str, Topic] = {}
         self.storages: list[Any] = []  # _SqliteStorage / rosbags McapReader
         self.kinds: list[str] = []
         self.origins: list[Path] = []  # the user's file of each storage
@@ -994,7 +774,7 @@ class _Ros2Bag:
                         "not a ROS 2 bag: no metadata.yaml and no .db3/.mcap storage files",
                     )
                 self.common_notes.append(
-                    f"no metadata.yaml: read the {_plural(len(files), 'storage file')} directly"
+                    f"no metadata.yaml: read the {plural(len(files), 'storage file')} directly"
                 )
         else:
             files = [path]
@@ -1021,8 +801,6 @@ class _Ros2Bag:
             self.notes.append(f"metadata version {version} is newer than known (9): read anyway")
 
     def _open_storage(self, file: Path, i: int, file_compressed: bool) -> None:
-        from rosbags.rosbag2.storage_mcap import McapReader
-
         try:
             with file.open("rb") as fh:
                 head = fh.read(64)
@@ -1057,12 +835,11 @@ class _Ros2Bag:
                 reader = _SqliteStorage(src)
             elif head.startswith(_MCAP_MAGIC):
                 kind = "mcap"
-                reader = McapReader(src)
-                reader.open()
+                reader = _McapStorage(src)
             else:
                 raise _err(file, "not a ROS 2 storage file (neither sqlite3 nor MCAP)")
-        except LogError:
-            raise
+        except LogError as err:
+            raise LogError(self._clean(str(err))) from err
         except Exception as err:
             msg = self._clean(str(err)) or type(err).__name__
             if "end magic" in msg or "Truncated" in msg:
@@ -1136,10 +913,10 @@ class _Ros2Bag:
                 if bad
                 else None
             )
-            self.topics[name] = _Topic(name, msgtype, count, msgdef, "", problem, notes)
+            self.topics[name] = Topic(name, msgtype, count, msgdef, "", problem, notes)
         for name, mt in meta_topics.items():
             if name not in self.topics:
-                self.topics[name] = _Topic(name, str(mt.get("type", "?")), 0, None)
+                self.topics[name] = Topic(name, str(mt.get("type", "?")), 0, None)
 
     def count_notes(self, name: str, count: int) -> list[str]:
         """Notes on a topic once its message count is known."""
@@ -1154,7 +931,7 @@ class _Ros2Bag:
         if not hit:
             return None
         return (
-            f"metadata.yaml's QoS profiles differ from the storage files' for {_short_list(hit)}: "
+            f"metadata.yaml's QoS profiles differ from the storage files' for {short_list(hit)}: "
             "rosbags' AnyReader returns no messages for such topics; the storage files were "
             "read directly"
         )
@@ -1218,42 +995,10 @@ class _Ros2Bag:
         return self._times
 
     @staticmethod
-    def _indexed(storage: Any, ids: set[int]) -> bool:
-        """Every chunk has message index records (which give times and offsets)."""
-        chunks = getattr(storage, "chunks", None) or []
-        return bool(chunks) and all(ch.message_index_offsets for ch in chunks)
-
-    def _mcap_index(self, storage: Any, offset: int) -> npt.NDArray[np.uint64]:
-        """A message index record: (log time, offset in the chunk) pairs."""
-        bio = storage.bio
-        bio.seek(offset)
-        head = bio.read(15)
-        if len(head) != 15 or head[0] != 0x07:
-            raise _err(self.display, "damaged MCAP message index")
-        (alen,) = struct.unpack_from("<I", head, 11)
-        raw = bio.read(alen)
-        if len(raw) != alen or alen % 16:
-            raise _err(self.display, "damaged MCAP message index")
-        return np.frombuffer(raw, dtype="<u8").reshape(-1, 2)
-
-    def _mcap_times(self, storage: Any, by_id: dict[int, str]) -> dict[str, I64]:
-        """Log times from the MCAP message index records (no chunk is decompressed); an
-        unindexed file is scanned."""
+    def _mcap_times(storage: _McapStorage, by_id: dict[int, str]) -> dict[str, I64]:
         out: dict[str, list[I64]] = {}
-        if self._indexed(storage, set(by_id)):
-            for ch in storage.chunks:
-                for cid, offset in ch.message_index_offsets.items():
-                    if cid in by_id:
-                        arr = self._mcap_index(storage, offset)
-                        out.setdefault(by_id[cid], []).append(arr[:, 0].astype(np.int64))
-        else:
-            conns = [c for c in storage.connections if c.id in by_id]
-            lists: dict[int, list[int]] = {c.id: [] for c in conns}
-            if conns:
-                for conn, ts, _ in storage.messages(conns):
-                    lists[conn.id].append(ts)
-            for cid, ts_list in lists.items():
-                out.setdefault(by_id[cid], []).append(np.asarray(ts_list, dtype=np.int64))
+        for cid, arr in storage.times(set(by_id)).items():
+            out.setdefault(by_id[cid], []).append(arr)
         return {k: np.concatenate(v) for k, v in out.items()}
 
     def times(self, topic: str) -> I64:
@@ -1285,15 +1030,15 @@ class _Ros2Bag:
                 if row is not None:
                     return self._payload(row[0])
             else:
-                gen = storage.messages(conns)
+                gen = storage.file.blocks([c.id for c in conns])
                 try:
-                    for _, _, data in gen:
-                        return self._payload(data)
+                    for _, block in gen:
+                        return self._payload(bytes(block.raw(0)))
                 finally:
                     gen.close()
         return None
 
-    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, _Block]]:
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
         """Per storage file, one block per requested topic (MCAP: per chunk)."""
         for s_no, storage in enumerate(self.storages):
             wanted = {
@@ -1318,7 +1063,7 @@ class _Ros2Bag:
                         or bytes(block.raw(block.size - 1)[:4]) == _ZSTD_MAGIC
                     ):
                         datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
-                        block = _block_from_payloads(block.times, datas)
+                        block = block_from_payloads(block.times, datas)
                     yield name, block
             else:
                 try:
@@ -1330,55 +1075,79 @@ class _Ros2Bag:
                     raise _err(self.origins[s_no], f"cannot read the MCAP storage: {msg}") from None
 
     def _mcap_blocks(
-        self, s_no: int, storage: Any, wanted: dict[str, list[Any]]
-    ) -> Iterator[tuple[str, _Block]]:
-        from rosbags.rosbag2.storage_mcap import decompress
-
+        self, s_no: int, storage: _McapStorage, wanted: dict[str, list[Any]]
+    ) -> Iterator[tuple[str, Block]]:
         owner = {c.id: name for name, conns in wanted.items() for c in conns}
-        if not self._indexed(storage, set(owner)):
-            got_t: dict[str, list[int]] = {n: [] for n in wanted}
-            got_d: dict[str, list[bytes]] = {n: [] for n in wanted}
-            for conn, ts, data in storage.messages([c for cs in wanted.values() for c in cs]):
-                got_t[owner[conn.id]].append(ts)
-                got_d[owner[conn.id]].append(data)
-            for name in wanted:
-                if got_d[name]:
-                    yield name, _block_from_payloads(got_t[name], self._payloads(got_d[name]))
-            return
-        bio = storage.bio
-        for ch in sorted(storage.chunks, key=lambda c: c.chunk_start_offset):
-            cids = [cid for cid in owner if ch.channel_count.get(cid)]
-            if not cids:
-                continue
-            bio.seek(ch.chunk_start_offset + 9 + 24)
-            (crc,) = struct.unpack("<I", bio.read(4))
-            bio.seek(ch.chunk_start_offset + 9 + 40 + len(ch.compression))
-            data = decompress(
-                bio.read(ch.compressed_size), ch.compression, ch.uncompressed_size, crc
+        try:
+            for cid, block in storage.file.blocks(owner):
+                if block.size and (
+                    bytes(block.raw(0)[:4]) == _ZSTD_MAGIC
+                    or bytes(block.raw(block.size - 1)[:4]) == _ZSTD_MAGIC
+                ):
+                    datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
+                    block = block_from_payloads(block.times, datas)
+                yield owner[cid], block
+        except CorruptError as err:
+            raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
+
+
+class _McapStorage:
+    """A rosbag2 mcap storage file: `McapFile` (the MCAP reader's container) with the
+    connections rosbag2 describes in its channels (type, definition, QoS metadata)."""
+
+    def __init__(self, path: Path) -> None:
+        from rosbags.interfaces import (
+            Connection,
+            ConnectionExtRosbag2,
+            MessageDefinition,
+            MessageDefinitionFormat,
+        )
+        from rosbags.rosbag2.metadata import parse_qos
+
+        self.file = McapFile(path)
+        fmts = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
+        counts = self.file.stats.channel_message_counts if self.file.stats else None
+        self.connections = []
+        for cid, ch in sorted(self.file.channels.items()):
+            schema = self.file.schemas.get(ch.schema_id)
+            fmt = fmts.get(schema.encoding) if schema is not None else None
+            msgdef = MessageDefinition(
+                fmt or MessageDefinitionFormat.NONE,
+                schema.data.decode("utf-8", "replace") if fmt and schema is not None else "",
             )
-            buf = np.frombuffer(data, dtype=np.uint8)
-            per_topic: dict[str, list[tuple[int, npt.NDArray[np.uint64]]]] = {}
-            for cid in cids:
-                arr = self._mcap_index(storage, ch.message_index_offsets[cid])
-                per_topic.setdefault(owner[cid], []).append((cid, arr))
-            for name, parts in per_topic.items():
-                times = np.concatenate([a[:, 0] for _, a in parts]).astype(np.int64)
-                offs = np.concatenate([a[:, 1] for _, a in parts]).astype(np.int64)
-                cid_arr = np.concatenate([np.full(a.shape[0], c, np.int64) for c, a in parts])
-                order = np.argsort(offs, kind="stable")
-                times, offs, cid_arr = times[order], offs[order], cid_arr[order]
-                if offs.size and (offs.min() < 0 or int(offs.max()) + 31 > len(data)):
-                    raise _err(self.origins[s_no], "MCAP message index points outside its chunk")
-                ok = buf[offs] == 0x05
-                reclen = rf.gather(buf, offs + 1, 8).view("<u8").ravel().astype(np.int64)
-                ok &= rf.gather(buf, offs + 9, 2).view("<u2").ravel() == cid_arr.astype(np.uint16)
-                ok &= rf.gather(buf, offs + 15, 8).view("<u8").ravel() == times.astype(np.uint64)
-                ok &= (reclen >= 22) & (offs + 9 + reclen <= len(data))
-                if not ok.all():
-                    raise _err(
-                        self.origins[s_no], "MCAP message index does not match the chunk's records"
-                    )
-                yield name, _Block(bytes(data), offs + 31, reclen - 22, times)
+            qos = parse_qos(ch.metadata.get("offered_qos_profiles", "") or [])
+            self.connections.append(
+                Connection(
+                    cid,
+                    ch.topic,
+                    schema.name if schema is not None else "",
+                    msgdef,
+                    "",
+                    -1 if counts is None else counts.get(cid, 0),
+                    ConnectionExtRosbag2(ch.message_encoding, qos),
+                    self,
+                )
+            )
+
+    def close(self) -> None:
+        self.file.close()
+
+    def times(self, ids: set[int]) -> dict[int, I64]:
+        """Log times of channels `ids`: the message index records (no chunk is decompressed),
+        else the whole file."""
+        f = self.file
+        parts: dict[int, list[I64]] = {}
+        if f.indexed and all(c.message_index_offsets for c in f.chunks):
+            for c in f.chunks:
+                for cid, off in c.message_index_offsets.items():
+                    got = f.message_index(off, cid) if cid in ids else None
+                    if got is not None:
+                        parts.setdefault(cid, []).append(got[0])
+        else:
+            for cid, block in f.blocks(ids if f.indexed else None):
+                if cid in ids:
+                    parts.setdefault(cid, []).append(block.times)
+        return {cid: np.concatenate(p) for cid, p in parts.items()}
 
 
 @contextlib.contextmanager
@@ -1424,7 +1193,7 @@ def inspect_bag(path: Path) -> LogInfo:
     the type definition)."""
     path = Path(path)
     with _open(path) as bag:
-        types = _Types(bag.ros1)
+        types = Types(bag.ros1)
         infos: list[TopicInfo] = []
         total = 0
         decodable = 0
@@ -1458,16 +1227,12 @@ def inspect_bag(path: Path) -> LogInfo:
                     if count:
                         decodable += 1
                     try:
-                        rel, dynamic = rf.numeric_fields(decoder.fielddefs, tp.msgtype, bag.ros1)
+                        listing = rf.numeric_fields(decoder.fielddefs, tp.msgtype, bag.ros1)
                     except rf.PathError as err:
-                        rel, dynamic = [], []
+                        listing = ([], [], [])
                         notes.append(f"fields not listed ({err})")
-                    fields = [f"{name}.{p}" for p in rel]
-                    if dynamic:
-                        notes.append(
-                            "dynamic arrays (shown as [0]; any index may be used): "
-                            + _short_list(dynamic, 8)
-                        )
+                    fields, more = rf.listed(name, *listing)
+                    notes += more
             rate, jitter = rate_and_jitter(times)
             if count:
                 starts.append(int(times.min()))
@@ -1486,7 +1251,7 @@ def inspect_bag(path: Path) -> LogInfo:
                 )
             )
         if total == 0:
-            names = _short_list(sorted(bag.topics)) if bag.topics else "no topics"
+            names = short_list(sorted(bag.topics)) if bag.topics else "no topics"
             raise _err(path, f"the bag holds no messages ({names})")
         if decodable == 0:
             raise _err(path, "no topic of the bag can be decoded: " + "; ".join(problems))
@@ -1496,9 +1261,9 @@ def inspect_bag(path: Path) -> LogInfo:
         if (dnote := types.defaulted_note()) is not None:
             notes.append(dnote)
         start, end = min(starts), max(ends)
-        if start < _EPOCH_NEAR_NS:
+        if start < EPOCH_NEAR_NS:
             notes.append(
-                f"log times start {_fmt_ns(start)} after the epoch: relative or simulated "
+                f"log times start {fmt_ns(start)} after the epoch: relative or simulated "
                 "time, not wall-clock time"
             )
         if bag.meta is not None:
@@ -1516,12 +1281,12 @@ def inspect_bag(path: Path) -> LogInfo:
         )
 
 
-def _ros1_suspect(types: _Types, tp: _Topic) -> bool:
+def _ros1_suspect(types: Types, tp: Topic) -> bool:
     """A ROS 1 definition that needs a test decode (empty, or not matching its md5)."""
     if tp.msgdef is None or not tp.msgdef.data.strip():
         return True
     emb = types.embedded(tp.msgtype, tp.msgdef)
-    return isinstance(emb, str) or _ros1_md5(emb, tp.msgtype) != tp.digest
+    return isinstance(emb, str) or ros1_md5(emb, tp.msgtype) != tp.digest
 
 
 def _metadata_span_note(meta: dict[str, Any], start: int, end: int) -> str | None:
@@ -1542,310 +1307,6 @@ def _metadata_span_note(meta: dict[str, Any], start: int, end: int) -> str | Non
 # =============================================================================== read
 
 
-@dataclass
-class _Leaf:
-    resolved: rf.Resolved
-    label: bool = False  # string leaf read as text
-
-
-@dataclass
-class _Want:
-    request: SignalRequest
-    value: int  # leaf index
-    time: list[int]  # leaf indices ([] = log time; [sec, nanosec] or [seconds])
-    time_is_struct: bool
-
-
-@dataclass
-class _TopicRead:
-    """Everything read of one topic: per block the log times and the leaves' values."""
-
-    topic: _Topic
-    decoder: _Decoder
-    leaves: list[_Leaf]
-    wants: list[_Want]
-    fast: bool
-    notes: list[str] = field(default_factory=list)
-    times: list[I64] = field(default_factory=list)
-    values: list[list[Any]] = field(default_factory=list)  # per leaf, per block
-    valid: list[list[npt.NDArray[np.bool_]]] = field(default_factory=list)
-    decoded: list[npt.NDArray[np.bool_]] = field(default_factory=list)
-    undecodable: int = 0
-    fast_count: int = 0
-    locator: rf.Locator | None = None
-
-    def __post_init__(self) -> None:
-        self.values = [[] for _ in self.leaves]
-        self.valid = [[] for _ in self.leaves]
-
-
-def _leaf_key(res: rf.Resolved) -> tuple[tuple[str | None, int | None], ...]:
-    return tuple((s.name, s.index) for s in res.steps)
-
-
-def _plan(
-    path: Path, bag: _Bag, types: _Types, topic: _Topic, requests: list[SignalRequest], fast: bool
-) -> _TopicRead:
-    name = topic.name
-    if topic.problem:
-        raise _err(path, f"topic {name} ({topic.msgtype}) cannot be read: {topic.problem}")
-    first = bag.first_raw(name) if topic.count != 0 else None
-    if first is None:
-        raise _err(path, f"topic {name} ({topic.msgtype}) has no messages")
-    decoder, note = types.choose(topic, first)
-    if decoder is None:
-        raise _err(path, f"topic {name} ({topic.msgtype}) {note}")
-    defs = decoder.fielddefs
-    leaves: list[_Leaf] = []
-    index: dict[tuple[Any, ...], int] = {}
-
-    def add(res: rf.Resolved, label: bool) -> int:
-        key = (_leaf_key(res), label)
-        if key not in index:
-            index[key] = len(leaves)
-            leaves.append(_Leaf(res, label))
-        return index[key]
-
-    def listing() -> str:
-        rel, _ = rf.numeric_fields(defs, topic.msgtype, bag.ros1)
-        return _short_list([f"{name}.{p}" for p in rel], 40) if rel else "none"
-
-    wants: list[_Want] = []
-    for req in requests:
-        shown = str(req.path)
-        try:
-            res = rf.resolve(defs, topic.msgtype, req.path.fields)
-        except rf.PathError as err:
-            raise _err(
-                path, f"{shown}: {err}; numeric fields of {name} ({topic.msgtype}): {listing()}"
-            ) from None
-        label = req.kind == "label"
-        if res.struct is not None:
-            raise _err(
-                path,
-                f"{shown}: '{res.text}' of {name} is a {res.struct} message, not a "
-                f"{'text' if label else 'number'}; numeric fields: {listing()}",
-            )
-        if not label and res.base not in rf.NUMERIC:
-            raise _err(
-                path,
-                f"{shown}: field '{res.text}' of {name} is a {res.base}, not numeric "
-                f"(numeric fields: {listing()})",
-            )
-        if label and res.base not in rf.NUMERIC and res.base not in rf.STRINGS:
-            raise _err(path, f"{shown}: field '{res.text}' of {name} is a {res.base}")
-        value = add(res, label)
-        time_leaves: list[int] = []
-        is_struct = False
-        if req.time == "header":
-            fields_here = dict(rf.fields_of(defs, topic.msgtype))
-            hdr = fields_here.get("header")
-            if hdr is None or rf.type_label(hdr) != "std_msgs/msg/Header":
-                raise _err(
-                    path,
-                    f'{shown}: time = "header" but {name} ({topic.msgtype}) has no '
-                    'std_msgs/Header; use time = "log" (the receive time) or a time field',
-                )
-            tl = rf.time_leaves(defs, topic.msgtype, ("header", "stamp"))
-            time_leaves = [add(t, False) for t in tl]
-            is_struct = True
-        elif req.time != "log":
-            text = req.time
-            if text.startswith(name + "."):
-                text = text[len(name) + 1 :]
-            try:
-                rel_fields = rf.parse_relative(text)
-            except ConfigError as err:
-                raise ConfigError(f"{shown}: time '{req.time}': {err}") from None
-            try:
-                tl = rf.time_leaves(defs, topic.msgtype, rel_fields)
-            except rf.PathError as err:
-                raise _err(
-                    path,
-                    f"{shown}: time field '{req.time}' of {name}: {err}; numeric fields: "
-                    f"{listing()}",
-                ) from None
-            time_leaves = [add(t, False) for t in tl]
-            is_struct = len(tl) == 2
-        wants.append(_Want(req, value, time_leaves, is_struct))
-    use_fast = fast and not any(leaf.label for leaf in leaves)
-    tr = _TopicRead(topic, decoder, leaves, wants, use_fast)
-    if note:
-        tr.notes.append(note)
-    if name in bag.qos_differs:
-        tr.notes.append(_QOS_TOPIC_NOTE)
-    if name in types.defaulted:
-        tr.notes.append(f"decoded with the default {types.default_name} typestore (no definition)")
-    tr.notes += topic.notes
-    if use_fast:
-        tr.locator = rf.Locator(defs, cdr=not bag.ros1)
-    return tr
-
-
-class _MismatchError(Exception):
-    pass
-
-
-def _library(
-    tr: _TopicRead,
-    block: _Block,
-    idx: npt.NDArray[np.int64],
-    vals: list[Any],
-    valid: list[Any],
-    decoded: npt.NDArray[np.bool_],
-) -> None:
-    """Decode messages `idx` of `block` with rosbags and walk the leaves."""
-    decode = tr.decoder.decode
-    leaves = tr.leaves
-    for i in idx.tolist():
-        try:
-            msg = decode(block.raw(i))
-        except Exception:
-            tr.undecodable += 1
-            continue
-        decoded[i] = True
-        for j, leaf in enumerate(leaves):
-            try:
-                v = rf.walk(msg, leaf.resolved.steps)
-            except rf.MissingIndexError:
-                continue
-            vals[j][i] = str(v) if leaf.label else float(v)
-            valid[j][i] = True
-
-
-def _read_block(tr: _TopicRead, block: _Block) -> None:
-    n = block.size
-    k = len(tr.leaves)
-    vals: list[Any] = [
-        np.empty(n, dtype=object) if leaf.label else np.full(n, np.nan) for leaf in tr.leaves
-    ]
-    valid = [np.zeros(n, dtype=np.bool_) for _ in range(k)]
-    decoded = np.zeros(n, dtype=np.bool_)
-    todo = np.arange(n, dtype=np.int64)
-    if tr.fast and tr.locator is not None and n:
-        locator = tr.locator
-        leaves = [leaf.resolved for leaf in tr.leaves]
-        msgtype = tr.topic.msgtype
-        buf = np.frombuffer(block.data, dtype=np.uint8)
-        ext = rf.extract(
-            buf,
-            block.starts,
-            block.lengths,
-            lambda raw: locator.locate(msgtype, leaves, raw),
-            k,
-            cdr=locator.cdr,
-        )
-        if ext.classes:
-            try:
-                _verify(tr, block, ext)
-            except _MismatchError as err:
-                tr.fast = False
-                tr.notes.append(
-                    f"the byte-offset reader disagreed with the deserializer ({err}); every "
-                    "message was decoded with rosbags"
-                )
-            else:
-                for j in range(k):
-                    vals[j] = ext.values[j]
-                    valid[j] = ext.valid[j]
-                decoded = ext.done.copy()
-                tr.fast_count += int(ext.done.sum())
-                todo = np.flatnonzero(~ext.done)
-    if todo.size:
-        _library(tr, block, todo, vals, valid, decoded)
-    tr.times.append(block.times)
-    for j in range(k):
-        tr.values[j].append(vals[j])
-        tr.valid[j].append(valid[j])
-    tr.decoded.append(decoded)
-
-
-def _verify(tr: _TopicRead, block: _Block, ext: rf.Extracted) -> None:
-    for i in ext.samples:
-        try:
-            msg = tr.decoder.decode(block.raw(i))
-        except Exception:
-            continue  # the deserializer rejects it; the offsets stand on their own proof
-        for j, leaf in enumerate(tr.leaves):
-            try:
-                ref: float | None = float(rf.walk(msg, leaf.resolved.steps))
-            except rf.MissingIndexError:
-                ref = None
-            got = float(ext.values[j][i]) if ext.valid[j][i] else None
-            same = (ref is None and got is None) or (
-                ref is not None
-                and got is not None
-                and (ref == got or (np.isnan(ref) and np.isnan(got)))
-            )
-            if not same:
-                raise _MismatchError(f"message {i}, field {leaf.resolved.text}: {got} vs {ref}")
-
-
-def _finish(path: Path, tr: _TopicRead) -> dict[str, Series]:
-    name = tr.topic.name
-    times = np.concatenate(tr.times) if tr.times else np.zeros(0, dtype=np.int64)
-    decoded = np.concatenate(tr.decoded) if tr.decoded else np.zeros(0, dtype=np.bool_)
-    values = [np.concatenate(v) for v in tr.values]
-    valid = [np.concatenate(v) for v in tr.valid]
-    base_notes = list(tr.notes)
-    if not times.size:
-        raise _err(path, f"topic {name}: no message could be read (is the storage index damaged?)")
-    if tr.undecodable:
-        base_notes.append(f"{_plural(tr.undecodable, 'message')} could not be decoded: skipped")
-        if not decoded.any():
-            raise _err(path, f"topic {name}: no message could be decoded ({tr.decoder.source})")
-    out: dict[str, Series] = {}
-    for want in tr.wants:
-        req = want.request
-        notes = list(base_notes)
-        mask = decoded & valid[want.value]
-        for j in want.time:
-            mask &= valid[j]
-        missing = int((decoded & ~mask).sum())
-        if missing:
-            notes.append(
-                f"{_plural(missing, 'message')} without {req.path} (array too short): skipped"
-            )
-        if not mask.any():
-            raise _err(path, f"{req.path}: no message of {name} holds this field")
-        if not want.time:
-            stamps = times[mask]
-        elif want.time_is_struct:
-            sec = values[want.time[0]][mask].astype(np.int64)
-            nsec = values[want.time[1]][mask].astype(np.int64)
-            stamps = sec * 10**9 + nsec
-        else:
-            secs = values[want.time[0]][mask]
-            if not np.all(np.isfinite(secs)) or np.any(np.abs(secs) > 9.2e9):
-                raise _err(
-                    path,
-                    f"{req.path}: time field '{req.time}' holds values that are not seconds "
-                    "(non-finite, or beyond year 2262)",
-                )
-            stamps = np.rint(secs * 1e9).astype(np.int64)
-        if want.time:
-            offset = np.median((stamps - times[mask]).astype(np.float64))
-            if abs(offset) > 1e8:  # 0.1 s
-                notes.append(
-                    f"time '{req.time}' runs {offset * 1e-9:+.3f} s (median) from the log times"
-                )
-        if stamps.size and int(stamps.min()) < _EPOCH_NEAR_NS:
-            notes.append(
-                f"stamps start {_fmt_ns(int(stamps.min()))} after the epoch: relative or "
-                "simulated time"
-            )
-        order = np.argsort(stamps, kind="stable")
-        stamps = stamps[order]
-        raw_vals = values[want.value][mask][order]
-        if req.kind == "label":
-            labels = np.asarray([str(v) for v in raw_vals], dtype=np.str_)
-            series = Series(name, str(req.path), stamps, np.zeros(0), labels, notes)
-        else:
-            series = Series(name, str(req.path), stamps, raw_vals.astype(np.float64), None, notes)
-        out[req.name] = series
-    return out
-
-
 def read_bag(path: Path, requests: list[SignalRequest], *, fast: bool = True) -> dict[str, Series]:
     """Extract the requested signals (only their topics are decoded), each sorted by its time
     stamps (stable). `fast=False` decodes every message with rosbags (the reference path)."""
@@ -1864,17 +1325,40 @@ def read_bag(path: Path, requests: list[SignalRequest], *, fast: bool = True) ->
             raise _err(
                 path,
                 f"no topic {', '.join(unknown)} in this bag; topics: "
-                + (_short_list(have, 30) if have else "none"),
+                + (short_list(have, 30) if have else "none"),
             )
-        types = _Types(bag.ros1)
+        types = Types(bag.ros1)
         reads = {
             t: _plan(path, bag, types, bag.topics[t], reqs, fast) for t, reqs in by_topic.items()
         }
         for topic, block in bag.iter_blocks(list(reads)):
-            _read_block(reads[topic], block)
+            reads[topic].add(block)
         out: dict[str, Series] = {}
         for tr in reads.values():
-            out.update(_finish(path, tr))
+            out.update(tr.finish())
         for series in out.values():
             series.notes.extend(bag.common_notes)
         return {req.name: out[req.name] for req in requests}
+
+
+def _plan(
+    path: Path, bag: _Bag, types: Types, topic: Topic, requests: list[SignalRequest], fast: bool
+) -> TopicRead:
+    name = topic.name
+    if topic.problem:
+        raise _err(path, f"topic {name} ({topic.msgtype}) cannot be read: {topic.problem}")
+    first = bag.first_raw(name) if topic.count != 0 else None
+    if first is None:
+        raise _err(path, f"topic {name} ({topic.msgtype}) has no messages")
+    decoder, note = types.choose(topic, first)
+    if decoder is None:
+        raise _err(path, f"topic {name} ({topic.msgtype}) {note}")
+    tr = TopicRead(str(path), topic, decoder, requests, fast)
+    if note:
+        tr.notes.append(note)
+    if name in bag.qos_differs:
+        tr.notes.append(_QOS_TOPIC_NOTE)
+    if name in types.defaulted:
+        tr.notes.append(f"decoded with the default {types.default_name} typestore (no definition)")
+    tr.notes += topic.notes
+    return tr

@@ -1,0 +1,401 @@
+"""One MCAP file as a container: schemas, channels, statistics and chunk indexes (parsed by the
+`mcap` library), and the payloads of wanted channels as `ros.columns.Block`s.
+
+Indexed files: the chunks holding the wanted channels are read from the offsets of the
+summary's chunk indexes, decompressed and CRC-checked by the library (`mcap.stream_reader`'s
+helpers; in worker threads: zstandard, lz4 and zlib release the GIL) and their message records
+located by a compiled scan (`mcap_scan.select_messages`). Unindexed files are read in file order
+by the library's `StreamReader` (chunks handed over whole, then scanned the same way).
+`fast=False` reads through the library's `iter_messages` (the reference path of the tests).
+Used for .mcap files and for the mcap storage of ROS 2 bags.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+from collections import deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import LogError
+from slpv_cli.io import mcap_scan
+from slpv_cli.io.messages import LFS_PREFIX
+from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
+from slpv_cli.io.ros.columns import Block, block_from_payloads
+
+I64 = npt.NDArray[np.int64]
+I32 = npt.NDArray[np.int32]
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_MESSAGE_INDEX = 3, 4, 5, 7
+BATCH = 1 << 16  # unchunked messages per block
+
+
+class CorruptError(Exception):
+    """A malformed record; turned into a LogError naming the file."""
+
+
+def _lfs_message(path: Path, head: bytes) -> str:
+    text = head.decode("utf-8", "replace")
+    found = [m.group(1) for m in (re.search(r"oid (\S+)", text),) if m]
+    found += [f"{m.group(1)} bytes" for m in (re.search(r"size (\d+)", text),) if m]
+    extra = f" ({', '.join(found)})" if found else ""
+    return (
+        f"{path}: is a Git LFS pointer{extra}, not the log itself: fetch the real file "
+        "(`git lfs pull`, or download it from the repository's LFS storage)"
+    )
+
+
+def _magic_message(path: Path, head: bytes) -> str:
+    if head.startswith(b"\x89MCAP0\n"):
+        return (
+            f"{path}: corrupt MCAP: the magic bytes end in 0A instead of 0D 0A, so the file was "
+            "damaged by a line-ending conversion (CRLF → LF, e.g. git's `eol=lf` / `text` "
+            "attributes); every other CR LF byte pair is probably damaged too. Fetch the file "
+            "again as binary (mark *.mcap `binary` / `-text` in .gitattributes)"
+        )
+    if head.startswith(b"\x89MCAP"):
+        return f"{path}: unsupported MCAP version or corrupt magic bytes {head[:8]!r}"
+    hints = {
+        b"#ROSBAG V": "it is a ROS 1 bag",
+        b"SQLite format 3": "it is an SQLite database (a ROS 2 .db3 bag?)",
+        b"\x28\xb5\x2f\xfd": "it is zstd-compressed as a whole: decompress it first",
+        b"PK\x03\x04": "it is a zip archive",
+        b"\x1f\x8b": "it is gzip-compressed: decompress it first",
+        b"<!DOCTYPE": "it is an HTML page (a failed download?)",
+        b"<html": "it is an HTML page (a failed download?)",
+    }
+    for prefix, hint in hints.items():
+        if head.startswith(prefix):
+            return f"{path}: not an MCAP file: {hint}"
+    return f"{path}: not an MCAP file (its first bytes are {head[:8]!r}, not {MAGIC!r})"
+
+
+def decompress(chunk: Any, where: str) -> bytes:
+    """The records of an mcap `Chunk`, decompressed and CRC-checked by the library."""
+    from mcap.exceptions import McapError
+    from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
+
+    try:
+        stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+        data: bytes = stream.read(size) if size else b""
+    except CRCValidationError:
+        raise CorruptError(f"chunk at byte {where} fails its CRC check (damaged data)") from None
+    except (McapError, ValueError, RuntimeError, OSError) as err:
+        raise CorruptError(f"chunk at byte {where} does not decompress ({err})") from err
+    if len(data) != chunk.uncompressed_size:
+        raise CorruptError(
+            f"chunk at byte {where}: {len(data)} bytes after decompression, "
+            f"{chunk.uncompressed_size} announced"
+        )
+    return data
+
+
+class McapFile:
+    """One MCAP file: header, summary (when present), channel / schema tables."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self.where = path, str(path)
+        if not path.exists():
+            raise LogError(f"{path}: no such file")
+        if path.is_dir():
+            raise LogError(f"{path}: is a folder, expected an .mcap file")
+        self.size = path.stat().st_size
+        if self.size == 0:
+            raise LogError(f"{path}: the file is empty (0 bytes)")
+        self.fh: BinaryIO = path.open("rb")
+        self.seen_chunks = 0  # chunk records decompressed by a scan
+        self.seen_compressions: set[str] = set()
+        try:
+            self._open()
+        except CorruptError as err:
+            self.close()
+            raise LogError(f"{path}: corrupt MCAP: {err}") from err
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        self.fh.close()
+
+    def _open(self) -> None:
+        from mcap.reader import SeekingReader
+
+        head = self.fh.read(256)
+        if head.startswith(LFS_PREFIX):
+            raise LogError(_lfs_message(self.path, head))
+        if not head.startswith(MAGIC):
+            if not head.strip(b" \t\r\n\x00"):
+                raise LogError(f"{self.path}: the file is empty (only blanks / zero bytes)")
+            raise LogError(_magic_message(self.path, head))
+        self.notes: list[str] = []
+        self.schemas: dict[int, Any] = {}
+        self.channels: dict[int, Any] = {}
+        self.stats: Any = None
+        self.chunks: list[Any] = []  # mcap ChunkIndex records, in file order
+        self.fh.seek(max(0, self.size - 8))
+        if self.size < 8 + 9 + 8 or self.fh.read(8) != MAGIC:
+            raise LogError(
+                f"{self.path}: truncated or incomplete MCAP ({self.size} bytes, no footer and "
+                "end magic): the recording was interrupted or the file was cut short (e.g. a "
+                "partial download); `mcap recover` can salvage the complete chunks"
+            )
+        self.fh.seek(0)
+        reader = SeekingReader(self.fh)
+        try:
+            header = reader.get_header()
+            self.profile, self.library = header.profile, header.library
+        except Exception as err:  # the library's McapError, EndOfFile, struct.error, ...
+            raise CorruptError(f"the first record is not a Header ({err})") from err
+        try:
+            summary = reader.get_summary()
+        except Exception as err:
+            self.notes.append(f"the summary section is unreadable ({err}): records scanned")
+            summary = None
+        self.has_summary = summary is not None
+        if summary is not None:
+            self.schemas, self.channels = dict(summary.schemas), dict(summary.channels)
+            self.stats = summary.statistics
+            self.chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            if any(c.chunk_start_offset + c.chunk_length > self.size for c in self.chunks):
+                raise CorruptError("a chunk index points outside the data section")
+        mapped = {cid for c in self.chunks for cid in c.message_index_offsets}
+        self.indexed = bool(self.chunks) and bool(self.channels) and mapped <= set(self.channels)
+        if self.has_summary and not self.indexed:
+            self.notes.append("the summary has no chunk index: records scanned")
+        if not self.has_summary:
+            self.notes.append("no summary section (unindexed file): records scanned")
+        n = len(self.chunks)
+        # per chunk: message start / end time, file offset, length, uncompressed size
+        self.chunk_table = np.array(
+            [
+                (
+                    c.message_start_time,
+                    c.message_end_time,
+                    c.chunk_start_offset,
+                    c.chunk_length,
+                    c.uncompressed_size,
+                )
+                for c in self.chunks
+            ],
+            dtype=np.int64,
+        ).reshape(n, 5)
+        rows = [
+            (i, cid, off)
+            for i, c in enumerate(self.chunks)
+            for cid, off in c.message_index_offsets.items()
+        ]
+        arr = np.array(rows, dtype=np.int64).reshape(len(rows), 3)
+        self.map_chunk, self.map_chan, self.map_off = (
+            arr[:, 0],
+            arr[:, 1].astype(np.int32),
+            arr[:, 2],
+        )
+
+    # ---------------------------------------------------------------- reading
+
+    def _pread(self, pos: int, n: int) -> bytes:
+        if pos < 0 or n < 0 or pos + n > self.size:
+            raise CorruptError(f"an offset points outside the file ({pos} + {n} bytes)")
+        data = os.pread(self.fh.fileno(), n, pos)
+        if len(data) != n:
+            raise CorruptError(f"unexpected end of file at byte {pos + len(data)}")
+        return data
+
+    def read_chunk(self, i: int) -> bytes:
+        """The decompressed records of chunk `i` (file order)."""
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Chunk
+
+        ci = self.chunks[i]
+        rec = self._pread(ci.chunk_start_offset, ci.chunk_length)
+        if rec[0] != 0x06 or int.from_bytes(rec[1:9], "little") != ci.chunk_length - 9:
+            raise CorruptError(
+                f"no chunk record at byte {ci.chunk_start_offset} (the chunk index is wrong)"
+            )
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(rec[9:])))
+        except Exception as err:
+            raise CorruptError(f"malformed chunk at byte {ci.chunk_start_offset}") from err
+        return decompress(chunk, str(ci.chunk_start_offset))
+
+    def message_index(self, offset: int, channel: int) -> tuple[I64, I64] | None:
+        """(log times, offsets in the chunk) of one Message Index record, in chunk order."""
+        head = self._pread(offset, 15)
+        if head[0] != OP_MESSAGE_INDEX or int.from_bytes(head[9:11], "little") != channel:
+            return None
+        n = int.from_bytes(head[11:15], "little")
+        if n % 16 or offset + 15 + n > self.size:
+            return None
+        rec = np.frombuffer(self._pread(offset + 15, n), "<u8").reshape(-1, 2).astype(np.int64)
+        order = np.argsort(rec[:, 1], kind="stable")
+        return rec[order, 0], rec[order, 1]
+
+    def blocks(
+        self, channel_ids: Iterable[int] | None, fast: bool = True
+    ) -> Iterator[tuple[int, Block]]:
+        """(channel id, block of its messages), in file order; within a block, record order.
+        `channel_ids` None: every channel (what an unindexed file holds is known only after
+        reading it)."""
+        ids = None if channel_ids is None else sorted(set(channel_ids))
+        if not fast:
+            yield from self._library_blocks(ids)
+        elif self.indexed and ids is not None:
+            if ids:
+                yield from self._indexed_blocks(ids)
+        else:
+            yield from self._scan_blocks(None if ids is None else set(ids))
+
+    def _select(
+        self, data: bytes, slot_of: I32, ids: list[int], where: str
+    ) -> list[tuple[int, Block]]:
+        buf = np.frombuffer(data, np.uint8)
+        bad, bounds, logt, start, length = mcap_scan.select_messages(
+            buf, 0, len(data), slot_of, len(ids)
+        )
+        if bad >= 0:
+            raise CorruptError(f"malformed record at byte {bad} of the chunk at byte {where}")
+        out = []
+        for k, cid in enumerate(ids):
+            a, b = int(bounds[k]), int(bounds[k + 1])
+            if b > a:
+                out.append((cid, Block(data, start[a:b], length[a:b], logt[a:b])))
+        return out
+
+    def _indexed_blocks(self, ids: list[int]) -> Iterator[tuple[int, Block]]:
+        slot_of = np.full(1 << 16, -1, np.int32)
+        slot_of[ids] = np.arange(len(ids), dtype=np.int32)
+        want = set(ids)
+        chunks = [
+            i
+            for i, c in enumerate(self.chunks)
+            if not c.message_index_offsets or want & c.message_index_offsets.keys()
+        ]
+
+        def work(i: int) -> list[tuple[int, Block]]:
+            where = str(self.chunks[i].chunk_start_offset)
+            return self._select(self.read_chunk(i), slot_of, ids, where)
+
+        workers = min(4, os.cpu_count() or 1, len(chunks))
+        if workers <= 1 or len(chunks) < 4:
+            for i in chunks:
+                yield from work(i)
+            return
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            pending: deque[Future[list[tuple[int, Block]]]] = deque()
+            todo = iter(chunks)
+            try:
+                for i in todo:
+                    pending.append(pool.submit(work, i))
+                    if len(pending) >= 2 * workers:
+                        break
+                while pending:
+                    got = pending.popleft().result()
+                    nxt = next(todo, None)
+                    if nxt is not None:
+                        pending.append(pool.submit(work, nxt))
+                    yield from got
+            finally:
+                for fut in pending:
+                    fut.cancel()
+
+    def _scan_blocks(self, want: set[int] | None) -> Iterator[tuple[int, Block]]:
+        """Unindexed files: the library's record stream (chunks handed over whole)."""
+        from mcap.records import Channel, Chunk, DataEnd, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        pending: dict[int, tuple[list[int], list[bytes]]] = {}
+
+        def flush() -> Iterator[tuple[int, Block]]:
+            for cid, (times, datas) in pending.items():
+                yield cid, block_from_payloads(times, datas)
+            pending.clear()
+
+        self.fh.seek(0)
+        count = 0
+        try:
+            for rec in StreamReader(self.fh, emit_chunks=True).records:
+                if isinstance(rec, Schema):
+                    self.schemas.setdefault(rec.id, rec)
+                elif isinstance(rec, Channel):
+                    self.channels.setdefault(rec.id, rec)
+                elif isinstance(rec, Message):
+                    self._known(rec.channel_id)
+                    if want is None or rec.channel_id in want:
+                        entry = pending.setdefault(rec.channel_id, ([], []))
+                        entry[0].append(rec.log_time)
+                        entry[1].append(rec.data)
+                        count += 1
+                        if count % BATCH == 0:
+                            yield from flush()
+                elif isinstance(rec, Chunk):
+                    yield from flush()
+                    self.seen_chunks += 1
+                    self.seen_compressions.add(rec.compression or "none")
+                    yield from self._scan_chunk(decompress(rec, "?"), want)
+                elif isinstance(rec, DataEnd):
+                    break
+        except (CorruptError, LogError):
+            raise
+        except Exception as err:  # the library's McapError, EndOfFile, struct.error, ...
+            raise CorruptError(
+                f"malformed record in the data section ({type(err).__name__}: {err})"
+            ) from err
+        yield from flush()
+
+    def _scan_chunk(self, data: bytes, want: set[int] | None) -> Iterator[tuple[int, Block]]:
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Channel, Schema
+
+        buf = np.frombuffer(data, np.uint8)
+        bad, _, op, off, ln, chan, _ = mcap_scan.index_records(buf, 0, len(data), 1 << 62)
+        if bad >= 0 or np.any(chan == -2):
+            raise CorruptError(f"malformed record in the chunk at byte {bad}")
+        for i in np.flatnonzero((op == OP_SCHEMA) | (op == OP_CHANNEL)).tolist():
+            body = ReadDataStream(io.BytesIO(data[int(off[i]) + 9 : int(off[i] + 9 + ln[i])]))
+            if op[i] == OP_SCHEMA:
+                s = Schema.read(body)
+                self.schemas.setdefault(s.id, s)
+            else:
+                c = Channel.read(body)
+                self.channels.setdefault(c.id, c)
+        present = np.unique(chan[op == OP_MESSAGE]).tolist()
+        for cid in present:
+            self._known(int(cid))
+        ids = sorted(c for c in present if want is None or c in want)
+        if ids:
+            slot_of = np.full(1 << 16, -1, np.int32)
+            slot_of[ids] = np.arange(len(ids), dtype=np.int32)
+            yield from self._select(data, slot_of, ids, "?")
+
+    def _known(self, cid: int) -> None:
+        if cid not in self.channels:
+            raise CorruptError(f"a message refers to channel {cid}, which is never defined")
+
+    def _library_blocks(self, ids: list[int] | None) -> Iterator[tuple[int, Block]]:
+        """The reference path: mcap's iter_messages."""
+        from mcap.reader import make_reader
+
+        pending: dict[int, tuple[list[int], list[bytes]]] = {}
+        topics = None if ids is None else sorted({self.channels[c].topic for c in ids})
+        try:
+            with self.path.open("rb") as fh:
+                for schema, ch, msg in make_reader(fh).iter_messages(
+                    topics=topics, log_time_order=False
+                ):
+                    self.channels.setdefault(ch.id, ch)
+                    if schema is not None:
+                        self.schemas.setdefault(schema.id, schema)
+                    if ids is None or ch.id in ids:
+                        entry = pending.setdefault(ch.id, ([], []))
+                        entry[0].append(msg.log_time)
+                        entry[1].append(msg.data)
+        except Exception as err:  # the library's errors: McapError, ZstdError, struct.error, ...
+            raise LogError(f"{self.where}: corrupt MCAP ({type(err).__name__}: {err})") from err
+        for cid, (times, datas) in sorted(pending.items()):
+            yield cid, block_from_payloads(times, datas)

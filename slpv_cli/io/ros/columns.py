@@ -1,0 +1,371 @@
+"""Payload blocks → signal columns: the one decoding step under every message-log reader.
+
+A container reader (MCAP, ROS 1 bag, ROS 2 sqlite3 / mcap storage) yields `Block`s: the raw
+payloads of one topic (one buffer, starts, lengths, log times). `TopicRead` decodes the
+requested leaves of every block, by byte offset (`ros.locate`, cross-checked against the
+library's deserializer) or by the deserializer, and `finish` turns them into `Series` with ONE
+policy for every format (README, "Reading message logs"):
+
+- a dynamic array shorter than the index (or a JSON field missing / null): that message is
+  skipped for that signal, with a note; no message holding the field is a LogError;
+- a message the deserializer rejects: skipped, with a note; no decodable message is a LogError;
+- the byte-offset reader disagrees with the deserializer on a cross-checked message: the
+  deserializer is right; it decodes the topic from that block on, with a note;
+- stamps that go backwards: the samples are sorted by stamp (stable), with a note counting the
+  backward steps (and one counting repeated stamps, kept).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import LogError
+from slpv_cli.io.messages import Series, SignalRequest
+from slpv_cli.io.ros import fields as rf
+from slpv_cli.io.ros.locate import Locator, extract
+from slpv_cli.io.ros.typesys import Decoder, Topic
+
+I64 = npt.NDArray[np.int64]
+B8 = npt.NDArray[np.bool_]
+EPOCH_NEAR_NS = 365 * 86400 * 10**9  # stamps before 1971: relative or simulated time
+
+
+def plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def fmt_ns(ns: int) -> str:
+    return f"{ns} ns" if abs(ns) < 10**6 else f"{ns * 1e-9:.3f} s"
+
+
+@dataclass
+class Block:
+    """Serialized messages of one topic, in one buffer (a chunk, a query result, ...)."""
+
+    data: bytes | memoryview
+    starts: I64
+    lengths: I64
+    times: I64
+
+    @property
+    def size(self) -> int:
+        return int(self.starts.size)
+
+    def raw(self, i: int) -> memoryview:
+        s = int(self.starts[i])
+        return memoryview(self.data)[s : s + int(self.lengths[i])]
+
+
+def block_from_payloads(times: Sequence[int] | I64, payloads: Sequence[bytes]) -> Block:
+    n = len(payloads)
+    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
+    starts = np.zeros(n, dtype=np.int64)
+    if n > 1:
+        np.cumsum(lengths[:-1], out=starts[1:])
+    return Block(b"".join(payloads), starts, lengths, np.asarray(times, dtype=np.int64))
+
+
+@dataclass
+class Leaf:
+    resolved: rf.Resolved
+    label: bool = False  # a string (or number) read as text
+
+
+@dataclass
+class Want:
+    request: SignalRequest
+    value: int  # leaf index
+    time: list[int]  # leaf indices ([] = log time; [sec, nanosec] or [seconds])
+    time_is_struct: bool
+
+
+class _MismatchError(Exception):
+    pass
+
+
+class TopicRead:
+    """Everything read of one topic: per block the log times and the leaves' values."""
+
+    def __init__(
+        self, where: str, topic: Topic, decoder: Decoder, requests: list[SignalRequest], fast: bool
+    ) -> None:
+        self.where, self.topic, self.decoder = where, topic, decoder
+        self.notes: list[str] = []
+        self.leaves: list[Leaf] = []
+        self.wants = [self._want(req) for req in requests]
+        self.fast = fast
+        self.locator = Locator(decoder.fielddefs, cdr=not decoder.ros1) if fast else None
+        self.times: list[I64] = []
+        self.values: list[list[npt.NDArray[Any]]] = [[] for _ in self.leaves]
+        self.valid: list[list[B8]] = [[] for _ in self.leaves]
+        self.decoded: list[B8] = []
+        self.undecodable = 0
+        self.fast_count = 0
+
+    # ------------------------------------------------------------------ planning
+
+    def _err(self, msg: str) -> LogError:
+        return LogError(f"{self.where}: {msg}")
+
+    def _listing(self) -> str:
+        rel, _, _ = rf.numeric_fields(self.decoder.fielddefs, self.topic.msgtype, self.decoder.ros1)
+        return rf.short_list([f"{self.topic.name}.{p}" for p in rel], 40) if rel else "none"
+
+    def _add(self, res: rf.Resolved, label: bool) -> int:
+        key = (tuple((s.name, s.index) for s in res.steps), label)
+        for i, leaf in enumerate(self.leaves):
+            if (tuple((s.name, s.index) for s in leaf.resolved.steps), leaf.label) == key:
+                return i
+        self.leaves.append(Leaf(res, label))
+        return len(self.leaves) - 1
+
+    def _want(self, req: SignalRequest) -> Want:
+        defs, msgtype, name = self.decoder.fielddefs, self.topic.msgtype, self.topic.name
+        shown = str(req.path)
+        try:
+            res = rf.resolve(defs, msgtype, req.path.fields)
+        except rf.PathError as err:
+            raise self._err(
+                f"{shown}: {err}; numeric fields of {name} ({msgtype}): {self._listing()}"
+            ) from err
+        label = req.kind == "label"
+        if res.struct is not None:
+            raise self._err(
+                f"{shown}: '{res.text}' of {name} is a {res.struct} message, not a "
+                f"{'text' if label else 'number'}; numeric fields: {self._listing()}"
+            )
+        if not label and res.base not in rf.NUMERIC:
+            raise self._err(
+                f"{shown}: field '{res.text}' of {name} is a {res.base}, not numeric "
+                f"(numeric fields: {self._listing()})"
+            )
+        if label and res.base not in rf.NUMERIC and res.base not in rf.STRINGS:
+            raise self._err(f"{shown}: field '{res.text}' of {name} is a {res.base}")
+        value = self._add(res, label)
+        try:
+            tfields = rf.time_fields(req.time, name)
+        except rf.PathError as err:
+            raise self._err(f"{shown}: {err}") from err
+        if tfields is None:
+            return Want(req, value, [], False)
+        if req.time.strip() == "header":
+            hdr = dict(rf.fields_of(defs, msgtype)).get("header")
+            if hdr is None or rf.type_label(hdr) != "std_msgs/msg/Header":
+                raise self._err(
+                    f'{shown}: time = "header" but {name} ({msgtype}) has no std_msgs/Header; '
+                    'use time = "log" (the receive time) or a time field'
+                )
+        try:
+            tl = rf.time_leaves(defs, msgtype, tfields)
+        except rf.PathError as err:
+            raise self._err(
+                f"{shown}: time field '{req.time}' of {name}: {err}; numeric fields: "
+                f"{self._listing()}"
+            ) from err
+        return Want(req, value, [self._add(t, False) for t in tl], len(tl) == 2)
+
+    # ------------------------------------------------------------------ decoding
+
+    def add(self, block: Block) -> None:
+        n, k = block.size, len(self.leaves)
+        vals: list[npt.NDArray[Any]] = [
+            np.full(n, "", dtype=object) if leaf.label else np.full(n, np.nan)
+            for leaf in self.leaves
+        ]
+        valid = [np.zeros(n, dtype=np.bool_) for _ in range(k)]
+        decoded = np.zeros(n, dtype=np.bool_)
+        todo = np.arange(n, dtype=np.int64)
+        if self.fast and self.locator is not None and n:
+            locator, msgtype = self.locator, self.topic.msgtype
+            leaves = [leaf.resolved for leaf in self.leaves]
+            ext = extract(
+                np.frombuffer(block.data, dtype=np.uint8),
+                block.starts,
+                block.lengths,
+                lambda raw: locator.locate(msgtype, leaves, raw),
+                [leaf.label for leaf in self.leaves],
+            )
+            if ext.classes:
+                try:
+                    self._verify(block, ext.samples, ext.values, ext.valid)
+                except _MismatchError as err:
+                    self.fast = False
+                    self.notes.append(
+                        f"{self.topic.name}: the byte-offset reader disagreed with the "
+                        f"deserializer ({err}); the deserializer decoded the topic from there on"
+                    )
+                else:
+                    vals, valid, decoded = ext.values, ext.valid, ext.done.copy()
+                    self.fast_count += int(ext.done.sum())
+                    todo = np.flatnonzero(~ext.done)
+        if todo.size:
+            self._library(block, todo, vals, valid, decoded)
+        self.times.append(block.times)
+        for j in range(k):
+            self.values[j].append(vals[j])
+            self.valid[j].append(valid[j])
+        self.decoded.append(decoded)
+
+    def _pluck(self, msg: Any, leaf: Leaf) -> Any:
+        v = rf.walk(msg, leaf.resolved.steps)
+        if leaf.label:
+            return str(v)
+        return float(v)
+
+    def _library(
+        self, block: Block, idx: I64, vals: list[Any], valid: list[B8], decoded: B8
+    ) -> None:
+        """Decode messages `idx` of `block` with the library and walk the leaves."""
+        decode = self.decoder.decode
+        for i in idx.tolist():
+            try:
+                msg = decode(block.raw(i))
+            except Exception:  # rosbags' SerdeError and whatever malformed data provokes
+                self.undecodable += 1
+                continue
+            decoded[i] = True
+            for j, leaf in enumerate(self.leaves):
+                try:
+                    vals[j][i] = self._pluck(msg, leaf)
+                except rf.MissingIndexError:
+                    continue
+                valid[j][i] = True
+
+    def _verify(self, block: Block, samples: list[int], values: list[Any], valid: list[B8]) -> None:
+        for i in samples:
+            try:
+                msg = self.decoder.decode(block.raw(i))
+            except Exception:
+                continue  # the deserializer rejects it; the offsets stand on their own proof
+            for j, leaf in enumerate(self.leaves):
+                try:
+                    ref: Any = self._pluck(msg, leaf)
+                except rf.MissingIndexError:
+                    ref = None
+                got = (
+                    (str(values[j][i]) if leaf.label else float(values[j][i]))
+                    if valid[j][i]
+                    else None
+                )
+                same = ref == got or (
+                    isinstance(ref, float)
+                    and isinstance(got, float)
+                    and np.isnan(ref)
+                    and np.isnan(got)
+                )
+                if not same:
+                    raise _MismatchError(f"message {i}, field {leaf.resolved.text}: {got} vs {ref}")
+
+    # ------------------------------------------------------------------ columns
+
+    def finish(self) -> dict[str, Series]:
+        return finish(self.where, self.topic.name, self, self.decoder.source)
+
+
+def _seconds_to_ns(where: str, req: SignalRequest, secs: npt.NDArray[np.float64]) -> I64:
+    if not np.all(np.isfinite(secs)) or np.any(np.abs(secs) >= 9.2e9):
+        bad = secs[~(np.isfinite(secs) & (np.abs(secs) < 9.2e9))][0]
+        raise LogError(
+            f"{where}: {req.path}: time field {req.path.topic}.{req.time} holds {bad:.6g}, not a "
+            "number of seconds (nanoseconds or microseconds?): use a Time field (sec, "
+            "nanosec) or time = 'log'"
+        )
+    return np.rint(secs * 1e9).astype(np.int64)
+
+
+class Columns(Protocol):
+    """What `finish` needs of a topic read (TopicRead, or the JSON reader of MCAP)."""
+
+    @property
+    def notes(self) -> list[str]: ...
+    @property
+    def wants(self) -> list[Want]: ...
+    @property
+    def times(self) -> list[I64]: ...
+    @property
+    def values(self) -> list[list[npt.NDArray[Any]]]: ...
+    @property
+    def valid(self) -> list[list[B8]]: ...
+    @property
+    def decoded(self) -> list[B8]: ...
+    @property
+    def undecodable(self) -> int: ...
+
+
+def finish(where: str, name: str, tr: Columns, source: str) -> dict[str, Series]:
+    """The series of one topic's wants, with the policy of the module doc."""
+    times = np.concatenate(tr.times) if tr.times else np.zeros(0, dtype=np.int64)
+    decoded = np.concatenate(tr.decoded) if tr.decoded else np.zeros(0, dtype=np.bool_)
+    values = [np.concatenate(v) for v in tr.values]
+    valid = [np.concatenate(v) for v in tr.valid]
+    base_notes = list(tr.notes)
+    if not times.size:
+        raise LogError(f"{where}: topic {name} has no messages")
+    if tr.undecodable:
+        base_notes.append(
+            f"{name}: {plural(tr.undecodable, 'message')} could not be decoded ({source}): skipped"
+        )
+        if not decoded.any():
+            raise LogError(f"{where}: topic {name}: no message could be decoded ({source})")
+    out: dict[str, Series] = {}
+    for want in tr.wants:
+        req = want.request
+        notes = list(base_notes)
+        mask = decoded & valid[want.value]
+        for j in want.time:
+            mask &= valid[j]
+        missing = int((decoded & ~mask).sum())
+        if missing:
+            notes.append(
+                f"{plural(missing, 'message')} without {req.path} (array too short, or the "
+                "field missing): skipped"
+            )
+        if not mask.any():
+            raise LogError(
+                f"{where}: {req.path}: no message of {name} holds this field (its arrays are "
+                "too short, or the field is missing)"
+            )
+        if not want.time:
+            stamps = times[mask]
+        elif want.time_is_struct:
+            sec = values[want.time[0]][mask].astype(np.int64)
+            nsec = values[want.time[1]][mask].astype(np.int64)
+            stamps = sec * 10**9 + nsec
+        else:
+            stamps = _seconds_to_ns(where, req, values[want.time[0]][mask].astype(np.float64))
+        if want.time:
+            offset = np.median((stamps - times[mask]).astype(np.float64))
+            if abs(offset) > 1e8:  # 0.1 s
+                notes.append(
+                    f"time '{req.time}' runs {offset * 1e-9:+.3f} s (median) from the log times"
+                )
+        if stamps.size and int(stamps.min()) < EPOCH_NEAR_NS:
+            notes.append(
+                f"stamps start {fmt_ns(int(stamps.min()))} after the epoch: relative or "
+                "simulated time"
+            )
+        back = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
+        raw_vals = values[want.value][mask]
+        if back:
+            order = np.argsort(stamps, kind="stable")
+            stamps, raw_vals = stamps[order], raw_vals[order]
+            notes.append(
+                f"{name}: the time goes backwards {back} times in log order (concatenated runs "
+                "or restarts?): the samples were sorted by time"
+            )
+        dup = int(np.count_nonzero(np.diff(stamps) == 0)) if stamps.size > 1 else 0
+        if dup:
+            notes.append(f"{name}: {dup} messages repeat an earlier time stamp (kept)")
+        if req.kind == "label":
+            labels = np.asarray([str(v) for v in raw_vals], dtype=np.str_)
+            out[req.name] = Series(name, str(req.path), stamps, np.zeros(0), labels, notes)
+        else:
+            out[req.name] = Series(
+                name, str(req.path), stamps, raw_vals.astype(np.float64), None, notes
+            )
+    return out

@@ -1,0 +1,307 @@
+"""ROS 1 and CDR serialized messages, read by byte offset (the fast path of every reader).
+
+A field's byte offset depends only on the length prefixes (strings, sequences) before it, so
+the `Locator` walks one message, records the positions of those prefixes, and every message of
+the same length whose prefixes (and CDR header) hold the same values has the field at the same
+offset: `extract` then reads it from all of them at once with numpy. This is exact, not a guess;
+`ros.columns` also checks a few messages per class against the library's deserializer.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from rosbags.interfaces import Nodetype
+
+from slpv_cli.io.ros.fields import (
+    _MAX_DEPTH,
+    DTYPES,
+    EMPTY_MEMBER,
+    NUMERIC,
+    SIZES,
+    Fielddefs,
+    Resolved,
+    Step,
+    kind_of,
+)
+
+I64 = npt.NDArray[np.int64]
+B8 = npt.NDArray[np.bool_]
+Hit = tuple[int, str, int]  # (absolute offset, base type, byte count: strings only)
+
+
+class ShortArrayError(LookupError):
+    """The message's dynamic array is too short for the index (the `lens` so far explain why)."""
+
+
+class UnlocatableError(ValueError):
+    """The bytes do not follow the definition (or use a type the locator does not handle)."""
+
+
+@dataclass
+class _Cursor:
+    raw: bytes
+    base: int  # payload start (CDR: after the 4-byte encapsulation)
+    cdr: bool
+    u32: struct.Struct
+    pos: int = 0  # relative to base
+    lens: list[int] = field(default_factory=list)  # absolute positions of the u32 prefixes
+
+
+class Locator:
+    """Byte offsets of fields in ROS 1 or CDR serialized messages (see the module doc)."""
+
+    def __init__(self, fielddefs: Fielddefs, cdr: bool) -> None:
+        self.fielddefs = fielddefs
+        self.cdr = cdr
+
+    def locate(
+        self, typename: str, leaves: Sequence[Resolved], raw: bytes
+    ) -> tuple[list[Hit | None], list[int], str]:
+        """Per leaf (absolute offset, base type, string length), or None where the message is
+        too short for the leaf's index; the positions of the length prefixes they depend on;
+        the byte order."""
+        if self.cdr:
+            if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
+                raise UnlocatableError("not a CDR payload")
+            order = "<" if raw[1] == 1 else ">"
+            base = 4
+        else:
+            order, base = "<", 0
+        u32 = struct.Struct(order + "I")
+        out: list[Hit | None] = []
+        lens: set[int] = set()
+        for leaf in leaves:
+            if leaf.base not in NUMERIC and leaf.base != "string":
+                raise UnlocatableError("not a numeric or string leaf")
+            cur = _Cursor(raw, base, self.cdr, u32)
+            try:
+                pos, bname, nbytes = self._locate(cur, typename, list(leaf.steps), 0)
+            except ShortArrayError:
+                out.append(None)
+            except UnlocatableError:
+                raise
+            except Exception as err:  # struct.error, KeyError, … : bytes that do not fit
+                raise UnlocatableError(str(err)) from None
+            else:
+                if pos + SIZES.get(bname, nbytes) > len(raw):
+                    raise UnlocatableError("field beyond the end of the message")
+                out.append((pos, bname, nbytes))
+            lens.update(cur.lens)
+        return out, sorted(lens), order
+
+    # -- walking
+
+    def _align(self, cur: _Cursor, size: int) -> None:
+        if self.cdr and size > 1:
+            a = min(size, 8)
+            cur.pos = (cur.pos + a - 1) & -a
+
+    def _count(self, cur: _Cursor) -> int:
+        self._align(cur, 4)
+        at = cur.base + cur.pos
+        (n,) = cur.u32.unpack_from(cur.raw, at)
+        cur.lens.append(at)
+        cur.pos += 4
+        if cur.base + cur.pos > len(cur.raw) + 1:
+            raise UnlocatableError("past the end")
+        return int(n)
+
+    def _locate(self, cur: _Cursor, typename: str, steps: list[Step], depth: int) -> Hit:
+        if depth > _MAX_DEPTH:
+            raise UnlocatableError("too deep")
+        target = steps[0].name
+        for name, desc in self.fielddefs[typename][1]:
+            if name == target:
+                return self._into(cur, desc, steps[1:], depth)
+            if name == EMPTY_MEMBER and not self.cdr:
+                continue
+            self._skip(cur, desc, depth)
+        raise UnlocatableError(f"no field {target}")
+
+    def _into(self, cur: _Cursor, desc: Any, steps: list[Step], depth: int) -> Hit:
+        kind = kind_of(desc)
+        if kind == Nodetype.BASE:
+            bname = str(desc[1][0])
+            if bname == "string" and not steps:
+                n = self._count(cur)
+                n -= 1 if self.cdr else 0  # CDR strings end in a NUL
+                if n < 0:
+                    raise UnlocatableError("CDR string without its NUL")
+                return cur.base + cur.pos, bname, n
+            if steps or bname not in SIZES:
+                raise UnlocatableError("not a numeric leaf")
+            self._align(cur, SIZES[bname])
+            return cur.base + cur.pos, bname, 0
+        if kind == Nodetype.NAME:
+            return self._locate(cur, desc[1], steps, depth + 1)
+        sub, n = desc[1]
+        index = steps[0].index
+        if index is None:
+            raise UnlocatableError("array without index")
+        if kind == Nodetype.SEQUENCE:
+            n = self._count(cur)
+        if index >= n:
+            raise ShortArrayError(index)
+        self._skip_n(cur, sub, index, depth)
+        return self._into(cur, sub, steps[1:], depth + 1)
+
+    def _skip_n(self, cur: _Cursor, sub: Any, k: int, depth: int) -> None:
+        if not k:
+            return
+        if kind_of(sub) == Nodetype.BASE and sub[1][0] in SIZES:
+            size = SIZES[sub[1][0]]
+            self._align(cur, size)
+            cur.pos += k * size
+        else:
+            limit = len(cur.raw)
+            for _ in range(k):
+                self._skip(cur, sub, depth + 1)
+                if cur.base + cur.pos > limit:
+                    raise UnlocatableError("past the end")
+
+    def _skip(self, cur: _Cursor, desc: Any, depth: int) -> None:
+        if depth > _MAX_DEPTH:
+            raise UnlocatableError("too deep")
+        kind = kind_of(desc)
+        if kind == Nodetype.BASE:
+            bname = desc[1][0]
+            if bname == "string":
+                n = self._count(cur)
+                cur.pos += n
+                if cur.base + cur.pos > len(cur.raw):
+                    raise UnlocatableError("string past the end")
+            elif bname in SIZES:
+                self._align(cur, SIZES[bname])
+                cur.pos += SIZES[bname]
+            else:
+                raise UnlocatableError(f"cannot skip {bname}")
+        elif kind == Nodetype.NAME:
+            for name, sub in self.fielddefs[desc[1]][1]:
+                if name == EMPTY_MEMBER and not self.cdr:
+                    continue
+                self._skip(cur, sub, depth + 1)
+        elif kind == Nodetype.ARRAY:
+            sub, n = desc[1]
+            self._skip_n(cur, sub, n, depth)
+        else:
+            sub, _ = desc[1]
+            n = self._count(cur)
+            self._skip_n(cur, sub, n, depth)
+
+
+@dataclass
+class Extracted:
+    """Fast-path result for one block of messages: per leaf the values and where they are valid
+    (False: the dynamic array was too short); `done` marks the messages read by offset, the rest
+    must go through the deserializer; `samples` are message indices to cross-check."""
+
+    values: list[npt.NDArray[Any]]
+    valid: list[B8]
+    done: B8
+    samples: list[int]
+    classes: int
+
+
+def gather(buf: npt.NDArray[np.uint8], at: I64, size: int) -> npt.NDArray[np.uint8]:
+    """The `size` bytes at each of the positions `at`: an (n, size) array."""
+    n = at.size
+    if n > 1:
+        step = int(at[1] - at[0])
+        fits = step >= size and int(at[0]) + step * (n - 1) + size <= buf.size
+        if fits and np.all(np.diff(at) == step):  # equally spaced: a strided view, copied once
+            view = np.lib.stride_tricks.as_strided(
+                buf[int(at[0]) :], shape=(n, size), strides=(step, 1), writeable=False
+            )
+            return np.array(view)
+    out = np.empty((n, size), dtype=np.uint8)
+    for j in range(size):
+        out[:, j] = buf[at + j]
+    return out
+
+
+def extract(
+    buf: npt.NDArray[np.uint8],
+    starts: I64,
+    lengths: I64,
+    locate: Callable[[bytes], tuple[list[Hit | None], list[int], str]],
+    labels: Sequence[bool],
+    max_classes: int = 16,
+) -> Extracted:
+    """Read the leaves of every message in `buf` (messages at `starts`, `lengths`) by offset,
+    one class of identically laid-out messages at a time (float64 values; str for labels)."""
+    n = starts.size
+    n_leaves = len(labels)
+    values: list[npt.NDArray[Any]] = [
+        np.full(n, "", dtype=object) if lab else np.full(n, np.nan) for lab in labels
+    ]
+    valid = [np.zeros(n, dtype=np.bool_) for _ in range(n_leaves)]
+    done = np.zeros(n, dtype=np.bool_)
+    samples: list[int] = []
+    remaining = np.arange(n, dtype=np.int64)
+    classes = tries = 0
+    while remaining.size and classes < max_classes and tries < 2 * max_classes:
+        tries += 1
+        rep = int(remaining[0])
+        s, length = int(starts[rep]), int(lengths[rep])
+        raw = buf[s : s + length].tobytes()
+        try:
+            found, lens, order = locate(raw)
+        except UnlocatableError:
+            remaining = remaining[1:]  # the deserializer decides about this one
+            continue
+        members = remaining[lengths[remaining] == length]
+        m_starts = starts[members]
+        mask = np.ones(members.size, dtype=np.bool_)
+        checks = [(p, 4) for p in lens] + (
+            [(0, 2)] if order == ">" or raw[:2] == b"\x00\x01" else []
+        )
+        for p, width in checks:
+            for j in range(width):
+                mask &= buf[m_starts + p + j] == raw[p + j]
+        members, m_starts = members[mask], m_starts[mask]
+        cols = _columns(buf, m_starts, found, order)
+        if cols is not None:
+            for i, col in cols.items():
+                values[i][members] = col
+                valid[i][members] = True
+            done[members] = True
+            samples += sorted({int(members[0]), int(members[members.size // 2]), int(members[-1])})
+        if members.size == remaining.size:
+            remaining = remaining[:0]
+        else:
+            keep = np.ones(remaining.size, dtype=np.bool_)
+            keep[np.searchsorted(remaining, members)] = False
+            remaining = remaining[keep]
+        classes += 1
+    return Extracted(values, valid, done, samples, classes)
+
+
+def _columns(
+    buf: npt.NDArray[np.uint8], starts: I64, found: list[Hit | None], order: str
+) -> dict[int, npt.NDArray[Any]] | None:
+    """The located leaves of one class of messages (None: a string is not UTF-8, so the
+    deserializer decides about these messages)."""
+    out: dict[int, npt.NDArray[Any]] = {}
+    for i, hit in enumerate(found):
+        if hit is None:
+            continue
+        off, bname, nbytes = hit
+        if bname == "string":
+            if not nbytes:
+                out[i] = np.full(starts.size, "", dtype=object)
+                continue
+            raw = gather(buf, starts + off, nbytes).view(f"S{nbytes}").ravel()
+            try:
+                out[i] = np.char.decode(raw, "utf-8")
+            except UnicodeDecodeError:
+                return None
+            continue
+        data = gather(buf, starts + off, SIZES[bname]).view(order + DTYPES[bname]).ravel()
+        out[i] = (data != 0) if bname == "bool" else data
+    return out

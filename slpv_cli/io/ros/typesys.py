@@ -1,0 +1,211 @@
+"""Message definitions → rosbags typestores, for every reader.
+
+A topic is decoded with its log's own definition (ROS 1 connection header, ROS 2 sqlite
+``message_definitions``, MCAP schema: ``ros2msg``, ``ros2idl`` or a bundle of IDL files), else
+(none, or one that does not decode the first message or, ROS 1, does not match its md5) the
+default typestore (ROS 1: ROS1_NOETIC, ROS 2: ROS2_FOXY, then LATEST); `Types.choose` says
+which one and why in a note.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from slpv_cli.io.ros.fields import Fielddefs, short_list
+
+IDL_SEPARATOR = "=" * 80 + "\n"
+
+
+def parse_definition(msg: bool, text: str, msgtype: str) -> dict[str, Any]:
+    """rosbags types of one definition: ``.msg`` text (with its dependencies, as rosbag2 and
+    ROS 1 write them) or IDL (one file, or rosbag2's bundle of ``IDL: name`` sections)."""
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+    if msg:
+        return dict(get_types_from_msg(text, msgtype))
+    if not text.startswith(f"{IDL_SEPARATOR}IDL: "):
+        return dict(get_types_from_idl(text))
+    typs: dict[str, Any] = {}
+    for part in text.split(IDL_SEPARATOR)[1:]:
+        typs.update(get_types_from_idl(part.split("\n", 1)[1]))
+    return typs
+
+
+@dataclass
+class Decoder:
+    """One topic's message type in one typestore."""
+
+    store: Any  # rosbags Typestore
+    msgtype: str
+    source: str
+    ros1: bool
+
+    def decode(self, raw: bytes | memoryview) -> object:
+        if self.ros1:
+            return self.store.deserialize_ros1(raw, self.msgtype)
+        return self.store.deserialize_cdr(raw, self.msgtype)
+
+    @property
+    def fielddefs(self) -> Fielddefs:
+        defs: Fielddefs = self.store.fielddefs
+        return defs
+
+
+@dataclass
+class Topic:
+    """A topic of the container (its connections merged)."""
+
+    name: str
+    msgtype: str
+    count: int
+    msgdef: Any = None  # rosbags MessageDefinition (the first non-empty one) or None
+    digest: str = ""
+    problem: str | None = None  # cannot be decoded at all (e.g. unknown serialization format)
+    notes: list[str] = field(default_factory=list)
+
+
+class Types:
+    """Typestores built from the bag's definitions, with the default typestore as fallback."""
+
+    def __init__(self, ros1: bool) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.ros1 = ros1
+        self._get = get_typestore
+        self._stores = Stores
+        self.default_name = "ROS1_NOETIC" if ros1 else "ROS2_FOXY"
+        self._default: Any = None
+        self._latest: Any = None
+        self._shared: Any = get_typestore(Stores.EMPTY)
+        self._embedded: dict[tuple[str, str], Any] = {}
+        self.defaulted: set[str] = set()  # topics without a definition of their own
+
+    def defaulted_note(self) -> str | None:
+        if not self.defaulted:
+            return None
+        return (
+            f"no message definitions in the bag for {short_list(sorted(self.defaulted), 6)}: "
+            f"decoded with the default {self.default_name} typestore"
+        )
+
+    @property
+    def default(self) -> Any:
+        if self._default is None:
+            self._default = self._get(
+                self._stores.ROS1_NOETIC if self.ros1 else self._stores.ROS2_FOXY
+            )
+        return self._default
+
+    @property
+    def latest(self) -> Any:
+        if self._latest is None:
+            self._latest = self._get(self._stores.LATEST)
+        return self._latest
+
+    def embedded(self, msgtype: str, msgdef: Any) -> Any:
+        """A typestore holding the bag's definition of `msgtype`, or an error string."""
+        key = (msgtype, msgdef.data)
+        if key not in self._embedded:
+            self._embedded[key] = self._build(msgtype, msgdef)
+        return self._embedded[key]
+
+    def _build(self, msgtype: str, msgdef: Any) -> Any:
+        from rosbags.interfaces import MessageDefinitionFormat
+
+        try:
+            typs = parse_definition(
+                msgdef.format == MessageDefinitionFormat.MSG, msgdef.data, msgtype
+            )
+        except Exception as err:  # rosbags parse errors of all kinds
+            first = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
+            return f"cannot parse the bag's definition ({type(err).__name__}: {first})"
+        if msgtype not in typs:
+            return f"the bag's definition does not define {msgtype}"
+        for store in (self._shared, None):
+            target = store if store is not None else self._get(self._stores.EMPTY)
+            try:
+                target.register(typs)
+                target.get_msgdef(msgtype)
+            except Exception as err:  # conflicting or incomplete definitions
+                if store is None:
+                    return f"the bag's definition is incomplete ({type(err).__name__}: {err})"
+                continue
+            return target
+        return "unreachable"  # pragma: no cover
+
+    def _usable(self, store: Any, msgtype: str) -> bool:
+        if msgtype not in store.fielddefs:
+            return False
+        try:
+            store.get_msgdef(msgtype)
+        except Exception:
+            return False
+        return True
+
+    def candidates(self, topic: Topic) -> tuple[list[Decoder], list[str], bool]:
+        """Decoders to try in order, why the bag's own definition is not usable (or suspect),
+        and whether the bag has a definition at all."""
+        out: list[Decoder] = []
+        why: list[str] = []
+        msgtype = topic.msgtype
+        emb: Any = None
+        has_def = topic.msgdef is not None and bool(topic.msgdef.data.strip())
+        if has_def:
+            emb = self.embedded(msgtype, topic.msgdef)
+            if isinstance(emb, str):
+                if "\n---" in topic.msgdef.data:
+                    emb += " (a service or action definition with '---' sections)"
+                why.append(emb)
+                emb = None
+        elif topic.msgdef is not None and self.ros1:
+            why.append("the bag's message definition is empty")
+        default: Any = self.default if self._usable(self.default, msgtype) else None
+        if default is None and not self.ros1 and self._usable(self.latest, msgtype):
+            default = self.latest
+        dname = self.default_name if default is self._default else "ROS2 LATEST"
+        emb_dec = Decoder(emb, msgtype, "the bag's definition", self.ros1) if emb else None
+        def_dec = (
+            Decoder(default, msgtype, f"the default {dname} definition", self.ros1)
+            if default is not None
+            else None
+        )
+        if emb_dec and self.ros1 and topic.digest and ros1_md5(emb, msgtype) != topic.digest:
+            why.append(f"the bag's definition does not match its md5 {topic.digest}")
+            if def_dec is not None and ros1_md5(default, msgtype) == topic.digest:
+                emb_dec, def_dec = def_dec, emb_dec
+        if emb_dec is not None:
+            out.append(emb_dec)
+        if def_dec is not None:
+            out.append(def_dec)
+        elif default is None and emb_dec is None:
+            why.append(f"the default {self.default_name} typestore does not know {msgtype}")
+        return out, why, has_def
+
+    def choose(self, topic: Topic, first: bytes | None) -> tuple[Decoder | None, str | None]:
+        """The first candidate that decodes the topic's first message (without a message: the
+        first candidate), with a note when the bag's own definition was not usable."""
+        cands, why, has_def = self.candidates(topic)
+        for dec in cands:
+            if first is not None:
+                try:
+                    dec.decode(first)
+                except Exception as err:
+                    msg = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
+                    why.append(f"{dec.source} does not decode the first message ({msg})")
+                    continue
+            if why:
+                return dec, f"decoded with {dec.source} ({'; '.join(why)})"
+            if not has_def:
+                self.defaulted.add(topic.name)
+            return dec, None
+        if not why:
+            why.append(f"no definition of {topic.msgtype}")
+        return None, "cannot be decoded: " + "; ".join(why)
+
+
+def ros1_md5(store: Any, msgtype: str) -> str:
+    try:
+        return str(store.generate_msgdef(msgtype)[1])
+    except Exception:
+        return ""
