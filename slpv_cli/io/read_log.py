@@ -52,6 +52,8 @@ def detect_format(path: Path) -> str:
         raise LogError(
             f"{path}: a folder, but not a ROS 2 bag (no metadata.yaml, .db3 or .mcap inside)"
         )
+    if path.name == "metadata.yaml":  # the metadata of a ROS 2 bag: the bag is its folder
+        return "ros2bag"
     head = _head(path)
     if head.startswith(LFS_PREFIX):
         raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")

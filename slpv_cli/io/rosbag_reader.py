@@ -1220,14 +1220,16 @@ def inspect_bag(path: Path) -> LogInfo:
                 decoder, note = types.choose(tp, first)
                 if note:
                     notes.append(note)
-                if decoder is None:
-                    if count:
-                        problems.append(f"{name}: {note}")
-                else:
-                    if count:
-                        decodable += 1
+                if decoder is None and count:
+                    problems.append(f"{name}: {note}")
+                elif count:
+                    decodable += 1
+                # the fields of the definition a reader would use, decodable or not (the same
+                # list whatever way the log is opened: inspect_mcap decodes no payload)
+                listed_by = decoder or next(iter(types.candidates(tp)[0]), None)
+                if listed_by is not None:
                     try:
-                        listing = rf.numeric_fields(decoder.fielddefs, tp.msgtype, bag.ros1)
+                        listing = rf.numeric_fields(listed_by.fielddefs, tp.msgtype, bag.ros1)
                     except rf.PathError as err:
                         listing = ([], [], [])
                         notes.append(f"fields not listed ({err})")

@@ -1,0 +1,1 @@
+"""The ROS message layer shared by every message-log reader (see `columns`)."""
