@@ -4,7 +4,7 @@ same read through the library (rosbags for ROS 1 and ROS 2 sqlite3, mcap + rosba
 for the formats where slpv keeps a hand-written container path. Not a test.
 
     python bench/bench_readers.py [--hours 1.0] [--formats mcap,ros2mcap,ros2db3,ros1]
-                                  [--repeat 3] [--library] [--out DIR]
+                                  [--repeat 3] [--library] [--container] [--out DIR]
 
 Timings on a shared machine vary: compare figures of one run, or the best of several.
 """
@@ -95,14 +95,28 @@ def library_read(key: str, path: Path) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in vals.items()}
 
 
+def library_container(key: str, path: Path) -> dict[str, np.ndarray]:
+    """The container alone through rosbags (raw payloads, nothing decoded): what a
+    hand-written container path (ROS 1 index, sqlite3 aggregation) is measured against."""
+    from rosbags.highlevel import AnyReader
+
+    sizes: dict[str, list[int]] = {t[1:]: [] for t in TOPICS}
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic in TOPICS]
+        for conn, _, raw in reader.messages(connections=conns):
+            sizes[conn.topic[1:]].append(len(raw))
+    return {k: np.asarray(v) for k, v in sizes.items()}
+
+
 def best(fn: Callable[[], dict[str, np.ndarray]], repeat: int) -> tuple[float, int]:
-    got = fn()  # warm-up (numba cache, page cache)
+    """Best wall time of `repeat` runs after a warm-up (numba cache, page cache); with
+    repeat = 0 the one run is the figure."""
     times = []
-    for _ in range(repeat):
+    for _ in range(repeat + 1):
         t0 = time.perf_counter()
         got = fn()
         times.append(time.perf_counter() - t0)
-    return min(times), sum(v.size for v in got.values())
+    return min(times[1:] or times), sum(v.size for v in got.values())
 
 
 def main() -> None:
@@ -111,6 +125,9 @@ def main() -> None:
     ap.add_argument("--formats", default="mcap,ros2mcap,ros2db3,ros1")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--library", action="store_true", help="also time the library-only read")
+    ap.add_argument(
+        "--container", action="store_true", help="also time rosbags' container alone (bags)"
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out")
     args = ap.parse_args()
     formats = [f for f in args.formats.split(",") if f]
@@ -120,8 +137,11 @@ def main() -> None:
         wall, n = best(lambda key=key, path=path: slpv_read(key, path), args.repeat)
         print(f"{key:<9} slpv    {wall:7.2f} s  ({n / wall / 1e6:5.2f} M msg/s)", flush=True)
         if args.library:
-            wall, n = best(lambda key=key, path=path: library_read(key, path), 1)
+            wall, n = best(lambda key=key, path=path: library_read(key, path), 0)
             print(f"{key:<9} library {wall:7.2f} s  ({n / wall / 1e6:5.2f} M msg/s)", flush=True)
+        if args.container and key != "mcap":
+            wall, n = best(lambda key=key, path=path: library_container(key, path), 0)
+            print(f"{key:<9} rosbags container only {wall:7.2f} s", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,399 @@
+"""ROS 1 bags (v2.0; uncompressed, bz2 or lz4 chunks) as a container for the ROS layer.
+
+The bag's own index (connection, chunk-info and index-data records) is read with numpy, so counts
+and log times need no payload; chunks are decompressed once per read and message records are
+located by offset (their headers are checked against the index, vectorized), then handed to
+`ros.columns` as blocks. rosbags' reader yields message by message in Python: on the 1-hour log
+it takes 190 s for the container alone where this path reads the signals in 7 s
+(`bench/bench_readers.py --container`).
+"""
+
+from __future__ import annotations
+
+import bz2
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import LogError
+from slpv_cli.io.ros.columns import Block, plural
+from slpv_cli.io.ros.fields import short_list
+from slpv_cli.io.ros.locate import gather
+from slpv_cli.io.ros.typesys import Topic
+
+I64 = npt.NDArray[np.int64]
+U8 = npt.NDArray[np.uint8]
+# ROS 1 record ops
+_OP_MSGDATA, _OP_BAGHEADER, _OP_IDXDATA = 2, 3, 4
+_OP_CHUNK, _OP_CHUNK_INFO, _OP_CONNECTION = 5, 6, 7
+
+
+def _err(path: Path | str, msg: str) -> LogError:
+    return LogError(f"{path}: {msg}")
+
+
+def _u32(buf: U8, at: I64) -> npt.NDArray[np.uint32]:
+    return gather(buf, at, 4).view("<u4").ravel()
+
+
+def _parse_fields(hb: bytes) -> dict[str, tuple[int, int]]:
+    """ROS 1 record header → {name: (value start, value end)} within `hb`."""
+    out: dict[str, tuple[int, int]] = {}
+    pos = 0
+    while pos < len(hb):
+        if pos + 4 > len(hb):
+            raise ValueError("header field size cut short")
+        (size,) = struct.unpack_from("<I", hb, pos)
+        pos += 4
+        if pos + size > len(hb):
+            raise ValueError("header field longer than its header")
+        eq = hb.find(b"=", pos, pos + size)
+        if eq < 0:
+            raise ValueError("header field without '='")
+        out[hb[pos:eq].decode("latin-1")] = (eq + 1, pos + size)
+        pos += size
+    return out
+
+
+class _TruncatedError(EOFError):
+    pass
+
+
+class Ros1Bag:
+    """A ROS 1 bag v2.0, indexed: connections, chunk infos and per-chunk index data."""
+
+    fmt = "ros1bag"
+    ros1 = True
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.display = str(path)
+        self.notes: list[str] = []
+        self.common_notes: list[str] = []
+        self.details: dict[str, object] = {}
+        self.topics: dict[str, Topic] = {}
+        self.qos_differs: set[str] = set()  # (a ROS 2 notion)
+        self.size = path.stat().st_size
+        self.f = path.open("rb")
+        try:
+            self._read_index()
+        except LogError:
+            self.f.close()
+            raise
+        except _TruncatedError as err:
+            self.f.close()
+            raise _err(path, f"truncated ROS 1 bag ({err}); the file was cut short") from None
+        except (struct.error, ValueError, KeyError, IndexError, OSError) as err:
+            self.f.close()
+            raise _err(path, f"damaged ROS 1 bag ({type(err).__name__}: {err})") from None
+
+    def close(self) -> None:
+        self.f.close()
+
+    # -- records
+
+    def _read(self, n: int) -> bytes:
+        at = self.f.tell()
+        data = self.f.read(n)
+        if len(data) != n:
+            raise _TruncatedError(f"{n} bytes expected at byte {at}, {len(data)} left")
+        return data
+
+    def _record(self, expect: int | None) -> tuple[dict[str, bytes], int]:
+        """Read a record header; return its fields and the data length (data not read)."""
+        (hlen,) = struct.unpack("<I", self._read(4))
+        if hlen > self.size:
+            raise ValueError(f"record header of {hlen} bytes at byte {self.f.tell() - 4}")
+        hb = self._read(hlen)
+        fields = {k: hb[a:b] for k, (a, b) in _parse_fields(hb).items()}
+        (dlen,) = struct.unpack("<I", self._read(4))
+        op = fields.get("op", b"\xff")[:1]
+        if expect is not None and op != bytes([expect]):
+            raise ValueError(f"record op {op!r} where {expect} was expected")
+        return fields, dlen
+
+    def _read_index(self) -> None:
+        from rosbags.rosbag1.reader import normalize
+        from rosbags.typesys.msg import normalize_msgtype
+
+        magic = self.f.readline(64)
+        if not magic.startswith(b"#ROSBAG V2.0"):
+            if magic.startswith(b"#ROSBAG V"):
+                version = magic.decode("latin-1").strip().removeprefix("#ROSBAG ")
+                raise _err(self.path, f"ROS bag format {version} is not supported (only V2.0)")
+            raise _err(self.path, "not a ROS 1 bag (no '#ROSBAG V2.0' header)")
+        header, dlen = self._record(_OP_BAGHEADER)
+        if header.get("encryptor"):
+            raise _err(self.path, f"encrypted bag ({header['encryptor'].decode()}) not supported")
+        (index_pos,) = struct.unpack("<Q", header["index_pos"])
+        (conn_count,) = struct.unpack("<I", header["conn_count"])
+        (chunk_count,) = struct.unpack("<I", header["chunk_count"])
+        self.details = {"version": "2.0", "storage": "ros1bag", "files": 1}
+        if index_pos == 0:
+            raise _err(
+                self.path,
+                "the bag has no index (the recording was not closed cleanly?): "
+                "run `rosbag reindex` on a copy",
+            )
+        if index_pos > self.size or (index_pos == self.size and (conn_count or chunk_count)):
+            raise _err(
+                self.path,
+                f"truncated ROS 1 bag: its index should start at byte {index_pos} but the file "
+                f"has {self.size} bytes (run `rosbag reindex` on a copy)",
+            )
+        self.f.seek(index_pos)
+        conns: dict[int, dict[str, Any]] = {}
+        for _ in range(conn_count):
+            rec, dlen = self._record(_OP_CONNECTION)
+            body = self._read(dlen)
+            info = {k: body[a:b] for k, (a, b) in _parse_fields(body).items()}
+            (cid,) = struct.unpack("<I", rec["conn"])
+            conns[cid] = {
+                "topic": normalize(rec["topic"].decode()),
+                "type": normalize_msgtype(info["type"].decode()),
+                "md5": info.get("md5sum", b"").decode(),
+                "msgdef": info.get("message_definition", b"").decode(errors="replace"),
+            }
+        infos: list[tuple[int, dict[int, int]]] = []
+        for _ in range(chunk_count):
+            rec, dlen = self._record(_OP_CHUNK_INFO)
+            (chunk_pos,) = struct.unpack("<Q", rec["chunk_pos"])
+            body = self._read(dlen)
+            counts = dict(struct.iter_unpack("<II", body))
+            infos.append((chunk_pos, counts))
+        # chunks, each followed by its index data records
+        self.chunks: list[tuple[str, int, int, int]] = []  # compression, data pos, len, size
+        per_conn: dict[int, list[tuple[np.ndarray, int]]] = {cid: [] for cid in conns}
+        dtype = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("off", "<u4")])
+        compressions: set[str] = set()
+        for chunk_no, (chunk_pos, counts) in enumerate(infos):
+            if chunk_pos >= self.size:
+                raise _TruncatedError(f"chunk {chunk_no} at byte {chunk_pos} is past the end")
+            self.f.seek(chunk_pos)
+            rec, dlen = self._record(_OP_CHUNK)
+            compression = rec.get("compression", b"none").decode()
+            (usize,) = struct.unpack("<I", rec["size"])
+            data_pos = self.f.tell()
+            if data_pos + dlen > self.size:
+                raise _TruncatedError(f"chunk {chunk_no} ends past the end of the file")
+            self.chunks.append((compression, data_pos, dlen, usize))
+            compressions.add(compression)
+            self.f.seek(data_pos + dlen)
+            for _ in range(len(counts)):
+                rec, dlen = self._record(_OP_IDXDATA)
+                (cid,) = struct.unpack("<I", rec["conn"])
+                (count,) = struct.unpack("<I", rec["count"])
+                if dlen != 12 * count:
+                    raise ValueError(f"index data of connection {cid} has a wrong size")
+                entries = np.frombuffer(self._read(dlen), dtype=dtype)
+                per_conn.setdefault(cid, []).append((entries, chunk_no))
+        unknown = compressions - {"none", "bz2", "lz4"}
+        if unknown:
+            raise _err(self.path, f"chunk compression {sorted(unknown)} is not supported")
+        self.details.update(
+            {
+                "compression": ",".join(sorted(compressions)) if compressions else "none",
+                "chunks": len(self.chunks),
+                "connections": len(conns),
+            }
+        )
+        # per topic: index entries of all its connections
+        self._entries: dict[str, tuple[I64, npt.NDArray[np.int32], I64, I64]] = {}
+        by_topic: dict[str, list[int]] = {}
+        for cid, c in conns.items():
+            by_topic.setdefault(c["topic"], []).append(cid)
+        for topic, cids in sorted(by_topic.items()):
+            parts_t, parts_c, parts_o, parts_id = [], [], [], []
+            types: dict[str, int] = {}
+            for cid in cids:
+                n_conn = 0
+                for entries, chunk_no in per_conn.get(cid, []):
+                    parts_t.append(
+                        entries["sec"].astype(np.int64) * 10**9 + entries["nsec"].astype(np.int64)
+                    )
+                    parts_c.append(np.full(entries.size, chunk_no, dtype=np.int32))
+                    parts_o.append(entries["off"].astype(np.int64))
+                    parts_id.append(np.full(entries.size, cid, dtype=np.int64))
+                    n_conn += entries.size
+                types[conns[cid]["type"]] = types.get(conns[cid]["type"], 0) + n_conn
+            times = np.concatenate(parts_t) if parts_t else np.zeros(0, np.int64)
+            chunk_nos = np.concatenate(parts_c) if parts_c else np.zeros(0, np.int32)
+            offsets = np.concatenate(parts_o) if parts_o else np.zeros(0, np.int64)
+            ids = np.concatenate(parts_id) if parts_id else np.zeros(0, np.int64)
+            msgtype = max(types, key=lambda t: types[t])
+            if len(types) > 1:
+                keep = np.isin(ids, [c for c in cids if conns[c]["type"] == msgtype])
+            else:
+                keep = np.ones(ids.size, dtype=np.bool_)
+            notes: list[str] = []
+            if len(types) > 1:
+                others = ", ".join(t for t in types if t != msgtype)
+                notes.append(f"connections of other types ({others}) skipped")
+            order = np.argsort(times[keep], kind="stable")
+            self._entries[topic] = (
+                times[keep][order],
+                chunk_nos[keep][order],
+                offsets[keep][order],
+                ids[keep][order],
+            )
+            first = next(c for c in cids if conns[c]["type"] == msgtype)
+            with_def = [c for c in cids if conns[c]["type"] == msgtype and conns[c]["msgdef"]]
+            src = conns[with_def[0]] if with_def else conns[first]
+            from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+            self.topics[topic] = Topic(
+                topic,
+                msgtype,
+                int(order.size),
+                MessageDefinition(MessageDefinitionFormat.MSG, src["msgdef"]),
+                src["md5"],
+                notes=notes,
+            )
+        multi = [t for t, c in by_topic.items() if len(c) > 1]
+        for t in multi:
+            self.topics[t].notes.append(f"{len(by_topic[t])} connections, merged")
+        if multi:
+            self.notes.append(
+                f"{plural(len(multi), 'topic')} recorded over several connections, "
+                f"merged: {short_list(sorted(multi))}"
+            )
+
+    meta: dict[str, Any] | None = None
+
+    # -- data
+
+    def times(self, topic: str) -> I64:
+        return self._entries[topic][0]
+
+    def count_notes(self, name: str, count: int) -> list[str]:
+        return []
+
+    def qos_note(self, counts: dict[str, int]) -> str | None:
+        return None
+
+    def _chunk(self, chunk_no: int) -> bytes:
+        compression, pos, dlen, usize = self.chunks[chunk_no]
+        self.f.seek(pos)
+        data = self.f.read(dlen)
+        if len(data) != dlen:
+            raise _err(self.path, f"truncated ROS 1 bag: chunk {chunk_no} is cut short")
+        try:
+            if compression == "bz2":
+                data = bz2.decompress(data)
+            elif compression == "lz4":
+                from lz4.frame import decompress as lz4_decompress
+
+                data = lz4_decompress(data)
+        except (OSError, ValueError, RuntimeError) as err:
+            raise _err(self.path, f"chunk {chunk_no} does not decompress ({err})") from None
+        if len(data) != usize:
+            raise _err(self.path, f"chunk {chunk_no}: {len(data)} bytes where {usize} expected")
+        return bytes(data)
+
+    def _records(
+        self, data: bytes, offsets: I64, conn_ids: I64, times: I64, chunk_no: int
+    ) -> tuple[I64, I64]:
+        """Payload starts and lengths of the message records at `offsets` (vectorized, with
+        every header checked against the index; odd records one by one)."""
+        n = offsets.size
+        starts = np.zeros(n, dtype=np.int64)
+        lengths = np.zeros(n, dtype=np.int64)
+        todo = np.ones(n, dtype=np.bool_)
+        buf = np.frombuffer(data, dtype=np.uint8)
+        size = len(data)
+        inside = offsets + 4 <= size
+        hlen = np.zeros(n, dtype=np.int64)
+        hlen[inside] = _u32(buf, offsets[inside]).astype(np.int64)
+        for h in np.unique(hlen[inside]).tolist():
+            idx = np.flatnonzero(inside & (hlen == h))
+            o = offsets[idx]
+            ok = o + 8 + h <= size
+            idx, o = idx[ok], o[ok]
+            if not idx.size:
+                continue
+            rep = int(o[0])
+            hb = data[rep + 4 : rep + 4 + h]
+            try:
+                pos = _parse_fields(hb)
+            except ValueError:
+                continue
+            if set(pos) != {"op", "conn", "time"} or hb[pos["op"][0] : pos["op"][1]] != b"\x02":
+                continue
+            (c0, c1), (t0, t1) = pos["conn"], pos["time"]
+            if c1 - c0 != 4 or t1 - t0 != 8:
+                continue
+            const = np.ones(h, dtype=np.bool_)
+            const[c0:c1] = False
+            const[t0:t1] = False
+            cpos = np.flatnonzero(const)
+            good = np.ones(idx.size, dtype=np.bool_)
+            ref = np.frombuffer(hb, dtype=np.uint8)
+            for j in cpos.tolist():
+                good &= buf[o + 4 + j] == ref[j]
+            good &= _u32(buf, o + 4 + c0) == conn_ids[idx].astype(np.uint32)
+            t = times[idx]
+            good &= _u32(buf, o + 4 + t0) == (t // 10**9).astype(np.uint32)
+            good &= _u32(buf, o + 8 + t0) == (t % 10**9).astype(np.uint32)
+            dlen = _u32(buf, o + 4 + h).astype(np.int64)
+            good &= o + 8 + h + dlen <= size
+            idx, o, dlen = idx[good], o[good], dlen[good]
+            starts[idx] = o + 8 + h
+            lengths[idx] = dlen
+            todo[idx] = False
+        for i in np.flatnonzero(todo).tolist():
+            starts[i], lengths[i] = self._record_at(
+                data, int(offsets[i]), int(conn_ids[i]), chunk_no
+            )
+        return starts, lengths
+
+    def _record_at(self, data: bytes, pos: int, conn: int, chunk_no: int) -> tuple[int, int]:
+        """One message record (skipping connection records in front of it, as rosbag does)."""
+        try:
+            while True:
+                (hlen,) = struct.unpack_from("<I", data, pos)
+                fields = _parse_fields(data[pos + 4 : pos + 4 + hlen])
+                (dlen,) = struct.unpack_from("<I", data, pos + 4 + hlen)
+                a, b = fields["op"]
+                op = data[pos + 4 + a : pos + 4 + b]
+                if op == bytes([_OP_CONNECTION]):
+                    pos += 8 + hlen + dlen
+                    continue
+                if op != bytes([_OP_MSGDATA]):
+                    raise ValueError(f"record op {op!r} where a message was expected")
+                a, b = fields["conn"]
+                (cid,) = struct.unpack_from("<I", data, pos + 4 + a)
+                if cid != conn or pos + 8 + hlen + dlen > len(data):
+                    raise ValueError("message record does not match the index")
+                return pos + 8 + hlen, dlen
+        except (struct.error, ValueError, KeyError) as err:
+            raise _err(self.path, f"damaged chunk {chunk_no} ({err})") from None
+
+    def first_raw(self, topic: str) -> bytes | None:
+        times, chunk_nos, offsets, ids = self._entries[topic]
+        if not times.size:
+            return None
+        data = self._chunk(int(chunk_nos[0]))
+        s, n = self._record_at(data, int(offsets[0]), int(ids[0]), int(chunk_nos[0]))
+        return data[s : s + n]
+
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
+        """One pass over the chunks; per chunk one block per requested topic."""
+        per_chunk: dict[int, list[tuple[str, I64]]] = {}
+        for topic in topics:
+            chunk_nos = self._entries[topic][1]
+            order = np.argsort(chunk_nos, kind="stable")
+            bounds = np.flatnonzero(np.diff(chunk_nos[order])) + 1
+            for part in np.split(order, bounds):
+                if part.size:
+                    per_chunk.setdefault(int(chunk_nos[part[0]]), []).append((topic, part))
+        for chunk_no in sorted(per_chunk):
+            data = self._chunk(chunk_no)
+            for topic, sel in per_chunk[chunk_no]:
+                sel = np.sort(sel)
+                times, _, offsets, ids = self._entries[topic]
+                starts, lengths = self._records(data, offsets[sel], ids[sel], times[sel], chunk_no)
+                yield topic, Block(data, starts, lengths, times[sel])

@@ -1,0 +1,719 @@
+"""ROS 2 bag folders (metadata.yaml + .db3 / .mcap storage files, split bags, zstd file or
+message compression, old and new metadata versions), a folder of storage files without
+metadata.yaml, or a single .db3 / .mcap file, as a container for the ROS layer.
+
+The storage files are read *directly*, topic by topic: rosbags' folder reader matches
+metadata.yaml's QoS against the storage's and silently yields nothing when they differ. sqlite
+files: log times and payloads are aggregated inside SQLite (group_concat), not fetched row by
+row (rosbags' storage reader takes 54 s for the container alone on the 1-hour log, this path
+5 s for the signals: `bench/bench_readers.py --container`); they are read from a temporary copy
+(reading a .db3 in place can leave -shm/-wal files beside it; a non-empty -wal is applied to the
+copy). mcap files: the MCAP reader's container (`mcap_file.McapFile`). zstd-compressed files are
+decompressed into the temporary folder, zstd-compressed messages one by one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import sqlite3
+import tempfile
+from collections.abc import Iterator
+from operator import itemgetter
+from pathlib import Path, PurePath
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.errors import LogError
+from slpv_cli.io.mcap_file import CorruptError, McapFile
+from slpv_cli.io.messages import LFS_PREFIX as _LFS
+from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
+from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
+from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
+from slpv_cli.io.ros.columns import Block, block_from_payloads, plural
+from slpv_cli.io.ros.fields import short_list
+from slpv_cli.io.ros.typesys import Topic
+
+I64 = npt.NDArray[np.int64]
+
+
+def _err(path: Path | str, msg: str) -> LogError:
+    return LogError(f"{path}: {msg}")
+
+
+class _SqliteStorage:
+    """A rosbag2 sqlite3 storage file, opened read-only (``immutable=1``): its topics and
+    definitions (message counts would need a full scan and are left to the readers)."""
+
+    def __init__(self, path: Path) -> None:
+        import apsw
+        from rosbags.interfaces import (
+            Connection,
+            ConnectionExtRosbag2,
+            MessageDefinition,
+            MessageDefinitionFormat,
+        )
+        from rosbags.rosbag2.metadata import parse_qos
+
+        self.path = path
+        self.first_from: dict[int, int] = {}  # connection → a rowid at or before its first message
+        self.dbconn: Any = apsw.Connection(
+            f"file:{path}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI
+        )
+        try:
+            tables = {
+                r[0]
+                for r in self.dbconn.execute("SELECT name FROM sqlite_master WHERE type='table'")
+            }
+            if not {"messages", "topics"} <= tables:
+                raise ValueError("the database has no 'messages' and 'topics' tables")
+            cols = {r[1] for r in self.dbconn.execute("PRAGMA table_info(topics)")}
+            select = ["id", "name", "type", "serialization_format"]
+            select.append("offered_qos_profiles" if "offered_qos_profiles" in cols else "''")
+            select.append("type_description_hash" if "type_description_hash" in cols else "''")
+            defs: dict[str, Any] = {}
+            if "message_definitions" in tables:
+                fmts = {
+                    "ros2msg": MessageDefinitionFormat.MSG,
+                    "ros2idl": MessageDefinitionFormat.IDL,
+                }
+                for name, enc, text, _ in self.dbconn.execute(
+                    "SELECT topic_type, encoding, encoded_message_definition, "
+                    "type_description_hash FROM message_definitions ORDER BY id"
+                ):
+                    if enc in fmts and name not in defs:
+                        defs[name] = MessageDefinition(fmts[enc], text or "")
+            none = MessageDefinition(MessageDefinitionFormat.NONE, "")
+            self.connections = [
+                Connection(
+                    int(cid),
+                    str(name),
+                    str(typ),
+                    defs.get(str(typ), none),
+                    str(digest or ""),
+                    -1,
+                    ConnectionExtRosbag2(str(fmt), parse_qos(qos or [])),
+                    self,
+                )
+                for cid, name, typ, fmt, qos, digest in self.dbconn.execute(
+                    f"SELECT {', '.join(select)} FROM topics ORDER BY id"
+                )
+            ]
+        except BaseException:
+            self.dbconn.close()
+            raise
+
+    def close(self) -> None:
+        self.dbconn.close()
+
+    def _next_id(self, a: int) -> int:
+        """The first message id ≥ `a` (ids need not be dense: a damaged or edited table can
+        hold a huge one, and stepping through the empty range would take forever)."""
+        row = self.dbconn.execute("SELECT min(id) FROM messages WHERE id >= ?", (a,)).fetchone()
+        return a if row[0] is None else max(a, int(row[0]))
+
+    def fetch(self, ids: list[int], data: bool = True) -> Block:
+        """Log times (and payloads) of the messages of connections `ids`, in rowid order.
+
+        The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
+        columns of one aggregate step come from the same row, so they stay aligned) in rowid
+        ranges that keep every aggregate below SQLite's length limit: ~3x faster than
+        fetching millions of rows into Python. Checked against the lengths; on any doubt the
+        rows are fetched one by one."""
+        import apsw
+
+        lo, hi = self.dbconn.execute("SELECT min(id), max(id) FROM messages").fetchone()
+        empty = Block(b"", np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        if lo is None or not ids:
+            return empty
+        where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
+        (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
+        if encoding != "UTF-8":
+            return self._fetch_rows(where, data)
+        cols = "group_concat(timestamp, ','), count(*)"
+        inner = "timestamp"
+        if data:
+            cols += ", group_concat(length(data), ','), CAST(group_concat(data, x'') AS BLOB)"
+            inner += ", data"
+        query = (
+            f"SELECT {cols} FROM (SELECT {inner} FROM messages WHERE {where} "
+            "AND id >= ? AND id < ? ORDER BY id)"
+        )
+        times: list[I64] = []
+        lengths: list[I64] = []
+        blobs: list[bytes] = []
+        step = 1 << 20
+        a = int(lo)
+        while a <= int(hi):
+            b = min(a + step, int(hi) + 1)
+            try:
+                row = self.dbconn.execute(query, (a, b)).fetchone()
+            except apsw.TooBigError:
+                if step == 1:
+                    raise
+                step = max(1, step // 16)
+                continue
+            a = b
+            if not row[1]:
+                a = self._next_id(a)
+                continue
+            ts = np.fromstring(row[0], dtype=np.int64, sep=",")
+            if ts.size != row[1]:
+                return self._fetch_rows(where, data)
+            times.append(ts)
+            if data:
+                ln = np.fromstring(row[2], dtype=np.int64, sep=",")
+                blob = row[3] or b""
+                if ln.size != row[1] or int(ln.sum()) != len(blob):
+                    return self._fetch_rows(where, data)
+                lengths.append(ln)
+                blobs.append(blob)
+        if not times:
+            return empty
+        t = np.concatenate(times)
+        if not data:
+            return Block(b"", np.zeros(t.size, np.int64), np.zeros(t.size, np.int64), t)
+        ln = np.concatenate(lengths)
+        starts = np.zeros(ln.size, dtype=np.int64)
+        if ln.size > 1:
+            np.cumsum(ln[:-1], out=starts[1:])
+        return Block(b"".join(blobs), starts, ln, t)
+
+    def scan_times(self) -> dict[int, I64]:
+        """Log times of every connection in one pass over the table (rowid order); remembers
+        the rowid range where each connection's first message is."""
+        import apsw
+
+        lo, hi = self.dbconn.execute("SELECT min(id), max(id) FROM messages").fetchone()
+        if lo is None:
+            return {}
+        query = (
+            "SELECT group_concat(topic_id, ','), group_concat(timestamp, ','), count(*) FROM "
+            "(SELECT topic_id, timestamp FROM messages WHERE id >= ? AND id < ? ORDER BY id)"
+        )
+        ids: list[I64] = []
+        times: list[I64] = []
+        step = 1 << 20
+        a = int(lo)
+        while a <= int(hi):
+            b = min(a + step, int(hi) + 1)
+            try:
+                row = self.dbconn.execute(query, (a, b)).fetchone()
+            except apsw.TooBigError:  # pragma: no cover - 20 bytes a row
+                step = max(1, step // 16)
+                continue
+            if row[2]:
+                tid = np.fromstring(row[0], dtype=np.int64, sep=",")
+                ts = np.fromstring(row[1], dtype=np.int64, sep=",")
+                if tid.size != row[2] or ts.size != row[2]:
+                    raise ValueError("unexpected timestamps in the messages table")
+                present = (
+                    np.flatnonzero(np.bincount(tid))
+                    if tid.min() >= 0 and tid.max() < 1 << 20
+                    else np.unique(tid)
+                )
+                for cid in present.tolist():
+                    self.first_from.setdefault(int(cid), a)
+                ids.append(tid)
+                times.append(ts)
+                a = b
+            else:
+                a = self._next_id(b)
+        all_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
+        all_ts = np.concatenate(times) if times else np.zeros(0, np.int64)
+        out: dict[int, I64] = {}
+        if len(self.first_from) <= 16:
+            for cid in self.first_from:
+                out[cid] = all_ts[all_ids == cid]
+            return out
+        order = np.argsort(all_ids, kind="stable")
+        ids_sorted = all_ids[order]
+        for cid in self.first_from:
+            a0, b0 = np.searchsorted(ids_sorted, [cid, cid + 1])
+            out[cid] = all_ts[order[a0:b0]]
+        return out
+
+    def _fetch_rows(self, where: str, data: bool) -> Block:
+        rows = self.dbconn.execute(
+            f"SELECT timestamp{', data' if data else ''} FROM messages WHERE {where} ORDER BY id"
+        ).fetchall()
+        ts = np.fromiter(map(itemgetter(0), rows), dtype=np.int64, count=len(rows))
+        if not data:
+            return Block(b"", np.zeros(ts.size, np.int64), np.zeros(ts.size, np.int64), ts)
+        return block_from_payloads(ts, [bytes(r[1]) for r in rows])
+
+
+class Ros2Bag:
+    """A ROS 2 bag folder (or loose storage files), read storage file by storage file."""
+
+    fmt = "ros2bag"
+    ros1 = False
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.display = str(path)
+        self.notes: list[str] = []
+        self.common_notes: list[str] = []
+        self.details: dict[str, object] = {}
+        self.topics: dict[str, Topic] = {}
+        self.storages: list[Any] = []  # _SqliteStorage / rosbags McapReader
+        self.kinds: list[str] = []
+        self.origins: list[Path] = []  # the user's file of each storage
+        self.meta: dict[str, Any] | None = None
+        self.meta_counts: dict[str, int] = {}
+        self.qos_differs: set[str] = set()
+        self._tmp = tempfile.TemporaryDirectory(prefix="slpv-ros2bag-")
+        self._conns: dict[str, list[tuple[int, Any]]] = {}  # topic → (storage no, connection)
+        self._times: dict[str, I64] | None = None
+        self._zstd: Any = None
+        try:
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        for storage in self.storages:
+            with contextlib.suppress(Exception):
+                storage.close()
+        self.storages = []
+        self._tmp.cleanup()
+
+    def _clean(self, text: str) -> str:
+        """rosbags' messages name our temporary copies: name the user's path instead."""
+        return text.replace(self._tmp.name, str(self.path))
+
+    # -- opening
+
+    def _metadata(self, meta: Path) -> dict[str, Any]:
+        from ruamel.yaml import YAML
+        from ruamel.yaml.error import YAMLError
+
+        try:
+            text = meta.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise _err(meta, f"cannot read metadata.yaml ({err})") from None
+        if text.startswith(_LFS.decode()):
+            raise _err(meta, "is a Git LFS pointer, not the metadata (run `git lfs pull`)")
+        try:
+            doc = YAML(typ="safe").load(text)
+        except YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+            raise _err(meta, f"metadata.yaml is not valid YAML: {problem}{where}") from None
+        info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+        if not isinstance(info, dict):
+            raise _err(meta, "metadata.yaml has no 'rosbag2_bagfile_information'")
+        return info
+
+    def _open(self) -> None:
+        path = self.path
+        info: dict[str, Any] | None = None
+        if path.is_dir():
+            meta = path / "metadata.yaml"
+            if meta.is_file():
+                info = self._metadata(meta)
+                rel = info.get("relative_file_paths") or []
+                if not isinstance(rel, list) or not rel:
+                    raise _err(meta, "metadata.yaml lists no storage files (relative_file_paths)")
+                files = []
+                missing = []
+                for item in rel:
+                    # old metadata prefixes the folder name ("bag/bag_0.db3")
+                    cands = [path / PurePath(str(item)).name, path / str(item)]
+                    hit = next((c for c in cands if c.is_file()), None)
+                    if hit is None:
+                        missing.append(str(item))
+                    else:
+                        files.append(hit)
+                if missing:
+                    raise _err(path, f"storage files of metadata.yaml are missing: {missing}")
+            else:
+                files = sorted(
+                    p
+                    for p in path.iterdir()
+                    if p.is_file() and p.name.endswith((".db3", ".mcap", ".db3.zstd", ".mcap.zstd"))
+                )
+                if not files:
+                    raise _err(
+                        path,
+                        "not a ROS 2 bag: no metadata.yaml and no .db3/.mcap storage files",
+                    )
+                self.common_notes.append(
+                    f"no metadata.yaml: read the {plural(len(files), 'storage file')} directly"
+                )
+        else:
+            files = [path]
+        mode = str((info or {}).get("compression_mode") or "").lower()
+        fmt = str((info or {}).get("compression_format") or "").lower()
+        if mode in ("file", "message") and fmt != "zstd":
+            raise _err(path, f"compression format {fmt!r} is not supported (only zstd)")
+        for i, file in enumerate(files):
+            self._open_storage(file, i, mode == "file")
+        self.meta = info
+        self._collect(info)
+        self.notes = self.common_notes + self.notes
+        version = (info or {}).get("version")
+        self.details = {
+            "version": version,
+            "storage": ",".join(sorted(set(self.kinds))),
+            "compression": f"zstd ({mode})" if mode in ("file", "message") else "none",
+            "connections": sum(len(s.connections) for s in self.storages),
+            "files": len(self.storages),
+        }
+        if info and info.get("ros_distro"):
+            self.details["ros_distro"] = info.get("ros_distro")
+        if isinstance(version, int) and version > 9:
+            self.notes.append(f"metadata version {version} is newer than known (9): read anyway")
+
+    def _open_storage(self, file: Path, i: int, file_compressed: bool) -> None:
+        try:
+            with file.open("rb") as fh:
+                head = fh.read(64)
+        except OSError as err:
+            raise _err(file, f"cannot read ({err.strerror or err})") from None
+        if not head:
+            raise _err(file, "the storage file is empty (0 bytes)")
+        if head.startswith(_LFS):
+            raise _err(file, "is a Git LFS pointer, not the data (run `git lfs pull`)")
+        work = Path(self._tmp.name) / f"{i:03d}"
+        work.mkdir()
+        src = file
+        if head.startswith(_ZSTD_MAGIC) or file_compressed or file.suffix == ".zstd":
+            src = work / "storage"
+            self._decompress_file(file, src)
+            with src.open("rb") as fh:
+                head = fh.read(64)
+        reader: Any
+        try:
+            if head.startswith(_SQLITE_MAGIC):
+                kind = "sqlite3"
+                if src == file:  # never open the user's .db3 itself: -shm/-wal would appear
+                    src = work / "storage"
+                    shutil.copyfile(file, src)
+                    wal = file.with_name(file.name + "-wal")
+                    if wal.is_file() and wal.stat().st_size > 0:
+                        shutil.copyfile(wal, src.with_name(src.name + "-wal"))
+                        self._checkpoint(src)
+                        self.common_notes.append(
+                            f"{wal.name}: its write-ahead log was applied to a temporary copy"
+                        )
+                reader = _SqliteStorage(src)
+            elif head.startswith(_MCAP_MAGIC):
+                kind = "mcap"
+                reader = _McapStorage(src)
+            else:
+                raise _err(file, "not a ROS 2 storage file (neither sqlite3 nor MCAP)")
+        except LogError as err:
+            raise LogError(self._clean(str(err))) from err
+        except Exception as err:
+            msg = self._clean(str(err)) or type(err).__name__
+            if "end magic" in msg or "Truncated" in msg:
+                msg += " (the file is truncated, or its recording was not finished)"
+            raise _err(file, f"cannot open the storage file: {msg}") from None
+        self.storages.append(reader)
+        self.kinds.append(kind)
+        self.origins.append(file)
+
+    def _decompress_file(self, file: Path, out: Path) -> None:
+        import zstandard
+
+        try:
+            with file.open("rb") as fin, out.open("wb") as fout:
+                zstandard.ZstdDecompressor().copy_stream(fin, fout)
+        except zstandard.ZstdError as err:
+            raise _err(file, f"is not a valid zstd-compressed file ({err})") from None
+
+    @staticmethod
+    def _checkpoint(db: Path) -> None:
+        with contextlib.suppress(sqlite3.Error):
+            conn = sqlite3.connect(str(db))
+            try:
+                conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            finally:
+                conn.close()
+
+    def _collect(self, info: dict[str, Any] | None) -> None:
+        from rosbags.rosbag2.metadata import parse_qos
+
+        meta_topics: dict[str, dict[str, Any]] = {}
+        for item in (info or {}).get("topics_with_message_count") or []:
+            tm = item.get("topic_metadata") if isinstance(item, dict) else None
+            if isinstance(tm, dict) and "name" in tm:
+                meta_topics[str(tm["name"])] = tm
+                with contextlib.suppress(TypeError, ValueError):
+                    self.meta_counts[str(tm["name"])] = int(item.get("message_count"))
+        for s_no, storage in enumerate(self.storages):
+            for conn in storage.connections:
+                self._conns.setdefault(conn.topic, []).append((s_no, conn))
+        for name, conns in sorted(self._conns.items()):
+            types: dict[str, tuple[int, int]] = {}
+            for _, c in conns:
+                n, k = types.get(c.msgtype, (0, 0))
+                types[c.msgtype] = (n + max(int(c.msgcount), 0), k + 1)
+            msgtype = max(types, key=lambda t: types[t])
+            notes: list[str] = []
+            if len(types) > 1:
+                others = ", ".join(t for t in types if t != msgtype)
+                notes.append(f"connections of other types ({others}) skipped")
+            conns[:] = [(s, c) for s, c in conns if c.msgtype == msgtype]
+            known = all(int(c.msgcount) >= 0 for _, c in conns)
+            count = sum(int(c.msgcount) for _, c in conns) if known else -1
+            msgdef = next((c.msgdef for _, c in conns if c.msgdef.data.strip()), None)
+            fmts = {c.ext.serialization_format for _, c in conns}
+            mt = meta_topics.get(name)
+            if mt is not None:
+                fmts.add(str(mt.get("serialization_format", "cdr")))
+                try:
+                    meta_qos = parse_qos(mt.get("offered_qos_profiles") or [])
+                except Exception:
+                    meta_qos = None
+                if meta_qos is not None and any(
+                    c.ext.offered_qos_profiles != meta_qos for _, c in conns
+                ):
+                    self.qos_differs.add(name)
+            bad = sorted(f for f in fmts if f != "cdr")
+            problem = (
+                f"serialization format {', '.join(repr(b) for b in bad)} is not supported "
+                "(only 'cdr')"
+                if bad
+                else None
+            )
+            self.topics[name] = Topic(name, msgtype, count, msgdef, "", problem, notes)
+        for name, mt in meta_topics.items():
+            if name not in self.topics:
+                self.topics[name] = Topic(name, str(mt.get("type", "?")), 0, None)
+
+    def count_notes(self, name: str, count: int) -> list[str]:
+        """Notes on a topic once its message count is known."""
+        notes = []
+        meta = self.meta_counts.get(name)
+        if meta is not None and meta != count:
+            notes.append(f"metadata.yaml counts {meta} messages, the storage files hold {count}")
+        return notes
+
+    def qos_note(self, counts: dict[str, int]) -> str | None:
+        hit = sorted(t for t in self.qos_differs if counts.get(t, 0) > 0)
+        if not hit:
+            return None
+        return (
+            f"metadata.yaml's QoS profiles differ from the storage files' for {short_list(hit)}: "
+            "rosbags' AnyReader returns no messages for such topics; the storage files were "
+            "read directly"
+        )
+
+    # -- data
+
+    def _decompressor(self) -> Any:
+        if self._zstd is None:
+            import zstandard
+
+            self._zstd = zstandard.ZstdDecompressor()
+        return self._zstd
+
+    def _payload(self, data: bytes) -> bytes:
+        """A message blob, zstd-decompressed when it is a zstd frame (message compression;
+        a CDR payload always starts with 0x00)."""
+        if data[:4] != _ZSTD_MAGIC:
+            return bytes(data)
+        import zstandard
+
+        try:
+            out: bytes = self._decompressor().decompress(data)
+        except zstandard.ZstdError:
+            try:
+                out = self._decompressor().decompressobj().decompress(data)
+            except zstandard.ZstdError as err:
+                raise _err(self.display, f"a message does not decompress ({err})") from None
+        return out
+
+    def _payloads(self, datas: list[bytes]) -> list[bytes]:
+        if not datas or (datas[0][:4] != _ZSTD_MAGIC and datas[-1][:4] != _ZSTD_MAGIC):
+            return datas
+        return [self._payload(d) for d in datas]
+
+    def _all_times(self) -> dict[str, I64]:
+        if self._times is not None:
+            return self._times
+        parts: dict[str, list[I64]] = {name: [] for name in self.topics}
+        for s_no, (storage, kind) in enumerate(zip(self.storages, self.kinds, strict=True)):
+            by_id = {
+                c.id: name for name, conns in self._conns.items() for s, c in conns if s == s_no
+            }
+            if kind == "sqlite3":
+                try:
+                    per_conn = storage.scan_times()
+                except Exception as err:
+                    msg = self._clean(str(err)) or type(err).__name__
+                    raise _err(
+                        self.origins[s_no], f"cannot read the sqlite3 storage: {msg}"
+                    ) from None
+                for cid, name in by_id.items():
+                    if cid in per_conn:
+                        parts[name].append(per_conn[cid])
+            else:
+                for name, arr in self._mcap_times(storage, by_id).items():
+                    parts[name].append(arr)
+        self._times = {
+            name: np.concatenate(p) if p else np.zeros(0, dtype=np.int64)
+            for name, p in parts.items()
+        }
+        return self._times
+
+    @staticmethod
+    def _mcap_times(storage: _McapStorage, by_id: dict[int, str]) -> dict[str, I64]:
+        out: dict[str, list[I64]] = {}
+        for cid, arr in storage.times(set(by_id)).items():
+            out.setdefault(by_id[cid], []).append(arr)
+        return {k: np.concatenate(v) for k, v in out.items()}
+
+    def times(self, topic: str) -> I64:
+        return self._all_times()[topic]
+
+    def first_raw(self, topic: str) -> bytes | None:
+        try:
+            return self._first_raw(topic)
+        except LogError:
+            raise
+        except Exception as err:
+            msg = self._clean(str(err)) or type(err).__name__
+            raise _err(self.display, f"cannot read the storage ({msg})") from None
+
+    def _first_raw(self, topic: str) -> bytes | None:
+        for s_no, storage in enumerate(self.storages):
+            conns = [c for s, c in self._conns.get(topic, []) if s == s_no and c.msgcount != 0]
+            if not conns:
+                continue
+            if self.kinds[s_no] == "sqlite3":
+                if self._times is not None and not any(c.id in storage.first_from for c in conns):
+                    continue  # scanned: no message
+                ids = ",".join(str(int(c.id)) for c in conns)
+                start = min((storage.first_from.get(c.id, 0) for c in conns), default=0)
+                row = storage.dbconn.execute(
+                    f"SELECT data FROM messages WHERE topic_id IN ({ids}) AND id >= {int(start)} "
+                    "ORDER BY id LIMIT 1"
+                ).fetchone()
+                if row is not None:
+                    return self._payload(row[0])
+            else:
+                gen = storage.file.blocks([c.id for c in conns])
+                try:
+                    for _, block in gen:
+                        return self._payload(bytes(block.raw(0)))
+                finally:
+                    gen.close()
+        return None
+
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
+        """Per storage file, one block per requested topic (MCAP: per chunk)."""
+        for s_no, storage in enumerate(self.storages):
+            wanted = {
+                name: [c for s, c in self._conns.get(name, []) if s == s_no] for name in topics
+            }
+            wanted = {k: v for k, v in wanted.items() if v}
+            if not wanted:
+                continue
+            if self.kinds[s_no] == "sqlite3":
+                for name, conns in wanted.items():
+                    try:
+                        block = storage.fetch([int(c.id) for c in conns])
+                    except Exception as err:
+                        msg = self._clean(str(err)) or type(err).__name__
+                        raise _err(
+                            self.origins[s_no], f"cannot read the sqlite3 storage: {msg}"
+                        ) from None
+                    if not block.size:
+                        continue
+                    if block.size and (
+                        block.data[:4] == _ZSTD_MAGIC
+                        or bytes(block.raw(block.size - 1)[:4]) == _ZSTD_MAGIC
+                    ):
+                        datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
+                        block = block_from_payloads(block.times, datas)
+                    yield name, block
+            else:
+                try:
+                    yield from self._mcap_blocks(s_no, storage, wanted)
+                except LogError:
+                    raise
+                except Exception as err:
+                    msg = self._clean(str(err)) or type(err).__name__
+                    raise _err(self.origins[s_no], f"cannot read the MCAP storage: {msg}") from None
+
+    def _mcap_blocks(
+        self, s_no: int, storage: _McapStorage, wanted: dict[str, list[Any]]
+    ) -> Iterator[tuple[str, Block]]:
+        owner = {c.id: name for name, conns in wanted.items() for c in conns}
+        try:
+            for cid, block in storage.file.blocks(owner):
+                if block.size and (
+                    bytes(block.raw(0)[:4]) == _ZSTD_MAGIC
+                    or bytes(block.raw(block.size - 1)[:4]) == _ZSTD_MAGIC
+                ):
+                    datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
+                    block = block_from_payloads(block.times, datas)
+                yield owner[cid], block
+        except CorruptError as err:
+            raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
+
+
+class _McapStorage:
+    """A rosbag2 mcap storage file: `McapFile` (the MCAP reader's container) with the
+    connections rosbag2 describes in its channels (type, definition, QoS metadata)."""
+
+    def __init__(self, path: Path) -> None:
+        from rosbags.interfaces import (
+            Connection,
+            ConnectionExtRosbag2,
+            MessageDefinition,
+            MessageDefinitionFormat,
+        )
+        from rosbags.rosbag2.metadata import parse_qos
+
+        self.file = McapFile(path)
+        fmts = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
+        counts = self.file.stats.channel_message_counts if self.file.stats else None
+        self.connections = []
+        for cid, ch in sorted(self.file.channels.items()):
+            schema = self.file.schemas.get(ch.schema_id)
+            fmt = fmts.get(schema.encoding) if schema is not None else None
+            msgdef = MessageDefinition(
+                fmt or MessageDefinitionFormat.NONE,
+                schema.data.decode("utf-8", "replace") if fmt and schema is not None else "",
+            )
+            qos = parse_qos(ch.metadata.get("offered_qos_profiles", "") or [])
+            self.connections.append(
+                Connection(
+                    cid,
+                    ch.topic,
+                    schema.name if schema is not None else "",
+                    msgdef,
+                    "",
+                    -1 if counts is None else counts.get(cid, 0),
+                    ConnectionExtRosbag2(ch.message_encoding, qos),
+                    self,
+                )
+            )
+
+    def close(self) -> None:
+        self.file.close()
+
+    def times(self, ids: set[int]) -> dict[int, I64]:
+        """Log times of channels `ids`: the message index records (no chunk is decompressed),
+        else the whole file."""
+        f = self.file
+        parts: dict[int, list[I64]] = {}
+        if f.indexed and all(c.message_index_offsets for c in f.chunks):
+            for c in f.chunks:
+                for cid, off in c.message_index_offsets.items():
+                    got = f.message_index(off, cid) if cid in ids else None
+                    if got is not None:
+                        parts.setdefault(cid, []).append(got[0])
+        else:
+            for cid, block in f.blocks(ids if f.indexed else None):
+                if cid in ids:
+                    parts.setdefault(cid, []).append(block.times)
+        return {cid: np.concatenate(p) for cid, p in parts.items()}
