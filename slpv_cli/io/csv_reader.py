@@ -193,7 +193,7 @@ def _header(path: Path, source: str | bytes, dialect: Dialect) -> list[str]:
     except pl.exceptions.NoDataError:
         return []
     except _READ_ERRORS as err:
-        raise _cannot_read(path, err) from None
+        raise _cannot_read(path, err) from err
 
 
 def _drop_trailing_blank(df: pl.DataFrame) -> pl.DataFrame:
@@ -236,7 +236,7 @@ def _read(
     except pl.exceptions.NoDataError:
         return pl.DataFrame()
     except _READ_ERRORS as err:
-        raise _cannot_read(path, err) from None
+        raise _cannot_read(path, err) from err
     return _drop_trailing_blank(df)
 
 

@@ -163,7 +163,7 @@ class BatchWriter:
         try:
             fh = path.open("wb")
         except OSError as err:
-            raise OutputError(f"{path}: cannot write ({err.strerror})") from None
+            raise OutputError(f"{path}: cannot write ({err.strerror})") from err
         with fh:
             fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
             fh.write(schemas + channels)

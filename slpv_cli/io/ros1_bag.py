@@ -86,10 +86,10 @@ class Ros1Bag:
             raise
         except _TruncatedError as err:
             self.f.close()
-            raise _err(path, f"truncated ROS 1 bag ({err}); the file was cut short") from None
+            raise _err(path, f"truncated ROS 1 bag ({err}); the file was cut short") from err
         except (struct.error, ValueError, KeyError, IndexError, OSError) as err:
             self.f.close()
-            raise _err(path, f"damaged ROS 1 bag ({type(err).__name__}: {err})") from None
+            raise _err(path, f"damaged ROS 1 bag ({type(err).__name__}: {err})") from err
 
     def close(self) -> None:
         self.f.close()
@@ -289,7 +289,7 @@ class Ros1Bag:
 
                 data = lz4_decompress(data)
         except (OSError, ValueError, RuntimeError) as err:
-            raise _err(self.path, f"chunk {chunk_no} does not decompress ({err})") from None
+            raise _err(self.path, f"chunk {chunk_no} does not decompress ({err})") from err
         if len(data) != usize:
             raise _err(self.path, f"chunk {chunk_no}: {len(data)} bytes where {usize} expected")
         return bytes(data)
@@ -370,7 +370,7 @@ class Ros1Bag:
                     raise ValueError("message record does not match the index")
                 return pos + 8 + hlen, dlen
         except (struct.error, ValueError, KeyError) as err:
-            raise _err(self.path, f"damaged chunk {chunk_no} ({err})") from None
+            raise _err(self.path, f"damaged chunk {chunk_no} ({err})") from err
 
     def first_raw(self, topic: str) -> bytes | None:
         times, chunk_nos, offsets, ids = self._entries[topic]

@@ -114,38 +114,16 @@ class _SqliteStorage:
         row = self.dbconn.execute("SELECT min(id) FROM messages WHERE id >= ?", (a,)).fetchone()
         return a if row[0] is None else max(a, int(row[0]))
 
-    def fetch(self, ids: list[int], data: bool = True) -> Block:
-        """Log times (and payloads) of the messages of connections `ids`, in rowid order.
-
-        The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
-        columns of one aggregate step come from the same row, so they stay aligned) in rowid
-        ranges that keep every aggregate below SQLite's length limit: ~3x faster than
-        fetching millions of rows into Python. Checked against the lengths; on any doubt the
-        rows are fetched one by one."""
+    def _ranges(self, query: str) -> Iterator[tuple[int, Any]]:
+        """(range start, row) of an aggregate `query` (count(*) first) over rowid ranges
+        [a, b) small enough for SQLite's length limit (shrunk on TooBigError); ranges without
+        a row are skipped."""
         import apsw
 
         lo, hi = self.dbconn.execute("SELECT min(id), max(id) FROM messages").fetchone()
-        empty = Block(b"", np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
-        if lo is None or not ids:
-            return empty
-        where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
-        (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
-        if encoding != "UTF-8":
-            return self._fetch_rows(where, data)
-        cols = "group_concat(timestamp, ','), count(*)"
-        inner = "timestamp"
-        if data:
-            cols += ", group_concat(length(data), ','), CAST(group_concat(data, x'') AS BLOB)"
-            inner += ", data"
-        query = (
-            f"SELECT {cols} FROM (SELECT {inner} FROM messages WHERE {where} "
-            "AND id >= ? AND id < ? ORDER BY id)"
-        )
-        times: list[I64] = []
-        lengths: list[I64] = []
-        blobs: list[bytes] = []
-        step = 1 << 20
-        a = int(lo)
+        if lo is None:
+            return
+        step, a = 1 << 20, int(lo)
         while a <= int(hi):
             b = min(a + step, int(hi) + 1)
             try:
@@ -155,81 +133,82 @@ class _SqliteStorage:
                     raise
                 step = max(1, step // 16)
                 continue
-            a = b
-            if not row[1]:
-                a = self._next_id(a)
-                continue
-            ts = np.fromstring(row[0], dtype=np.int64, sep=",")
-            if ts.size != row[1]:
+            if row[0]:
+                yield a, row
+                a = b
+            else:
+                a = self._next_id(b)
+
+    def fetch(self, ids: list[int], data: bool = True) -> Block:
+        """Log times (and payloads) of the messages of connections `ids`, in rowid order.
+
+        The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
+        columns of one aggregate step come from the same row, so they stay aligned) in rowid
+        ranges that keep every aggregate below SQLite's length limit: ~3x faster than
+        fetching millions of rows into Python. Checked against the lengths; on any doubt the
+        rows are fetched one by one."""
+        where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
+        (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
+        if encoding != "UTF-8":
+            return self._fetch_rows(where, data)
+        cols = "count(*), group_concat(timestamp, ',')"
+        inner = "timestamp"
+        if data:
+            cols += ", group_concat(length(data), ','), CAST(group_concat(data, x'') AS BLOB)"
+            inner += ", data"
+        query = (
+            f"SELECT {cols} FROM (SELECT {inner} FROM messages WHERE {where} "
+            "AND id >= ? AND id < ? ORDER BY id)"
+        )
+        times: list[I64] = [np.zeros(0, np.int64)]
+        lengths: list[I64] = [np.zeros(0, np.int64)]
+        blobs: list[bytes] = []
+        for _, row in self._ranges(query) if ids else ():
+            ts = np.fromstring(row[1], dtype=np.int64, sep=",")
+            if ts.size != row[0]:
                 return self._fetch_rows(where, data)
             times.append(ts)
-            if data:
-                ln = np.fromstring(row[2], dtype=np.int64, sep=",")
-                blob = row[3] or b""
-                if ln.size != row[1] or int(ln.sum()) != len(blob):
-                    return self._fetch_rows(where, data)
-                lengths.append(ln)
-                blobs.append(blob)
-        if not times:
-            return empty
-        t = np.concatenate(times)
-        if not data:
-            return Block(b"", np.zeros(t.size, np.int64), np.zeros(t.size, np.int64), t)
+            ln = (
+                np.fromstring(row[2], dtype=np.int64, sep=",")
+                if data
+                else np.zeros(ts.size, np.int64)
+            )
+            blob = (row[3] or b"") if data else b""
+            if ln.size != row[0] or int(ln.sum()) != len(blob):
+                return self._fetch_rows(where, data)
+            lengths.append(ln)
+            blobs.append(blob)
         ln = np.concatenate(lengths)
         starts = np.zeros(ln.size, dtype=np.int64)
         if ln.size > 1:
             np.cumsum(ln[:-1], out=starts[1:])
-        return Block(b"".join(blobs), starts, ln, t)
+        return Block(b"".join(blobs), starts, ln, np.concatenate(times))
 
     def scan_times(self) -> dict[int, I64]:
         """Log times of every connection in one pass over the table (rowid order); remembers
         the rowid range where each connection's first message is."""
-        import apsw
-
-        lo, hi = self.dbconn.execute("SELECT min(id), max(id) FROM messages").fetchone()
-        if lo is None:
-            return {}
         query = (
-            "SELECT group_concat(topic_id, ','), group_concat(timestamp, ','), count(*) FROM "
+            "SELECT count(*), group_concat(topic_id, ','), group_concat(timestamp, ',') FROM "
             "(SELECT topic_id, timestamp FROM messages WHERE id >= ? AND id < ? ORDER BY id)"
         )
-        ids: list[I64] = []
-        times: list[I64] = []
-        step = 1 << 20
-        a = int(lo)
-        while a <= int(hi):
-            b = min(a + step, int(hi) + 1)
-            try:
-                row = self.dbconn.execute(query, (a, b)).fetchone()
-            except apsw.TooBigError:  # pragma: no cover - 20 bytes a row
-                step = max(1, step // 16)
-                continue
-            if row[2]:
-                tid = np.fromstring(row[0], dtype=np.int64, sep=",")
-                ts = np.fromstring(row[1], dtype=np.int64, sep=",")
-                if tid.size != row[2] or ts.size != row[2]:
-                    raise ValueError("unexpected timestamps in the messages table")
-                present = (
-                    np.flatnonzero(np.bincount(tid))
-                    if tid.min() >= 0 and tid.max() < 1 << 20
-                    else np.unique(tid)
-                )
-                for cid in present.tolist():
-                    self.first_from.setdefault(int(cid), a)
-                ids.append(tid)
-                times.append(ts)
-                a = b
-            else:
-                a = self._next_id(b)
-        all_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
-        all_ts = np.concatenate(times) if times else np.zeros(0, np.int64)
-        out: dict[int, I64] = {}
+        ids: list[I64] = [np.zeros(0, np.int64)]
+        times: list[I64] = [np.zeros(0, np.int64)]
+        for a, row in self._ranges(query):
+            tid = np.fromstring(row[1], dtype=np.int64, sep=",")
+            ts = np.fromstring(row[2], dtype=np.int64, sep=",")
+            if tid.size != row[0] or ts.size != row[0]:
+                raise ValueError("unexpected timestamps in the messages table")
+            small = tid.min() >= 0 and tid.max() < 1 << 20
+            for cid in (np.flatnonzero(np.bincount(tid)) if small else np.unique(tid)).tolist():
+                self.first_from.setdefault(int(cid), a)
+            ids.append(tid)
+            times.append(ts)
+        all_ids, all_ts = np.concatenate(ids), np.concatenate(times)
         if len(self.first_from) <= 16:
-            for cid in self.first_from:
-                out[cid] = all_ts[all_ids == cid]
-            return out
+            return {cid: all_ts[all_ids == cid] for cid in self.first_from}
         order = np.argsort(all_ids, kind="stable")
         ids_sorted = all_ids[order]
+        out: dict[int, I64] = {}
         for cid in self.first_from:
             a0, b0 = np.searchsorted(ids_sorted, [cid, cid + 1])
             out[cid] = all_ts[order[a0:b0]]
@@ -294,7 +273,7 @@ class Ros2Bag:
         try:
             text = meta.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as err:
-            raise _err(meta, f"cannot read metadata.yaml ({err})") from None
+            raise _err(meta, f"cannot read metadata.yaml ({err})") from err
         if text.startswith(_LFS.decode()):
             raise _err(meta, "is a Git LFS pointer, not the metadata (run `git lfs pull`)")
         try:
@@ -303,7 +282,7 @@ class Ros2Bag:
             mark = getattr(err, "problem_mark", None)
             where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
             problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-            raise _err(meta, f"metadata.yaml is not valid YAML: {problem}{where}") from None
+            raise _err(meta, f"metadata.yaml is not valid YAML: {problem}{where}") from err
         info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
         if not isinstance(info, dict):
             raise _err(meta, "metadata.yaml has no 'rosbag2_bagfile_information'")
@@ -374,7 +353,7 @@ class Ros2Bag:
             with file.open("rb") as fh:
                 head = fh.read(64)
         except OSError as err:
-            raise _err(file, f"cannot read ({err.strerror or err})") from None
+            raise _err(file, f"cannot read ({err.strerror or err})") from err
         if not head:
             raise _err(file, "the storage file is empty (0 bytes)")
         if head.startswith(_LFS):
@@ -413,7 +392,7 @@ class Ros2Bag:
             msg = self._clean(str(err)) or type(err).__name__
             if "end magic" in msg or "Truncated" in msg:
                 msg += " (the file is truncated, or its recording was not finished)"
-            raise _err(file, f"cannot open the storage file: {msg}") from None
+            raise _err(file, f"cannot open the storage file: {msg}") from err
         self.storages.append(reader)
         self.kinds.append(kind)
         self.origins.append(file)
@@ -425,7 +404,7 @@ class Ros2Bag:
             with file.open("rb") as fin, out.open("wb") as fout:
                 zstandard.ZstdDecompressor().copy_stream(fin, fout)
         except zstandard.ZstdError as err:
-            raise _err(file, f"is not a valid zstd-compressed file ({err})") from None
+            raise _err(file, f"is not a valid zstd-compressed file ({err})") from err
 
     @staticmethod
     def _checkpoint(db: Path) -> None:
@@ -527,7 +506,7 @@ class Ros2Bag:
             try:
                 out = self._decompressor().decompressobj().decompress(data)
             except zstandard.ZstdError as err:
-                raise _err(self.display, f"a message does not decompress ({err})") from None
+                raise _err(self.display, f"a message does not decompress ({err})") from err
         return out
 
     def _payloads(self, datas: list[bytes]) -> list[bytes]:
@@ -550,7 +529,7 @@ class Ros2Bag:
                     msg = self._clean(str(err)) or type(err).__name__
                     raise _err(
                         self.origins[s_no], f"cannot read the sqlite3 storage: {msg}"
-                    ) from None
+                    ) from err
                 for cid, name in by_id.items():
                     if cid in per_conn:
                         parts[name].append(per_conn[cid])
@@ -580,7 +559,7 @@ class Ros2Bag:
             raise
         except Exception as err:
             msg = self._clean(str(err)) or type(err).__name__
-            raise _err(self.display, f"cannot read the storage ({msg})") from None
+            raise _err(self.display, f"cannot read the storage ({msg})") from err
 
     def _first_raw(self, topic: str) -> bytes | None:
         for s_no, storage in enumerate(self.storages):
@@ -624,7 +603,7 @@ class Ros2Bag:
                         msg = self._clean(str(err)) or type(err).__name__
                         raise _err(
                             self.origins[s_no], f"cannot read the sqlite3 storage: {msg}"
-                        ) from None
+                        ) from err
                     if not block.size:
                         continue
                     if block.size and (
@@ -641,7 +620,7 @@ class Ros2Bag:
                     raise
                 except Exception as err:
                     msg = self._clean(str(err)) or type(err).__name__
-                    raise _err(self.origins[s_no], f"cannot read the MCAP storage: {msg}") from None
+                    raise _err(self.origins[s_no], f"cannot read the MCAP storage: {msg}") from err
 
     def _mcap_blocks(
         self, s_no: int, storage: _McapStorage, wanted: dict[str, list[Any]]

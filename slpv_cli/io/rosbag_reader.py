@@ -92,7 +92,7 @@ def _open(path: Path) -> Iterator[_Bag]:
             with path.open("rb") as fh:
                 head = fh.read(64)
         except OSError as err:
-            raise _err(path, f"cannot read ({err.strerror or err})") from None
+            raise _err(path, f"cannot read ({err.strerror or err})") from err
         if not head:
             raise _err(path, "the file is empty (0 bytes)")
         if head.startswith(_LFS):

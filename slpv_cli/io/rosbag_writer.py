@@ -142,7 +142,7 @@ def _replacing(target: Path) -> Iterator[Path]:
             tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
         )
     except OSError as err:
-        raise OutputError(f"{target}: cannot write here: {err.strerror or err}") from None
+        raise OutputError(f"{target}: cannot write here: {err.strerror or err}") from err
     try:
         yield folder / target.name
         new = folder / target.name
@@ -208,7 +208,7 @@ def write_ros2_bag(
                 streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=True)
                 _write_interleaved(writer, stamps, streams)
         except (WriterError, OSError) as err:
-            raise OutputError(f"{path}: cannot write the ROS 2 bag: {err}") from None
+            raise OutputError(f"{path}: cannot write the ROS 2 bag: {err}") from err
         if storage == "mcap" and labels is not None and xs is not None:
             # rosbag2's mcap plugin writes zstd chunks; rosbags' writer does not compress:
             # rewrite the same messages zstd-chunked (metadata.yaml stays true: same messages)
@@ -251,7 +251,7 @@ def write_ros1_bag(
                 streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=False)
                 _write_interleaved(writer, stamps, streams)
         except (WriterError, OSError) as err:
-            raise OutputError(f"{path}: cannot write the ROS 1 bag: {err}") from None
+            raise OutputError(f"{path}: cannot write the ROS 1 bag: {err}") from err
 
 
 def _streams(

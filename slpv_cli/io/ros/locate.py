@@ -87,7 +87,7 @@ class Locator:
             except UnlocatableError:
                 raise
             except Exception as err:  # struct.error, KeyError, … : bytes that do not fit
-                raise UnlocatableError(str(err)) from None
+                raise UnlocatableError(str(err)) from err
             else:
                 if pos + SIZES.get(bname, nbytes) > len(raw):
                     raise UnlocatableError("field beyond the end of the message")
