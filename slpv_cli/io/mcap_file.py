@@ -16,7 +16,7 @@ import io
 import os
 import re
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -238,7 +238,7 @@ class McapFile:
 
     def blocks(
         self, channel_ids: Iterable[int] | None, fast: bool = True
-    ) -> Iterator[tuple[int, Block]]:
+    ) -> Generator[tuple[int, Block], None, None]:
         """(channel id, block of its messages), in file order; within a block, record order.
         `channel_ids` None: every channel (what an unindexed file holds is known only after
         reading it)."""

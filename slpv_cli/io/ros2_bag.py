@@ -184,9 +184,28 @@ class _SqliteStorage:
             np.cumsum(ln[:-1], out=starts[1:])
         return Block(b"".join(blobs), starts, ln, np.concatenate(times))
 
-    def scan_times(self) -> dict[int, I64]:
+    def first(self, ids: list[int], scanned: bool) -> bytes | None:
+        """The payload of the first message of connections `ids` (none if a scan of the times
+        found none)."""
+        if scanned and not any(c in self.first_from for c in ids):
+            return None
+        start = min((self.first_from.get(c, 0) for c in ids), default=0)
+        row = self.dbconn.execute(
+            f"SELECT data FROM messages WHERE topic_id IN ({','.join(str(int(c)) for c in ids)}) "
+            f"AND id >= {int(start)} ORDER BY id LIMIT 1"
+        ).fetchone()
+        return None if row is None else bytes(row[0])
+
+    def blocks(self, groups: dict[str, list[int]]) -> Iterator[tuple[str, Block]]:
+        for name, ids in groups.items():
+            block = self.fetch([int(c) for c in ids])
+            if block.size:
+                yield name, block
+
+    def times(self, wanted: set[int]) -> dict[int, I64]:
         """Log times of every connection in one pass over the table (rowid order); remembers
-        the rowid range where each connection's first message is."""
+        the rowid range where each connection's first message is (all connections are
+        scanned: `wanted` only names those the caller needs)."""
         query = (
             "SELECT count(*), group_concat(topic_id, ','), group_concat(timestamp, ',') FROM "
             "(SELECT topic_id, timestamp FROM messages WHERE id >= ? AND id < ? ORDER BY id)"
@@ -509,134 +528,68 @@ class Ros2Bag:
                 raise _err(self.display, f"a message does not decompress ({err})") from err
         return out
 
-    def _payloads(self, datas: list[bytes]) -> list[bytes]:
-        if not datas or (datas[0][:4] != _ZSTD_MAGIC and datas[-1][:4] != _ZSTD_MAGIC):
-            return datas
-        return [self._payload(d) for d in datas]
+    def _storage_error(self, s_no: int, err: Exception) -> LogError:
+        msg = self._clean(str(err)) or type(err).__name__
+        return _err(self.origins[s_no], f"cannot read the {self.kinds[s_no]} storage: {msg}")
 
     def _all_times(self) -> dict[str, I64]:
-        if self._times is not None:
-            return self._times
-        parts: dict[str, list[I64]] = {name: [] for name in self.topics}
-        for s_no, (storage, kind) in enumerate(zip(self.storages, self.kinds, strict=True)):
-            by_id = {
-                c.id: name for name, conns in self._conns.items() for s, c in conns if s == s_no
-            }
-            if kind == "sqlite3":
+        if self._times is None:
+            parts: dict[str, list[I64]] = {name: [] for name in self.topics}
+            for s_no, storage in enumerate(self.storages):
+                by_id = {c.id: n for n, cs in self._conns.items() for s, c in cs if s == s_no}
                 try:
-                    per_conn = storage.scan_times()
+                    per_conn = storage.times(set(by_id))
+                except (LogError, CorruptError) as err:
+                    raise LogError(self._clean(str(err))) from err
                 except Exception as err:
-                    msg = self._clean(str(err)) or type(err).__name__
-                    raise _err(
-                        self.origins[s_no], f"cannot read the sqlite3 storage: {msg}"
-                    ) from err
-                for cid, name in by_id.items():
-                    if cid in per_conn:
-                        parts[name].append(per_conn[cid])
-            else:
-                for name, arr in self._mcap_times(storage, by_id).items():
-                    parts[name].append(arr)
-        self._times = {
-            name: np.concatenate(p) if p else np.zeros(0, dtype=np.int64)
-            for name, p in parts.items()
-        }
+                    raise self._storage_error(s_no, err) from err
+                for cid, arr in per_conn.items():
+                    if cid in by_id:
+                        parts[by_id[cid]].append(arr)
+            self._times = {
+                name: np.concatenate(p) if p else np.zeros(0, dtype=np.int64)
+                for name, p in parts.items()
+            }
         return self._times
-
-    @staticmethod
-    def _mcap_times(storage: _McapStorage, by_id: dict[int, str]) -> dict[str, I64]:
-        out: dict[str, list[I64]] = {}
-        for cid, arr in storage.times(set(by_id)).items():
-            out.setdefault(by_id[cid], []).append(arr)
-        return {k: np.concatenate(v) for k, v in out.items()}
 
     def times(self, topic: str) -> I64:
         return self._all_times()[topic]
 
     def first_raw(self, topic: str) -> bytes | None:
-        try:
-            return self._first_raw(topic)
-        except LogError:
-            raise
-        except Exception as err:
-            msg = self._clean(str(err)) or type(err).__name__
-            raise _err(self.display, f"cannot read the storage ({msg})") from err
-
-    def _first_raw(self, topic: str) -> bytes | None:
         for s_no, storage in enumerate(self.storages):
-            conns = [c for s, c in self._conns.get(topic, []) if s == s_no and c.msgcount != 0]
-            if not conns:
-                continue
-            if self.kinds[s_no] == "sqlite3":
-                if self._times is not None and not any(c.id in storage.first_from for c in conns):
-                    continue  # scanned: no message
-                ids = ",".join(str(int(c.id)) for c in conns)
-                start = min((storage.first_from.get(c.id, 0) for c in conns), default=0)
-                row = storage.dbconn.execute(
-                    f"SELECT data FROM messages WHERE topic_id IN ({ids}) AND id >= {int(start)} "
-                    "ORDER BY id LIMIT 1"
-                ).fetchone()
-                if row is not None:
-                    return self._payload(row[0])
-            else:
-                gen = storage.file.blocks([c.id for c in conns])
-                try:
-                    for _, block in gen:
-                        return self._payload(bytes(block.raw(0)))
-                finally:
-                    gen.close()
+            ids = [c.id for s, c in self._conns.get(topic, []) if s == s_no and c.msgcount != 0]
+            try:
+                raw = storage.first(ids, scanned=self._times is not None) if ids else None
+            except LogError:
+                raise
+            except Exception as err:
+                msg = self._clean(str(err)) or type(err).__name__
+                raise _err(self.display, f"cannot read the storage ({msg})") from err
+            if raw is not None:
+                return self._payload(raw)
         return None
 
     def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
-        """Per storage file, one block per requested topic (MCAP: per chunk)."""
+        """Per storage file, the blocks of the requested topics (sqlite3: one per topic;
+        MCAP: per chunk), message-compressed payloads decompressed."""
         for s_no, storage in enumerate(self.storages):
-            wanted = {
-                name: [c for s, c in self._conns.get(name, []) if s == s_no] for name in topics
-            }
-            wanted = {k: v for k, v in wanted.items() if v}
-            if not wanted:
-                continue
-            if self.kinds[s_no] == "sqlite3":
-                for name, conns in wanted.items():
-                    try:
-                        block = storage.fetch([int(c.id) for c in conns])
-                    except Exception as err:
-                        msg = self._clean(str(err)) or type(err).__name__
-                        raise _err(
-                            self.origins[s_no], f"cannot read the sqlite3 storage: {msg}"
-                        ) from err
-                    if not block.size:
-                        continue
+            groups = {n: [c.id for s, c in self._conns.get(n, []) if s == s_no] for n in topics}
+            try:
+                for name, block in storage.blocks({k: v for k, v in groups.items() if v}):
+                    last = block.size - 1
                     if block.size and (
-                        block.data[:4] == _ZSTD_MAGIC
-                        or bytes(block.raw(block.size - 1)[:4]) == _ZSTD_MAGIC
+                        bytes(block.raw(0)[:4]) == _ZSTD_MAGIC
+                        or bytes(block.raw(last)[:4]) == _ZSTD_MAGIC
                     ):
                         datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
                         block = block_from_payloads(block.times, datas)
                     yield name, block
-            else:
-                try:
-                    yield from self._mcap_blocks(s_no, storage, wanted)
-                except LogError:
-                    raise
-                except Exception as err:
-                    msg = self._clean(str(err)) or type(err).__name__
-                    raise _err(self.origins[s_no], f"cannot read the MCAP storage: {msg}") from err
-
-    def _mcap_blocks(
-        self, s_no: int, storage: _McapStorage, wanted: dict[str, list[Any]]
-    ) -> Iterator[tuple[str, Block]]:
-        owner = {c.id: name for name, conns in wanted.items() for c in conns}
-        try:
-            for cid, block in storage.file.blocks(owner):
-                if block.size and (
-                    bytes(block.raw(0)[:4]) == _ZSTD_MAGIC
-                    or bytes(block.raw(block.size - 1)[:4]) == _ZSTD_MAGIC
-                ):
-                    datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
-                    block = block_from_payloads(block.times, datas)
-                yield owner[cid], block
-        except CorruptError as err:
-            raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
+            except LogError:
+                raise
+            except CorruptError as err:
+                raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
+            except Exception as err:
+                raise self._storage_error(s_no, err) from err
 
 
 class _McapStorage:
@@ -679,6 +632,18 @@ class _McapStorage:
 
     def close(self) -> None:
         self.file.close()
+
+    def first(self, ids: list[int], scanned: bool) -> bytes | None:
+        gen = self.file.blocks(ids)
+        try:
+            return next((bytes(block.raw(0)) for _, block in gen if block.size), None)
+        finally:
+            gen.close()
+
+    def blocks(self, groups: dict[str, list[int]]) -> Iterator[tuple[str, Block]]:
+        owner = {cid: name for name, ids in groups.items() for cid in ids}
+        for cid, block in self.file.blocks(owner) if owner else ():
+            yield owner[cid], block
 
     def times(self, ids: set[int]) -> dict[int, I64]:
         """Log times of channels `ids`: the message index records (no chunk is decompressed),
