@@ -143,9 +143,12 @@ class Types:
             return False
         return True
 
-    def candidates(self, topic: Topic) -> tuple[list[Decoder], list[str], bool]:
+    def candidates(
+        self, topic: Topic, fallback: bool = True
+    ) -> tuple[list[Decoder], list[str], bool]:
         """Decoders to try in order, why the bag's own definition is not usable (or suspect),
-        and whether the bag has a definition at all."""
+        and whether the bag has a definition at all. Without `fallback` the default typestore
+        (slow to build) is left out when the bag's own definition is usable."""
         out: list[Decoder] = []
         why: list[str] = []
         msgtype = topic.msgtype
@@ -160,9 +163,11 @@ class Types:
                 emb = None
         elif topic.msgdef is not None and self.ros1:
             why.append("the bag's message definition is empty")
-        default: Any = self.default if self._usable(self.default, msgtype) else None
-        if default is None and not self.ros1 and self._usable(self.latest, msgtype):
-            default = self.latest
+        default: Any = None
+        if fallback or emb is None or (self.ros1 and topic.digest):
+            default = self.default if self._usable(self.default, msgtype) else None
+            if default is None and not self.ros1 and self._usable(self.latest, msgtype):
+                default = self.latest
         dname = self.default_name if default is self._default else "ROS2 LATEST"
         emb_dec = Decoder(emb, msgtype, "the bag's definition", self.ros1) if emb else None
         def_dec = (
@@ -178,27 +183,35 @@ class Types:
             out.append(emb_dec)
         if def_dec is not None:
             out.append(def_dec)
-        elif default is None and emb_dec is None:
+        elif emb_dec is None:
             why.append(f"the default {self.default_name} typestore does not know {msgtype}")
         return out, why, has_def
 
     def choose(self, topic: Topic, first: bytes | None) -> tuple[Decoder | None, str | None]:
         """The first candidate that decodes the topic's first message (without a message: the
-        first candidate), with a note when the bag's own definition was not usable."""
-        cands, why, has_def = self.candidates(topic)
-        for dec in cands:
-            if first is not None:
-                try:
-                    dec.decode(first)
-                except Exception as err:
-                    msg = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
-                    why.append(f"{dec.source} does not decode the first message ({msg})")
-                    continue
-            if why:
-                return dec, f"decoded with {dec.source} ({'; '.join(why)})"
-            if not has_def:
-                self.defaulted.add(topic.name)
-            return dec, None
+        first candidate), with a note when the bag's own definition was not usable. The
+        default typestore is built only when the bag's definition is missing or fails."""
+        cands, why, has_def = self.candidates(topic, fallback=False)
+        tried: list[str] = []
+        for fallback in (False, True):
+            if fallback:
+                more, why_more, _ = self.candidates(topic)
+                cands = [d for d in more if d.source not in tried]
+                why += [w for w in why_more if w not in why]
+            for dec in cands:
+                tried.append(dec.source)
+                if first is not None:
+                    try:
+                        dec.decode(first)
+                    except Exception as err:
+                        msg = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
+                        why.append(f"{dec.source} does not decode the first message ({msg})")
+                        continue
+                if why:
+                    return dec, f"decoded with {dec.source} ({'; '.join(why)})"
+                if not has_def:
+                    self.defaulted.add(topic.name)
+                return dec, None
         if not why:
             why.append(f"no definition of {topic.msgtype}")
         return None, "cannot be decoded: " + "; ".join(why)
