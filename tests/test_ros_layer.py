@@ -207,3 +207,40 @@ def test_backward_stamps_are_sorted_with_a_note(logs: dict[str, Path], key: str)
         ].stamps_ns.tolist()
         == out["p0"].stamps_ns.tolist()
     )
+
+
+def test_json_channels_follow_the_same_policy(tmp_path: Path) -> None:
+    """MCAP JSON messages: a missing or null field skips the message, a message that is not
+    JSON is skipped, stamps out of order are sorted, each with its note."""
+    import json
+
+    from mcap.writer import Writer
+
+    path = tmp_path / "json.mcap"
+    stamps = [T0 + k * 1_000_000 for k in range(M)]
+    stamps[50], stamps[51] = stamps[51], stamps[50]
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start()
+        ch = w.register_channel("/j", "json", w.register_schema("s", "jsonschema", b"{}"))
+        for k in range(M):
+            msg: Any = {"v": float(k), "a": [k] * int(LEN[k])}
+            if k == 7:
+                msg["v"] = None
+            if k == 8:
+                del msg["v"]
+            data = b"{not json" if k in BAD else json.dumps(msg).encode()
+            w.add_message(ch, stamps[k], data, stamps[k])
+        w.finish()
+    out = read_mcap([path], [req("v", "/j.v"), req("a2", "/j.a[2]")])
+    keep = ~np.isin(K, [7, 8, *BAD])
+    assert sorted(out["v"].values.tolist()) == K[keep].astype(float).tolist()
+    assert np.all(np.diff(out["v"].stamps_ns) > 0)
+    notes = out["v"].notes
+    assert any("3 messages could not be decoded" in n for n in notes)
+    assert any("2 messages without /j.v" in n for n in notes)
+    assert any("goes backwards 1 times" in n for n in notes)
+    np.testing.assert_array_equal(out["a2"].values, K[(LEN > 2) & ~np.isin(K, sorted(BAD))])
+    # a field no message of the first block holds: taken for a typo, the fields listed
+    with pytest.raises(LogError, match=r"/j has no field 'a\[3\]' \(JSON\); the numeric fields"):
+        read_mcap([path], [req("x", "/j.a[3]")])

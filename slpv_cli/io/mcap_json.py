@@ -95,12 +95,19 @@ class JsonRead:
             self.valid.append([])
         return self.leaves.index((fields, label))
 
-    def _plan(self, first: Any) -> None:
+    def _plan(self, msgs: list[Any]) -> None:
+        """Leaves and wants from the first block: a field no message of it holds is taken
+        for a typo (an error listing the fields); types are checked on the first holder."""
+        first = msgs[0]
+
+        def held(fields: tuple[str | int, ...]) -> Any:
+            return next((v for m in msgs if (v := _get(m, fields)) is not _MISSING), _MISSING)
+
         numeric, _, _ = json_fields(first)
         listing = rf.short_list([f"{self.name}.{p}" for p in numeric], 40) or "(none)"
         for req in self.requests:
             label = _fmt(req.path.fields)
-            v = _get(first, req.path.fields)
+            v = held(req.path.fields)
             if v is _MISSING:
                 raise self._err(
                     f"{self.name} has no field '{label}' (JSON); the numeric fields of its first "
@@ -126,7 +133,7 @@ class JsonRead:
             if tf is None:
                 self.wants.append(Want(req, value, [], False))
                 continue
-            t = _get(first, tf)
+            t = held(tf)
             if t is _MISSING and req.time.strip() == "header":
                 raise self._err(
                     f"{self.name} has no header (its first message has no header.stamp), so "
@@ -170,7 +177,7 @@ class JsonRead:
         msgs = self._loads(block)
         decoded = np.array([m is not _MISSING for m in msgs], dtype=np.bool_)
         if not self.wants and decoded.any():
-            self._plan(msgs[int(np.flatnonzero(decoded)[0])])
+            self._plan([m for m in msgs if m is not _MISSING])
             for j in range(len(self.leaves)):  # earlier blocks held no JSON at all
                 self.values[j] = [np.full(t.size, np.nan) for t in self.times]
                 self.valid[j] = [np.zeros(t.size, np.bool_) for t in self.times]

@@ -6,7 +6,7 @@
   payload starts / lengths / log times of each, ready for `ros.columns` (numpy extraction).
 
 Summary, chunk indexes, decompression and CRC checks are the `mcap` library's
-(`mcap_reader.McapFile`).
+(`mcap_file.McapFile`).
 """
 
 from __future__ import annotations
