@@ -96,6 +96,18 @@ def decompress(chunk: Any, where: str) -> bytes:
     return data
 
 
+class _Slices:
+    """A read-only stream of memoryview slices (no copies) for the library's record readers."""
+
+    def __init__(self, view: memoryview) -> None:
+        self.view, self.pos = view, 0
+
+    def read(self, n: int) -> memoryview:
+        out = self.view[self.pos : self.pos + n]
+        self.pos += len(out)
+        return out
+
+
 class McapFile:
     """One MCAP file: header, summary (when present), channel / schema tables."""
 
@@ -218,8 +230,8 @@ class McapFile:
             raise CorruptError(
                 f"no chunk record at byte {ci.chunk_start_offset} (the chunk index is wrong)"
             )
-        try:
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(rec[9:])))
+        try:  # the library parses the record; _Slices spares it copying the payload
+            chunk = Chunk.read(ReadDataStream(_Slices(memoryview(rec)[9:])))  # type: ignore[arg-type]
         except Exception as err:
             raise CorruptError(f"malformed chunk at byte {ci.chunk_start_offset}") from err
         return decompress(chunk, str(ci.chunk_start_offset))

@@ -173,13 +173,7 @@ class TopicRead:
 
     def add(self, block: Block) -> None:
         n, k = block.size, len(self.leaves)
-        vals: list[npt.NDArray[Any]] = [
-            np.full(n, "", dtype=object) if leaf.label else np.full(n, np.nan)
-            for leaf in self.leaves
-        ]
-        valid = [np.zeros(n, dtype=np.bool_) for _ in range(k)]
-        decoded = np.zeros(n, dtype=np.bool_)
-        todo = np.arange(n, dtype=np.int64)
+        got = None
         if self.fast and self.locator is not None and n:
             locator, msgtype = self.locator, self.topic.msgtype
             leaves = [leaf.resolved for leaf in self.leaves]
@@ -200,9 +194,19 @@ class TopicRead:
                         f"deserializer ({err}); the deserializer decoded the topic from there on"
                     )
                 else:
-                    vals, valid, decoded = ext.values, ext.valid, ext.done.copy()
+                    got = ext
                     self.fast_count += int(ext.done.sum())
-                    todo = np.flatnonzero(~ext.done)
+        if got is not None:
+            vals, valid, decoded = got.values, got.valid, got.done
+            todo = np.flatnonzero(~decoded)
+        else:
+            vals = [
+                np.full(n, "", dtype=object) if leaf.label else np.full(n, np.nan)
+                for leaf in self.leaves
+            ]
+            valid = [np.zeros(n, dtype=np.bool_) for _ in range(k)]
+            decoded = np.zeros(n, dtype=np.bool_)
+            todo = np.arange(n, dtype=np.int64)
         if todo.size:
             self._library(block, todo, vals, valid, decoded)
         self.times.append(block.times)

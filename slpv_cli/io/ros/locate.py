@@ -234,14 +234,15 @@ def extract(
     max_classes: int = 16,
 ) -> Extracted:
     """Read the leaves of every message in `buf` (messages at `starts`, `lengths`) by offset,
-    one class of identically laid-out messages at a time (float64 values; str for labels)."""
+    one class of identically laid-out messages at a time (float64 values; str for labels):
+    the compiled `kernels.match_gather` checks each message against the class's reference and
+    copies the fields' bytes, numpy views them as numbers."""
+    from slpv_cli.io.ros.kernels import match_gather
+
     n = starts.size
-    n_leaves = len(labels)
-    values: list[npt.NDArray[Any]] = [
-        np.full(n, "", dtype=object) if lab else np.full(n, np.nan) for lab in labels
-    ]
-    valid = [np.zeros(n, dtype=np.bool_) for _ in range(n_leaves)]
-    done = np.zeros(n, dtype=np.bool_)
+    values: list[npt.NDArray[Any]] = []
+    valid: list[B8] = []
+    done = np.zeros(0, dtype=np.bool_)
     samples: list[int] = []
     remaining = np.arange(n, dtype=np.int64)
     classes = tries = 0
@@ -255,53 +256,83 @@ def extract(
         except UnlocatableError:
             remaining = remaining[1:]  # the deserializer decides about this one
             continue
-        members = remaining[lengths[remaining] == length]
-        m_starts = starts[members]
-        mask = np.ones(members.size, dtype=np.bool_)
         checks = [(p, 4) for p in lens] + (
             [(0, 2)] if order == ">" or raw[:2] == b"\x00\x01" else []
         )
-        for p, width in checks:
-            for j in range(width):
-                mask &= buf[m_starts + p + j] == raw[p + j]
-        members, m_starts = members[mask], m_starts[mask]
-        cols = _columns(buf, m_starts, found, order)
+        fields = [(h[0], SIZES.get(h[1], h[2])) for h in found if h is not None]
+        mask, mat = match_gather(
+            buf,
+            starts,
+            lengths,
+            remaining,
+            length,
+            np.array([p for p, _ in checks], dtype=np.int64),
+            np.array([w for _, w in checks], dtype=np.int64),
+            np.frombuffer(b"".join(raw[p : p + w] for p, w in checks), dtype=np.uint8),
+            np.array([o for o, _ in fields], dtype=np.int64),
+            np.array([w for _, w in fields], dtype=np.int64),
+        )
+        members = remaining[mask] if not mask.all() else remaining
+        cols = _columns(mat if members is remaining else mat[mask], found, order)
+        if cols is not None and members.size == n:  # one layout for the whole block
+            return _whole(cols, labels, n)
+        if not values:
+            values = [np.full(n, "", dtype=object) if b else np.full(n, np.nan) for b in labels]
+            valid = [np.zeros(n, dtype=np.bool_) for _ in labels]
+            done = np.zeros(n, dtype=np.bool_)
         if cols is not None:
             for i, col in cols.items():
                 values[i][members] = col
                 valid[i][members] = True
             done[members] = True
             samples += sorted({int(members[0]), int(members[members.size // 2]), int(members[-1])})
-        if members.size == remaining.size:
-            remaining = remaining[:0]
-        else:
-            keep = np.ones(remaining.size, dtype=np.bool_)
-            keep[np.searchsorted(remaining, members)] = False
-            remaining = remaining[keep]
+        remaining = remaining[~mask]
         classes += 1
+    if not values:  # nothing located: the deserializer decodes the block
+        values = [np.full(n, "", dtype=object) if b else np.full(n, np.nan) for b in labels]
+        valid = [np.zeros(n, dtype=np.bool_) for _ in labels]
+        done = np.zeros(n, dtype=np.bool_)
     return Extracted(values, valid, done, samples, classes)
 
 
 def _columns(
-    buf: npt.NDArray[np.uint8], starts: I64, found: list[Hit | None], order: str
+    mat: npt.NDArray[np.uint8], found: list[Hit | None], order: str
 ) -> dict[int, npt.NDArray[Any]] | None:
-    """The located leaves of one class of messages (None: a string is not UTF-8, so the
-    deserializer decides about these messages)."""
+    """The located leaves of one class of messages from their gathered bytes (one row a
+    message); None: a string is not UTF-8, so the deserializer decides about these messages."""
     out: dict[int, npt.NDArray[Any]] = {}
+    col = 0
+    k = mat.shape[0]
     for i, hit in enumerate(found):
         if hit is None:
             continue
-        off, bname, nbytes = hit
+        _, bname, nbytes = hit
+        size = SIZES.get(bname, nbytes)
+        part = mat if size == mat.shape[1] else np.ascontiguousarray(mat[:, col : col + size])
+        col += size
         if bname == "string":
-            if not nbytes:
-                out[i] = np.full(starts.size, "", dtype=object)
+            if not size:
+                out[i] = np.full(k, "", dtype=object)
                 continue
-            raw = gather(buf, starts + off, nbytes).view(f"S{nbytes}").ravel()
             try:
-                out[i] = np.char.decode(raw, "utf-8")
+                out[i] = np.char.decode(part.view(f"S{size}").ravel(), "utf-8")
             except UnicodeDecodeError:
                 return None
             continue
-        data = gather(buf, starts + off, SIZES[bname]).view(order + DTYPES[bname]).ravel()
+        data = part.view(order + DTYPES[bname]).ravel()
         out[i] = (data != 0) if bname == "bool" else data
     return out
+
+
+def _whole(cols: dict[int, npt.NDArray[Any]], labels: Sequence[bool], n: int) -> Extracted:
+    """`Extracted` of a block whose messages all share one layout (no scatter needed)."""
+    values: list[npt.NDArray[Any]] = []
+    valid: list[B8] = []
+    for i, lab in enumerate(labels):
+        if i in cols:
+            values.append(cols[i].astype(object if lab else np.float64, copy=False))
+            valid.append(np.ones(n, dtype=np.bool_))
+        else:  # every message too short for this leaf
+            values.append(np.full(n, "", dtype=object) if lab else np.full(n, np.nan))
+            valid.append(np.zeros(n, dtype=np.bool_))
+    return Extracted(values, valid, np.ones(n, dtype=np.bool_), sorted({0, n // 2, n - 1}), 1)
