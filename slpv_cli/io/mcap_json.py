@@ -7,21 +7,19 @@ A time field is ``{sec, nanosec}`` (or ``secs`` / ``nsec`` / ``nsecs``) or a num
 from __future__ import annotations
 
 import json
-import re
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import SignalRequest
+from slpv_cli.io.messages import NAME, SignalRequest
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import Block, Want
 
 I64 = npt.NDArray[np.int64]
 B8 = npt.NDArray[np.bool_]
 _MISSING = object()
-_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
 def json_fields(msg: Any) -> tuple[list[str], list[str], list[str]]:
@@ -40,7 +38,7 @@ def json_fields(msg: Any) -> tuple[list[str], list[str], list[str]]:
             strings.append(path)
         elif isinstance(v, dict):
             for k, x in v.items():
-                if isinstance(k, str) and _KEY.match(k):
+                if isinstance(k, str) and NAME.match(k):
                     walk(x, f"{path}.{k}" if path else k, depth + 1)
         elif isinstance(v, list) and v:
             if len(v) <= rf.MAX_FIXED_EXPANDED:

@@ -18,6 +18,7 @@ from slpv_cli.errors import ConfigError
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 
+NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")  # a field name (ROS, or a JSON key usable in a path)
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
