@@ -25,7 +25,6 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io import mcap_scan
 from slpv_cli.io.messages import LFS_PREFIX
 from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
 from slpv_cli.io.ros.columns import Block, block_from_payloads
@@ -267,6 +266,8 @@ class McapFile:
         self, data: bytes, slot_of: I32, ids: list[int], where: str
     ) -> list[tuple[int, Block]]:
         buf = np.frombuffer(data, np.uint8)
+        from slpv_cli.io import mcap_scan  # numba: loaded when a chunk is first scanned
+
         bad, bounds, logt, start, length = mcap_scan.select_messages(
             buf, 0, len(data), slot_of, len(ids)
         )
@@ -365,6 +366,8 @@ class McapFile:
         from mcap.records import Channel, Schema
 
         buf = np.frombuffer(data, np.uint8)
+        from slpv_cli.io import mcap_scan
+
         bad, _, op, off, ln, chan, _ = mcap_scan.index_records(buf, 0, len(data), 1 << 62)
         if bad >= 0 or np.any(chan == -2):
             raise CorruptError(f"malformed record in the chunk at byte {bad}")
