@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from threadpoolctl import threadpool_limits
 
 from slpv_cli.config import Config
 from slpv_cli.errors import LogError
@@ -61,7 +62,11 @@ def analyze_loaded(
         raw = dataclasses.replace(raw, source=name)
         policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
         sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
-    result = analyze(cfg, sig, gains, stage, offline=offline)
+    # One BLAS thread: the offline estimate's products and solves are on 4–6 columns, where a
+    # second OpenBLAS thread only spins (≈ 35 % more CPU, slower); and the same count in every
+    # process (a Dask worker's too) keeps theta_stderr identical to the last digit.
+    with threadpool_limits(limits=1, user_api="blas"):
+        result = analyze(cfg, sig, gains, stage, offline=offline)
     summary = build_summary(result, name)
     summary["outputs"] = names
     return Result(result, summary, tuple(inputs if inputs is not None else [log]))
