@@ -1,8 +1,10 @@
 """Benchmark several logs: `slpv analyze LOGS…` in one process against `--workers N` (a local
 Dask cluster, its start-up included), on a batch of one-hour, 1 kHz logs of the paper's system.
 
-Prints the wall time of each command (a subprocess, as a user runs it), alternating the two over
-`--repeat` rounds, the speed-up, and checks that both give the same files. Not a test.
+Prints the wall time and CPU time of each command (a subprocess, as a user runs it), alternating
+the two over `--repeat` rounds (which goes first alternates too), with the machine's load average
+(1 min) before and after each, the speed-up, and checks that both give the same files. Not a
+test: the machine may be shared, so read the load beside each figure.
 
     python bench/bench_dask.py [--logs 4] [--hours 1.0] [--workers 2] [--repeat 2]
 """
@@ -121,20 +123,26 @@ def main() -> None:
     # warm-up: numba's compile cache and the page cache, so neither side pays for them
     run(logs[:1], cfg, OUT / "warm", [])
     seq, par = [], []
+    sides = {
+        "sequential": (OUT / "sequential", []),
+        f"--workers {args.workers}": (OUT / "workers", ["--workers", str(args.workers)]),
+    }
     for r in range(args.repeat):
-        (ws, cs), (wp, cp) = (
-            run(logs, cfg, OUT / "sequential", []),
-            run(logs, cfg, OUT / "workers", ["--workers", str(args.workers)]),
-        )
+        order = list(sides) if r % 2 == 0 else list(sides)[::-1]
+        times: dict[str, tuple[float, float]] = {}
+        for name in order:
+            before = os.getloadavg()[0]  # other jobs on the machine take cores from both sides
+            times[name] = run(logs, cfg, *sides[name])
+            wall, cpu = times[name]
+            print(
+                f"round {r + 1}: {name}: {wall:.1f} s ({cpu:.0f} CPU s); load average "
+                f"{before:.1f} → {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
+                flush=True,
+            )
+        (ws, _), (wp, _) = times.values()
         seq.append(ws)
         par.append(wp)
-        load = os.getloadavg()[0]  # other jobs on the machine take cores from both sides
-        print(
-            f"round {r + 1}: sequential {ws:.1f} s ({cs:.0f} CPU s), --workers {args.workers} "
-            f"{wp:.1f} s ({cp:.0f} CPU s): {ws / wp:.2f}×; load average {load:.1f} on "
-            f"{os.cpu_count()} cores",
-            flush=True,
-        )
+        print(f"round {r + 1}: {ws / wp:.2f}×", flush=True)
     s, p = statistics.median(seq), statistics.median(par)
     print(
         f"{args.logs} logs of {args.hours:g} h: sequential {s:.1f} s, --workers {args.workers} "

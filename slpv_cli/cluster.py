@@ -46,9 +46,24 @@ def worker_env(workers: int) -> dict[str, str]:
     }
 
 
-# Dask's statistical profiler takes the GIL every 10 ms for a profile only a dashboard shows, and
-# a local cluster has none: off.
-LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
+# A local cluster lives for one batch and has no dashboard: no statistical profiler (it takes the
+# GIL every 10 ms for a profile only a dashboard shows), and Dask's housekeeping at a slower pace
+# (event-loop health every 20 ms, system and memory monitors every 0.5 s and 0.1 s): idle, the
+# scheduler with its nannies and two workers then use ≈ 0.02 of a core instead of ≈ 0.1. The
+# memory monitor still stops a worker past its memory limit, within a second.
+LOCAL_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.disk": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which fixes glibc's mmap
+    # threshold at 128 KiB: every temporary array of the offline estimate is then mapped and
+    # unmapped, page by page, and a log costs ≈ 1.7× the CPU (most of it in the kernel) of a run
+    # in one process. Unset: glibc's default, as in a sequential run.
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+}
 
 
 @contextlib.contextmanager
