@@ -139,7 +139,7 @@ def main() -> None:
                 f"{before:.1f} → {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
                 flush=True,
             )
-        (ws, _), (wp, _) = times.values()
+        ws, wp = times["sequential"][0], times[f"--workers {args.workers}"][0]
         seq.append(ws)
         par.append(wp)
         print(f"round {r + 1}: {ws / wp:.2f}×", flush=True)
