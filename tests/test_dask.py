@@ -214,13 +214,59 @@ def test_local_cluster_listens_on_loopback_only_and_a_client_can_be_given(
         info = client.scheduler_info()
         assert info["address"].startswith("tcp://127.0.0.1:")
         assert [w.split(":")[1] for w in info["workers"]] == ["//127.0.0.1"]
-        threads = client.run(lambda: os.environ["NUMBA_NUM_THREADS"])
-        assert list(threads.values()) == [str(os.cpu_count() or 1)]
+        state = list(client.run(_worker_state).values())
+        assert state == [{
+            "numba": str(os.cpu_count() or 1),  # one worker: all the cores
+            "malloc_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),  # not Dask's 65536
+            "profile": False,
+            "tick": "500ms",
+        }]  # fmt: skip
         doc = api.analyze_many(
             [batch / "run5.csv"], batch / "paper.toml", tmp_path, scheduler=client
         )
         assert doc["logs"][0]["ok"] and client.status == "running"  # the caller's client stays
     assert client.status == "closed"
+
+
+def _worker_state() -> dict[str, Any]:
+    import dask
+
+    return {
+        "numba": os.environ["NUMBA_NUM_THREADS"],
+        "malloc_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+        "profile": dask.config.get("distributed.worker.profile.enabled"),
+        "tick": dask.config.get("distributed.admin.tick.interval"),
+    }
+
+
+def test_the_analysis_runs_on_one_blas_thread_whatever_the_process(
+    batch: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The BLAS thread count changes the last digits of the offline estimate's standard errors,
+    so every process (this one, a Dask worker) analyzes on one thread; the caller's own count
+    is left as it was."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from slpv_cli import analyze_run
+
+    def counts() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    seen: list[list[int]] = []
+    inner = analyze_run.analyze
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(counts())
+        return inner(*args, **kwargs)
+
+    monkeypatch.setattr(analyze_run, "analyze", spy)
+    with threadpool_limits(limits=2, user_api="blas"):  # as on a 2-core machine
+        before = counts()
+        if set(before) != {2}:
+            pytest.skip(f"this BLAS cannot run two threads here: {before}")
+        api.analyze(batch / "run1.csv", config=batch / "paper.toml")
+        assert counts() == before
+    assert seen and seen[0] and set(seen[0]) == {1}
 
 
 def test_without_dask_the_error_says_what_to_install(
