@@ -262,8 +262,8 @@ def test_the_analysis_runs_on_one_blas_thread_whatever_the_process(
     monkeypatch.setattr(analyze_run, "analyze", spy)
     with threadpool_limits(limits=2, user_api="blas"):  # as on a 2-core machine
         before = counts()
-        if set(before) != {2}:
-            pytest.skip(f"this BLAS cannot run two threads here: {before}")
+        if 2 not in before:  # (a BLAS loaded by another test may be capped at one)
+            pytest.skip(f"no BLAS here can run two threads: {before}")
         api.analyze(batch / "run1.csv", config=batch / "paper.toml")
         assert counts() == before
     assert seen and seen[0] and set(seen[0]) == {1}
