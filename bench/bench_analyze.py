@@ -85,6 +85,13 @@ def run_cli(
 
 
 def stages(log: Path, cfg_path: Path) -> None:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # as `slpv analyze` runs (analyze_run)
+        _stages(log, cfg_path)
+
+
+def _stages(log: Path, cfg_path: Path) -> None:
     from slpv_cli.config import load_config
     from slpv_cli.io.csv_reader import read_csv
     from slpv_cli.io.grid import to_grid
