@@ -3,12 +3,14 @@
 1. The future-side reading: anti-causal windows [t, t + T) (future.py), classified by the same
    inflated boxes and Algorithm 1 run backwards; the past-side reading is the causal σ̂.
 2. Per gap-free piece, anchors where both agree, a bracket per switch between them
-   (brackets.py), and the switch located inside it (`_locate`: a change-point fit, fixed-θ
-   splits, output error; locate.py, output_error.py), with an interval.
+   (brackets.py), and the switch located inside it (`_locate`: a change-point fit, then the
+   likelihood of y with each mode's model and the state carried across the split;
+   locate.py, likelihood.py, innovation.py), with an interval.
 3. σ_offline: the piece's modes between the located switches; null inside gaps and where
    neither side decided. A change of mode across a gap is searched within T + ξ on either side
    of it (BIC), else placed inside the gap; the log's last T + ξ likewise.
-4. θ refitted per segment on all its samples (refit.py), with standard errors.
+4. θ refitted per segment on all its samples (refit.py), with standard errors; of the plain
+   and bias-compensated fits with θ drifting, the one the likelihood of y prefers.
 """
 
 from __future__ import annotations
@@ -328,10 +330,11 @@ def _locate(
     Ad: F64 | None = None,
     ev: Evidence | None = None,
 ) -> Located:
-    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the modes' θ
-    from the spans of up to W on either side of the split found, split again with θ fixed,
-    `rounds` times (the parameters drift with ρ: the closer to the switch, the better its θ);
-    (3) the output-error refinement around it (output_error.py), whose interval is reported."""
+    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) with `ev`,
+    the likelihood of y (likelihood.relocate), whose interval is reported. Without `ev`: the
+    modes' θ fitted beside the split and the split fitted again with them fixed, `rounds`
+    times, then output error around it (output_error.py); with `ev` but no likelihood fit (a
+    side without a fit), output error with the change-point fit's θ."""
     # 1. the change-point fit: both sides' θ free, no prior needed
     c_lo = max(lo, left + min_len)
     c_hi = min(hi, right - min_len)
