@@ -346,15 +346,10 @@ def _locate(
         )
     start = max(left, c_lo - width)
     end = min(right, c_hi + width)
-    # coarse to fine: every `step`-th candidate, then every one around the best
-    step = max(1, (c_hi - c_lo) // 400)
-    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, step, Ad)
+    # every candidate (one pass of cumulative sums; a coarse-to-fine pair of passes was meant
+    # here, but the step was ignored, and every candidate is what the figures were measured with)
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, 1, Ad)
     best = int(np.argmin(cost))
-    if step > 1:
-        f_lo = max(c_lo, int(taus[best]) - 2 * step)
-        f_hi = min(c_hi, int(taus[best]) + 2 * step)
-        cost, th_l, th_r, taus = free_split_costs(Z, g, start, f_lo, f_hi, end, 1, Ad)
-        best = int(np.argmin(cost))
     estimates = [int(taus[best])]
     th_old, th_new = th_l[best], th_r[best]
     # 2. the modes' θ fixed from spans beside the split, split again
@@ -478,8 +473,7 @@ def _across_gap(
         M = b_ - a_
         if 4 * min_len > M:
             continue
-        step = max(1, (M - 2 * min_len) // 400)
-        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_, step, Ad)
+        cost, _, _, _ = free_split_costs(Z, g, a_, a_ + min_len, b_ - min_len, b_, 1, Ad)
         split = float(np.min(cost))
         whole = _whole_rss(Z, g, a_, b_)
         var = split / max(1, M - 2 * (r + p))

@@ -131,7 +131,7 @@ def free_split_costs(
     gl = np.zeros((M, p))
     k = min(M, g.shape[0])
     gl[:k] = g[:k]
-    i = np.arange(lo, hi + 1) - start
+    i = np.arange(lo, hi + 1, step) - start
     cs = np.concatenate(
         [np.zeros((1, r + 1, r + 1)), np.cumsum(seg[:, :, None] * seg[:, None, :], 0)]
     )
