@@ -105,6 +105,23 @@ def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
         raise ClusterError(f"cannot start a local Dask cluster: {err}") from None
     with cluster, dd.Client(cluster) as client:
         yield client
+        # reached only when the batch ended normally (every result in, every folder written)
+        client.run(_exit_without_teardown, on_error="ignore")
+
+
+def _exit_without_teardown() -> None:
+    """On a local worker, just before the cluster closes: end the process at exit without the
+    interpreter's teardown (a spawned worker otherwise spends ≈ 0.5–2 s freeing the modules and
+    memory of the analysis while the command waits for it)."""
+    import atexit
+    import sys
+
+    def leave() -> None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
+    atexit.register(leave)
 
 
 def run_on_dask(
