@@ -62,9 +62,9 @@ def analyze_loaded(
         raw = dataclasses.replace(raw, source=name)
         policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
         sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy)
-    # One BLAS thread: the offline estimate's products and solves are on 4–6 columns, where a
-    # second OpenBLAS thread only spins (≈ 35 % more CPU, slower); and the same count in every
-    # process (a Dask worker's too) keeps theta_stderr identical to the last digit.
+    # One BLAS thread: the offline estimate's products and solves have a few columns, where a
+    # second OpenBLAS thread only spins (≈ 35 % more CPU, and slower); and the same count in
+    # every process (a Dask worker's too) keeps theta_stderr identical to the last digit.
     with threadpool_limits(limits=1, user_api="blas"):
         result = analyze(cfg, sig, gains, stage, offline=offline)
     summary = build_summary(result, name)
