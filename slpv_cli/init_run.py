@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slpv_cli.config import SignalsConfig, param_names, parse_config
+from slpv_cli.config import SignalsConfig, parse_config
 from slpv_cli.draft.boxes import placeholder_boxes
 from slpv_cli.draft.pick import Pick, pick_signals
 from slpv_cli.draft.render import Draft, Line, render
@@ -26,11 +26,12 @@ from slpv_cli.draft.tuning import (
     window_start,
 )
 from slpv_cli.errors import ConfigError, DataError, LogError, SlpvError
+from slpv_cli.filter_design import filter_lambdas, transient
 from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.io.atomic import check_writable, write_text
 from slpv_cli.io.grid import max_gap_text, to_grid
 from slpv_cli.io.read_log import inspect_log, read_log
-from slpv_cli.types import RawLog
+from slpv_cli.types import RawLog, param_names
 
 NO_TIME_STEP = 1.0  # a CSV without a time column: rows are taken 1 s apart until told otherwise
 MIN_SAMPLES = 20  # on the common grid: below this no window can be judged
@@ -166,8 +167,8 @@ def draft(log: Path, opts: InitOptions) -> Draft:
     # the config's own defaults (discretization, ξ, excitation limits) for the trial
     probe = _doc(pick, h, gap, hold, n, m, cut.cutoff, None, [])
     base = parse_config(probe, Path("<draft>"))
-    lambdas = base.filter.resolved
-    xi = base.xi
+    lambdas = filter_lambdas(base.filter)
+    xi = transient(base)
     t_win, t_why = window_start(sig.u, h, duration, cut.cutoff, xi, r)
     ceiling = window_ceiling(duration, xi)
     tried: list[Trial] = []
@@ -323,6 +324,6 @@ def run_init(log: Path, out: Path, opts: InitOptions) -> tuple[Draft, str]:
     try:
         parse_config(tomllib.loads(text), out)
     except (tomllib.TOMLDecodeError, SlpvError) as err:  # pragma: no cover - a bug, not the user
-        raise LogError(f"{log}: the drafted config does not validate ({err})") from None
+        raise LogError(f"{log}: the drafted config does not validate ({err})") from err
     write_text(out, text)
     return d, text
