@@ -44,6 +44,18 @@ def pieces(missing: B8) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
+def spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
+    """Runs of ~mask inside [a, b)."""
+    ok = ~mask[a:b]
+    if not ok.any():
+        return []
+    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return [
+        (a + int(s), a + int(e))
+        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
+
+
 def _runs(f: I16, b: I16) -> list[tuple[int, int, int, int]]:
     """Runs of constant (f, b): (start, end, f, b), end exclusive."""
     n = f.size

@@ -28,11 +28,11 @@ from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.modes.algorithm1 import classify
-from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece
+from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_windows
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
-from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs, locate_switch
+from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import refit_segment, refit_variants
 from slpv_cli.offline.stacked import Stacked
@@ -119,18 +119,6 @@ class _Shifted:
         return self.z[start - self.a0 : stop - self.a0]
 
 
-def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
-    """Runs of ~mask inside [a, b)."""
-    ok = ~mask[a:b]
-    if not ok.any():
-        return []
-    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
-    return [
-        (a + int(s), a + int(e))
-        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
-    ]
-
-
 def offline_estimate(
     y: F64,
     u: F64,
@@ -204,19 +192,7 @@ def offline_estimate(
             right = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
             right = max(right, br.hi + 1)
             loc = _locate(
-                Z,
-                g,
-                missing,
-                br.lo,
-                br.hi,
-                left,
-                right,
-                width,
-                min_len,
-                transient,
-                (y, u, h, n, m, var_y),
-                Ad=exact.Ad,
-                ev=ev,
+                Z, g, ev, br.lo, br.hi, left, right, width, min_len, transient, Ad=exact.Ad
             )
             idx = min(max(loc.index, left + 1), plan.end - 1)
             switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
@@ -240,21 +216,8 @@ def offline_estimate(
             switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
             continue
         a_, b_ = where
-        oe = (y, u, h, n, m, var_y)
         loc = _locate(
-            Z,
-            g,
-            missing,
-            a_ + short,
-            b_ - short,
-            a_,
-            b_,
-            width,
-            short,
-            transient,
-            oe,
-            Ad=exact.Ad,
-            ev=ev,
+            Z, g, ev, a_ + short, b_ - short, a_, b_, width, short, transient, Ad=exact.Ad
         )
         switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
         if a_ >= pb.start:  # in the head of the later piece
@@ -266,7 +229,6 @@ def offline_estimate(
     # that short span best
     if done:
         short = max(8 * (r + p), width // 20)
-        oe = (y, u, h, n, m, var_y)
         first, cuts0 = done[0]
         last, cuts1 = done[-1]
         edges = [
@@ -277,19 +239,7 @@ def offline_estimate(
             if _across_gap(Zc, gc, (a_, a_), (a_, b_), short, filt.Ad) is None:
                 continue
             loc = _locate(
-                Z,
-                g,
-                missing,
-                a_ + short,
-                b_ - short,
-                a_,
-                b_,
-                width,
-                short,
-                transient,
-                oe,
-                Ad=exact.Ad,
-                ev=ev,
+                Z, g, ev, a_ + short, b_ - short, a_, b_, width, short, transient, Ad=exact.Ad
             )
             part = (a_, loc.index) if side == "head" else (loc.index, b_)
             other = _best_mode(Zc, gc, missing, part, typical, known)
@@ -317,7 +267,7 @@ def offline_estimate(
 def _locate(
     Z: Any,
     g: F64,
-    missing: B8,
+    ev: Evidence,
     lo: int,
     hi: int,
     left: int,
@@ -325,69 +275,51 @@ def _locate(
     width: int,
     min_len: int,
     transient: int,
-    oe: tuple[F64, F64, float, int, int, float] | None = None,
-    rounds: int = 1,
     Ad: F64 | None = None,
-    ev: Evidence | None = None,
 ) -> Located:
-    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) with `ev`,
-    the likelihood of y (likelihood.relocate), whose interval is reported. Without `ev`: the
-    modes' θ fitted beside the split and the split fitted again with them fixed, `rounds`
-    times, then output error around it (output_error.py); with `ev` but no likelihood fit (a
-    side without a fit), output error with the change-point fit's θ."""
+    """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the
+    likelihood of y (likelihood.relocate), whose interval is reported; where that finds no
+    model (a side without a fit), output error around the change-point fit with its θ
+    (output_error.py), the interval widened by the resolution the noise allows."""
     # 1. the change-point fit: both sides' θ free, no prior needed
     c_lo = max(lo, left + min_len)
     c_hi = min(hi, right - min_len)
     if c_hi < c_lo:
         return Located((lo + hi) // 2, lo, hi, "bracket")
     if isinstance(Z, _LocalFilter):  # filtered on the region only (the free responses absorb
-        Z = Z.around(  # the start); the sides' spans reach ξ further (stage 3)
+        Z = Z.around(  # the start); the sides' spans reach ξ further (stage 2)
             max(left, c_lo - width - 2 * transient), min(right, c_hi + width + 2 * transient)
         )
     start = max(left, c_lo - width)
     end = min(right, c_hi + width)
-    # every candidate (one pass of cumulative sums; a coarse-to-fine pair of passes was meant
-    # here, but the step was ignored, and every candidate is what the figures were measured with)
+    # every candidate (one pass of cumulative sums)
     cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, 1, Ad)
     best = int(np.argmin(cost))
-    estimates = [int(taus[best])]
+    tau = int(taus[best])
+    # 2. the likelihood of y, the state carried across the split (likelihood.py)
+    fits = relocate(Z, g, ev, tau, lo, hi, left, right, width, transient)
+    if fits:
+        # the interval: the last round's likelihood-ratio interval, widened to what the
+        # rounds found with their different θ (the sides' θ are estimates too)
+        f = fits[-1]
+        lo_i = min(min(x.lo, x.index) for x in fits)
+        hi_i = max(max(x.hi, x.index) for x in fits)
+        return Located(f.index, lo_i, hi_i, "fit")
+    # fallback: output error with the change-point fit's θ
     th_old, th_new = th_l[best], th_r[best]
-    # 2. the modes' θ fixed from spans beside the split, split again
-    for _ in range(0 if ev is not None else rounds):  # (stage 3 supersedes it)
-        tau = estimates[-1]
-        t_old = _side_theta(Z, g, missing, max(left, tau - width), tau, transient)
-        t_new = _side_theta(Z, g, missing, tau, min(right, tau + width), transient)
-        if t_old is None or t_new is None:
-            break
-        th_old, th_new = t_old, t_new
-        loc = locate_switch(Z, g, lo, hi, left, right, width, min_len, th_old, th_new, Ad)
-        estimates.append(loc.index)
-    # 3. the likelihood of y, the state carried across the split (likelihood.py)
-    if ev is not None:
-        fits = relocate(Z, g, ev, estimates[-1], lo, hi, left, right, width, transient)
-        if fits:
-            # the interval: the last round's likelihood-ratio interval, widened to what the
-            # rounds found with their different θ (the sides' θ are estimates too)
-            f = fits[-1]
-            lo_i = min(min(x.lo, x.index) for x in fits)
-            hi_i = max(max(x.hi, x.index) for x in fits)
-            return Located(f.index, lo_i, hi_i, "fit")
-    if oe is not None:
-        y, u, h, n, m, noise_var = oe
-        half = transient
-        tau = estimates[-1]
-        r_lo = max(tau - half, left + half // 2 + 1)
-        r_hi = min(tau + half, right - half // 2 - 1)
-        s_ = max(left, r_lo - half // 2)
-        e_ = min(right, r_hi + half // 2)
-        if r_hi > r_lo and _spans_without(missing, s_, e_) == [(s_, e_)]:
-            res = refine_switch(y, u, h, n, m, r_lo, r_hi, s_, e_, th_old, th_new, noise_var)
-            if res is not None:
-                estimates.append(res[0])
-        # the interval: the stages' spread widened by the resolution the noise allows
-        reach = _resolution(Z, th_old, th_new, estimates[-1], n, m, h, noise_var)
-    else:
-        reach = 0
+    estimates = [tau]
+    half = transient
+    r_lo = max(tau - half, left + half // 2 + 1)
+    r_hi = min(tau + half, right - half // 2 - 1)
+    s_ = max(left, r_lo - half // 2)
+    e_ = min(right, r_hi + half // 2)
+    if r_hi > r_lo and spans_without(ev.missing, s_, e_) == [(s_, e_)]:
+        res = refine_switch(
+            ev.y, ev.u, ev.h, ev.n, ev.m, r_lo, r_hi, s_, e_, th_old, th_new, ev.noise_var
+        )
+        if res is not None:
+            estimates.append(res[0])
+    reach = _resolution(Z, th_old, th_new, estimates[-1], ev.n, ev.m, ev.h, ev.noise_var)
     lo_i = max(lo, min(estimates) - reach)
     hi_i = min(hi, max(estimates) + reach)
     return Located(estimates[-1], min(lo_i, estimates[-1]), max(hi_i, estimates[-1]), "fit")
@@ -419,7 +351,7 @@ def _best_mode(
 ) -> int | None:
     """The mode whose typical θ leaves the smallest residual of eq. (5) on `part` (free
     responses anchored at its start), if it is not `known` and beats it by the BIC penalty."""
-    spans = _spans_without(missing, *part)
+    spans = spans_without(missing, *part)
     if not spans:
         return None
     r = Z.shape[1] - 1
@@ -496,12 +428,6 @@ def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
     return float(e @ e)
 
 
-def _side_theta(Z: Any, g: F64, missing: B8, a: int, b: int, max_lag: int) -> F64 | None:
-    """θ of one mode from the clean span [a, b) beside a bracket (its gap-free parts)."""
-    fit = refit_segment(Z, g, _spans_without(missing, a, b), max_lag)
-    return None if fit is None else fit.theta
-
-
 def _segments(
     sigma: I16,
     missing: B8,
@@ -533,7 +459,7 @@ def _segments(
         s0, s1 = int(seg_start), int(seg_end)
         if lab[s0] < 0:
             continue
-        spans = _spans_without(excluded, s0, s1)
+        spans = spans_without(excluded, s0, s1)
         # long segments: θ drifting (LPV) linearly, or quadratically over more than 3T; plain
         # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
         length = s1 - s0

@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from slpv_cli.ident.kernels import _cholesky
 from slpv_cli.observer.realization import betas
 from slpv_cli.offline.locate import CHI2_1_95
 
@@ -114,6 +115,13 @@ def mode_model(
     )
 
 
+def _prior(y: F64, ok: B8, R: float, model: ModeModel) -> F64:
+    """The forward pass's prior covariance of the first state: wide (100 × y's spread, scaled
+    per derivative by the model's fastest pole), so the first samples decide it."""
+    sy = max(float(np.std(y[ok])) if ok.any() else 1.0, math.sqrt(R), 1e-9)
+    return np.diag((100.0 * sy * model.scale) ** 2)
+
+
 @njit(cache=True)
 def _forward(
     F3: F64,
@@ -186,35 +194,23 @@ def _forward(
 
 
 @njit(cache=True)
-def _cholesky(S: F64) -> bool:  # pragma: no cover - compiled
-    """S (symmetric positive definite, small) → its lower Cholesky factor, in place."""
-    n = S.shape[0]
-    for j in range(n):
-        d = S[j, j]
-        for k in range(j):
-            d -= S[j, k] * S[j, k]
-        if not d > 0.0:
-            return False
-        d = math.sqrt(d)
-        S[j, j] = d
-        for i in range(j + 1, n):
-            v = S[i, j]
-            for k in range(j):
-                v -= S[i, k] * S[j, k]
-            S[i, j] = v / d
-        for i in range(j):
-            S[i, j] = 0.0
-    return True
-
-
-@njit(cache=True)
 def _absorb(
-    Lam: F64, eta: F64, L: F64, V: F64, S: F64, X: F64, z: F64, Lt: F64, et: F64
+    Lam: F64,
+    eta: F64,
+    L: F64,
+    V: F64,
+    S: F64,
+    C: F64,
+    inv: F64,
+    X: F64,
+    z: F64,
+    Lt: F64,
+    et: F64,
 ) -> tuple[float, float, bool]:  # pragma: no cover - compiled
     """For a Gaussian N(μ, LLᵀ) integrated against exp(−½xᵀΛx + ηᵀx): Λ̃ = Λ(I + LLᵀΛ)⁻¹ (Lt),
     η̃ = (I + ΛLLᵀ)⁻¹η (et), and (ηᵀLLᵀ(I + ΛLLᵀ)⁻¹η, log det(I + LᵀΛL)), by Woodbury with
-    S = I + LᵀΛL (symmetric positive definite): Λ̃ = Λ − V S⁻¹ Vᵀ, V = ΛL. V, S, X, z are
-    work arrays."""
+    S = I + LᵀΛL (symmetric positive definite): Λ̃ = Λ − V S⁻¹ Vᵀ, V = ΛL. V, S, C (S's
+    Cholesky factor, its upper triangle zero), inv (1 / C's diagonal), X, z are work arrays."""
     n = Lam.shape[0]
     for i in range(n):
         for j in range(n):
@@ -231,25 +227,25 @@ def _absorb(
     for i in range(n):
         for j in range(i):
             S[i, j] = S[j, i] = 0.5 * (S[i, j] + S[j, i])
-    if not _cholesky(S):
+    if not _cholesky(S, C, inv):
         return 0.0, 0.0, False
     logdet = 0.0
     for i in range(n):
-        logdet += 2.0 * math.log(S[i, i])
+        logdet += 2.0 * math.log(C[i, i])
     # X = C⁻¹ Vᵀ (columns: the rows of V), z = C⁻¹ Lᵀη
     for c in range(n):
         for i in range(n):
             v = V[c, i]
             for k in range(i):
-                v -= S[i, k] * X[k, c]
-            X[i, c] = v / S[i, i]
+                v -= C[i, k] * X[k, c]
+            X[i, c] = v * inv[i]
     for i in range(n):
         v = 0.0
         for k in range(n):
             v += L[k, i] * eta[k]
         for k in range(i):
-            v -= S[i, k] * z[k]
-        z[i] = v / S[i, i]
+            v -= C[i, k] * z[k]
+        z[i] = v * inv[i]
     quad = 0.0
     for i in range(n):
         quad += z[i] * z[i]
@@ -293,6 +289,8 @@ def _backward(
     gam = 0.0
     V = np.zeros((n, n))
     S = np.zeros((n, n))
+    C = np.zeros((n, n))
+    inv = np.zeros(n)
     X = np.zeros((n, n))
     z = np.zeros(n)
     Lt = np.zeros((n, n))
@@ -304,7 +302,7 @@ def _backward(
             # through the transition k → k+1: μ = F x + g
             b_ = blk[k]
             F = F3[b_]
-            quad, logdet, good = _absorb(Lam, eta, LQ3[b_], V, S, X, z, Lt, et)
+            quad, logdet, good = _absorb(Lam, eta, LQ3[b_], V, S, C, inv, X, z, Lt, et)
             if not good:
                 return False
             for i in range(n):
@@ -352,19 +350,21 @@ def _join(
     """out = ll + log ∫ N(x; a, A) exp(−½xᵀΛx + ηᵀx − γ) dx, per candidate (−inf where A is
     not positive definite)."""
     K, n = a.shape
-    L = np.zeros((n, n))
+    L = np.zeros((n, n))  # A[k]'s Cholesky factor (the upper triangle stays zero)
+    inv_l = np.zeros(n)
     V = np.zeros((n, n))
     S = np.zeros((n, n))
+    C = np.zeros((n, n))
+    inv = np.zeros(n)
     X = np.zeros((n, n))
     z = np.zeros(n)
     Lt = np.zeros((n, n))
     et = np.zeros(n)
     for k in range(K):
-        L[:, :] = A[k]
-        if not _cholesky(L):
+        if not _cholesky(A[k], L, inv_l):
             out[k] = -np.inf
             continue
-        quad, logdet, good = _absorb(Lam[k], eta[k], L, V, S, X, z, Lt, et)
+        quad, logdet, good = _absorb(Lam[k], eta[k], L, V, S, C, inv, X, z, Lt, et)
         if not good:
             out[k] = -np.inf
             continue
@@ -418,8 +418,7 @@ def split_loglik(
     ll = np.empty(K)
     a = np.empty((K, n))
     A = np.empty((K, n, n))
-    sy = max(float(np.std(y[ok])) if ok.any() else 1.0, math.sqrt(R), 1e-9)
-    P0 = np.diag((100.0 * sy * old.scale) ** 2)
+    P0 = _prior(y, ok, R, old)
     _forward(old.F, old.G0, old.G1, q_old * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A)
     Lam = np.empty((K, n, n))
     eta = np.empty((K, n))
@@ -455,8 +454,7 @@ def span_loglik(y: F64, u: F64, ok: B8, model: ModeModel, q: float, R: float) ->
     ll = np.empty(K)
     a = np.empty((K, n))
     A = np.empty((K, n, n))
-    sy = max(float(np.std(y[ok])) if ok.any() else 1.0, math.sqrt(R), 1e-9)
-    P0 = np.diag((100.0 * sy * model.scale) ** 2)
+    P0 = _prior(y, ok, R, model)
     Q = q * model.Qd
     _forward(model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, 1, M - 1, ll, a, A)
     return float(ll[-1] - ll[0])

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.offline.brackets import spans_without
 from slpv_cli.offline.innovation import (
     Q_GRID,
     InnovationFit,
@@ -50,25 +51,13 @@ class Evidence:
     noise_gram: tuple[F64, F64] | None  # (Σ_ΨΨ, Σ_ΨY) of the regressors Z is built from
 
 
-def _spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
-    """Runs of ~mask inside [a, b)."""
-    ok = ~mask[a:b]
-    if not ok.any():
-        return []
-    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
-    return [
-        (a + int(s), a + int(e))
-        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
-    ]
-
-
 def side_theta(
     Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int, q_levels: tuple[float, ...]
 ) -> tuple[F64, float] | None:
     """One mode's θ on [a, b) beside a switch: the plain or the bias-compensated least
     squares, whichever model gives y there the greater likelihood, with the process-noise
     level of `q_levels` that does: (θ, q)."""
-    spans = _spans_without(ev.missing, a, b)
+    spans = spans_without(ev.missing, a, b)
     grams: list[tuple[F64, F64] | None] = [None]
     if ev.noise_gram is not None:
         grams.append(ev.noise_gram)

@@ -4,9 +4,10 @@ candidate instant, with the filter's memory modelled (freeresp.py).
 For a candidate τ of a fixed span [start, end), the part [start, τ) and the part [τ, end) each
 get a least-squares fit of eq. (5) with the p free-response coefficients anchored at the part's
 start, so what the filter carries across τ (the old mode's data, a gap) is absorbed and not read
-as the new mode; θ is either free on both parts (the change-point likelihood) or fixed to each
-mode's. The cost is smallest where neither part mixes two modes; every candidate is evaluated at
-once (cumulative sums and FFT correlations), never in a loop over τ.
+as the new mode; θ is free on both parts (the change-point likelihood; residual_split_costs
+takes the residuals of fixed models instead, for output error). The cost is smallest where
+neither part mixes two modes; every candidate is evaluated at once (cumulative sums and FFT
+correlations), never in a loop over τ.
 """
 
 from __future__ import annotations
@@ -61,29 +62,6 @@ def residual_split_costs(
     corr = _right_corr(e_new, gr, i, Ad_right)[:, :, 0]
     right = _projected(c2_new[M] - c2_new[i], corr, cgg_r[M - i])
     return left, right
-
-
-def split_costs(
-    Z: Any,
-    g: F64,
-    start: int,
-    lo: int,
-    hi: int,
-    end: int,
-    theta_old: F64,
-    theta_new: F64,
-    Ad: F64 | None = None,
-) -> tuple[F64, F64, F64]:
-    """Equation error (eq. 5): for every split τ in [lo, hi] of [start, end), the residual sums
-    of squares with the old mode's θ on [start, τ) (the filter's free responses anchored at
-    start) and the new mode's θ on [τ, end) (anchored at τ: what the filter carries across τ).
-    Returns (left, right, taus)."""
-    seg = Z[start:end]
-    r = Z.shape[1] - 1
-    e_old = seg[:, r] - seg[:, :r] @ theta_old
-    e_new = seg[:, r] - seg[:, :r] @ theta_new
-    left, right = residual_split_costs(e_old, e_new, g, g, lo - start, hi - start, Ad)
-    return left, right, np.arange(lo, hi + 1).astype(np.float64)
 
 
 def _right_corr(seg: F64, gl: F64, i: npt.NDArray[np.intp], Ad: F64 | None) -> F64:
@@ -167,31 +145,3 @@ class Located:
     lo: int  # interval, samples (inclusive)
     hi: int
     method: str  # "fit" | "bracket"
-
-
-def locate_switch(
-    Z: Any,
-    g: F64,
-    lo: int,
-    hi: int,
-    left_limit: int,
-    right_limit: int,
-    width: int,
-    min_len: int,
-    theta_old: F64,
-    theta_new: F64,
-    Ad: F64 | None = None,
-) -> Located:
-    """The switch in [lo, hi] (candidate first samples of the new mode): the split of the span
-    [lo - W, hi + W) (kept inside [left_limit, right_limit)) where the old mode's model before
-    and the new mode's after leave the smallest residual."""
-    lo = max(lo, left_limit + min_len)
-    hi = min(hi, right_limit - min_len)
-    if hi < lo:
-        mid = (lo + hi) // 2
-        return Located(mid, min(lo, hi), max(lo, hi), "bracket")
-    start = max(left_limit, lo - width)
-    end = min(right_limit, hi + width)
-    left, right, taus = split_costs(Z, g, start, lo, hi, end, theta_old, theta_new, Ad)
-    tau = int(taus[int(np.argmin(left + right))])
-    return Located(tau, tau, tau, "fit")
