@@ -34,7 +34,7 @@ from slpv_cli.offline.future import future_windows
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
-from slpv_cli.offline.refit import refit_segment, refit_variants
+from slpv_cli.offline.refit import refit_variants
 from slpv_cli.offline.stacked import Stacked
 
 F64 = npt.NDArray[np.float64]
@@ -469,7 +469,7 @@ def _segments(
             grams.append(ev.noise_gram)
         fits = [f for o in orders for f in refit_variants(Z, g, spans, max_lag, o, grams)]
         if not fits and orders != [0]:
-            fits = [f for f in [refit_segment(Z, g, spans, max_lag)] if f is not None]
+            fits = refit_variants(Z, g, spans, max_lag, 0, [None])
         fit = (
             None if not fits else fits[0] if ev is None else likeliest(fits, spans, ev, 2 * max_lag)
         )

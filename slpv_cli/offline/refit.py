@@ -1,7 +1,7 @@
 """θ per segment: eq. (5) fitted by least squares on all the samples between two located
 switches, with the filter's free responses (freeresp.py) anchored at the start of every gap-free
 piece of the segment, so neither the previous mode nor a gap leaks into θ; optionally with a
-linear drift of θ over the segment.
+linear or quadratic drift of θ over the segment, and plain or bias-compensated.
 
 The nuisance coefficients are eliminated piece by piece (Schur complement), so the normal
 matrix of θ is r × r whatever the segment's length. Standard errors: σ̂² κ (Ψᵀ P Ψ)⁻¹, with κ the
@@ -140,30 +140,6 @@ def _solve(
     return fit, kappa
 
 
-def refit_segment(
-    Z: F64,
-    g: F64,
-    spans: list[tuple[int, int]],
-    max_lag: int,
-    trend: bool = False,
-    noise: tuple[F64, F64] | None = None,
-    order: int | None = None,
-) -> SegmentFit | None:
-    """θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]); None when the spans hold too
-    few samples or do not excite every regressor.
-
-    With `trend`, θ(t) = θ̄ + θ' (t - t̄) (t̄ the mean time of the samples used): the parameters
-    of an LPV system drift with ρ along a segment, and a constant θ fitted to a drifting one can
-    land far outside the range it drifted over (measured: a2 off by 8 on a 20 s segment of the
-    paper's system, noise-free); θ̄ is then the segment's average θ. `order` = 2 adds a
-    quadratic term (a segment over a good part of ρ's period); `trend` is order 1. With
-    `noise` = (Σ_ΨΨ, Σ_ΨY), the least squares is bias-compensated (ident/noise.py)."""
-    deg = order if order is not None else (1 if trend else 0)
-    ne = _normal(Z, g, spans, deg)
-    out = None if ne is None else _solve(ne, noise, max_lag, None)
-    return None if out is None else out[0]
-
-
 def refit_variants(
     Z: F64,
     g: F64,
@@ -172,9 +148,17 @@ def refit_variants(
     order: int,
     noises: list[tuple[F64, F64] | None],
 ) -> list[SegmentFit]:
-    """refit_segment for each of `noises` (plain: None) at one drift order, the normal
-    equations built once; κ from the first fit's residuals for all (the residual series
-    differ only by the small change of θ)."""
+    """θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]), one fit per entry of
+    `noises`: None for plain least squares, (Σ_ΨΨ, Σ_ΨY) for the bias-compensated one
+    (ident/noise.py). Empty, or short of a fit, when the spans hold too few samples or do not
+    excite every regressor. The normal equations are built once; κ comes from the first fit's
+    residuals for all (the residual series differ only by the small change of θ).
+
+    With `order` 1, θ(t) = θ̄ + θ' (t - t̄) (t̄ the mean time of the samples used): the
+    parameters of an LPV system drift with ρ along a segment, and a constant θ fitted to a
+    drifting one can land far outside the range it drifted over (measured: a2 off by 8 on a 20 s
+    segment of the paper's system, noise-free); θ̄ is then the segment's average θ. `order` 2
+    adds a quadratic term (a segment over a good part of ρ's period); 0 is a constant θ."""
     ne = _normal(Z, g, spans, order)
     if ne is None:
         return []
