@@ -94,7 +94,9 @@ def test_expm_batch_matches_scipy():
     for scale in (1e-3, 0.3, 40.0):
         M = rng.standard_normal((4, 5, 5)) * scale
         ref = np.stack([scipy.linalg.expm(x) for x in M])
-        assert np.allclose(expm_batch(M), ref, rtol=1e-11, atol=1e-13 * np.abs(ref).max())
+        # normwise relative error per matrix (the measure expm's accuracy is stated in)
+        err = np.abs(expm_batch(M) - ref).max(axis=(1, 2)) / np.abs(ref).max(axis=(1, 2))
+        assert np.all(err < 1e-11)
 
 
 def test_locates_a_switch_of_the_paper_system_at_its_noise():

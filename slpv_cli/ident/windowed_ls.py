@@ -40,9 +40,13 @@ class WindowedLS:
 
 def sliding_count(flags: B8, width: int) -> npt.NDArray[np.int64]:
     """Number of True in flags[k-width+1 … k] for every k (exact integer arithmetic)."""
+    N = len(flags)
     c = np.concatenate([[0], np.cumsum(flags, dtype=np.int64)])
-    k = np.arange(len(flags))
-    return np.asarray(c[k + 1] - c[np.maximum(k + 1 - width, 0)], dtype=np.int64)
+    w = max(0, min(width, N))
+    out = np.empty(N, dtype=np.int64)
+    out[:w] = c[1 : w + 1]  # the first windows are cut by the log's start
+    out[w:] = c[w + 1 :] - c[1 : N - w + 1]
+    return out
 
 
 def eta_stride(width: int) -> int:

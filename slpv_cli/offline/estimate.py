@@ -292,8 +292,10 @@ def _locate(
         )
     start = max(left, c_lo - width)
     end = min(right, c_hi + width)
-    # every candidate (one pass of cumulative sums)
-    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, 1, Ad)
+    # every `step`-th candidate (one pass of cumulative sums): a first estimate only, off by
+    # up to ≈ ξ at the paper's noise, which the likelihood stage searches around
+    step = max(1, transient // 64)
+    cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, step, Ad)
     best = int(np.argmin(cost))
     tau = int(taus[best])
     # 2. the likelihood of y, the state carried across the split (likelihood.py)
@@ -467,7 +469,7 @@ def _segments(
         grams: list[tuple[F64, F64] | None] = [None]
         if ev is not None and ev.noise_gram is not None:
             grams.append(ev.noise_gram)
-        fits = [f for o in orders for f in refit_variants(Z, g, spans, max_lag, o, grams)]
+        fits = refit_variants(Z, g, spans, max_lag, orders, grams)
         if not fits and orders != [0]:
             fits = refit_variants(Z, g, spans, max_lag, 0, [None])
         fit = (

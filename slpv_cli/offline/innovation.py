@@ -54,20 +54,55 @@ class ModeModel:
 
 def expm_batch(M: F64) -> F64:
     """e^M for a stack of small matrices (B, k, k): scaling and squaring with an 18-term Taylor
-    series (relative error ≈ 1e-16 once ‖M‖₁ ≤ 1/2). SciPy's expm costs ≈ 10 ms per 6 × 6 call
-    on a busy machine; the models here need hundreds."""
+    series (relative error ≈ 1e-16 once ‖M‖₁ ≤ 1/2), one scaling for the whole stack, compiled
+    (SciPy's expm costs ≈ 10 ms per 6 × 6 call on a busy machine; the models here need
+    hundreds)."""
+    M = np.ascontiguousarray(M, dtype=np.float64)
     norm = float(np.max(np.sum(np.abs(M), axis=-2))) if M.size else 0.0
     s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    X = M / 2.0**s
-    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
-    E = eye + X
-    term = X
-    for j in range(2, 19):  # the series' terms, not samples
-        term = term @ X / j
-        E = E + term
-    for _ in range(s):
-        E = E @ E
-    return np.asarray(E, dtype=np.float64)
+    out = np.empty_like(M)
+    _expm_taylor(M, s, out)
+    return out
+
+
+@njit(cache=True)
+def _expm_taylor(M: F64, s: int, out: F64) -> None:  # pragma: no cover - compiled
+    B, k, _ = M.shape
+    scale = 1.0 / 2.0**s
+    X = np.empty((k, k))
+    term = np.empty((k, k))
+    nxt = np.empty((k, k))
+    E = np.empty((k, k))
+    for b in range(B):
+        for i in range(k):
+            for j in range(k):
+                X[i, j] = M[b, i, j] * scale
+                term[i, j] = X[i, j]
+                E[i, j] = X[i, j] + (1.0 if i == j else 0.0)
+        for d in range(2, 19):  # the series' terms
+            for i in range(k):
+                for j in range(k):
+                    acc = 0.0
+                    for l_ in range(k):
+                        acc += term[i, l_] * X[l_, j]
+                    nxt[i, j] = acc / d
+            for i in range(k):
+                for j in range(k):
+                    term[i, j] = nxt[i, j]
+                    E[i, j] += nxt[i, j]
+        for _ in range(s):  # squaring
+            for i in range(k):
+                for j in range(k):
+                    acc = 0.0
+                    for l_ in range(k):
+                        acc += E[i, l_] * E[l_, j]
+                    nxt[i, j] = acc
+            for i in range(k):
+                for j in range(k):
+                    E[i, j] = nxt[i, j]
+        for i in range(k):
+            for j in range(k):
+                out[b, i, j] = E[i, j]
 
 
 def mode_model(
@@ -496,9 +531,13 @@ def locate_by_innovations(
     hi: int,
     h: float,
     q_grid: tuple[float, ...] = Q_GRID,
+    q_start: float | None = None,
 ) -> InnovationFit | None:
     """The split τ in [lo, hi] of the span (y, u, ok) of greatest likelihood, the process
-    noise's intensity q chosen by the same likelihood over `q_grid` (one q for both modes)."""
+    noise's intensity q chosen by the same likelihood over `q_grid` (one q for both modes):
+    every level of it, or with `q_start` a climb from the level nearest it to the neighbour
+    that does better until none does (the likelihood is unimodal in log q on the logs
+    measured; 3–4 levels instead of the grid's 7)."""
     if hi < lo or R <= 0:
         return None
     uu = held_input(u)
@@ -506,17 +545,31 @@ def locate_by_innovations(
         return None
     okk = ok & np.isfinite(y)
     yy = np.where(okk, y, 0.0)
-    best: tuple[float, float, F64] | None = None
-    for q in q_grid:  # a few process-noise levels, not a loop over samples
-        ll = split_loglik(yy, uu, okk, old, new, q, q, R, lo, hi, h)
-        if not np.all(np.isfinite(ll)):
-            continue
-        top = float(np.max(ll))
-        if best is None or top > best[0]:
-            best = (top, q, ll)
-    if best is None:
+    seen: dict[int, tuple[float, F64] | None] = {}
+
+    def level(j: int) -> float:  # the split's best log-likelihood at q_grid[j], cached
+        if j not in seen:
+            ll = split_loglik(yy, uu, okk, old, new, q_grid[j], q_grid[j], R, lo, hi, h)
+            seen[j] = (float(np.max(ll)), ll) if np.all(np.isfinite(ll)) else None
+        got = seen[j]
+        return -math.inf if got is None else got[0]
+
+    if q_start is None:
+        for j in range(len(q_grid)):  # a few process-noise levels, not a loop over samples
+            level(j)
+    else:
+        j = int(np.argmin(np.abs(np.log(np.asarray(q_grid)) - math.log(q_start))))
+        while True:  # at most the grid's length of steps
+            here = level(j)
+            nbrs = [k for k in (j - 1, j + 1) if 0 <= k < len(q_grid)]
+            step = max(nbrs, key=level, default=j)
+            if level(step) <= here:
+                break
+            j = step
+    found = [(v[0], q_grid[j], v[1]) for j, v in seen.items() if v is not None]
+    if not found:
         return None
-    top, q, ll = best
+    top, q, ll = max(found, key=lambda x: x[0])
     k = int(np.argmax(ll))
     inside = ll >= top - 0.5 * CHI2_1_95
     out_l = np.flatnonzero(~inside[:k])

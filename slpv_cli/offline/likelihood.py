@@ -33,7 +33,7 @@ from slpv_cli.offline.refit import SegmentFit, refit_variants
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
 
-BLOCK = 100  # samples per block of a drifting θ in the likelihood's models
+BLOCK = 500  # samples per block of a drifting θ in the likelihood's models (0.5 s at 1 kHz)
 SIDE_Q = (0.01, 0.1, 1.0)  # process-noise levels tried when judging a side's fits
 
 
@@ -61,7 +61,7 @@ def side_theta(
     grams: list[tuple[F64, F64] | None] = [None]
     if ev.noise_gram is not None:
         grams.append(ev.noise_gram)
-    cands = [f.theta for f in refit_variants(Z, g, spans, max_lag, 0, grams)]
+    cands = [f.theta for f in refit_variants(Z, g, spans, max_lag, 0, grams, stderr=False)]
     if len(cands) <= 1 or ev.noise_var <= 0 or b - a < 8:
         return (cands[0], q_levels[len(q_levels) // 2]) if cands else None
     ok = ~ev.missing[a:b]
@@ -90,9 +90,11 @@ def split_by_likelihood(
     theta_old: F64,
     theta_new: F64,
     q_grid: tuple[float, ...],
+    q_start: float | None = None,
 ) -> InnovationFit | None:
     """The split of greatest likelihood of y in [lo, hi], the span reaching `margin` beyond it
-    on either side (inside [left, right)); log sample numbers."""
+    on either side (inside [left, right)); log sample numbers. `q_grid`, `q_start`: as in
+    innovation.locate_by_innovations."""
     s_ = max(left, lo - margin)
     e_ = min(right, hi + margin + 1)
     lo_c, hi_c = max(lo, s_ + 1), min(hi, e_ - 2)
@@ -114,6 +116,7 @@ def split_by_likelihood(
         hi_c - s_,
         ev.h,
         q_grid,
+        q_start,
     )
     if fit is None:
         return None
@@ -151,11 +154,16 @@ def relocate(
         )
         if side_old is None or side_new is None:
             break
-        # the process noise's level by the split's own likelihood: over the whole grid
-        # first, then a decade either side of the level found
-        grid = Q_GRID if not fits else (fits[-1].q / 10.0, fits[-1].q, fits[-1].q * 10.0)
+        # the process noise's level by the split's own likelihood: climbing the grid from the
+        # sides' levels first (measured: 3–4 levels instead of the grid's 7, the same q), then
+        # the level found (a decade either side of it changed the located switches by less
+        # than their errors, bench/offline_accuracy.py)
+        grid: tuple[float, ...] = Q_GRID
+        start: float | None = math.sqrt(side_old[1] * side_new[1])
+        if fits:
+            grid, start = (fits[-1].q,), None
         fit = split_by_likelihood(
-            ev, c_lo, c_hi, left, right, transient, side_old[0], side_new[0], grid
+            ev, c_lo, c_hi, left, right, transient, side_old[0], side_new[0], grid, start
         )
         if fit is None:
             break

@@ -91,10 +91,15 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
 
 
 def _solve(
-    ne: _Normal, noise: tuple[F64, F64] | None, max_lag: int, kappa: float | None
+    ne: _Normal,
+    noise: tuple[F64, F64] | None,
+    max_lag: int,
+    kappa: float | None,
+    stderr: bool = True,
 ) -> tuple[SegmentFit, float] | None:
     """The fit from the normal equations (bias-compensated with `noise`), and the residuals'
-    long-run variance factor κ (computed unless given)."""
+    long-run variance factor κ (computed unless given). Without `stderr` only θ is made (its
+    standard errors NaN): the residuals and κ are not computed."""
     deg, r, p = ne.deg, ne.r, ne.p
     q = (deg + 1) * r
     N_th, rhs = ne.N_th.copy(), ne.rhs.copy()
@@ -111,6 +116,10 @@ def _solve(
         return None
     if not np.all(np.isfinite(coef)):
         return None
+    mom = np.array([float(np.mean(tau_all**j)) for j in range(deg + 1)])
+    C = np.asarray(coef.reshape(deg + 1, r), dtype=np.float64)
+    if not stderr:
+        return _fit(ne, C, mom, np.full(r, np.nan), int(ne.idx.size)), 1.0
     res = []
     for X, gl, Ginv_C in ne.parts:
         c_free = Ginv_C[:, q] - Ginv_C[:, :q] @ coef
@@ -123,21 +132,45 @@ def _solve(
     if kappa is None:
         kappa = long_run_factor(e, max_lag)
     # the segment's average θ = Σ_j mean(τ^j) coef_j (τ centred: the linear term averages out)
-    mom = np.array([float(np.mean(tau_all**j)) for j in range(deg + 1)])
-    C = np.asarray(coef.reshape(deg + 1, r), dtype=np.float64)
     Lmat = np.kron(mom[None, :], np.eye(r))  # (r, q): the average = Lmat @ coef
     avg_var = np.diag(Lmat @ cov @ Lmat.T)
-    stderr = np.sqrt(np.maximum(avg_var, 0.0) * var * kappa)
-    fit = SegmentFit(
+    se = np.sqrt(np.maximum(avg_var, 0.0) * var * kappa)
+    return _fit(ne, C, mom, se, int(e.size)), kappa
+
+
+def _fit(ne: _Normal, C: F64, mom: F64, se: F64, samples: int) -> SegmentFit:
+    deg = ne.deg
+    return SegmentFit(
         theta=mom @ C,
-        stderr=stderr,
-        samples=int(e.size),
+        stderr=se,
+        samples=samples,
         slope=C[1] / ne.half if deg > 0 else None,
         centre=ne.centre if deg > 0 else None,
         half=ne.half,
         coef=C if deg > 0 else None,
     )
-    return fit, kappa
+
+
+def _lower(ne: _Normal, deg: int) -> _Normal:
+    """The normal equations of drift order `deg` ≤ ne.deg: θ's columns are ordered by the
+    power of τ, and projecting out the free responses acts column by column, so they are the
+    leading blocks of the higher order's (no second pass over the samples)."""
+    if deg == ne.deg:
+        return ne
+    r = ne.r
+    q, q_full = (deg + 1) * r, (ne.deg + 1) * r
+    cols = np.r_[np.arange(q), q_full]
+    return _Normal(
+        ne.N_th[:q, :q].copy(),
+        ne.rhs[:q].copy(),
+        [(X[:, cols], gl, G[:, cols]) for X, gl, G in ne.parts],
+        ne.idx,
+        ne.centre,
+        ne.half,
+        deg,
+        r,
+        ne.p,
+    )
 
 
 def refit_variants(
@@ -145,28 +178,38 @@ def refit_variants(
     g: F64,
     spans: list[tuple[int, int]],
     max_lag: int,
-    order: int,
+    orders: int | list[int],
     noises: list[tuple[F64, F64] | None],
+    stderr: bool = True,
 ) -> list[SegmentFit]:
-    """θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]), one fit per entry of
-    `noises`: None for plain least squares, (Σ_ΨΨ, Σ_ΨY) for the bias-compensated one
-    (ident/noise.py). Empty, or short of a fit, when the spans hold too few samples or do not
-    excite every regressor. The normal equations are built once; κ comes from the first fit's
-    residuals for all (the residual series differ only by the small change of θ).
+    """θ over the gap-free spans [a, b) of a segment (Z = [Ψ, Y]), one fit per drift order of
+    `orders` and entry of `noises`: None for plain least squares, (Σ_ΨΨ, Σ_ΨY) for the
+    bias-compensated one (ident/noise.py). Empty, or short of a fit, when the spans hold too
+    few samples or do not excite every regressor. The normal equations are built once, at the
+    highest order (lower orders are their leading blocks); per order κ comes from the first
+    fit's residuals (the residual series differ only by the small change of θ). Without
+    `stderr`, θ only (the standard errors NaN).
 
-    With `order` 1, θ(t) = θ̄ + θ' (t - t̄) (t̄ the mean time of the samples used): the
+    With order 1, θ(t) = θ̄ + θ' (t - t̄) (t̄ the mean time of the samples used): the
     parameters of an LPV system drift with ρ along a segment, and a constant θ fitted to a
     drifting one can land far outside the range it drifted over (measured: a2 off by 8 on a 20 s
-    segment of the paper's system, noise-free); θ̄ is then the segment's average θ. `order` 2
+    segment of the paper's system, noise-free); θ̄ is then the segment's average θ. Order 2
     adds a quadratic term (a segment over a good part of ρ's period); 0 is a constant θ."""
-    ne = _normal(Z, g, spans, order)
+    wanted = [orders] if isinstance(orders, int) else list(orders)
+    ne: _Normal | None = None
+    for top in sorted(set(wanted), reverse=True):  # too few samples for a high order: lower
+        ne = _normal(Z, g, spans, top)
+        if ne is not None:
+            break
     if ne is None:
         return []
     fits: list[SegmentFit] = []
-    kappa: float | None = None
-    for noise in noises:  # plain, bias-compensated
-        out = _solve(ne, noise, max_lag, kappa)
-        if out is not None:
-            fits.append(out[0])
-            kappa = out[1]
+    for order in (o for o in wanted if o <= ne.deg):  # a few drift orders
+        sub = _lower(ne, order)
+        kappa: float | None = None
+        for noise in noises:  # plain, bias-compensated
+            out = _solve(sub, noise, max_lag, kappa, stderr)
+            if out is not None:
+                fits.append(out[0])
+                kappa = out[1]
     return fits
