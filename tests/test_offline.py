@@ -6,6 +6,7 @@ slow per-split least squares."""
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
@@ -14,9 +15,11 @@ from conftest import THREE_MODE_BOXES, THREE_MODE_SIM, make_config, signals_of, 
 
 from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.svf import discretize, filtered_regressor
+from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.freeresp import free_response_basis
+from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.locate import free_split_costs
-from slpv_cli.pipeline import Analysis, analyze
+from slpv_cli.pipeline import Analysis, analyze, filter_info
 
 PAPER_NOISE = 0.05477  # variance 0.003
 
@@ -236,3 +239,38 @@ def test_no_offline(paper_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
     b = analyze(a.config, a.signals, offline=False)
     assert b.offline is None and b.offline_truth is None
     np.testing.assert_array_equal(b.sigma, a.sigma)  # the causal reading is untouched
+
+
+def test_future_reading_shortcut_reads_as_every_window(paper_doc_base: dict[str, Any]) -> None:
+    """The future side solved only near changes of the past side (and read off the past side
+    elsewhere) gives the same σ as solving every window, on a jittered log with gaps."""
+    doc = _paper_doc(
+        paper_doc_base,
+        PAPER_SCHEDULE,
+        seed=12,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+        gaps=[[20.0, 20.03], [70.0, 70.05]],
+    )
+    cols = sim_columns(doc)
+    cfg = make_config({k: v for k, v in doc.items() if k != "simulation"})
+    sig = signals_of(cols, cfg)
+    a = analyze(cfg, sig)
+    assert a.offline is not None
+    h = sig.h
+    fi = filter_info(cfg, h)
+    disc = discretize(fi.lambdas, h, fi.discretization)
+    Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)
+    W, Xi = round(cfg.window / h), math.ceil(fi.xi / h)
+    lo = np.stack([b.lo for b in cfg.modes]) - a.delta
+    hi = np.stack([b.hi for b in cfg.modes]) + a.delta
+    args = (Y, psi, sig.missing, a.sigma, disc, W, Xi, lo, hi, cfg.confirm_samples)
+    rest = (cfg.min_excitation, cfg.max_condition, eta_stride(W))
+    every = future_reading(*args, *rest, shortcut=False)
+    short = future_reading(*args, *rest, shortcut=True)
+    assert short.solved < 0.8 * every.solved  # the shortcut does skip windows
+    np.testing.assert_array_equal(short.sigma, a.offline.sigma_future)  # what analyze ran
+    assert np.mean(short.sigma == every.sigma) >= 0.999
+    for t_, s_ in zip(every.typical, short.typical, strict=True):
+        assert t_ is not None and s_ is not None
+        assert np.abs(t_ - s_).max() < 0.5

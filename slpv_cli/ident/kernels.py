@@ -406,12 +406,13 @@ def _future_ls(
             if last_eig < 0 or a - last_eig >= stride:
                 e1, e2 = _extreme_eigenvalues(a_m, work)
                 last_eig = a
-            eta[a, 0] = e1
-            eta[a, 1] = e2
+            row = a // every
+            eta[row, 0] = e1
+            eta[row, 1] = e2
             if ok:
                 _chol_solve(L, inv, rhs, x)
                 for i in range(r):
-                    theta[a, i] = x[i]
+                    theta[row, i] = x[i]
 
 
 def future_ls(
@@ -428,7 +429,8 @@ def future_ls(
     the filter's p free responses e_0ᵀ Ad^j e_l anchored at a eliminated (Schur complement), so
     θ̂(a) depends on the data from a on only. The free-response correlations come from the
     backward recursion R(a) = e_0 z(a)ᵀ + Adᵀ R(a + 1): C(a) = R(a) - (Adᵀ)^W R(a + W).
-    With `every` > 1 only the starts a ≡ 0 (mod every) are solved (NaN elsewhere)."""
+    With `every` > 1 only the starts a ≡ 0 (mod every) are solved, and the rows returned are
+    those starts (row a // every); NaN where a start is not usable."""
     N, r = psi.shape
     p = Ad.shape[0]
     AdT = np.ascontiguousarray(Ad.T)
@@ -450,8 +452,9 @@ def future_ls(
     G = g.T @ g
     d = 1.0 / np.sqrt(np.diag(G))  # the free responses differ in scale by powers of h
     G_inv = np.ascontiguousarray(d[:, None] * np.linalg.inv(d[:, None] * G * d[None, :]) * d)
-    theta = np.full((N, r), np.nan)
-    eta = np.full((N, 2), np.nan)
+    rows = (N + int(every) - 1) // int(every)
+    theta = np.full((rows, r), np.nan)
+    eta = np.full((rows, 2), np.nan)
     _future_ls(
         np.ascontiguousarray(Y, dtype=np.float64),
         np.ascontiguousarray(psi, dtype=np.float64),

@@ -23,14 +23,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.ident.kernels import box_candidates
 from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
-from slpv_cli.modes.algorithm1 import classify
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
-from slpv_cli.offline.future import future_windows
+from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
@@ -143,21 +141,24 @@ def offline_estimate(
     N = y.size
     r = n + m + 1
     p = len(lambdas)
-    # the future reading only brackets the switches (they are located on the samples): one
-    # window every `every` starts, held over the starts in between
+    # the future reading only brackets the switches (they are located on the samples)
     every = eta_stride(width)
-    future = future_windows(Y, psi, missing, filt, width, min_excitation, max_condition, every)
-    rows = np.arange(0, N, every)
-    cand_s = box_candidates(future.theta[rows], lo_box, hi_box, future.valid[rows])
-    sigma_s = classify(cand_s[::-1].copy(), confirm)[::-1]
-    # a sample takes the reading of the next solved start (the future side looks forward)
-    nxt = np.minimum((np.arange(N) + every - 1) // every, rows.size - 1)
-    sigma_b = sigma_s[nxt].astype(np.int16)
-    typical = [  # each mode's typical θ: the median of the future windows it alone holds
-        np.median(future.theta[rows][cand_s == k], axis=0) if np.any(cand_s == k) else None
-        for k in range(lo_box.shape[0])
-    ]
-    del future
+    future = future_reading(
+        Y,
+        psi,
+        missing,
+        sigma_past,
+        filt,
+        width,
+        transient,
+        lo_box,
+        hi_box,
+        confirm,
+        min_excitation,
+        max_condition,
+        every,
+    )
+    sigma_b, typical = future.sigma, future.typical
     f = np.where(missing, -1, sigma_past).astype(np.int16)
     b = np.where(missing, -1, sigma_b).astype(np.int16)
     reach = width + transient

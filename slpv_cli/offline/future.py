@@ -11,15 +11,20 @@ filter run on the time-reversed log, whose noise bias has no such symmetry (meas
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.ident.kernels import future_ls
 from slpv_cli.ident.svf import DiscreteFilter
 from slpv_cli.ident.windowed_ls import BLOCK, WindowedLS, eta_stride, sliding_count
+from slpv_cli.modes.algorithm1 import classify
+from slpv_cli.modes.kernels import box_candidates
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
+I16 = npt.NDArray[np.int16]
 
 
 def future_windows(
@@ -31,22 +36,91 @@ def future_windows(
     min_excitation: float,
     max_condition: float,
     every: int = 1,
+    solve: B8 | None = None,
 ) -> WindowedLS:
     """θ̂, η1, η2 of every window [a, a + W) that holds no missing sample, indexed by its start a
-    (with `every` > 1, of every `every`-th start only; the others are not valid)."""
+    — with `every` > 1 of every `every`-th start only, row a // every; with `solve` (a mask
+    over the samples) of the starts it marks only (the others not valid)."""
     N = Y.size
     ends_clean = sliding_count(missing, width) == 0  # window ending at k is clean
     usable = np.zeros(N, dtype=bool)
     if width <= N:
         usable[: N - width + 1] = ends_clean[width - 1 :]
+    wanted = usable if solve is None else usable & solve
     theta, eta = future_ls(
-        Y, psi, width, usable, max(width, BLOCK), eta_stride(width), filt.Ad, every
+        Y, psi, width, wanted, max(width, BLOCK), eta_stride(width), filt.Ad, every
     )
     eta1, eta2 = eta[:, 0], eta[:, 1]
     with np.errstate(invalid="ignore"):
         trusted = (eta1 > min_excitation) & (eta1 > 0) & (eta2 <= max_condition * eta1)
-    valid = usable & trusted & np.all(np.isfinite(theta), axis=1)
-    if every > 1:
-        valid[np.arange(N) % every != 0] = False
+    valid = wanted[::every] & trusted & np.all(np.isfinite(theta), axis=1)
     theta[~valid] = np.nan
-    return WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable)
+    return WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable[::every])
+
+
+@dataclass(frozen=True)
+class FutureReading:
+    sigma: I16  # per sample: Algorithm 1 run backwards on the windows [t, t + T)
+    typical: list[F64 | None]  # per mode: the median θ̂ of the future windows it alone holds
+    solved: int  # windows solved (the others read off the past side, see `future_reading`)
+
+
+def future_reading(
+    Y: F64,
+    psi: F64,
+    missing: B8,
+    past: I16,
+    filt: DiscreteFilter,
+    width: int,
+    transient: int,
+    lo_box: F64,
+    hi_box: F64,
+    confirm: int,
+    min_excitation: float,
+    max_condition: float,
+    every: int,
+    shortcut: bool = True,
+) -> FutureReading:
+    """The future-side σ of every sample: the windows [t, t + T), one every `every` starts (the
+    reading only brackets the switches, which are located on the samples), their box
+    candidates classified by Algorithm 1 backwards, each sample taking the reading of the next
+    solved start.
+
+    With `shortcut`, a window is solved only where the past side (`past`, −1 in gaps and where
+    undecided) is not one steady mode from ξ before it to 2ξ after it: a window [t, t + T)
+    and the causal window ending at t + T − 1 hold the same samples and differ only by the
+    filter's memory of the ξ before t, so where one mode holds from t − ξ to beyond t + T the
+    two read alike, and the window takes the past side's mode at t + T − 1 as its candidate.
+    Every start within 2T + 2ξ before and 2ξ after a change of the past side (a switch is
+    detected at most T + ξ after it happens; a gap's edges and the log's start are changes
+    too) is solved. Measured on the 1-hour log: a fifth of the windows, the same σ_offline
+    (tests/test_offline_future.py)."""
+    N = Y.size
+    rows = np.arange(0, N, every)
+    solve: B8 | None = None
+    proxy = np.full(rows.size, -1, dtype=np.int16)
+    if shortcut and N > 0:
+        f = np.where(missing, -1, past).astype(np.int16)
+        change = np.flatnonzero(f[1:] != f[:-1]) + 1
+        edges = np.concatenate([[0], change, [N]])
+        mark = np.zeros(N + 1, dtype=np.int64)  # +1 / −1 at each needed span's ends
+        np.add.at(mark, np.clip(edges - 2 * width - 2 * transient, 0, N), 1)
+        np.add.at(mark, np.clip(edges + 2 * transient, 0, N), -1)
+        needed = np.cumsum(mark[:N]) > 0
+        proxy = f[np.minimum(rows + width - 1, N - 1)]
+        needed[rows[proxy < 0]] = True  # the past side undecided there: solve
+        solve = needed
+    future = future_windows(
+        Y, psi, missing, filt, width, min_excitation, max_condition, every, solve
+    )
+    cand = box_candidates(future.theta, lo_box, hi_box, future.valid)
+    if solve is not None:
+        take = future.complete & ~solve[rows]
+        cand[take] = proxy[take]
+    sigma_rows = classify(cand[::-1].copy(), confirm)[::-1]
+    # a sample takes the reading of the next solved start (the future side looks forward)
+    nxt = np.minimum((np.arange(N) + every - 1) // every, rows.size - 1)
+    held = [(cand == k) & future.valid for k in range(lo_box.shape[0])]  # solved ones only
+    typical = [np.median(future.theta[h], axis=0) if np.any(h) else None for h in held]
+    solved = int(rows.size if solve is None else np.count_nonzero(solve[rows] & future.complete))
+    return FutureReading(sigma_rows[nxt].astype(np.int16), typical, solved)
