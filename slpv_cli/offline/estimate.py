@@ -32,7 +32,7 @@ from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
-from slpv_cli.offline.refit import refit_variants
+from slpv_cli.offline.refit import SegmentFit, refit_chosen
 from slpv_cli.offline.stacked import Stacked
 
 F64 = npt.NDArray[np.float64]
@@ -470,12 +470,12 @@ def _segments(
         grams: list[tuple[F64, F64] | None] = [None]
         if ev is not None and ev.noise_gram is not None:
             grams.append(ev.noise_gram)
-        fits = refit_variants(Z, g, spans, max_lag, orders, grams)
-        if not fits and orders != [0]:
-            fits = refit_variants(Z, g, spans, max_lag, 0, [None])
-        fit = (
-            None if not fits else fits[0] if ev is None else likeliest(fits, spans, ev, 2 * max_lag)
-        )
+        def choose(fits: list[SegmentFit], spans: list[tuple[int, int]] = spans) -> int:
+            return 0 if ev is None else likeliest(fits, spans, ev, 2 * max_lag)
+
+        fit = refit_chosen(Z, g, spans, max_lag, orders, grams, choose)
+        if fit is None and orders != [0]:
+            fit = refit_chosen(Z, g, spans, max_lag, [0], [None], choose)
         out.append(
             OfflineSegment(
                 mode=int(lab[s0]),

@@ -485,14 +485,15 @@ def span_loglik(y: F64, u: F64, ok: B8, model: ModeModel, q: float, R: float) ->
     """log p(y_1 … y_{M-1} | y_0, one mode) by the Kalman filter (the model's fit to a span)."""
     M = y.size
     n = model.F.shape[1]
-    K = M - 1
-    ll = np.empty(K)
-    a = np.empty((K, n))
-    A = np.empty((K, n, n))
+    ll = np.empty(1)  # only the end is kept
+    a = np.empty((1, n))
+    A = np.empty((1, n, n))
     P0 = _prior(y, ok, R, model)
     Q = q * model.Qd
-    _forward(model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, 1, M - 1, ll, a, A)
-    return float(ll[-1] - ll[0])
+    _forward(model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, M - 1, M - 1, ll, a, A)
+    # log p(y_0): the filter starts at y_0 (zero innovation), variance P0[0, 0] + R
+    first = -0.5 * (LOG_2PI + math.log(P0[0, 0] + R)) if ok[0] else 0.0
+    return float(ll[0] - first)
 
 
 def held_input(u: F64) -> F64:

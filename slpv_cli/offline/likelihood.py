@@ -34,7 +34,7 @@ F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
 
 BLOCK = 500  # samples per block of a drifting θ in the likelihood's models (0.5 s at 1 kHz)
-SIDE_Q = (0.01, 0.1, 1.0)  # process-noise levels tried when judging a side's fits
+SIDE_Q = 0.1  # the process-noise level the sides' fits are judged at, first
 
 
 @dataclass(frozen=True)
@@ -51,33 +51,30 @@ class Evidence:
     noise_gram: tuple[F64, F64] | None  # (Σ_ΨΨ, Σ_ΨY) of the regressors Z is built from
 
 
-def side_theta(
-    Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int, q_levels: tuple[float, ...]
-) -> tuple[F64, float] | None:
+def side_theta(Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int, q: float) -> F64 | None:
     """One mode's θ on [a, b) beside a switch: the plain or the bias-compensated least
-    squares, whichever model gives y there the greater likelihood, with the process-noise
-    level of `q_levels` that does: (θ, q)."""
+    squares, whichever model gives y there the greater likelihood at the process-noise level
+    q (measured: judging at q = 0.1 or at the best of 0.01, 0.1, 1 picks alike)."""
     spans = spans_without(ev.missing, a, b)
     grams: list[tuple[F64, F64] | None] = [None]
     if ev.noise_gram is not None:
         grams.append(ev.noise_gram)
     cands = [f.theta for f in refit_variants(Z, g, spans, max_lag, 0, grams, stderr=False)]
     if len(cands) <= 1 or ev.noise_var <= 0 or b - a < 8:
-        return (cands[0], q_levels[len(q_levels) // 2]) if cands else None
+        return cands[0] if cands else None
     ok = ~ev.missing[a:b]
     uu = held_input(ev.u[a:b])
     yy = np.where(ok, ev.y[a:b], 0.0)
     blk = np.zeros(b - a, dtype=np.int64)
-    best, best_ll, best_q = cands[0], -math.inf, q_levels[len(q_levels) // 2]
-    for th in cands:  # two candidates, a few process-noise levels
+    best, best_ll = cands[0], -math.inf
+    for th in cands:  # two candidates
         model = mode_model(th, ev.n, ev.m, ev.h, blk)
         if model is None:
             continue
-        for q in q_levels:
-            ll = span_loglik(yy, uu, ok, model, q, ev.noise_var)
-            if math.isfinite(ll) and ll > best_ll:
-                best, best_ll, best_q = th, ll, q
-    return best, best_q
+        ll = span_loglik(yy, uu, ok, model, q, ev.noise_var)
+        if math.isfinite(ll) and ll > best_ll:
+            best, best_ll = th, ll
+    return best
 
 
 def split_by_likelihood(
@@ -143,27 +140,25 @@ def relocate(
     a_lo, a_hi = tau - transient, tau + transient
     reach = 3 * transient // 2  # the change-point fit was measured off by up to ≈ ξ
     c_lo, c_hi = max(lo, tau - reach), min(hi, tau + reach)
-    q_levels: tuple[float, ...] = SIDE_Q
+    q = SIDE_Q
     fits: list[InnovationFit] = []
     for _ in range(2):  # two rounds, not a loop over samples
-        side_old = side_theta(
-            Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient, q_levels
-        )
+        side_old = side_theta(Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient, q)
         side_new = side_theta(
-            Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), transient, q_levels
+            Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), transient, q
         )
         if side_old is None or side_new is None:
             break
         # the process noise's level by the split's own likelihood: climbing the grid from the
-        # sides' levels first (measured: 3–4 levels instead of the grid's 7, the same q), then
+        # sides' level first (measured: 3–4 levels instead of the grid's 7, the same q), then
         # the level found (a decade either side of it changed the located switches by less
         # than their errors, bench/offline_accuracy.py)
         grid: tuple[float, ...] = Q_GRID
-        start: float | None = math.sqrt(side_old[1] * side_new[1])
+        start: float | None = q
         if fits:
             grid, start = (fits[-1].q,), None
         fit = split_by_likelihood(
-            ev, c_lo, c_hi, left, right, transient, side_old[0], side_new[0], grid, start
+            ev, c_lo, c_hi, left, right, transient, side_old, side_new, grid, start
         )
         if fit is None:
             break
@@ -171,7 +166,7 @@ def relocate(
         small = max(1, transient // 16)
         a_lo, a_hi = fit.lo - small, fit.hi + small
         c_lo, c_hi = max(lo, fit.lo - transient // 2), min(hi, fit.hi + transient // 2)
-        q_levels = (fit.q,)  # the level found
+        q = fit.q  # the level found
     return fits
 
 
@@ -190,14 +185,15 @@ def _probes(spans: list[tuple[int, int]], length: int, count: int) -> list[tuple
 
 def likeliest(
     fits: list[SegmentFit], spans: list[tuple[int, int]], ev: Evidence, probe: int
-) -> SegmentFit:
+) -> int:
     """Of a segment's fits, the one whose model (θ drifting as fitted) gives y on the spans the
-    greatest likelihood (q = 0.1), judged on at most three probes of `probe` samples."""
+    greatest likelihood (q = 0.1), judged on at most three probes of `probe` samples: its
+    index."""
     if ev.noise_var <= 0 or len(fits) == 1:
-        return fits[0]
+        return 0
     spans = _probes(spans, probe, 3)
-    best, best_ll = fits[0], -math.inf
-    for fit in fits:  # two candidates
+    best, best_ll = 0, -math.inf
+    for i, fit in enumerate(fits):  # a few candidates
         total = 0.0
         for a_, b_ in spans:  # the segment's gap-free pieces
             M = b_ - a_
@@ -214,5 +210,5 @@ def likeliest(
             yy = np.where(ok, ev.y[a_:b_], 0.0)
             total += span_loglik(yy, held_input(ev.u[a_:b_]), ok, model, 0.1, ev.noise_var)
         if math.isfinite(total) and total > best_ll:
-            best, best_ll = fit, total
+            best, best_ll = i, total
     return best

@@ -10,6 +10,7 @@ residuals' long-run variance factor (the residuals are filtered noise, not white
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -195,6 +196,38 @@ def refit_variants(
     drifting one can land far outside the range it drifted over (measured: a2 off by 8 on a 20 s
     segment of the paper's system, noise-free); θ̄ is then the segment's average θ. Order 2
     adds a quadratic term (a segment over a good part of ρ's period); 0 is a constant θ."""
+    return [fit for fit, _, _ in _variants(Z, g, spans, max_lag, orders, noises, stderr)]
+
+
+def refit_chosen(
+    Z: F64,
+    g: F64,
+    spans: list[tuple[int, int]],
+    max_lag: int,
+    orders: list[int],
+    noises: list[tuple[F64, F64] | None],
+    choose: Callable[[list[SegmentFit]], int],
+) -> SegmentFit | None:
+    """The fit of `refit_variants` that `choose` picks (given them all, θ only), with its
+    standard errors (κ from its own residuals): one pass over the samples for the normal
+    equations, one for the chosen fit's residuals."""
+    cands = _variants(Z, g, spans, max_lag, orders, noises, False)
+    if not cands:
+        return None
+    fit, ne, noise = cands[choose([c[0] for c in cands])]
+    out = _solve(ne, noise, max_lag, None, True)
+    return fit if out is None else out[0]
+
+
+def _variants(
+    Z: F64,
+    g: F64,
+    spans: list[tuple[int, int]],
+    max_lag: int,
+    orders: int | list[int],
+    noises: list[tuple[F64, F64] | None],
+    stderr: bool,
+) -> list[tuple[SegmentFit, _Normal, tuple[F64, F64] | None]]:
     wanted = [orders] if isinstance(orders, int) else list(orders)
     ne: _Normal | None = None
     for top in sorted(set(wanted), reverse=True):  # too few samples for a high order: lower
@@ -203,13 +236,13 @@ def refit_variants(
             break
     if ne is None:
         return []
-    fits: list[SegmentFit] = []
+    out: list[tuple[SegmentFit, _Normal, tuple[F64, F64] | None]] = []
     for order in (o for o in wanted if o <= ne.deg):  # a few drift orders
         sub = _lower(ne, order)
         kappa: float | None = None
         for noise in noises:  # plain, bias-compensated
-            out = _solve(sub, noise, max_lag, kappa, stderr)
-            if out is not None:
-                fits.append(out[0])
-                kappa = out[1]
-    return fits
+            got = _solve(sub, noise, max_lag, kappa, stderr)
+            if got is not None:
+                out.append((got[0], sub, noise))
+                kappa = got[1]
+    return out
