@@ -470,6 +470,7 @@ def _segments(
         grams: list[tuple[F64, F64] | None] = [None]
         if ev is not None and ev.noise_gram is not None:
             grams.append(ev.noise_gram)
+
         def choose(fits: list[SegmentFit], spans: list[tuple[int, int]] = spans) -> int:
             return 0 if ev is None else likeliest(fits, spans, ev, 2 * max_lag)
 
