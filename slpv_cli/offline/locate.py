@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from slpv_cli.ident.kernels import reverse_correlation
 
@@ -104,20 +105,40 @@ def free_split_costs(
     prior θ of either mode. Returns (cost, θ_left, θ_right, taus)."""
     seg = np.ascontiguousarray(Z[start:end])
     M = seg.shape[0]
-    r = Z.shape[1] - 1
     p = g.shape[1]
     gl = np.zeros((M, p))
     k = min(M, g.shape[0])
     gl[:k] = g[:k]
     i = np.arange(lo, hi + 1, step) - start
-    cs = np.concatenate(
-        [np.zeros((1, r + 1, r + 1)), np.cumsum(seg[:, :, None] * seg[:, None, :], 0)]
-    )
-    cg = np.concatenate([np.zeros((1, p, r + 1)), np.cumsum(gl[:, :, None] * seg[:, None, :], 0)])
-    cgg = np.concatenate([np.zeros((1, p, p)), np.cumsum(gl[:, :, None] * gl[:, None, :], 0)])
-    left, th_l = _fit_rss(cs[i], cg[i], cgg[i])
-    right, th_r = _fit_rss(cs[M] - cs[i], _right_corr(seg, gl, i, Ad), cgg[M - i])
+    at = np.concatenate([i, [M]])
+    cs = _grams_upto(seg, seg, at)  # Σ_{j<i} z_j z_jᵀ at the candidates and at M
+    cg = _grams_upto(gl, seg, at[:-1])
+    # the right part's free responses are anchored at i: Σ_{j<M-i} g_j g_jᵀ
+    cgg_l = _grams_upto(gl, gl, at[:-1])
+    cgg_r = _grams_upto(gl, gl, np.ascontiguousarray((M - i)[::-1]))[::-1]
+    left, th_l = _fit_rss(cs[:-1], cg, cgg_l)
+    right, th_r = _fit_rss(cs[-1] - cs[:-1], _right_corr(seg, gl, i, Ad), cgg_r)
     return left + right, th_l, th_r, (i + start).astype(np.float64)
+
+
+@njit(cache=True)
+def _grams_upto(A: F64, B: F64, at: npt.NDArray[np.int64]) -> F64:  # pragma: no cover
+    """Σ_{j < at[k]} A_j B_jᵀ for every k (`at` non-decreasing): one pass over the rows, no
+    per-row outer products kept."""
+    K = at.size
+    a, b = A.shape[1], B.shape[1]
+    out = np.empty((K, a, b))
+    acc = np.zeros((a, b))
+    j = 0
+    for k in range(K):
+        while j < at[k]:
+            for x in range(a):
+                ax = A[j, x]
+                for c in range(b):
+                    acc[x, c] += ax * B[j, c]
+            j += 1
+        out[k] = acc
+    return out
 
 
 def long_run_factor(e: F64, max_lag: int) -> float:

@@ -53,6 +53,7 @@ class _Normal:
     deg: int
     r: int
     p: int
+    tau_sums: F64  # Σ τ^j over the samples, j = 0 … 2 deg (τ the centred, scaled time)
 
 
 def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal | None:
@@ -65,6 +66,8 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
     idx = np.concatenate([np.arange(a, b) for a, b in spans]).astype(np.float64)
     centre = float(idx.mean())
     half = max(1.0, float(np.max(np.abs(idx - centre))))
+    tau_all = (idx - centre) / half
+    tau_sums = np.array([float((tau_all**j).sum()) for j in range(2 * deg + 1)])
     N_th = np.zeros((q, q))
     rhs = np.zeros(q)
     parts = []
@@ -88,7 +91,7 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
         N_th += red[:q, :q]
         rhs += red[:q, q]
         parts.append((X, gl, Ginv_C))
-    return _Normal(N_th, rhs, parts, idx, centre, half, deg, r, p)
+    return _Normal(N_th, rhs, parts, idx, centre, half, deg, r, p, tau_sums)
 
 
 def _solve(
@@ -104,10 +107,9 @@ def _solve(
     deg, r, p = ne.deg, ne.r, ne.p
     q = (deg + 1) * r
     N_th, rhs = ne.N_th.copy(), ne.rhs.copy()
-    tau_all = (ne.idx - ne.centre) / ne.half
+    w = ne.tau_sums  # Σ τ^j
     if noise is not None:  # bias compensation (ident/noise.py): the noise's share of the Gram
         S_pp, s_py = noise
-        w = [float((tau_all**j).sum()) for j in range(2 * deg + 1)]  # Σ τ^j
         N_th -= np.block([[w[i + j] * S_pp for j in range(deg + 1)] for i in range(deg + 1)])
         rhs -= np.concatenate([w[i] * s_py for i in range(deg + 1)])
     try:
@@ -117,7 +119,7 @@ def _solve(
         return None
     if not np.all(np.isfinite(coef)):
         return None
-    mom = np.array([float(np.mean(tau_all**j)) for j in range(deg + 1)])
+    mom = w[: deg + 1] / w[0]  # mean τ^j
     C = np.asarray(coef.reshape(deg + 1, r), dtype=np.float64)
     if not stderr:
         return _fit(ne, C, mom, np.full(r, np.nan), int(ne.idx.size)), 1.0
@@ -171,6 +173,7 @@ def _lower(ne: _Normal, deg: int) -> _Normal:
         deg,
         r,
         ne.p,
+        ne.tau_sums,
     )
 
 
