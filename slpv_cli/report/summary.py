@@ -177,10 +177,12 @@ def timeseries(a: Analysis) -> pl.DataFrame:
             pl.Series(f"x_hat_{i}", a.x_hat[:, i], nan_to_null=True)
             for i in range(a.x_hat.shape[1])
         ]
-    lut = pl.Series("sigma_hat", [*names, None], dtype=pl.Utf8)
+    # the names' categorical first, then gathered by code: no string per sample is made
+    # (≈ 100 MB per column on a 1-hour log)
+    lut = pl.Series("sigma_hat", [*names, None], dtype=pl.Utf8).cast(pl.Categorical)
     idx = np.where(a.sigma >= 0, a.sigma, len(names))
-    cols.append(lut.gather(idx).cast(pl.Categorical).alias("sigma_hat"))
+    cols.append(lut.gather(idx).alias("sigma_hat"))
     if a.offline is not None:
         idx_off = np.where(a.offline.sigma >= 0, a.offline.sigma, len(names))
-        cols.append(lut.gather(idx_off).cast(pl.Categorical).alias("sigma_offline"))
+        cols.append(lut.gather(idx_off).alias("sigma_offline"))
     return pl.DataFrame(cols)
