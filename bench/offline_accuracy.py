@@ -7,7 +7,7 @@ Logs (each for several seeds, none of them tuned to):
 - n2m1: an n = 2, m = 1 system with three modes, 120 s, 9 switches;
 - jitter: the paper's system with jittered stamps, 0.5 % dropped samples and two short gaps.
 
-    python bench/offline_accuracy.py [--seeds 3] [--disc zoh]
+    python bench/offline_accuracy.py [--seeds 3] [--first-seed 0] [--disc zoh]
 """
 
 from __future__ import annotations
@@ -135,12 +135,13 @@ def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--first-seed", type=int, default=0, help="held-out seeds: start further on")
     ap.add_argument("--disc", default=None, help="override the discretization (default: config)")
     ap.add_argument("--cases", default="paper,n2m1,jitter")
     args = ap.parse_args()
     deltas = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}
     for kind in args.cases.split(","):
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             r = run(kind, seed, args.disc, deltas[kind])
             mean_err = r["mean_err"] if r["mean_err"] is not None else float("nan")
             max_err = r["max_err"] if r["max_err"] is not None else float("nan")

@@ -150,9 +150,18 @@ def _region(
         else:  # only the anchor after shows `target`
             b_lo, b_end = cursor, hi
         # the lagging side's first sight of `target` is the upper bound
+        # the lagging side's first sight of `target` is the upper bound (the anchor after, if
+        # it sees it there first). Not b_lo + T + ξ: both readings hold their mode through
+        # windows in no box (Algorithm 1), so the leading one can show the new mode far
+        # earlier than T + ξ before the switch (measured: 8.5 s on the paper's system, where
+        # the drifting θ left both boxes)
         seen = [s for s, _e, f, _b in inner if f == target and s >= b_lo]
-        b_hi = seen[0] if seen else (hi if new is not None else b_end)
-        b_hi = min(b_hi, b_lo + reach)
+        if seen:
+            b_hi = seen[0]
+        elif new is not None:
+            b_hi = hi
+        else:  # the piece's end: the lagging side never caught up
+            b_hi = min(b_end, b_lo + reach)
         if new is not None and j == len(seq) - 2:
             b_hi = min(max(b_hi, b_lo), hi)
         brackets.append(Bracket(seq[j], target, b_lo, max(b_lo, b_hi)))

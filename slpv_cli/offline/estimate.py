@@ -29,7 +29,7 @@ from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
-from slpv_cli.offline.likelihood import Evidence, likeliest, relocate
+from slpv_cli.offline.likelihood import Evidence, likeliest, relocate, split_by_drift
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import SegmentFit, refit_chosen
@@ -38,6 +38,9 @@ from slpv_cli.offline.stacked import Stacked
 F64 = npt.NDArray[np.float64]
 I16 = npt.NDArray[np.int16]
 B8 = npt.NDArray[np.bool_]
+
+
+SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
 @dataclass(frozen=True)
@@ -254,6 +257,20 @@ def offline_estimate(
     sigma[undecided | missing] = -1
     if undecided.any():
         notes.append("neither side decided")
+    todo = set(range(len(switches)))
+    for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
+        bounds = _segment_bounds(sigma, missing)
+        moved = _relocate_by_segments(switches, todo, bounds, ev, ev_conf, Zc, gc, width, transient)
+        if not moved:
+            break
+        # next round: the switches whose own models changed (a neighbour moved)
+        todo = {j for i in moved for j in (i - 1, i, i + 1)}
+        for i, sw in moved.items():  # the moved switches
+            was = switches[i]
+            a_, b_ = sorted((was.index, sw.index))
+            sigma[a_:b_] = sw.old if sw.index > was.index else sw.new
+            switches[i] = sw
+        sigma[undecided | missing] = -1
     segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width, ev_conf)
     return Offline(
         sigma=sigma,
@@ -263,6 +280,81 @@ def offline_estimate(
         undecided=undecided,
         notes=notes,
     )
+
+
+def _relocate_by_segments(
+    switches: list[Switch],
+    todo: set[int],
+    segments: list[tuple[int, int, int]],
+    ev: Evidence,
+    ev_fit: Evidence,
+    Z: Any,
+    g: F64,
+    width: int,
+    transient: int,
+) -> dict[int, Switch]:
+    """Each located switch once more by the likelihood of y, searched within ξ/2 of it, the
+    two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
+    drifting linearly where 2W are there; the likeliest of the plain and bias-compensated
+    fits), instead of constant on up to W beyond the first interval; the switches of `todo`
+    only (positions). Returns the switches that moved, by position. `ev` locates (the exact
+    discretization), `ev_fit` refits (the configured one, as `_segments`).
+
+    Measured (bench/offline_accuracy.py, the paper's system, plain and jittered, seeds 0–9:
+    20 logs): the mean location errors summed over the logs 2.27 → 1.74 s, logs over one of
+    the issue's targets 8 → 2. The whole segment's refit as the model did about as well there
+    (1.73 s, 1 log over) but worse on long segments, where a drift of low order no longer
+    follows θ (the 1-hour log, 60 s segments: max error 0.35 → 0.79 s); judging the variants
+    on the whole 2W rather than the 2ξ next to the switch, 1.80 s."""
+    excluded = ev.missing.copy()
+    for sw in switches:
+        if sw.method != "gap":
+            excluded[sw.lo : sw.hi + 1] = True
+    grams: list[tuple[F64, F64] | None] = [None]
+    if ev_fit.noise_gram is not None:
+        grams.append(ev_fit.noise_gram)
+    reach = 2 * width
+
+    def near(a: int, b: int, at_end: bool) -> SegmentFit | None:
+        """θ on [a, b) beside a switch (at b if `at_end`, else at a), the variants judged on
+        the 2ξ next to the switch (where the model is used)."""
+        spans = spans_without(excluded, a, b)
+        orders = [1] if b - a >= reach else [0]
+        probe = spans_without(
+            excluded,
+            *((max(a, b - 2 * transient), b) if at_end else (a, min(b, a + 2 * transient))),
+        )
+
+        def choose(fits: list[SegmentFit]) -> int:
+            return likeliest(fits, probe, ev_fit, 2 * transient)
+
+        return refit_chosen(Z, g, spans, transient, orders, grams, choose, stderr=False)
+
+    starts = {a: b for _m, a, b in segments}  # (mode, start, end) → start: end
+    ends = {b: a for _m, a, b in segments}
+    out: dict[int, Switch] = {}
+    for i, sw in enumerate(switches):  # loop over switches, not samples
+        if i not in todo or sw.method != "fit" or sw.index not in starts or sw.index not in ends:
+            continue
+        first, last = ends[sw.index], starts[sw.index]  # the two segments' outer ends
+        fit_old = near(max(first, sw.index - reach), sw.index, True)
+        fit_new = near(sw.index, min(last, sw.index + reach), False)
+        if fit_old is None or fit_new is None:
+            continue
+        span = (
+            max(first + 1, sw.index - transient // 2),
+            min(last - 2, sw.index + transient // 2),
+            first,
+            last,
+            transient,
+        )
+        fit = split_by_drift(ev, *span, fit_old.at, fit_new.at)
+        if fit is None or fit.index == sw.index:
+            continue
+        out[i] = Switch(
+            fit.index, min(sw.lo, fit.lo), max(sw.hi, fit.hi), sw.old, sw.new, sw.method
+        )
+    return out
 
 
 def _locate(
@@ -431,6 +523,25 @@ def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
     return float(e @ e)
 
 
+def _segment_bounds(sigma: I16, missing: B8) -> list[tuple[int, int, int]]:
+    """The runs of one mode, (mode, start, end): a gap inside a run of the same mode does not
+    split it; runs of null σ are left out."""
+    N = sigma.size
+    lab = sigma.astype(np.int64).copy()
+    # a gap with the same mode on both sides is transparent for the segments
+    d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
+    for a, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+        if a > 0 and e < N and lab[a - 1] >= 0 and lab[a - 1] == lab[e]:
+            lab[a:e] = lab[a - 1]
+    starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))
+    ends = np.concatenate([starts[1:], [N]])
+    return [
+        (int(lab[a]), int(a), int(e))
+        for a, e in zip(starts.tolist(), ends.tolist(), strict=True)
+        if lab[a] >= 0
+    ]
+
+
 def _segments(
     sigma: I16,
     missing: B8,
@@ -444,24 +555,12 @@ def _segments(
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
     on its samples outside gaps and outside the uncertainty intervals of its switches; segments
     of at least `long` samples with θ drifting linearly along them (refit.py)."""
-    N = sigma.size
-    lab = sigma.astype(np.int64).copy()
-    # a gap with the same mode on both sides is transparent for the segments
-    d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
-    for a, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
-        if a > 0 and e < N and lab[a - 1] >= 0 and lab[a - 1] == lab[e]:
-            lab[a:e] = lab[a - 1]
     excluded = missing.copy()
     for s in switches:
         if s.method != "gap":
             excluded[s.lo : s.hi + 1] = True
-    starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))
-    ends = np.concatenate([starts[1:], [N]])
     out: list[OfflineSegment] = []
-    for seg_start, seg_end in zip(starts.tolist(), ends.tolist(), strict=True):  # segments
-        s0, s1 = int(seg_start), int(seg_end)
-        if lab[s0] < 0:
-            continue
+    for mode, s0, s1 in _segment_bounds(sigma, missing):  # segments
         spans = spans_without(excluded, s0, s1)
         # long segments: θ drifting (LPV) linearly, or quadratically over more than 3T; plain
         # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
@@ -479,7 +578,7 @@ def _segments(
             fit = refit_chosen(Z, g, spans, max_lag, [0], [None], choose)
         out.append(
             OfflineSegment(
-                mode=int(lab[s0]),
+                mode=mode,
                 start=s0,
                 end=s1,
                 theta=None if fit is None else fit.theta,

@@ -13,6 +13,7 @@ location error against plain least squares.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -114,6 +115,51 @@ def split_by_likelihood(
         ev.h,
         q_grid,
         q_start,
+    )
+    if fit is None:
+        return None
+    return InnovationFit(fit.index + s_, fit.lo + s_, fit.hi + s_, fit.q, fit.loglik)
+
+
+def split_by_drift(
+    ev: Evidence,
+    lo: int,
+    hi: int,
+    left: int,
+    right: int,
+    margin: int,
+    at_old: Callable[[F64], F64],
+    at_new: Callable[[F64], F64],
+) -> InnovationFit | None:
+    """The split of greatest likelihood of y in [lo, hi] with each mode's θ drifting as
+    `at_old` / `at_new` give it at the samples asked (a segment's refit: SegmentFit.at), in
+    blocks of BLOCK samples, the span reaching `margin` beyond; the process-noise level
+    climbed from SIDE_Q (measured: from the level the switch was first located at did
+    worse)."""
+    s_ = max(left, lo - margin)
+    e_ = min(right, hi + margin + 1)
+    lo_c, hi_c = max(lo, s_ + 1), min(hi, e_ - 2)
+    if hi_c < lo_c:
+        return None
+    M = e_ - s_
+    blk = np.arange(M, dtype=np.int64) // BLOCK
+    mids: F64 = s_ + BLOCK * (np.arange(int(blk[-1]) + 1, dtype=np.float64) + 0.5)
+    old = mode_model(at_old(mids), ev.n, ev.m, ev.h, blk)
+    new = mode_model(at_new(mids), ev.n, ev.m, ev.h, blk)
+    if old is None or new is None:
+        return None
+    fit = locate_by_innovations(
+        ev.y[s_:e_],
+        ev.u[s_:e_],
+        ~ev.missing[s_:e_],
+        old,
+        new,
+        ev.noise_var,
+        lo_c - s_,
+        hi_c - s_,
+        ev.h,
+        Q_GRID,
+        SIDE_Q,
     )
     if fit is None:
         return None

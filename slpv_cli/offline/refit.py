@@ -210,14 +210,17 @@ def refit_chosen(
     orders: list[int],
     noises: list[tuple[F64, F64] | None],
     choose: Callable[[list[SegmentFit]], int],
+    stderr: bool = True,
 ) -> SegmentFit | None:
     """The fit of `refit_variants` that `choose` picks (given them all, θ only), with its
-    standard errors (κ from its own residuals): one pass over the samples for the normal
-    equations, one for the chosen fit's residuals."""
+    standard errors (κ from its own residuals) unless not `stderr`: one pass over the samples
+    for the normal equations, one for the chosen fit's residuals."""
     cands = _variants(Z, g, spans, max_lag, orders, noises, False)
     if not cands:
         return None
     fit, ne, noise = cands[choose([c[0] for c in cands])]
+    if not stderr:
+        return fit
     out = _solve(ne, noise, max_lag, None, True)
     return fit if out is None else out[0]
 
