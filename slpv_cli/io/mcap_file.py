@@ -16,7 +16,7 @@ import io
 import os
 import re
 from collections import deque
-from collections.abc import Generator, Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -31,7 +31,7 @@ from slpv_cli.io.ros.columns import Block, block_from_payloads
 
 I64 = npt.NDArray[np.int64]
 I32 = npt.NDArray[np.int32]
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_MESSAGE_INDEX = 3, 4, 5, 7
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE_INDEX = 3, 4, 7
 BATCH = 1 << 16  # unchunked messages per block
 
 
@@ -263,22 +263,27 @@ class McapFile:
             yield from self._scan_blocks(None if ids is None else set(ids))
 
     def _select(
-        self, data: bytes, slot_of: I32, ids: list[int], where: str
-    ) -> list[tuple[int, Block]]:
+        self, data: bytes, slot_of: I32, ids: Sequence[int], where: str
+    ) -> tuple[list[tuple[int, Block]], I64]:
+        """The blocks of channels `ids` (slot k: ids[k]) in a chunk, and the offsets of its
+        records that are not messages."""
         buf = np.frombuffer(data, np.uint8)
         from slpv_cli.io import mcap_scan  # numba: loaded when a chunk is first scanned
 
-        bad, bounds, logt, start, length = mcap_scan.select_messages(
+        bad, bounds, logt, start, length, others = mcap_scan.select_messages(
             buf, 0, len(data), slot_of, len(ids)
         )
         if bad >= 0:
-            raise CorruptError(f"malformed record at byte {bad} of the chunk at byte {where}")
+            raise CorruptError(
+                f"malformed record at byte {bad} of the chunk at byte {where}"
+                if where
+                else f"malformed record in the chunk at byte {bad}"
+            )
         out = []
-        for k, cid in enumerate(ids):
+        for k in np.flatnonzero(bounds[1:] > bounds[:-1]).tolist():
             a, b = int(bounds[k]), int(bounds[k + 1])
-            if b > a:
-                out.append((cid, Block(data, start[a:b], length[a:b], logt[a:b])))
-        return out
+            out.append((ids[k], Block(data, start[a:b], length[a:b], logt[a:b])))
+        return out, others
 
     def _indexed_blocks(self, ids: list[int]) -> Iterator[tuple[int, Block]]:
         slot_of = np.full(1 << 16, -1, np.int32)
@@ -292,7 +297,7 @@ class McapFile:
 
         def work(i: int) -> list[tuple[int, Block]]:
             where = str(self.chunks[i].chunk_start_offset)
-            return self._select(self.read_chunk(i), slot_of, ids, where)
+            return self._select(self.read_chunk(i), slot_of, ids, where)[0]
 
         workers = min(4, os.cpu_count() or 1, len(chunks))
         if workers <= 1 or len(chunks) < 4:
@@ -365,28 +370,20 @@ class McapFile:
         from mcap.data_stream import ReadDataStream
         from mcap.records import Channel, Schema
 
-        buf = np.frombuffer(data, np.uint8)
-        from slpv_cli.io import mcap_scan
-
-        bad, _, op, off, ln, chan, _ = mcap_scan.index_records(buf, 0, len(data), 1 << 62)
-        if bad >= 0 or np.any(chan == -2):
-            raise CorruptError(f"malformed record in the chunk at byte {bad}")
-        for i in np.flatnonzero((op == OP_SCHEMA) | (op == OP_CHANNEL)).tolist():
-            body = ReadDataStream(io.BytesIO(data[int(off[i]) + 9 : int(off[i] + 9 + ln[i])]))
-            if op[i] == OP_SCHEMA:
+        every = np.arange(1 << 16, dtype=np.int32)  # every channel its own slot
+        blocks, others = self._select(data, every, range(1 << 16), "")
+        for o in others.tolist():
+            ln = int.from_bytes(data[o + 1 : o + 9], "little")
+            body = ReadDataStream(io.BytesIO(data[o + 9 : o + 9 + ln]))
+            if data[o] == OP_SCHEMA:
                 s = Schema.read(body)
                 self.schemas.setdefault(s.id, s)
-            else:
+            elif data[o] == OP_CHANNEL:
                 c = Channel.read(body)
                 self.channels.setdefault(c.id, c)
-        present = np.unique(chan[op == OP_MESSAGE]).tolist()
-        for cid in present:
-            self._known(int(cid))
-        ids = sorted(c for c in present if want is None or c in want)
-        if ids:
-            slot_of = np.full(1 << 16, -1, np.int32)
-            slot_of[ids] = np.arange(len(ids), dtype=np.int32)
-            yield from self._select(data, slot_of, ids, "?")
+        for cid, _ in blocks:
+            self._known(cid)
+        yield from ((cid, b) for cid, b in blocks if want is None or cid in want)
 
     def _known(self, cid: int) -> None:
         if cid not in self.channels:
