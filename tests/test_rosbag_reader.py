@@ -21,6 +21,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from slpv_cli.errors import LogError
+from slpv_cli.io import mcap_writer as mw
 from slpv_cli.io import rosbag_writer as rw
 from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
 from slpv_cli.io.rosbag_reader import inspect_bag, read_bag
@@ -91,10 +92,12 @@ def test_writer_payloads_are_what_rosbags_serializes() -> None:
     vals = np.array([1.5, -2.25, 1e300])
     for cdr, store, ser in ((True, FOXY, "serialize_cdr"), (False, NOETIC, "serialize_ros1")):
         f = getattr(store, ser)
-        got = rw._float64_payloads(vals, cdr)
+        got = rw._split(mw.float64_payloads(vals, cdr))
         assert got == [bytes(f(f64(data=v), "std_msgs/msg/Float64")) for v in vals]
-        for text in ("", "1", "mode two", "ünï"):
-            assert rw._string_payload(text, cdr) == bytes(f(s(data=text), "std_msgs/msg/String"))
+        texts = ["", "1", "mode two", "ünï", "1"]
+        assert mw.string_payloads(texts, cdr) == [
+            bytes(f(s(data=text), "std_msgs/msg/String")) for text in texts
+        ]
         states = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
         want = [
             bytes(
@@ -102,7 +105,7 @@ def test_writer_payloads_are_what_rosbags_serializes() -> None:
             )
             for row in states
         ]
-        assert rw._multiarray_payloads(states, cdr) == want
+        assert rw._split(mw.float64_array_payloads(states, None, cdr)) == want
 
 
 def test_writer_is_readable_by_anyreader(tmp_path: Path) -> None:
@@ -241,7 +244,7 @@ def test_unapplied_wal_is_read_from_a_copy(paper_bags: dict[str, Path], tmp_path
     conn.execute("PRAGMA journal_mode=WAL")
     conn.execute("PRAGMA wal_autocheckpoint=0")
     (tid,) = conn.execute("SELECT id FROM topics WHERE name='/u'").fetchone()
-    payload = rw._float64_payloads(np.array([42.0]), True)[0]
+    payload = mw.float64_payloads(np.array([42.0]))[0].tobytes()
     conn.execute(
         "INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)",
         (tid, int(STAMPS[-1]) + 10**7, payload),

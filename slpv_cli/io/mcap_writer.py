@@ -19,7 +19,7 @@ import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -268,70 +268,67 @@ def _compressor(compression: str) -> Callable[[bytes], bytes]:
     raise ValueError(f"compression '{compression}': use 'zstd', 'lz4' or ''")
 
 
-# ----------------------------------------------------------------------------- ROS 2 messages
+# ----------------------------------------------------------------------------- ROS messages
+
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: little endian, no options
+
+
+def _typestore(ros1: bool = False) -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
 
 
 def ros2_msgdef(typename: str) -> str:
     """The ros2msg schema text of a standard ROS 2 type (rosbags' Humble store)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef(typename, ros_version=2)
+    text, _ = _typestore().generate_msgdef(typename, ros_version=2)
     return str(text)
 
 
-def _serialize(typename: str, msg: object) -> bytes:
-    from rosbags.typesys import Stores, get_typestore
-
-    return bytes(get_typestore(Stores.ROS2_HUMBLE).serialize_cdr(msg, typename))
-
-
-def float64_payloads(values: F64) -> U8:
-    """std_msgs/msg/Float64 CDR payloads (N, 12): header 00 01 00 00 + little-endian double."""
+def float64_payloads(values: F64, cdr: bool = True) -> U8:
+    """std_msgs/msg/Float64 payloads (N, 12): CDR header 00 01 00 00 + little-endian double
+    (ROS 1, `cdr` False: (N, 8), the double alone)."""
     v = np.ascontiguousarray(values, dtype="<f8")
-    out = np.empty((v.size, 12), np.uint8)
-    out[:, :4] = np.frombuffer(b"\x00\x01\x00\x00", np.uint8)
-    out[:, 4:] = v.view(np.uint8).reshape(-1, 8)
+    head = 4 if cdr else 0
+    out = np.empty((v.size, head + 8), np.uint8)
+    out[:, :head] = np.frombuffer(_CDR_LE[:head], np.uint8)
+    out[:, head:] = v.view(np.uint8).reshape(-1, 8)
     return out
 
 
-def float64_array_payloads(rows: F64, label: str = "state") -> U8:
-    """std_msgs/msg/Float64MultiArray payloads, one per row: one dimension (label, n, n),
-    data_offset 0, data = the row. The fixed prefix comes from rosbags' serializer."""
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+def float64_array_payloads(rows: F64, label: str | None = "state", cdr: bool = True) -> U8:
+    """std_msgs/msg/Float64MultiArray payloads, one per row: one dimension (label, n, n), or
+    none for `label` None; data_offset 0, data = the row. The fixed prefix comes from rosbags'
+    serializer (CDR, or ROS 1 for `cdr` False)."""
+    ts = _typestore(ros1=not cdr)
     rows = np.ascontiguousarray(np.atleast_2d(rows), dtype="<f8")
     N, n = rows.shape
     Dim = ts.types["std_msgs/msg/MultiArrayDimension"]
     Layout = ts.types["std_msgs/msg/MultiArrayLayout"]
     Arr = ts.types["std_msgs/msg/Float64MultiArray"]
-    msg = Arr(
-        layout=Layout(dim=[Dim(label=label, size=n, stride=n)], data_offset=0),
-        data=np.zeros(n, np.float64),
-    )
-    template = np.frombuffer(_serialize("std_msgs/msg/Float64MultiArray", msg), np.uint8)
+    dims = [] if label is None else [Dim(label=label, size=n, stride=n)]
+    msg = Arr(layout=Layout(dim=dims, data_offset=0), data=np.zeros(n, np.float64))
+    serialize = ts.serialize_cdr if cdr else ts.serialize_ros1
+    template = np.frombuffer(bytes(serialize(msg, "std_msgs/msg/Float64MultiArray")), np.uint8)
     L = template.size
-    data_at = L - 8 * n
     out = np.empty((N, L), np.uint8)
     out[:] = template
-    out[:, data_at:] = rows.view(np.uint8).reshape(N, 8 * n)
+    out[:, L - 8 * n :] = rows.view(np.uint8).reshape(N, 8 * n)
     return out
 
 
-def string_payloads(labels: Sequence[str]) -> list[bytes]:
-    """std_msgs/msg/String payloads (each distinct label serialized once by rosbags)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    String = ts.types["std_msgs/msg/String"]
+def string_payloads(labels: Sequence[str], cdr: bool = True) -> list[bytes]:
+    """std_msgs/msg/String payloads: CDR = encapsulation + u32 length (with NUL) + bytes + NUL;
+    ROS 1 = u32 length + bytes (each distinct label serialized once)."""
     cache: dict[str, bytes] = {}
-    out = []
-    for s in labels:
-        key = str(s)
-        if key not in cache:
-            cache[key] = _serialize("std_msgs/msg/String", String(data=key))
-        out.append(cache[key])
-    return out
+    for text in set(labels):
+        data = text.encode()
+        cache[text] = (
+            _CDR_LE + struct.pack("<I", len(data) + 1) + data + b"\x00"
+            if cdr
+            else struct.pack("<I", len(data)) + data
+        )
+    return [cache[s] for s in labels]
 
 
 def write_mcap(

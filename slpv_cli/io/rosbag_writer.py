@@ -18,9 +18,8 @@ from __future__ import annotations
 
 import contextlib
 import shutil
-import struct
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,68 +38,27 @@ TOPIC_STATE = "/truth/state"
 _FLOAT64 = "std_msgs/msg/Float64"
 _STRING = "std_msgs/msg/String"
 _MULTI = "std_msgs/msg/Float64MultiArray"
-_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: little endian, no options
 
 
-# ------------------------------------------------------------------------------- payloads
-
-
-def _float64_payloads(values: npt.NDArray[np.float64], cdr: bool) -> list[bytes]:
-    """std_msgs/Float64: CDR = 4-byte encapsulation + <f8; ROS 1 = <f8."""
-    n = values.size
-    head = 4 if cdr else 0
-    buf = np.zeros((n, head + 8), dtype=np.uint8)
-    if cdr:
-        buf[:, :4] = np.frombuffer(_CDR_LE, dtype=np.uint8)
-    buf[:, head:] = values.astype("<f8").view(np.uint8).reshape(n, 8)
-    raw = buf.tobytes()
-    size = head + 8
-    return [raw[i * size : (i + 1) * size] for i in range(n)]
-
-
-def _string_payload(text: str, cdr: bool) -> bytes:
-    """std_msgs/String: CDR = encapsulation + u32 length (with NUL) + bytes + NUL;
-    ROS 1 = u32 length + bytes."""
-    data = text.encode()
-    if cdr:
-        return _CDR_LE + struct.pack("<I", len(data) + 1) + data + b"\x00"
-    return struct.pack("<I", len(data)) + data
-
-
-def _multiarray_payloads(states: npt.NDArray[np.float64], cdr: bool) -> list[bytes]:
-    """std_msgs/Float64MultiArray with an empty layout (dim = [], data_offset = 0).
-
-    CDR: encapsulation | u32 dim count | u32 data_offset | u32 data count | pad to 8 | <f8 × n.
-    ROS 1: u32 dim count | u32 data_offset | u32 data count | <f8 × n (no padding)."""
-    count, n = states.shape
-    head = 20 if cdr else 12
-    size = head + 8 * n
-    buf = np.zeros((count, size), dtype=np.uint8)
-    prefix = bytearray(head)
-    if cdr:
-        prefix[0:4] = _CDR_LE
-        struct.pack_into("<I", prefix, 12, n)  # payload offset 8 (after dim count, data_offset)
-    else:
-        struct.pack_into("<I", prefix, 8, n)
-    buf[:, :head] = np.frombuffer(bytes(prefix), dtype=np.uint8)
-    if n:
-        buf[:, head:] = np.ascontiguousarray(states, dtype="<f8").view(np.uint8).reshape(count, -1)
-    raw = buf.tobytes()
-    return [raw[i * size : (i + 1) * size] for i in range(count)]
+def _split(payloads: npt.NDArray[np.uint8]) -> list[bytes]:
+    """The rows of an (N, L) payload array as N bytes objects (rosbags' writers want bytes)."""
+    raw, size = payloads.tobytes(), payloads.shape[1]
+    return [raw[i * size : (i + 1) * size] for i in range(payloads.shape[0])]
 
 
 # ------------------------------------------------------------------------------- inputs
 
 
-def _prepare(
-    t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int
-) -> tuple[
+Prepared = tuple[
     npt.NDArray[np.int64],
     npt.NDArray[np.float64],
     npt.NDArray[np.float64],
     list[str] | None,
     npt.NDArray[np.float64] | None,
-]:
+]
+
+
+def _prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prepared:
     tt = np.asarray(t, dtype=np.float64).ravel()
     uu = np.asarray(u, dtype=np.float64).ravel()
     yy = np.asarray(y, dtype=np.float64).ravel()
@@ -188,7 +146,6 @@ def write_ros2_bag(
         Writer,
         WriterError,
     )
-    from rosbags.typesys import Stores, get_typestore
 
     plugins = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
     if storage not in plugins:
@@ -196,26 +153,25 @@ def write_ros2_bag(
     modes = {None: None, "message": CompressionMode.MESSAGE, "file": CompressionMode.FILE}
     if compression not in modes:
         raise ValueError(f"compression must be None, 'message' or 'file', not {compression!r}")
-    stamps, uu, yy, labels, xs = _prepare(t, u, y, sigma, states, t0_ns)
-    typestore = get_typestore(Stores.ROS2_FOXY)
-    with _replacing(Path(path)) as tmp:
-        writer = Writer(tmp, version=8, storage_plugin=plugins[storage])
-        mode = modes[compression]
-        if mode is not None:
-            writer.set_compression(mode, CompressionFormat.ZSTD)
-        try:
-            with writer:
-                streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=True)
-                _write_interleaved(writer, stamps, streams)
-        except (WriterError, OSError) as err:
-            raise OutputError(f"{path}: cannot write the ROS 2 bag: {err}") from err
+    data = _prepare(t, u, y, sigma, states, t0_ns)
+
+    def writer(tmp: Path) -> Any:
+        w = Writer(tmp, version=8, storage_plugin=plugins[storage])
+        if (mode := modes[compression]) is not None:
+            w.set_compression(mode, CompressionFormat.ZSTD)
+        return w
+
+    def rewrite(tmp: Path) -> None:
+        _, uu, yy, labels, xs = data
         if storage == "mcap" and labels is not None and xs is not None:
             # rosbag2's mcap plugin writes zstd chunks; rosbags' writer does not compress:
             # rewrite the same messages zstd-chunked (metadata.yaml stays true: same messages)
             from slpv_cli.io.mcap_writer import write_mcap
 
-            (data,) = tmp.glob("*.mcap")
-            write_mcap(data, np.asarray(t), uu, yy, np.asarray(labels), xs, t0_ns=t0_ns)
+            (file,) = tmp.glob("*.mcap")
+            write_mcap(file, np.asarray(t), uu, yy, np.asarray(labels), xs, t0_ns=t0_ns)
+
+    _write(Path(path), writer, WriterError, data, ros1=False, then=rewrite)
 
 
 # ------------------------------------------------------------------------------- ROS 1
@@ -234,24 +190,52 @@ def write_ros1_bag(
 ) -> None:
     """Write a ROS 1 bag (v2.0) with the same topics; `compression`: None, "bz2" or "lz4"."""
     from rosbags.rosbag1 import Writer, WriterError
-    from rosbags.typesys import Stores, get_typestore
 
     formats = {None: None, "bz2": Writer.CompressionFormat.BZ2, "lz4": Writer.CompressionFormat.LZ4}
     if compression not in formats:
         raise ValueError(f"compression must be None, 'bz2' or 'lz4', not {compression!r}")
-    stamps, uu, yy, labels, xs = _prepare(t, u, y, sigma, states, t0_ns)
-    typestore = get_typestore(Stores.ROS1_NOETIC)
-    with _replacing(Path(path)) as tmp:
-        writer = Writer(tmp)
-        fmt = formats[compression]
-        if fmt is not None:
-            writer.set_compression(fmt)
+    data = _prepare(t, u, y, sigma, states, t0_ns)
+
+    def writer(tmp: Path) -> Any:
+        w = Writer(tmp)
+        if (fmt := formats[compression]) is not None:
+            w.set_compression(fmt)
+        return w
+
+    _write(Path(path), writer, WriterError, data, ros1=True)
+
+
+def _write(
+    path: Path,
+    make_writer: Callable[[Path], Any],
+    writer_error: type[Exception],
+    data: Prepared,
+    *,
+    ros1: bool,
+    then: Callable[[Path], None] | None = None,
+) -> None:
+    """Write the bag with a rosbags writer into a temporary sibling of `path` (ROS 1 or ROS 2
+    payloads, sample by sample, every topic in turn: the bag is in time order); `then` may
+    rework the written bag before it replaces `path`."""
+    from rosbags.typesys import Stores, get_typestore
+
+    stamps, uu, yy, labels, xs = data
+    typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_FOXY)
+    with _replacing(path) as tmp:
+        writer = make_writer(tmp)
         try:
             with writer:
-                streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=False)
-                _write_interleaved(writer, stamps, streams)
-        except (WriterError, OSError) as err:
-            raise OutputError(f"{path}: cannot write the ROS 1 bag: {err}") from err
+                streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=not ros1)
+                write = writer.write
+                for k, stamp in enumerate(stamps.tolist()):
+                    for conn, payloads in streams:
+                        write(conn, stamp, payloads[k])
+        except (writer_error, OSError) as err:
+            raise OutputError(
+                f"{path}: cannot write the ROS {1 if ros1 else 2} bag: {err}"
+            ) from err
+        if then is not None:
+            then(tmp)
 
 
 def _streams(
@@ -265,25 +249,18 @@ def _streams(
     cdr: bool,
 ) -> list[Any]:
     """The connections of the simulated log and their payloads (CDR for ROS 2, else ROS 1)."""
+    from slpv_cli.io.mcap_writer import float64_array_payloads, float64_payloads, string_payloads
+
     streams: list[Any] = [
         (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
-         _float64_payloads(uu, cdr)),
+         _split(float64_payloads(uu, cdr))),
         (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
-         _float64_payloads(yy, cdr)),
+         _split(float64_payloads(yy, cdr))),
     ]  # fmt: skip
     if labels is not None:
-        cache = {s: _string_payload(s, cdr) for s in set(labels)}
         conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
-        streams.append((conn, [cache[s] for s in labels]))
+        streams.append((conn, string_payloads(labels, cdr)))
     if xs is not None:
         conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
-        streams.append((conn, _multiarray_payloads(xs, cdr)))
+        streams.append((conn, _split(float64_array_payloads(xs, None, cdr))))
     return streams
-
-
-def _write_interleaved(writer: Any, stamps: npt.NDArray[np.int64], streams: list[Any]) -> None:
-    """Sample by sample, every topic in turn (the bag is in time order)."""
-    write = writer.write
-    for k, stamp in enumerate(stamps.tolist()):
-        for conn, payloads in streams:
-            write(conn, stamp, payloads[k])
