@@ -1,9 +1,10 @@
-"""Atomic output: every file is written to a temporary name in its folder, then renamed."""
+"""Atomic output: every file (or bag folder) is written into a temporary folder beside its
+target, then renamed."""
 
 from __future__ import annotations
 
 import contextlib
-import os
+import shutil
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -13,26 +14,34 @@ from slpv_cli.errors import OutputError
 
 @contextlib.contextmanager
 def atomic_path(target: Path) -> Iterator[Path]:
-    """Yield a temporary path beside `target`; on success rename it over `target`. An OS error
-    (a parent that is a file, no permission, a full disk) → OutputError naming the path."""
+    """Yield a path in a fresh hidden folder beside `target`; on success move what was written
+    there (a file, or a folder such as a ROS 2 bag: it replaces a folder whole) over `target`.
+    An OS error (a parent that is a file, no permission, a full disk) → OutputError naming the
+    path."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+        folder = Path(
+            tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+        )
     except OSError as err:
         raise os_error(target, err) from None
-    os.close(fd)
-    tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
+    new = folder / target.name
     try:
-        yield tmp_path
-        tmp_path.chmod(0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        tmp_path.replace(target)
+        yield new
+        if new.is_dir() and target.is_dir() and not target.is_symlink():
+            old = folder / ".replaced"
+            target.rename(old)
+            try:
+                new.rename(target)
+            except OSError:
+                old.rename(target)  # put the previous folder back
+                raise
+        else:
+            new.replace(target)
     except OSError as err:
         raise os_error(target, err) from None
     finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def os_error(path: Path, err: OSError) -> OutputError:

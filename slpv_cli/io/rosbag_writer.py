@@ -16,10 +16,7 @@ and an existing `path` is replaced (callers decide about --force).
 
 from __future__ import annotations
 
-import contextlib
-import shutil
-import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import OutputError
+from slpv_cli.io.atomic import atomic_path
 
 DEFAULT_T0_NS = 1_700_000_000 * 10**9
 
@@ -88,34 +86,6 @@ def _prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Pre
         if xs.ndim != 2 or xs.shape[0] != n:
             raise ValueError(f"states must have shape ({n}, n_states), got {xs.shape}")
     return stamps, uu, yy, labels, xs
-
-
-@contextlib.contextmanager
-def _replacing(target: Path) -> Iterator[Path]:
-    """Yield a path in a fresh hidden folder beside `target`; on success move it over `target`."""
-    target = Path(target)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        folder = Path(
-            tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
-        )
-    except OSError as err:
-        raise OutputError(f"{target}: cannot write here: {err.strerror or err}") from err
-    try:
-        yield folder / target.name
-        new = folder / target.name
-        if target.is_dir() and not target.is_symlink():
-            old = folder / ".replaced"
-            target.rename(old)
-            try:
-                new.rename(target)
-            except OSError:
-                old.rename(target)  # put the previous bag back
-                raise
-        else:
-            new.replace(target)
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 # ------------------------------------------------------------------------------- ROS 2
@@ -221,7 +191,7 @@ def _write(
 
     stamps, uu, yy, labels, xs = data
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_FOXY)
-    with _replacing(path) as tmp:
+    with atomic_path(path) as tmp:
         writer = make_writer(tmp)
         try:
             with writer:
