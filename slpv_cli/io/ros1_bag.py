@@ -20,7 +20,8 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.ros.columns import Block, plural
+from slpv_cli.io.ros.columns import Block, Container, plural
+from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.locate import gather
 from slpv_cli.io.ros.typesys import Topic
@@ -30,10 +31,6 @@ U8 = npt.NDArray[np.uint8]
 # ROS 1 record ops
 _OP_MSGDATA, _OP_BAGHEADER, _OP_IDXDATA = 2, 3, 4
 _OP_CHUNK, _OP_CHUNK_INFO, _OP_CONNECTION = 5, 6, 7
-
-
-def _err(path: Path | str, msg: str) -> LogError:
-    return LogError(f"{path}: {msg}")
 
 
 def _u32(buf: U8, at: I64) -> npt.NDArray[np.uint32]:
@@ -63,20 +60,14 @@ class _TruncatedError(EOFError):
     pass
 
 
-class Ros1Bag:
+class Ros1Bag(Container):
     """A ROS 1 bag v2.0, indexed: connections, chunk infos and per-chunk index data."""
 
     fmt = "ros1bag"
     ros1 = True
 
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.display = str(path)
-        self.notes: list[str] = []
-        self.common_notes: list[str] = []
-        self.details: dict[str, object] = {}
-        self.topics: dict[str, Topic] = {}
-        self.qos_differs: set[str] = set()  # (a ROS 2 notion)
+        super().__init__(path)
         self.size = path.stat().st_size
         self.f = path.open("rb")
         try:
@@ -262,18 +253,10 @@ class Ros1Bag:
                 f"merged: {short_list(sorted(multi))}"
             )
 
-    meta: dict[str, Any] | None = None
-
     # -- data
 
     def times(self, topic: str) -> I64:
         return self._entries[topic][0]
-
-    def count_notes(self, name: str, count: int) -> list[str]:
-        return []
-
-    def qos_note(self, counts: dict[str, int]) -> str | None:
-        return None
 
     def _chunk(self, chunk_no: int) -> bytes:
         compression, pos, dlen, usize = self.chunks[chunk_no]

@@ -32,15 +32,45 @@ from slpv_cli.io.messages import LFS_PREFIX as _LFS
 from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
 from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
-from slpv_cli.io.ros.columns import Block, block_from_payloads, plural
+from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, plural
+from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic
 
 I64 = npt.NDArray[np.int64]
 
 
-def _err(path: Path | str, msg: str) -> LogError:
-    return LogError(f"{path}: {msg}")
+_DEFINITION_FORMATS = ("ros2msg", "ros2idl")
+
+
+def _connection(
+    owner: Any,
+    cid: Any,
+    topic: Any,
+    msgtype: Any,
+    serialization: Any,
+    qos: Any,
+    definition: tuple[str, str],
+    digest: Any = "",
+    count: int = -1,
+) -> Any:
+    """A rosbags Connection of a storage file (fields as stored: converted here): its definition
+    (encoding ros2msg / ros2idl and text, else none) and its QoS profiles (text or list)."""
+    from rosbags.interfaces import (
+        Connection,
+        ConnectionExtRosbag2,
+        MessageDefinition,
+        MessageDefinitionFormat,
+    )
+    from rosbags.rosbag2.metadata import parse_qos
+
+    fmt = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
+    encoding, text = definition
+    msgdef = MessageDefinition(fmt.get(encoding, MessageDefinitionFormat.NONE), text)
+    ext = ConnectionExtRosbag2(str(serialization), parse_qos(qos or []))
+    return Connection(
+        int(cid), str(topic), str(msgtype), msgdef, str(digest or ""), count, ext, owner
+    )
 
 
 class _SqliteStorage:
@@ -49,13 +79,6 @@ class _SqliteStorage:
 
     def __init__(self, path: Path) -> None:
         import apsw
-        from rosbags.interfaces import (
-            Connection,
-            ConnectionExtRosbag2,
-            MessageDefinition,
-            MessageDefinitionFormat,
-        )
-        from rosbags.rosbag2.metadata import parse_qos
 
         self.path = path
         self.first_from: dict[int, int] = {}  # connection → a rowid at or before its first message
@@ -73,30 +96,16 @@ class _SqliteStorage:
             select = ["id", "name", "type", "serialization_format"]
             select.append("offered_qos_profiles" if "offered_qos_profiles" in cols else "''")
             select.append("type_description_hash" if "type_description_hash" in cols else "''")
-            defs: dict[str, Any] = {}
+            defs: dict[str, tuple[str, str]] = {}
             if "message_definitions" in tables:
-                fmts = {
-                    "ros2msg": MessageDefinitionFormat.MSG,
-                    "ros2idl": MessageDefinitionFormat.IDL,
-                }
                 for name, enc, text, _ in self.dbconn.execute(
                     "SELECT topic_type, encoding, encoded_message_definition, "
                     "type_description_hash FROM message_definitions ORDER BY id"
                 ):
-                    if enc in fmts and name not in defs:
-                        defs[name] = MessageDefinition(fmts[enc], text or "")
-            none = MessageDefinition(MessageDefinitionFormat.NONE, "")
+                    if enc in _DEFINITION_FORMATS and name not in defs:
+                        defs[name] = (enc, text or "")
             self.connections = [
-                Connection(
-                    int(cid),
-                    str(name),
-                    str(typ),
-                    defs.get(str(typ), none),
-                    str(digest or ""),
-                    -1,
-                    ConnectionExtRosbag2(str(fmt), parse_qos(qos or [])),
-                    self,
-                )
+                _connection(self, cid, name, typ, fmt, qos, defs.get(str(typ), ("", "")), digest)
                 for cid, name, typ, fmt, qos, digest in self.dbconn.execute(
                     f"SELECT {', '.join(select)} FROM topics ORDER BY id"
                 )
@@ -243,25 +252,17 @@ class _SqliteStorage:
         return block_from_payloads(ts, [bytes(r[1]) for r in rows])
 
 
-class Ros2Bag:
+class Ros2Bag(Container):
     """A ROS 2 bag folder (or loose storage files), read storage file by storage file."""
 
     fmt = "ros2bag"
-    ros1 = False
 
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.display = str(path)
-        self.notes: list[str] = []
-        self.common_notes: list[str] = []
-        self.details: dict[str, object] = {}
-        self.topics: dict[str, Topic] = {}
+        super().__init__(path)
         self.storages: list[Any] = []  # _SqliteStorage / rosbags McapReader
         self.kinds: list[str] = []
         self.origins: list[Path] = []  # the user's file of each storage
-        self.meta: dict[str, Any] | None = None
         self.meta_counts: dict[str, int] = {}
-        self.qos_differs: set[str] = set()
         self._tmp = tempfile.TemporaryDirectory(prefix="slpv-ros2bag-")
         self._conns: dict[str, list[tuple[int, Any]]] = {}  # topic → (storage no, connection)
         self._times: dict[str, I64] | None = None
@@ -486,7 +487,6 @@ class Ros2Bag:
                 self.topics[name] = Topic(name, str(mt.get("type", "?")), 0, None)
 
     def count_notes(self, name: str, count: int) -> list[str]:
-        """Notes on a topic once its message count is known."""
         notes = []
         meta = self.meta_counts.get(name)
         if meta is not None and meta != count:
@@ -597,36 +597,20 @@ class _McapStorage:
     connections rosbag2 describes in its channels (type, definition, QoS metadata)."""
 
     def __init__(self, path: Path) -> None:
-        from rosbags.interfaces import (
-            Connection,
-            ConnectionExtRosbag2,
-            MessageDefinition,
-            MessageDefinitionFormat,
-        )
-        from rosbags.rosbag2.metadata import parse_qos
-
         self.file = McapFile(path)
-        fmts = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
         counts = self.file.stats.channel_message_counts if self.file.stats else None
         self.connections = []
         for cid, ch in sorted(self.file.channels.items()):
             schema = self.file.schemas.get(ch.schema_id)
-            fmt = fmts.get(schema.encoding) if schema is not None else None
-            msgdef = MessageDefinition(
-                fmt or MessageDefinitionFormat.NONE,
-                schema.data.decode("utf-8", "replace") if fmt and schema is not None else "",
-            )
-            qos = parse_qos(ch.metadata.get("offered_qos_profiles", "") or [])
+            name = schema.name if schema is not None else ""
+            definition = ("", "")
+            if schema is not None and schema.encoding in _DEFINITION_FORMATS:
+                definition = (schema.encoding, schema.data.decode("utf-8", "replace"))
+            qos = ch.metadata.get("offered_qos_profiles", "")
+            count = -1 if counts is None else counts.get(cid, 0)
             self.connections.append(
-                Connection(
-                    cid,
-                    ch.topic,
-                    schema.name if schema is not None else "",
-                    msgdef,
-                    "",
-                    -1 if counts is None else counts.get(cid, 0),
-                    ConnectionExtRosbag2(ch.message_encoding, qos),
-                    self,
+                _connection(
+                    self, cid, ch.topic, name, ch.message_encoding, qos, definition, "", count
                 )
             )
 

@@ -14,12 +14,11 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.errors import LogError
 from slpv_cli.io.messages import LFS_PREFIX as _LFS
 from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
@@ -32,12 +31,8 @@ from slpv_cli.io.messages import (
     rate_and_jitter,
 )
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.columns import (
-    EPOCH_NEAR_NS,
-    Block,
-    TopicRead,
-    fmt_ns,
-)
+from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, TopicRead, fmt_ns
+from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic, Types, ros1_md5
 from slpv_cli.io.ros1_bag import Ros1Bag
@@ -48,43 +43,14 @@ I64 = npt.NDArray[np.int64]
 _QOS_TOPIC_NOTE = "metadata.yaml's QoS differs from the storage's: read from the storage directly"
 
 
-def _err(path: Path | str, msg: str) -> LogError:
-    return LogError(f"{path}: {msg}")
-
-
-class _Bag(Protocol):
-    fmt: str
-    ros1: bool
-    display: str
-    notes: list[str]  # for LogInfo.notes
-    common_notes: list[str]  # also for every Series
-    details: dict[str, object]
-    topics: dict[str, Topic]
-
-    meta: dict[str, Any] | None
-    qos_differs: set[str]  # topics whose metadata.yaml QoS differs from the storage's
-
-    def times(self, topic: str) -> I64: ...
-
-    def count_notes(self, name: str, count: int) -> list[str]: ...
-
-    def qos_note(self, counts: dict[str, int]) -> str | None: ...
-
-    def first_raw(self, topic: str) -> bytes | None: ...
-
-    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]: ...
-
-    def close(self) -> None: ...
-
-
 @contextlib.contextmanager
-def _open(path: Path) -> Iterator[_Bag]:
+def _open(path: Path) -> Iterator[Container]:
     path = Path(path)
     if not path.exists():
         raise _err(path, "no such file or directory")
     if path.is_file() and path.name == "metadata.yaml":
         path = path.parent
-    bag: _Bag
+    bag: Container
     if path.is_dir():
         bag = Ros2Bag(path)
     else:
@@ -271,7 +237,12 @@ def read_bag(path: Path, requests: list[SignalRequest], *, fast: bool = True) ->
 
 
 def _plan(
-    path: Path, bag: _Bag, types: Types, topic: Topic, requests: list[SignalRequest], fast: bool
+    path: Path,
+    bag: Container,
+    types: Types,
+    topic: Topic,
+    requests: list[SignalRequest],
+    fast: bool,
 ) -> TopicRead:
     name = topic.name
     if topic.problem:

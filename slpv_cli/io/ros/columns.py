@@ -17,8 +17,9 @@ policy for every format (README, "Reading message logs"):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -68,6 +69,47 @@ def block_from_payloads(times: Sequence[int] | I64, payloads: Sequence[bytes]) -
     if n > 1:
         np.cumsum(lengths[:-1], out=starts[1:])
     return Block(b"".join(payloads), starts, lengths, np.asarray(times, dtype=np.int64))
+
+
+def path_error(path: Path | str, msg: str) -> LogError:
+    return LogError(f"{path}: {msg}")
+
+
+class Container:
+    """A bag as the ROS layer sees it (`ros1_bag.Ros1Bag`, `ros2_bag.Ros2Bag`): its topics,
+    notes and details, and per topic the log times and the payload blocks."""
+
+    fmt = ""
+    ros1 = False
+    meta: dict[str, Any] | None = None  # metadata.yaml (ROS 2)
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.display = str(path)
+        self.notes: list[str] = []  # for LogInfo.notes
+        self.common_notes: list[str] = []  # also for every Series
+        self.details: dict[str, object] = {}
+        self.topics: dict[str, Topic] = {}
+        self.qos_differs: set[str] = set()  # topics whose metadata.yaml QoS is not the storage's
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def times(self, topic: str) -> I64:
+        raise NotImplementedError
+
+    def first_raw(self, topic: str) -> bytes | None:
+        raise NotImplementedError
+
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
+        raise NotImplementedError
+
+    def count_notes(self, name: str, count: int) -> list[str]:
+        """Notes on a topic once its message count is known."""
+        return []
+
+    def qos_note(self, counts: dict[str, int]) -> str | None:
+        return None
 
 
 @dataclass
