@@ -21,7 +21,7 @@ import polars as pl
 
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import LFS_PREFIX, LogInfo, TopicInfo, rate_and_jitter
+from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter, read_head
 from slpv_cli.io.text_format import (
     F64,
     Dialect,
@@ -45,10 +45,7 @@ def _check_file(path: Path) -> None:
         raise LogError(f"{path}: no such file")
     if path.is_dir():
         raise LogError(f"{path}: is a directory, expected a CSV log")
-    with path.open("rb") as fh:
-        head = fh.read(200)
-    if head.startswith(LFS_PREFIX):
-        raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
+    head = read_head(path, 200)
     if not head.strip():
         raise LogError(f"{path}: the file is empty")
     size = path.stat().st_size

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.errors import ConfigError
+from slpv_cli.errors import ConfigError, LogError
 
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
@@ -138,3 +139,20 @@ BAG_MAGIC = b"#ROSBAG V"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 LFS_PREFIX = b"version https://git-lfs"  # a Git LFS pointer file in place of the data
+
+
+def read_head(
+    path: Path, size: int = 64, what: str = "the log itself", empty: str = "the file is empty"
+) -> bytes:
+    """The first `size` bytes of a file; a LogError when it cannot be read, is empty or is a Git
+    LFS pointer (standing in for `what`)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(size)
+    except OSError as err:
+        raise LogError(f"{path}: cannot read ({err.strerror or err})") from err
+    if not head:
+        raise LogError(f"{path}: {empty}")
+    if head.startswith(LFS_PREFIX):
+        raise LogError(f"{path}: is a Git LFS pointer, not {what} (run `git lfs pull`)")
+    return head

@@ -17,13 +17,13 @@ import numpy as np
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import (
     BAG_MAGIC,
-    LFS_PREFIX,
     MCAP_MAGIC,
     SQLITE_MAGIC,
     LogInfo,
     Series,
     SignalRequest,
     parse_signal_path,
+    read_head,
 )
 from slpv_cli.types import RawLog
 
@@ -31,11 +31,6 @@ if TYPE_CHECKING:  # `slpv inspect` must start fast: no config (scipy, numba) or
     from slpv_cli.config import SignalsConfig
 
 MESSAGE_FORMATS = ("mcap", "ros1bag", "ros2bag")
-
-
-def _head(path: Path, size: int = 64) -> bytes:
-    with path.open("rb") as fh:
-        return fh.read(size)
 
 
 def detect_format(path: Path) -> str:
@@ -54,11 +49,7 @@ def detect_format(path: Path) -> str:
         )
     if path.name == "metadata.yaml":  # the metadata of a ROS 2 bag: the bag is its folder
         return "ros2bag"
-    head = _head(path)
-    if head.startswith(LFS_PREFIX):
-        raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
-    if not head:
-        raise LogError(f"{path}: the file is empty")
+    head = read_head(path)
     if head.startswith(MCAP_MAGIC):
         return "mcap"
     if head.startswith(BAG_MAGIC):

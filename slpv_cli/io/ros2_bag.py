@@ -32,6 +32,7 @@ from slpv_cli.io.messages import LFS_PREFIX as _LFS
 from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
 from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
+from slpv_cli.io.messages import read_head
 from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, plural
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
@@ -369,15 +370,7 @@ class Ros2Bag(Container):
             self.notes.append(f"metadata version {version} is newer than known (9): read anyway")
 
     def _open_storage(self, file: Path, i: int, file_compressed: bool) -> None:
-        try:
-            with file.open("rb") as fh:
-                head = fh.read(64)
-        except OSError as err:
-            raise _err(file, f"cannot read ({err.strerror or err})") from err
-        if not head:
-            raise _err(file, "the storage file is empty (0 bytes)")
-        if head.startswith(_LFS):
-            raise _err(file, "is a Git LFS pointer, not the data (run `git lfs pull`)")
+        head = read_head(file, what="the data", empty="the storage file is empty (0 bytes)")
         work = Path(self._tmp.name) / f"{i:03d}"
         work.mkdir()
         src = file

@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.io.messages import LFS_PREFIX as _LFS
 from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
 from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
@@ -29,6 +28,7 @@ from slpv_cli.io.messages import (
     SignalRequest,
     TopicInfo,
     rate_and_jitter,
+    read_head,
 )
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, TopicRead, fmt_ns
@@ -54,15 +54,7 @@ def _open(path: Path) -> Iterator[Container]:
     if path.is_dir():
         bag = Ros2Bag(path)
     else:
-        try:
-            with path.open("rb") as fh:
-                head = fh.read(64)
-        except OSError as err:
-            raise _err(path, f"cannot read ({err.strerror or err})") from err
-        if not head:
-            raise _err(path, "the file is empty (0 bytes)")
-        if head.startswith(_LFS):
-            raise _err(path, "is a Git LFS pointer, not the log itself (run `git lfs pull`)")
+        head = read_head(path, empty="the file is empty (0 bytes)")
         if head.startswith(b"#ROSBAG"):
             bag = Ros1Bag(path)
         elif head.startswith((_SQLITE_MAGIC, _MCAP_MAGIC, _ZSTD_MAGIC)):
