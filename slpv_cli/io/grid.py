@@ -126,7 +126,7 @@ BRIDGE_BUDGET = 100_000
 
 def _gap_spans(c: _Clean, limit: float) -> list[tuple[float, float]]:
     dt = np.diff(c.t)
-    idx = np.flatnonzero(dt > limit * (1 + 1e-9))
+    idx = np.flatnonzero(dt > limit * (1 + 1e-9))  # exactly max_gap is no gap
     return list(zip(c.t[idx].tolist(), c.t[idx + 1].tolist(), strict=True))
 
 
@@ -226,9 +226,7 @@ def _jump_notes(long: list[tuple[float, float]], t0: float, t1: float) -> list[s
 
 def _gaps(c: _Clean, grid: F64, limit: float, missing: npt.NDArray[np.bool_]) -> list[Gap]:
     out = []
-    dt = np.diff(c.t)
-    for i in np.flatnonzero(dt > limit * (1 + 1e-9)).tolist():  # exactly max_gap is no gap
-        a, b = float(c.t[i]), float(c.t[i + 1])
+    for a, b in _gap_spans(c, limit):
         out.append(Gap(a, b))
         lo = int(np.searchsorted(grid, a, side="right"))
         hi = int(np.searchsorted(grid, b, side="left"))

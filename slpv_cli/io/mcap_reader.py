@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -250,6 +250,20 @@ def _rate_from(times_in_order: Sequence[I64], stat: _ChanStat, exact: bool) -> N
         stat.rate, stat.jitter = 1e9 / med, float(np.std(dt) / med)
 
 
+def _bound(first: I64, times: Callable[[int], I64 | None]) -> int | None:
+    """The earliest time of a channel: its chunks by their earliest time `first`, until none
+    can hold an earlier one (at most MI_BOUND_READS message index reads; the latest time is
+    the same search on negated times)."""
+    best: int | None = None
+    for j in np.argsort(first, kind="stable").tolist()[:MI_BOUND_READS]:
+        if best is not None and first[j] >= best:
+            break
+        t = times(j)
+        if t is not None and t.size:
+            best = int(t.min()) if best is None else min(best, int(t.min()))
+    return best
+
+
 def _inspect_indexed(f: McapFile, details: dict[str, object]) -> dict[int, _ChanStat]:
     stats: dict[int, _ChanStat] = {}
     table = f.chunk_table
@@ -316,24 +330,9 @@ def _inspect_indexed(f: McapFile, details: dict[str, object]) -> dict[int, _Chan
         chunk_total += int(chunks.size)
         _rate_from(got_parts, st, exact=exact)
         # exact start / end: chunks by start (end) time until none can hold an earlier (later) one
-        cstart, cend = table[chunks, 0], table[chunks, 1]
-        best_s: int | None = None
-        by_start = np.argsort(cstart, kind="stable").tolist()
-        for j in by_start[:MI_BOUND_READS]:
-            if best_s is not None and cstart[j] >= best_s:
-                break
-            t = times(j)
-            if t is not None and t.size:
-                best_s = int(t.min()) if best_s is None else min(best_s, int(t.min()))
-        best_e: int | None = None
-        by_end = np.argsort(-cend, kind="stable").tolist()
-        for j in by_end[:MI_BOUND_READS]:
-            if best_e is not None and cend[j] <= best_e:
-                break
-            t = times(j)
-            if t is not None and t.size:
-                best_e = int(t.max()) if best_e is None else max(best_e, int(t.max()))
-        st.start, st.end = best_s, best_e
+        st.start = _bound(table[chunks, 0], times)
+        end = _bound(-table[chunks, 1], lambda j: None if (t := times(j)) is None else -t)
+        st.end = None if end is None else -end
         back_parts = [t for t in got_parts if t.size > 1]
         if not exact and any(np.any(np.diff(t) < 0) for t in back_parts):
             st.notes.append("log time goes backwards within chunks (concatenated runs?)")
