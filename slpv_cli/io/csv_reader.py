@@ -63,11 +63,6 @@ def _source(path: Path, dialect: Dialect) -> str | bytes:
     """What polars reads: the file itself, or whitespace-delimited text rewritten with commas
     (in polars: lines as one text column, runs of blanks → ",", written back; reading a 3.6 M
     line file this way takes about 2.5 s in all, a Python regex alone takes 25 s)."""
-    if dialect.cr_only:  # polars knows no lone-CR line ends: rewrite them in memory
-        data = path.read_bytes().replace(b"\r", b"\n")
-        if not dialect.whitespace:
-            return data
-        return _WS_RUNS.sub(b",", _WS_EDGES.sub(b"", data.removeprefix(b"\xef\xbb\xbf")))
     if not dialect.whitespace:
         return str(path)
     encoding = "utf8-lossy" if dialect.lossy else "utf8"
@@ -79,10 +74,12 @@ def _source(path: Path, dialect: Dialect) -> str | bytes:
             quote_char=None,
             schema={"line": pl.Utf8},
             encoding=encoding,
+            eol_char="\r" if dialect.cr_only else "\n",
             glob=False,
         )
     except _READ_ERRORS:  # a \x1f byte in the text: the slow way
         data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
+        data = data.replace(b"\r", b"\n") if dialect.cr_only else data
         return _WS_RUNS.sub(b",", _WS_EDGES.sub(b"", data))
     fixed = lines.select(
         pl.col("line").str.strip_chars(" \t\r\ufeff").str.replace_all(r"[ \t]+", ",")
@@ -102,6 +99,7 @@ def _options(dialect: Dialect) -> dict[str, Any]:
         "with_column_names": dialect.column_names,
         "encoding": "utf8-lossy" if dialect.lossy else "utf8",
         "decimal_comma": dialect.decimal_comma and not dialect.whitespace,
+        "eol_char": "\r" if dialect.cr_only and not dialect.whitespace else "\n",
         "glob": False,
     }
 
