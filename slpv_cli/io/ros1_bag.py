@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.ros.columns import Block, Container, plural
+from slpv_cli.io.ros.columns import Block, Container, majority_type, plural
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.locate import gather
@@ -215,15 +215,11 @@ class Ros1Bag(Container):
             chunk_nos = np.concatenate(parts_c) if parts_c else np.zeros(0, np.int32)
             offsets = np.concatenate(parts_o) if parts_o else np.zeros(0, np.int64)
             ids = np.concatenate(parts_id) if parts_id else np.zeros(0, np.int64)
-            msgtype = max(types, key=lambda t: types[t])
+            msgtype, notes = majority_type(types)
             if len(types) > 1:
                 keep = np.isin(ids, [c for c in cids if conns[c]["type"] == msgtype])
             else:
                 keep = np.ones(ids.size, dtype=np.bool_)
-            notes: list[str] = []
-            if len(types) > 1:
-                others = ", ".join(t for t in types if t != msgtype)
-                notes.append(f"connections of other types ({others}) skipped")
             order = np.argsort(times[keep], kind="stable")
             self._entries[topic] = (
                 times[keep][order],

@@ -33,7 +33,7 @@ from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
 from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
 from slpv_cli.io.messages import read_head
-from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, plural
+from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, majority_type, plural
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic
@@ -446,11 +446,7 @@ class Ros2Bag(Container):
             for _, c in conns:
                 n, k = types.get(c.msgtype, (0, 0))
                 types[c.msgtype] = (n + max(int(c.msgcount), 0), k + 1)
-            msgtype = max(types, key=lambda t: types[t])
-            notes: list[str] = []
-            if len(types) > 1:
-                others = ", ".join(t for t in types if t != msgtype)
-                notes.append(f"connections of other types ({others}) skipped")
+            msgtype, notes = majority_type(types)
             conns[:] = [(s, c) for s, c in conns if c.msgtype == msgtype]
             known = all(int(c.msgcount) >= 0 for _, c in conns)
             count = sum(int(c.msgcount) for _, c in conns) if known else -1

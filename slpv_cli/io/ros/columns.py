@@ -75,6 +75,14 @@ def path_error(path: Path | str, msg: str) -> LogError:
     return LogError(f"{path}: {msg}")
 
 
+def majority_type(weights: dict[str, Any]) -> tuple[str, list[str]]:
+    """The message type of a topic recorded over connections of several types: the one of
+    largest weight (message count, ...); a note names the others, which are skipped."""
+    msgtype = max(weights, key=lambda t: weights[t])
+    others = ", ".join(t for t in weights if t != msgtype)
+    return msgtype, [f"connections of other types ({others}) skipped"] if others else []
+
+
 class Container:
     """A bag as the ROS layer sees it (`ros1_bag.Ros1Bag`, `ros2_bag.Ros2Bag`): its topics,
     notes and details, and per topic the log times and the payload blocks."""
