@@ -367,11 +367,12 @@ class McapFile:
         yield from flush()
 
     def _scan_chunk(self, data: bytes, want: set[int] | None) -> Iterator[tuple[int, Block]]:
+        """A chunk of an unindexed file: its schema and channel records, then the blocks of the
+        wanted channels (a message's channel must be defined, in this chunk or before)."""
         from mcap.data_stream import ReadDataStream
         from mcap.records import Channel, Schema
 
-        every = np.arange(1 << 16, dtype=np.int32)  # every channel its own slot
-        blocks, others = self._select(data, every, range(1 << 16), "")
+        blocks, others = self._scan_select(data)
         for o in others.tolist():
             ln = int.from_bytes(data[o + 1 : o + 9], "little")
             body = ReadDataStream(io.BytesIO(data[o + 9 : o + 9 + ln]))
@@ -381,9 +382,20 @@ class McapFile:
             elif data[o] == OP_CHANNEL:
                 c = Channel.read(body)
                 self.channels.setdefault(c.id, c)
-        for cid, _ in blocks:
-            self._known(cid)
+        if blocks and blocks[-1][0] < 0:  # channels this chunk defines, or never defined
+            blocks, _ = self._scan_select(data)
+            if blocks and blocks[-1][0] < 0:
+                pos = int(blocks[-1][1].starts[0]) - 31
+                self._known(int.from_bytes(data[pos + 9 : pos + 11], "little"))
         yield from ((cid, b) for cid, b in blocks if want is None or cid in want)
+
+    def _scan_select(self, data: bytes) -> tuple[list[tuple[int, Block]], I64]:
+        """`_select` of every channel defined so far; the messages of channels not (yet)
+        defined come last, as channel -1."""
+        ids = sorted(self.channels)
+        slot_of = np.full(1 << 16, len(ids), np.int32)
+        slot_of[ids] = np.arange(len(ids), dtype=np.int32)
+        return self._select(data, slot_of, [*ids, -1], "")
 
     def _known(self, cid: int) -> None:
         if cid not in self.channels:
