@@ -385,8 +385,9 @@ class McapFile:
         if blocks and blocks[-1][0] < 0:  # channels this chunk defines, or never defined
             blocks, _ = self._scan_select(data)
             if blocks and blocks[-1][0] < 0:
-                pos = int(blocks[-1][1].starts[0]) - 31
-                self._known(int.from_bytes(data[pos + 9 : pos + 11], "little"))
+                at = blocks[-1][1].starts - 22  # their channel ids (22 bytes before the payload)
+                lo, hi = (np.frombuffer(data, np.uint8)[at + j].astype(np.int64) for j in (0, 1))
+                self._known(int(np.min(lo | hi << 8)))
         yield from ((cid, b) for cid, b in blocks if want is None or cid in want)
 
     def _scan_select(self, data: bytes) -> tuple[list[tuple[int, Block]], I64]:
