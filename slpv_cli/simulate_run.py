@@ -8,8 +8,6 @@ CSV columns: t, u, y, sigma, rho, x0 … x{n-1} (and theta_* with --with-theta).
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +16,7 @@ import polars as pl
 
 from slpv_cli.config import read_toml, simulation_spec, validate_against_schema
 from slpv_cli.errors import ConfigError
-from slpv_cli.io.atomic import check_writable, os_error, write_with
+from slpv_cli.io.atomic import check_writable, write_with
 from slpv_cli.sim.simulate import simulate
 
 FORMATS = ("csv", "mcap", "ros1bag", "ros2bag")
@@ -37,25 +35,6 @@ def output_format(out: Path, fmt: str | None) -> str:
             "(ROS 2 bag) or --format"
         )
     return by_suffix[suffix]
-
-
-def _write_folder(out: Path, writer: Any) -> None:
-    """Write a bag folder beside `out`, then move it into place (never half-written)."""
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    except OSError as err:
-        raise os_error(out, err) from err
-    try:
-        target = tmp / out.name
-        writer(target)
-        if out.exists():
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
-        target.rename(out)
-    except OSError as err:
-        raise os_error(out, err) from err
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def run_simulate(
@@ -97,10 +76,10 @@ def run_simulate(
     elif kind == "ros1bag":
         from slpv_cli.io.rosbag_writer import write_ros1_bag
 
-        _write_folder(out, lambda p: write_ros1_bag(p, t, u, y, sigma, states))
+        write_ros1_bag(out, t, u, y, sigma, states)  # atomic: written beside `out`, then moved
     else:
         from slpv_cli.io.rosbag_writer import write_ros2_bag
 
-        _write_folder(out, lambda p: write_ros2_bag(p, t, u, y, sigma, states, storage=storage))
+        write_ros2_bag(out, t, u, y, sigma, states, storage=storage)
     switches = int((sigma[1:] != sigma[:-1]).sum())
     return {"samples": int(t.size), "duration": spec.duration, "switches": switches, "format": kind}
