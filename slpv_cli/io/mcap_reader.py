@@ -30,7 +30,7 @@ import numpy.typing as npt
 from slpv_cli.errors import LogError
 from slpv_cli.io.mcap_file import CorruptError, McapFile
 from slpv_cli.io.mcap_json import JsonRead, json_fields
-from slpv_cli.io.messages import LogInfo, Series, SignalRequest, TopicInfo, rate_and_jitter
+from slpv_cli.io.messages import LogInfo, Series, SignalRequest, TopicInfo, interval_rate
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import Block, TopicRead, finish
 from slpv_cli.io.ros.typesys import Topic, Types
@@ -223,31 +223,22 @@ class _ChanStat:
 
 
 def _rate_from(times_in_order: Sequence[I64], stat: _ChanStat, exact: bool) -> None:
-    """Rate / jitter from consecutive times (each array: one contiguous stretch in file order).
-    Without backward jumps this is `rate_and_jitter`; jumps (restarts) are left out."""
-    if exact and len(times_in_order) > 0:
-        allt = np.concatenate(list(times_in_order))
-        back = int(np.count_nonzero(np.diff(allt) < 0)) if allt.size > 1 else 0
-        if back == 0:
-            stat.rate, stat.jitter = rate_and_jitter(allt)
-            return
-        stat.notes.append(
-            f"log time goes backwards {back} times (concatenated runs?); rate from the forward "
-            "intervals"
-        )
-        parts = [allt]
-    else:
-        parts = list(times_in_order)
+    """Rate / jitter from the intervals between consecutive times (each array: one contiguous
+    stretch in file order; `exact`: all of them): `rate_and_jitter` while the time never goes
+    backwards; backward jumps (restarts) are left out."""
+    parts = list(times_in_order)
+    if exact and parts:
+        parts = [np.concatenate(parts)]
+        back = int(np.count_nonzero(np.diff(parts[0]) < 0))
+        if back:
+            stat.notes.append(
+                f"log time goes backwards {back} times (concatenated runs?); rate from the "
+                "forward intervals"
+            )
     dts = [np.diff(t) for t in parts if t.size > 1]
-    if not dts:
-        return
-    dt = np.concatenate(dts).astype(np.float64)
-    dt = dt[dt >= 0]
-    if dt.size == 0:
-        return
-    med = float(np.median(dt))
-    if med > 0:
-        stat.rate, stat.jitter = 1e9 / med, float(np.std(dt) / med)
+    if dts:
+        dt = np.concatenate(dts)
+        stat.rate, stat.jitter = interval_rate(dt[dt >= 0])
 
 
 def _bound(first: I64, times: Callable[[int], I64 | None]) -> int | None:

@@ -126,8 +126,13 @@ def rate_and_jitter(stamps_ns: I64) -> tuple[float | None, float | None]:
     """Rate from the median interval and jitter = std(dt) / median(dt)."""
     if stamps_ns.size < 2:
         return None, None
-    dt = np.diff(np.sort(stamps_ns)).astype(np.float64)
-    med = float(np.median(dt))
+    return interval_rate(np.diff(np.sort(stamps_ns)))
+
+
+def interval_rate(dt_ns: npt.ArrayLike) -> tuple[float | None, float | None]:
+    """Rate from the median of intervals (ns) and jitter = their std / median."""
+    dt = np.asarray(dt_ns, dtype=np.float64)
+    med = float(np.median(dt)) if dt.size else 0.0
     if med <= 0:
         return None, None
     return 1e9 / med, float(np.std(dt) / med)
