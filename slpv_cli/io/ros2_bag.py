@@ -19,7 +19,6 @@ import shutil
 import sqlite3
 import tempfile
 from collections.abc import Iterator
-from operator import itemgetter
 from pathlib import Path, PurePath
 from typing import Any
 
@@ -149,8 +148,8 @@ class _SqliteStorage:
             else:
                 a = self._next_id(b)
 
-    def fetch(self, ids: list[int], data: bool = True) -> Block:
-        """Log times (and payloads) of the messages of connections `ids`, in rowid order.
+    def fetch(self, ids: list[int]) -> Block:
+        """Log times and payloads of the messages of connections `ids`, in rowid order.
 
         The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
         columns of one aggregate step come from the same row, so they stay aligned) in rowid
@@ -160,39 +159,24 @@ class _SqliteStorage:
         where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
         (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
         if encoding != "UTF-8":
-            return self._fetch_rows(where, data)
-        cols = "count(*), group_concat(timestamp, ',')"
-        inner = "timestamp"
-        if data:
-            cols += ", group_concat(length(data), ','), CAST(group_concat(data, x'') AS BLOB)"
-            inner += ", data"
+            return self._fetch_rows(where)
         query = (
-            f"SELECT {cols} FROM (SELECT {inner} FROM messages WHERE {where} "
-            "AND id >= ? AND id < ? ORDER BY id)"
+            "SELECT count(*), group_concat(timestamp, ','), group_concat(length(data), ','), "
+            "CAST(group_concat(data, x'') AS BLOB) FROM (SELECT timestamp, data FROM messages "
+            f"WHERE {where} AND id >= ? AND id < ? ORDER BY id)"
         )
         times: list[I64] = [np.zeros(0, np.int64)]
         lengths: list[I64] = [np.zeros(0, np.int64)]
         blobs: list[bytes] = []
-        for _, row in self._ranges(query) if ids else ():
-            ts = np.fromstring(row[1], dtype=np.int64, sep=",")
-            if ts.size != row[0]:
-                return self._fetch_rows(where, data)
+        for _, (count, stamps, sizes, blob) in self._ranges(query) if ids else ():
+            ts = np.fromstring(stamps, dtype=np.int64, sep=",")
+            ln = np.fromstring(sizes, dtype=np.int64, sep=",")
+            if ts.size != count or ln.size != count or int(ln.sum()) != len(blob or b""):
+                return self._fetch_rows(where)
             times.append(ts)
-            ln = (
-                np.fromstring(row[2], dtype=np.int64, sep=",")
-                if data
-                else np.zeros(ts.size, np.int64)
-            )
-            blob = (row[3] or b"") if data else b""
-            if ln.size != row[0] or int(ln.sum()) != len(blob):
-                return self._fetch_rows(where, data)
             lengths.append(ln)
-            blobs.append(blob)
-        ln = np.concatenate(lengths)
-        starts = np.zeros(ln.size, dtype=np.int64)
-        if ln.size > 1:
-            np.cumsum(ln[:-1], out=starts[1:])
-        return Block(b"".join(blobs), starts, ln, np.concatenate(times))
+            blobs.append(blob or b"")
+        return Block.of(b"".join(blobs), np.concatenate(lengths), np.concatenate(times))
 
     def first(self, ids: list[int], scanned: bool) -> bytes | None:
         """The payload of the first message of connections `ids` (none if a scan of the times
@@ -243,14 +227,11 @@ class _SqliteStorage:
             out[cid] = all_ts[order[a0:b0]]
         return out
 
-    def _fetch_rows(self, where: str, data: bool) -> Block:
+    def _fetch_rows(self, where: str) -> Block:
         rows = self.dbconn.execute(
-            f"SELECT timestamp{', data' if data else ''} FROM messages WHERE {where} ORDER BY id"
+            f"SELECT timestamp, data FROM messages WHERE {where} ORDER BY id"
         ).fetchall()
-        ts = np.fromiter(map(itemgetter(0), rows), dtype=np.int64, count=len(rows))
-        if not data:
-            return Block(b"", np.zeros(ts.size, np.int64), np.zeros(ts.size, np.int64), ts)
-        return block_from_payloads(ts, [bytes(r[1]) for r in rows])
+        return block_from_payloads([r[0] for r in rows], [bytes(r[1]) for r in rows])
 
 
 class Ros2Bag(Container):

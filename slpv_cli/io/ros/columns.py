@@ -61,14 +61,18 @@ class Block:
         s = int(self.starts[i])
         return memoryview(self.data)[s : s + int(self.lengths[i])]
 
+    @classmethod
+    def of(cls, data: bytes, lengths: I64, times: Sequence[int] | I64) -> Block:
+        """The block of payloads laid end to end in `data`."""
+        starts = np.zeros(lengths.size, dtype=np.int64)
+        if lengths.size > 1:
+            np.cumsum(lengths[:-1], out=starts[1:])
+        return cls(data, starts, lengths, np.asarray(times, dtype=np.int64))
+
 
 def block_from_payloads(times: Sequence[int] | I64, payloads: Sequence[bytes]) -> Block:
-    n = len(payloads)
-    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
-    starts = np.zeros(n, dtype=np.int64)
-    if n > 1:
-        np.cumsum(lengths[:-1], out=starts[1:])
-    return Block(b"".join(payloads), starts, lengths, np.asarray(times, dtype=np.int64))
+    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+    return Block.of(b"".join(payloads), lengths, times)
 
 
 def path_error(path: Path | str, msg: str) -> LogError:
