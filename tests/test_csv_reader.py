@@ -14,7 +14,7 @@ import polars as pl
 import pytest
 
 from slpv_cli.config import SignalsConfig
-from slpv_cli.errors import ConfigError, LogError
+from slpv_cli.errors import LogError
 from slpv_cli.io.csv_reader import inspect_csv, read_csv
 from slpv_cli.io.messages import LogInfo
 from slpv_cli.io.text_format import sniff
@@ -470,14 +470,11 @@ def test_ms_and_us_epoch_time(tmp_path: Path, scale: int, unit: str) -> None:
     assert inspect_csv(p).details["time_unit"] == unit
 
 
-def test_time_unit_from_name_and_override(tmp_path: Path) -> None:
+def test_time_unit_from_name(tmp_path: Path) -> None:
     p = write(tmp_path, "ms.csv", "time_ms,u,y\n0,1,2\n10,3,4\n20,5,6\n")
     assert read_csv(p, sig("u", "y", "time_ms")).t.tolist() == [0.0, 0.01, 0.02]
     q = write(tmp_path, "plain.csv", "t,u,y\n0,1,2\n10,3,4\n20,5,6\n")
     assert read_csv(q, sig("u", "y", "t")).t.tolist() == [0.0, 10.0, 20.0]  # seconds by default
-    assert read_csv(q, sig("u", "y", "t"), time_unit="ms").t.tolist() == [0.0, 0.01, 0.02]
-    with pytest.raises(ConfigError, match="time_unit"):
-        read_csv(q, sig("u", "y", "t"), time_unit="minutes")
 
 
 def test_integer_counts_since_boot(tmp_path: Path) -> None:

@@ -26,7 +26,6 @@ from slpv_cli.io.text_format import (
     F64,
     Dialect,
     TimeColumn,
-    check_time_unit,
     numeric_strings,
     parse_datetimes,
     sniff,
@@ -235,7 +234,7 @@ def _read(
     return _drop_trailing_blank(df)
 
 
-def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = None) -> F64:
+def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> F64:
     if name not in df.columns:
         cols = ", ".join(df.columns[:20])
         raise LogError(f"{path}: no column '{name}' (columns: {cols})")
@@ -246,7 +245,7 @@ def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = 
         raise LogError(f"{path}: column '{name}' holds no values")
     if col.dtype != pl.Utf8:
         raise LogError(f"{path}: column '{name}' is not numeric ({col.dtype})")
-    num, bad = numeric_strings(col, dialect.decimal_comma if dialect else False)
+    num, bad = numeric_strings(col, dialect.decimal_comma)
     if bad.any():
         rows = np.flatnonzero(bad.to_numpy())
         shown = ", ".join(f"row {int(i) + 1}: {col[int(i)]!r}" for i in rows[:3])
@@ -259,11 +258,9 @@ def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = 
     return num.to_numpy()
 
 
-def _time(
-    df: pl.DataFrame, name: str, path: Path, dialect: Dialect, unit: str | None
-) -> TimeColumn:
+def _time(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> TimeColumn:
     col = df.get_column(name)
-    tc = to_time(col, unit, dialect.decimal_comma)
+    tc = to_time(col, dialect.decimal_comma)
     if tc is None:
         first = col.drop_nulls().head(3).to_list()
         raise LogError(
@@ -275,16 +272,13 @@ def _time(
     return tc
 
 
-def read_csv(
-    path: Path, signals: SignalsConfig, with_states: bool = True, time_unit: str | None = None
-) -> RawLog:
+def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> RawLog:
     """Read the time, u, y (and optional truth) columns of a CSV / text log; the true-state
     columns only `with_states` (they cost memory on long logs and only the observer uses them).
 
-    `time_unit` ("s", "ms", "us", "ns") declares the unit of a numeric time column; None guesses
-    it (see :mod:`slpv_cli.io.text_format`). Date/time strings become seconds since the epoch."""
+    The unit of a numeric time column is guessed (see :mod:`slpv_cli.io.text_format`).
+    Date/time strings become seconds since the epoch."""
     _check_file(path)
-    check_time_unit(time_unit)
     dialect = sniff(path)
     source = _source(path, dialect)
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
@@ -317,7 +311,7 @@ def read_csv(
     u = _numeric(df, signals.u, path, dialect)
     y = _numeric(df, signals.y, path, dialect)
     if signals.time:
-        tc = _time(df, signals.time, path, dialect, time_unit)
+        tc = _time(df, signals.time, path, dialect)
         t = tc.seconds
         notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
         if tc.format:
@@ -366,12 +360,12 @@ def _find_time(
         col = df.get_column(name)
         if col.null_count() == col.len():
             continue
-        tc = to_time(col, None, dialect.decimal_comma)
+        tc = to_time(col, dialect.decimal_comma)
         if tc is not None:
             return name, tc
     for name, values in numeric.items():
         if _monotonic(values):
-            tc = to_time(df.get_column(name), None, dialect.decimal_comma)
+            tc = to_time(df.get_column(name), dialect.decimal_comma)
             if tc is not None:
                 return name, tc
     return None

@@ -43,7 +43,7 @@ Time columns
   parsed with polars ``str.to_datetime``; the first format that parses every value wins, a
   non-decreasing result preferred (``m/d`` before ``d/m`` when both do). Times without a zone
   are taken as UTC; the result is seconds since the Unix epoch (time of day: since midnight).
-* Numeric time columns: an explicit ``time_unit`` wins; then a unit in the name (``t_ns``,
+* Numeric time columns: a unit in the name (``t_ns``,
   ``time[ms]``, ``stamp_us``, ``nsec``); then the magnitude: values in the epoch range of
   1980–2100 in s, ms, µs or ns (3.2e8–4.2e9 s) take that unit (1.7e18 → ns); integer values
   that are no epoch and step by ≥ 1000 are counts of ms, µs or ns: the unit that puts the median
@@ -63,7 +63,7 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from slpv_cli.errors import ConfigError, LogError
+from slpv_cli.errors import LogError
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -366,11 +366,6 @@ def unit_from_name(name: str) -> str | None:
     return "ms"
 
 
-def check_time_unit(time_unit: str | None) -> None:
-    if time_unit is not None and time_unit not in TIME_UNITS:
-        raise ConfigError(f"time_unit: '{time_unit}': expected one of {', '.join(TIME_UNITS)}")
-
-
 _EPOCH_S = (3.15e8, 4.2e9)  # 1980 … 2100
 
 
@@ -497,9 +492,7 @@ def numeric_strings(col: pl.Series, decimal_comma: bool) -> tuple[pl.Series, pl.
     return f, s.is_not_null() & f.is_null()
 
 
-def to_time(
-    col: pl.Series, time_unit: str | None, decimal_comma: bool = False
-) -> TimeColumn | None:
+def to_time(col: pl.Series, decimal_comma: bool = False) -> TimeColumn | None:
     """Interpret one column as time stamps; None when it is neither numbers nor date strings."""
     notes: list[str] = []
     if col.dtype in (pl.Datetime, pl.Date):
@@ -534,7 +527,7 @@ def to_time(
         head = values[: min(values.size, 1000)]
         head = head[np.isfinite(head)]
         integral = bool(head.size) and bool(np.all(head == np.round(head)))
-    unit = time_unit or unit_from_name(col.name)
+    unit = unit_from_name(col.name)
     if unit is None:
         unit, note = guess_time_unit(values, integral)
         if note:
