@@ -13,20 +13,28 @@ from slpv_cli.errors import OutputError
 
 
 @contextlib.contextmanager
-def atomic_path(target: Path) -> Iterator[Path]:
-    """Yield a path in a fresh hidden folder beside `target`; on success move what was written
-    there (a file, or a folder such as a ROS 2 bag: it replaces a folder whole) over `target`.
-    An OS error (a parent that is a file, no permission, a full disk) → OutputError naming the
-    path."""
+def folder_beside(target: Path, prefix: str, suffix: str = "") -> Iterator[Path]:
+    """A fresh hidden folder beside `target`, removed at the end. An OS error (a parent that is
+    a file, no permission, a full disk) → OutputError naming `target`."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        folder = Path(
-            tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
-        )
+        folder = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=target.parent))
     except OSError as err:
         raise os_error(target, err) from None
-    new = folder / target.name
     try:
+        yield folder
+    except OSError as err:
+        raise os_error(target, err) from None
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_path(target: Path) -> Iterator[Path]:
+    """Yield a path in a fresh hidden folder beside `target`; on success move what was written
+    there (a file, or a folder such as a ROS 2 bag: it replaces a folder whole) over `target`."""
+    with folder_beside(target, f".{target.name}.", ".part") as folder:
+        new = folder / target.name
         yield new
         if new.is_dir() and target.is_dir() and not target.is_symlink():
             old = folder / ".replaced"
@@ -38,10 +46,6 @@ def atomic_path(target: Path) -> Iterator[Path]:
                 raise
         else:
             new.replace(target)
-    except OSError as err:
-        raise os_error(target, err) from None
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 def os_error(path: Path, err: OSError) -> OutputError:

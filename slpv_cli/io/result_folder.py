@@ -12,12 +12,11 @@ import contextlib
 import json
 import os
 import shutil
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 from slpv_cli.errors import OutputError
-from slpv_cli.io.atomic import os_error
+from slpv_cli.io.atomic import folder_beside
 
 RESULT_FILES = (
     "timeseries.parquet",
@@ -122,15 +121,6 @@ def _move_in(stage: Path, out: Path) -> None:
 def staged_folder(out: Path) -> Iterator[Path]:
     """Yield an empty staging folder beside `out`; on success `out` holds exactly its entries
     (plus what `out` held that no slpv run writes). OS errors → OutputError naming the path."""
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
-    except OSError as err:
-        raise os_error(out, err) from None
-    try:
+    with folder_beside(out, f".{out.name}.staging-") as stage:
         yield stage
         _commit(stage, out)
-    except OSError as err:
-        raise os_error(out, err) from None
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
