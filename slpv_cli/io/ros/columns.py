@@ -28,7 +28,7 @@ import numpy.typing as npt
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import Series, SignalRequest
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.locate import Locator, extract
+from slpv_cli.io.ros.locate import Locator, extract, unread
 from slpv_cli.io.ros.typesys import Decoder, Topic
 
 I64 = npt.NDArray[np.int64]
@@ -254,12 +254,7 @@ class TopicRead:
             vals, valid, decoded = got.values, got.valid, got.done
             todo = np.flatnonzero(~decoded)
         else:
-            vals = [
-                np.full(n, "", dtype=object) if leaf.label else np.full(n, np.nan)
-                for leaf in self.leaves
-            ]
-            valid = [np.zeros(n, dtype=np.bool_) for _ in range(k)]
-            decoded = np.zeros(n, dtype=np.bool_)
+            vals, valid, decoded = unread([leaf.label for leaf in self.leaves], n)
             todo = np.arange(n, dtype=np.int64)
         if todo.size:
             self._library(block, todo, vals, valid, decoded)

@@ -277,9 +277,7 @@ def extract(
         if cols is not None and members.size == n:  # one layout for the whole block
             return _whole(cols, labels, n)
         if not values:
-            values = [np.full(n, "", dtype=object) if b else np.full(n, np.nan) for b in labels]
-            valid = [np.zeros(n, dtype=np.bool_) for _ in labels]
-            done = np.zeros(n, dtype=np.bool_)
+            values, valid, done = unread(labels, n)
         if cols is not None:
             for i, col in cols.items():
                 values[i][members] = col
@@ -289,9 +287,7 @@ def extract(
         remaining = remaining[~mask]
         classes += 1
     if not values:  # nothing located: the deserializer decodes the block
-        values = [np.full(n, "", dtype=object) if b else np.full(n, np.nan) for b in labels]
-        valid = [np.zeros(n, dtype=np.bool_) for _ in labels]
-        done = np.zeros(n, dtype=np.bool_)
+        values, valid, done = unread(labels, n)
     return Extracted(values, valid, done, samples, classes)
 
 
@@ -325,14 +321,16 @@ def _columns(
 
 
 def _whole(cols: dict[int, npt.NDArray[Any]], labels: Sequence[bool], n: int) -> Extracted:
-    """`Extracted` of a block whose messages all share one layout (no scatter needed)."""
-    values: list[npt.NDArray[Any]] = []
-    valid: list[B8] = []
-    for i, lab in enumerate(labels):
-        if i in cols:
-            values.append(cols[i].astype(object if lab else np.float64, copy=False))
-            valid.append(np.ones(n, dtype=np.bool_))
-        else:  # every message too short for this leaf
-            values.append(np.full(n, "", dtype=object) if lab else np.full(n, np.nan))
-            valid.append(np.zeros(n, dtype=np.bool_))
+    """`Extracted` of a block whose messages all share one layout (no scatter needed); the
+    leaves not in `cols` are too short in every message."""
+    values, valid, _ = unread(labels, n)
+    for i, col in cols.items():
+        values[i] = col.astype(object if labels[i] else np.float64, copy=False)
+        valid[i] = np.ones(n, dtype=np.bool_)
     return Extracted(values, valid, np.ones(n, dtype=np.bool_), sorted({0, n // 2, n - 1}), 1)
+
+
+def unread(labels: Sequence[bool], n: int) -> tuple[list[npt.NDArray[Any]], list[B8], B8]:
+    """Columns of `n` messages not read yet: values ("" for labels, else NaN), valid, done."""
+    values = [np.full(n, "", dtype=object) if b else np.full(n, np.nan) for b in labels]
+    return values, [np.zeros(n, dtype=np.bool_) for _ in labels], np.zeros(n, dtype=np.bool_)
