@@ -19,6 +19,7 @@ import shutil
 import sqlite3
 import tempfile
 from collections.abc import Iterator
+from functools import cached_property
 from pathlib import Path, PurePath
 from typing import Any
 
@@ -248,7 +249,6 @@ class Ros2Bag(Container):
         self._tmp = tempfile.TemporaryDirectory(prefix="slpv-ros2bag-")
         self._conns: dict[str, list[tuple[int, Any]]] = {}  # topic → (storage no, connection)
         self._times: dict[str, I64] | None = None
-        self._zstd: Any = None
         try:
             self._open()
         except BaseException:
@@ -475,12 +475,11 @@ class Ros2Bag(Container):
 
     # -- data
 
+    @cached_property
     def _decompressor(self) -> Any:
-        if self._zstd is None:
-            import zstandard
+        import zstandard
 
-            self._zstd = zstandard.ZstdDecompressor()
-        return self._zstd
+        return zstandard.ZstdDecompressor()
 
     def _payload(self, data: bytes) -> bytes:
         """A message blob, zstd-decompressed when it is a zstd frame (message compression;
@@ -490,10 +489,10 @@ class Ros2Bag(Container):
         import zstandard
 
         try:
-            out: bytes = self._decompressor().decompress(data)
+            out: bytes = self._decompressor.decompress(data)
         except zstandard.ZstdError:
             try:
-                out = self._decompressor().decompressobj().decompress(data)
+                out = self._decompressor.decompressobj().decompress(data)
             except zstandard.ZstdError as err:
                 raise _err(self.display, f"a message does not decompress ({err})") from err
         return out

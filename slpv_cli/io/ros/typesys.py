@@ -10,6 +10,7 @@ which one and why in a note.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 from slpv_cli.io.ros.fields import Fielddefs, short_list
@@ -75,8 +76,6 @@ class Types:
         self._get = get_typestore
         self._stores = Stores
         self.default_name = "ROS1_NOETIC" if ros1 else "ROS2_FOXY"
-        self._default: Any = None
-        self._latest: Any = None
         self._shared: Any = get_typestore(Stores.EMPTY)
         self._embedded: dict[tuple[str, str], Any] = {}
         self.defaulted: set[str] = set()  # topics without a definition of their own
@@ -89,19 +88,13 @@ class Types:
             f"decoded with the default {self.default_name} typestore"
         )
 
-    @property
+    @cached_property
     def default(self) -> Any:
-        if self._default is None:
-            self._default = self._get(
-                self._stores.ROS1_NOETIC if self.ros1 else self._stores.ROS2_FOXY
-            )
-        return self._default
+        return self._get(self._stores.ROS1_NOETIC if self.ros1 else self._stores.ROS2_FOXY)
 
-    @property
+    @cached_property
     def latest(self) -> Any:
-        if self._latest is None:
-            self._latest = self._get(self._stores.LATEST)
-        return self._latest
+        return self._get(self._stores.LATEST)
 
     def embedded(self, msgtype: str, msgdef: Any) -> Any:
         """A typestore holding the bag's definition of `msgtype`, or an error string."""
@@ -164,11 +157,11 @@ class Types:
         elif topic.msgdef is not None and self.ros1:
             why.append("the bag's message definition is empty")
         default: Any = None
+        dname = self.default_name
         if fallback or emb is None or (self.ros1 and topic.digest):
             default = self.default if self._usable(self.default, msgtype) else None
             if default is None and not self.ros1 and self._usable(self.latest, msgtype):
-                default = self.latest
-        dname = self.default_name if default is self._default else "ROS2 LATEST"
+                default, dname = self.latest, "ROS2 LATEST"
         emb_dec = Decoder(emb, msgtype, "the bag's definition", self.ros1) if emb else None
         def_dec = (
             Decoder(default, msgtype, f"the default {dname} definition", self.ros1)
