@@ -345,40 +345,19 @@ def write_mcap(
     """The simulated log as an MCAP (ROS 2 CDR, zstd chunks): /u, /y (Float64), /truth/mode
     (String), /truth/state (Float64MultiArray); times t (s) + t0_ns, as log and publish time.
     `sigma` / `states` None leave their topic out (a log as a robot writes it: u and y only)."""
-    t = np.asarray(t, dtype=np.float64)
-    N = t.size
-    if states is not None:
-        states = np.asarray(states, dtype=np.float64)
-        if states.ndim == 1:
-            states = states[:, None]
-        if states.shape[0] != N:
-            raise ValueError(f"write_mcap: states has {states.shape[0]} rows, t has {N}")
-    for name, arr in (("u", u), ("y", y), ("sigma", sigma)):
-        if arr is not None and np.asarray(arr).shape[0] != N:
-            raise ValueError(
-                f"write_mcap: {name} has {np.asarray(arr).shape[0]} samples, t has {N}"
-            )
-    stamps = np.int64(t0_ns) + np.round(t * 1e9).astype(np.int64)
+    from slpv_cli.io import rosbag_writer as rw
+
+    stamps, uu, yy, labels, xs = rw.prepare(t, u, y, sigma, states, t0_ns)
     w = BatchWriter(profile="ros2")
-    f64 = w.add_schema(
-        "std_msgs/msg/Float64", "ros2msg", ros2_msgdef("std_msgs/msg/Float64").encode()
-    )
-    txt = w.add_schema(
-        "std_msgs/msg/String", "ros2msg", ros2_msgdef("std_msgs/msg/String").encode()
-    )
-    f64a = w.add_schema(
-        "std_msgs/msg/Float64MultiArray",
-        "ros2msg",
-        ros2_msgdef("std_msgs/msg/Float64MultiArray").encode(),
-    )
-    cu = w.add_channel("/u", "cdr", f64)
-    cy = w.add_channel("/y", "cdr", f64)
-    w.add_messages(cu, stamps, float64_payloads(np.asarray(u, dtype=np.float64)))
-    w.add_messages(cy, stamps, float64_payloads(np.asarray(y, dtype=np.float64)))
-    if sigma is not None:
-        cm = w.add_channel("/truth/mode", "cdr", txt)
-        w.add_messages(cm, stamps, string_payloads([str(s) for s in np.asarray(sigma).tolist()]))
-    if states is not None:
-        cs = w.add_channel("/truth/state", "cdr", f64a)
-        w.add_messages(cs, stamps, float64_array_payloads(states))
+    sid = {n: w.add_schema(n, "ros2msg", ros2_msgdef(n).encode()) for n in rw.MESSAGE_TYPES}
+    streams: list[tuple[str, str, U8 | list[bytes]]] = [
+        (rw.TOPIC_U, rw.FLOAT64, float64_payloads(uu)),
+        (rw.TOPIC_Y, rw.FLOAT64, float64_payloads(yy)),
+    ]
+    if labels is not None:
+        streams.append((rw.TOPIC_MODE, rw.STRING, string_payloads(labels)))
+    if xs is not None:
+        streams.append((rw.TOPIC_STATE, rw.MULTI, float64_array_payloads(xs)))
+    for topic, typ, payloads in streams:
+        w.add_messages(w.add_channel(topic, "cdr", sid[typ]), stamps, payloads)
     w.write(Path(path), compression=compression, chunk_size=chunk_size)

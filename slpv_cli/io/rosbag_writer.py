@@ -33,9 +33,10 @@ TOPIC_Y = "/y"
 TOPIC_MODE = "/truth/mode"
 TOPIC_STATE = "/truth/state"
 
-_FLOAT64 = "std_msgs/msg/Float64"
-_STRING = "std_msgs/msg/String"
-_MULTI = "std_msgs/msg/Float64MultiArray"
+FLOAT64 = "std_msgs/msg/Float64"
+STRING = "std_msgs/msg/String"
+MULTI = "std_msgs/msg/Float64MultiArray"
+MESSAGE_TYPES = (FLOAT64, STRING, MULTI)
 
 
 def _split(payloads: npt.NDArray[np.uint8]) -> list[bytes]:
@@ -56,7 +57,7 @@ Prepared = tuple[
 ]
 
 
-def _prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prepared:
+def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prepared:
     tt = np.asarray(t, dtype=np.float64).ravel()
     uu = np.asarray(u, dtype=np.float64).ravel()
     yy = np.asarray(y, dtype=np.float64).ravel()
@@ -123,7 +124,7 @@ def write_ros2_bag(
     modes = {None: None, "message": CompressionMode.MESSAGE, "file": CompressionMode.FILE}
     if compression not in modes:
         raise ValueError(f"compression must be None, 'message' or 'file', not {compression!r}")
-    data = _prepare(t, u, y, sigma, states, t0_ns)
+    data = prepare(t, u, y, sigma, states, t0_ns)
 
     def writer(tmp: Path) -> Any:
         w = Writer(tmp, version=8, storage_plugin=plugins[storage])
@@ -164,7 +165,7 @@ def write_ros1_bag(
     formats = {None: None, "bz2": Writer.CompressionFormat.BZ2, "lz4": Writer.CompressionFormat.LZ4}
     if compression not in formats:
         raise ValueError(f"compression must be None, 'bz2' or 'lz4', not {compression!r}")
-    data = _prepare(t, u, y, sigma, states, t0_ns)
+    data = prepare(t, u, y, sigma, states, t0_ns)
 
     def writer(tmp: Path) -> Any:
         w = Writer(tmp)
@@ -222,15 +223,15 @@ def _streams(
     from slpv_cli.io.mcap_writer import float64_array_payloads, float64_payloads, string_payloads
 
     streams: list[Any] = [
-        (writer.add_connection(TOPIC_U, _FLOAT64, typestore=typestore),
+        (writer.add_connection(TOPIC_U, FLOAT64, typestore=typestore),
          _split(float64_payloads(uu, cdr))),
-        (writer.add_connection(TOPIC_Y, _FLOAT64, typestore=typestore),
+        (writer.add_connection(TOPIC_Y, FLOAT64, typestore=typestore),
          _split(float64_payloads(yy, cdr))),
     ]  # fmt: skip
     if labels is not None:
-        conn = writer.add_connection(TOPIC_MODE, _STRING, typestore=typestore)
+        conn = writer.add_connection(TOPIC_MODE, STRING, typestore=typestore)
         streams.append((conn, string_payloads(labels, cdr)))
     if xs is not None:
-        conn = writer.add_connection(TOPIC_STATE, _MULTI, typestore=typestore)
+        conn = writer.add_connection(TOPIC_STATE, MULTI, typestore=typestore)
         streams.append((conn, _split(float64_array_payloads(xs, None, cdr))))
     return streams
