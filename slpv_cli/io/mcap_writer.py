@@ -347,17 +347,9 @@ def write_mcap(
     `sigma` / `states` None leave their topic out (a log as a robot writes it: u and y only)."""
     from slpv_cli.io import rosbag_writer as rw
 
-    stamps, uu, yy, labels, xs = rw.prepare(t, u, y, sigma, states, t0_ns)
+    data = rw.prepare(t, u, y, sigma, states, t0_ns)
     w = BatchWriter(profile="ros2")
     sid = {n: w.add_schema(n, "ros2msg", ros2_msgdef(n).encode()) for n in rw.MESSAGE_TYPES}
-    streams: list[tuple[str, str, U8 | list[bytes]]] = [
-        (rw.TOPIC_U, rw.FLOAT64, float64_payloads(uu)),
-        (rw.TOPIC_Y, rw.FLOAT64, float64_payloads(yy)),
-    ]
-    if labels is not None:
-        streams.append((rw.TOPIC_MODE, rw.STRING, string_payloads(labels)))
-    if xs is not None:
-        streams.append((rw.TOPIC_STATE, rw.MULTI, float64_array_payloads(xs)))
-    for topic, typ, payloads in streams:
-        w.add_messages(w.add_channel(topic, "cdr", sid[typ]), stamps, payloads)
+    for topic, typ, payloads in rw.log_streams(data, True, "state"):
+        w.add_messages(w.add_channel(topic, "cdr", sid[typ]), data[0], payloads)
     w.write(Path(path), compression=compression, chunk_size=chunk_size)

@@ -39,8 +39,10 @@ MULTI = "std_msgs/msg/Float64MultiArray"
 MESSAGE_TYPES = (FLOAT64, STRING, MULTI)
 
 
-def _split(payloads: npt.NDArray[np.uint8]) -> list[bytes]:
+def _split(payloads: npt.NDArray[np.uint8] | list[bytes]) -> list[bytes]:
     """The rows of an (N, L) payload array as N bytes objects (rosbags' writers want bytes)."""
+    if isinstance(payloads, list):
+        return payloads
     raw, size = payloads.tobytes(), payloads.shape[1]
     return [raw[i * size : (i + 1) * size] for i in range(payloads.shape[0])]
 
@@ -87,6 +89,25 @@ def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prep
         if xs.ndim != 2 or xs.shape[0] != n:
             raise ValueError(f"states must have shape ({n}, n_states), got {xs.shape}")
     return stamps, uu, yy, labels, xs
+
+
+def log_streams(
+    data: Prepared, cdr: bool, state_label: str | None
+) -> list[tuple[str, str, npt.NDArray[np.uint8] | list[bytes]]]:
+    """The topics of a simulated log: (topic, message type, payloads), CDR or ROS 1; the
+    Float64MultiArray of the states has one dimension named `state_label`, or none."""
+    from slpv_cli.io.mcap_writer import float64_array_payloads, float64_payloads, string_payloads
+
+    _, uu, yy, labels, xs = data
+    streams: list[tuple[str, str, npt.NDArray[np.uint8] | list[bytes]]] = [
+        (TOPIC_U, FLOAT64, float64_payloads(uu, cdr)),
+        (TOPIC_Y, FLOAT64, float64_payloads(yy, cdr)),
+    ]
+    if labels is not None:
+        streams.append((TOPIC_MODE, STRING, string_payloads(labels, cdr)))
+    if xs is not None:
+        streams.append((TOPIC_STATE, MULTI, float64_array_payloads(xs, state_label, cdr)))
+    return streams
 
 
 # ------------------------------------------------------------------------------- ROS 2
@@ -190,15 +211,17 @@ def _write(
     rework the written bag before it replaces `path`."""
     from rosbags.typesys import Stores, get_typestore
 
-    stamps, uu, yy, labels, xs = data
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_FOXY)
     with atomic_path(path) as tmp:
         writer = make_writer(tmp)
         try:
             with writer:
-                streams = _streams(writer, typestore, uu, yy, labels, xs, cdr=not ros1)
+                streams = [
+                    (writer.add_connection(topic, typ, typestore=typestore), _split(payloads))
+                    for topic, typ, payloads in log_streams(data, not ros1, None)
+                ]
                 write = writer.write
-                for k, stamp in enumerate(stamps.tolist()):
+                for k, stamp in enumerate(data[0].tolist()):
                     for conn, payloads in streams:
                         write(conn, stamp, payloads[k])
         except (writer_error, OSError) as err:
@@ -207,31 +230,3 @@ def _write(
             ) from err
         if then is not None:
             then(tmp)
-
-
-def _streams(
-    writer: Any,
-    typestore: Any,
-    uu: npt.NDArray[np.float64],
-    yy: npt.NDArray[np.float64],
-    labels: list[str] | None,
-    xs: npt.NDArray[np.float64] | None,
-    *,
-    cdr: bool,
-) -> list[Any]:
-    """The connections of the simulated log and their payloads (CDR for ROS 2, else ROS 1)."""
-    from slpv_cli.io.mcap_writer import float64_array_payloads, float64_payloads, string_payloads
-
-    streams: list[Any] = [
-        (writer.add_connection(TOPIC_U, FLOAT64, typestore=typestore),
-         _split(float64_payloads(uu, cdr))),
-        (writer.add_connection(TOPIC_Y, FLOAT64, typestore=typestore),
-         _split(float64_payloads(yy, cdr))),
-    ]  # fmt: skip
-    if labels is not None:
-        conn = writer.add_connection(TOPIC_MODE, STRING, typestore=typestore)
-        streams.append((conn, string_payloads(labels, cdr)))
-    if xs is not None:
-        conn = writer.add_connection(TOPIC_STATE, MULTI, typestore=typestore)
-        streams.append((conn, _split(float64_array_payloads(xs, None, cdr))))
-    return streams
