@@ -2,10 +2,9 @@
 
 A container reader (MCAP, ROS 1 bag, ROS 2 sqlite3 / mcap storage; a bag is a `Container`)
 yields `Block`s: the raw payloads of one topic (one buffer, starts, lengths, log times).
-`TopicRead` decodes the
-requested leaves of every block, by byte offset (`ros.locate`, cross-checked against the
-library's deserializer) or by the deserializer, and `finish` turns them into `Series` with ONE
-policy for every format (README, "Reading message logs"):
+`TopicRead` decodes the requested leaves of every block, by byte offset (`ros.locate`,
+cross-checked against the library's deserializer) or by the deserializer, and `finish` turns
+them into `Series` with ONE policy for every format (README, "Reading message logs"):
 
 - a dynamic array shorter than the index (or a JSON field missing / null): that message is
   skipped for that signal, with a note; no message holding the field is a LogError;
