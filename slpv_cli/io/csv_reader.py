@@ -21,12 +21,11 @@ import polars as pl
 
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import LFS_PREFIX, LogInfo, TopicInfo, rate_and_jitter
+from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter, read_head
 from slpv_cli.io.text_format import (
     F64,
     Dialect,
     TimeColumn,
-    check_time_unit,
     numeric_strings,
     parse_datetimes,
     sniff,
@@ -45,10 +44,7 @@ def _check_file(path: Path) -> None:
         raise LogError(f"{path}: no such file")
     if path.is_dir():
         raise LogError(f"{path}: is a directory, expected a CSV log")
-    with path.open("rb") as fh:
-        head = fh.read(200)
-    if head.startswith(LFS_PREFIX):
-        raise LogError(f"{path}: is a Git LFS pointer, not the log itself (run `git lfs pull`)")
+    head = read_head(path, 200)
     if not head.strip():
         raise LogError(f"{path}: the file is empty")
     size = path.stat().st_size
@@ -66,11 +62,6 @@ def _source(path: Path, dialect: Dialect) -> str | bytes:
     """What polars reads: the file itself, or whitespace-delimited text rewritten with commas
     (in polars: lines as one text column, runs of blanks → ",", written back; reading a 3.6 M
     line file this way takes about 2.5 s in all, a Python regex alone takes 25 s)."""
-    if dialect.cr_only:  # polars knows no lone-CR line ends: rewrite them in memory
-        data = path.read_bytes().replace(b"\r", b"\n")
-        if not dialect.whitespace:
-            return data
-        return _WS_RUNS.sub(b",", _WS_EDGES.sub(b"", data.removeprefix(b"\xef\xbb\xbf")))
     if not dialect.whitespace:
         return str(path)
     encoding = "utf8-lossy" if dialect.lossy else "utf8"
@@ -82,10 +73,12 @@ def _source(path: Path, dialect: Dialect) -> str | bytes:
             quote_char=None,
             schema={"line": pl.Utf8},
             encoding=encoding,
+            eol_char="\r" if dialect.cr_only else "\n",
             glob=False,
         )
     except _READ_ERRORS:  # a \x1f byte in the text: the slow way
         data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
+        data = data.replace(b"\r", b"\n") if dialect.cr_only else data
         return _WS_RUNS.sub(b",", _WS_EDGES.sub(b"", data))
     fixed = lines.select(
         pl.col("line").str.strip_chars(" \t\r\ufeff").str.replace_all(r"[ \t]+", ",")
@@ -105,6 +98,7 @@ def _options(dialect: Dialect) -> dict[str, Any]:
         "with_column_names": dialect.column_names,
         "encoding": "utf8-lossy" if dialect.lossy else "utf8",
         "decimal_comma": dialect.decimal_comma and not dialect.whitespace,
+        "eol_char": "\r" if dialect.cr_only and not dialect.whitespace else "\n",
         "glob": False,
     }
 
@@ -240,7 +234,7 @@ def _read(
     return _drop_trailing_blank(df)
 
 
-def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = None) -> F64:
+def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> F64:
     if name not in df.columns:
         cols = ", ".join(df.columns[:20])
         raise LogError(f"{path}: no column '{name}' (columns: {cols})")
@@ -251,7 +245,7 @@ def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = 
         raise LogError(f"{path}: column '{name}' holds no values")
     if col.dtype != pl.Utf8:
         raise LogError(f"{path}: column '{name}' is not numeric ({col.dtype})")
-    num, bad = numeric_strings(col, dialect.decimal_comma if dialect else False)
+    num, bad = numeric_strings(col, dialect.decimal_comma)
     if bad.any():
         rows = np.flatnonzero(bad.to_numpy())
         shown = ", ".join(f"row {int(i) + 1}: {col[int(i)]!r}" for i in rows[:3])
@@ -264,11 +258,9 @@ def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect | None = 
     return num.to_numpy()
 
 
-def _time(
-    df: pl.DataFrame, name: str, path: Path, dialect: Dialect, unit: str | None
-) -> TimeColumn:
+def _time(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> TimeColumn:
     col = df.get_column(name)
-    tc = to_time(col, unit, dialect.decimal_comma)
+    tc = to_time(col, dialect.decimal_comma)
     if tc is None:
         first = col.drop_nulls().head(3).to_list()
         raise LogError(
@@ -280,16 +272,13 @@ def _time(
     return tc
 
 
-def read_csv(
-    path: Path, signals: SignalsConfig, with_states: bool = True, time_unit: str | None = None
-) -> RawLog:
+def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> RawLog:
     """Read the time, u, y (and optional truth) columns of a CSV / text log; the true-state
     columns only `with_states` (they cost memory on long logs and only the observer uses them).
 
-    `time_unit` ("s", "ms", "us", "ns") declares the unit of a numeric time column; None guesses
-    it (see :mod:`slpv_cli.io.text_format`). Date/time strings become seconds since the epoch."""
+    The unit of a numeric time column is guessed (see :mod:`slpv_cli.io.text_format`).
+    Date/time strings become seconds since the epoch."""
     _check_file(path)
-    check_time_unit(time_unit)
     dialect = sniff(path)
     source = _source(path, dialect)
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
@@ -322,7 +311,7 @@ def read_csv(
     u = _numeric(df, signals.u, path, dialect)
     y = _numeric(df, signals.y, path, dialect)
     if signals.time:
-        tc = _time(df, signals.time, path, dialect, time_unit)
+        tc = _time(df, signals.time, path, dialect)
         t = tc.seconds
         notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
         if tc.format:
@@ -371,12 +360,12 @@ def _find_time(
         col = df.get_column(name)
         if col.null_count() == col.len():
             continue
-        tc = to_time(col, None, dialect.decimal_comma)
+        tc = to_time(col, dialect.decimal_comma)
         if tc is not None:
             return name, tc
     for name, values in numeric.items():
         if _monotonic(values):
-            tc = to_time(df.get_column(name), None, dialect.decimal_comma)
+            tc = to_time(df.get_column(name), dialect.decimal_comma)
             if tc is not None:
                 return name, tc
     return None

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,7 +30,7 @@ import numpy.typing as npt
 from slpv_cli.errors import LogError
 from slpv_cli.io.mcap_file import CorruptError, McapFile
 from slpv_cli.io.mcap_json import JsonRead, json_fields
-from slpv_cli.io.messages import LogInfo, Series, SignalRequest, TopicInfo, rate_and_jitter
+from slpv_cli.io.messages import LogInfo, Series, SignalRequest, TopicInfo, interval_rate
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import Block, TopicRead, finish
 from slpv_cli.io.ros.typesys import Topic, Types
@@ -223,31 +223,36 @@ class _ChanStat:
 
 
 def _rate_from(times_in_order: Sequence[I64], stat: _ChanStat, exact: bool) -> None:
-    """Rate / jitter from consecutive times (each array: one contiguous stretch in file order).
-    Without backward jumps this is `rate_and_jitter`; jumps (restarts) are left out."""
-    if exact and len(times_in_order) > 0:
-        allt = np.concatenate(list(times_in_order))
-        back = int(np.count_nonzero(np.diff(allt) < 0)) if allt.size > 1 else 0
-        if back == 0:
-            stat.rate, stat.jitter = rate_and_jitter(allt)
-            return
-        stat.notes.append(
-            f"log time goes backwards {back} times (concatenated runs?); rate from the forward "
-            "intervals"
-        )
-        parts = [allt]
-    else:
-        parts = list(times_in_order)
+    """Rate / jitter from the intervals between consecutive times (each array: one contiguous
+    stretch in file order; `exact`: all of them): `rate_and_jitter` while the time never goes
+    backwards; backward jumps (restarts) are left out."""
+    parts = list(times_in_order)
+    if exact and parts:
+        parts = [np.concatenate(parts)]
+        back = int(np.count_nonzero(np.diff(parts[0]) < 0))
+        if back:
+            stat.notes.append(
+                f"log time goes backwards {back} times (concatenated runs?); rate from the "
+                "forward intervals"
+            )
     dts = [np.diff(t) for t in parts if t.size > 1]
-    if not dts:
-        return
-    dt = np.concatenate(dts).astype(np.float64)
-    dt = dt[dt >= 0]
-    if dt.size == 0:
-        return
-    med = float(np.median(dt))
-    if med > 0:
-        stat.rate, stat.jitter = 1e9 / med, float(np.std(dt) / med)
+    if dts:
+        dt = np.concatenate(dts)
+        stat.rate, stat.jitter = interval_rate(dt[dt >= 0])
+
+
+def _bound(first: I64, times: Callable[[int], I64 | None]) -> int | None:
+    """The earliest time of a channel: its chunks by their earliest time `first`, until none
+    can hold an earlier one (at most MI_BOUND_READS message index reads; the latest time is
+    the same search on negated times)."""
+    best: int | None = None
+    for j in np.argsort(first, kind="stable").tolist()[:MI_BOUND_READS]:
+        if best is not None and first[j] >= best:
+            break
+        t = times(j)
+        if t is not None and t.size:
+            best = int(t.min()) if best is None else min(best, int(t.min()))
+    return best
 
 
 def _inspect_indexed(f: McapFile, details: dict[str, object]) -> dict[int, _ChanStat]:
@@ -316,24 +321,9 @@ def _inspect_indexed(f: McapFile, details: dict[str, object]) -> dict[int, _Chan
         chunk_total += int(chunks.size)
         _rate_from(got_parts, st, exact=exact)
         # exact start / end: chunks by start (end) time until none can hold an earlier (later) one
-        cstart, cend = table[chunks, 0], table[chunks, 1]
-        best_s: int | None = None
-        by_start = np.argsort(cstart, kind="stable").tolist()
-        for j in by_start[:MI_BOUND_READS]:
-            if best_s is not None and cstart[j] >= best_s:
-                break
-            t = times(j)
-            if t is not None and t.size:
-                best_s = int(t.min()) if best_s is None else min(best_s, int(t.min()))
-        best_e: int | None = None
-        by_end = np.argsort(-cend, kind="stable").tolist()
-        for j in by_end[:MI_BOUND_READS]:
-            if best_e is not None and cend[j] <= best_e:
-                break
-            t = times(j)
-            if t is not None and t.size:
-                best_e = int(t.max()) if best_e is None else max(best_e, int(t.max()))
-        st.start, st.end = best_s, best_e
+        st.start = _bound(table[chunks, 0], times)
+        end = _bound(-table[chunks, 1], lambda j: None if (t := times(j)) is None else -t)
+        st.end = None if end is None else -end
         back_parts = [t for t in got_parts if t.size > 1]
         if not exact and any(np.any(np.diff(t) < 0) for t in back_parts):
             st.notes.append("log time goes backwards within chunks (concatenated runs?)")

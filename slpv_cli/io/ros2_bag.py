@@ -19,7 +19,7 @@ import shutil
 import sqlite3
 import tempfile
 from collections.abc import Iterator
-from operator import itemgetter
+from functools import cached_property
 from pathlib import Path, PurePath
 from typing import Any
 
@@ -32,15 +32,46 @@ from slpv_cli.io.messages import LFS_PREFIX as _LFS
 from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
 from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
 from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
-from slpv_cli.io.ros.columns import Block, block_from_payloads, plural
+from slpv_cli.io.messages import read_head
+from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, majority_type, plural
+from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic
 
 I64 = npt.NDArray[np.int64]
 
 
-def _err(path: Path | str, msg: str) -> LogError:
-    return LogError(f"{path}: {msg}")
+_DEFINITION_FORMATS = ("ros2msg", "ros2idl")
+
+
+def _connection(
+    owner: Any,
+    cid: Any,
+    topic: Any,
+    msgtype: Any,
+    serialization: Any,
+    qos: Any,
+    definition: tuple[str, str],
+    digest: Any = "",
+    count: int = -1,
+) -> Any:
+    """A rosbags Connection of a storage file (fields as stored: converted here): its definition
+    (encoding ros2msg / ros2idl and text, else none) and its QoS profiles (text or list)."""
+    from rosbags.interfaces import (
+        Connection,
+        ConnectionExtRosbag2,
+        MessageDefinition,
+        MessageDefinitionFormat,
+    )
+    from rosbags.rosbag2.metadata import parse_qos
+
+    fmt = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
+    encoding, text = definition
+    msgdef = MessageDefinition(fmt.get(encoding, MessageDefinitionFormat.NONE), text)
+    ext = ConnectionExtRosbag2(str(serialization), parse_qos(qos or []))
+    return Connection(
+        int(cid), str(topic), str(msgtype), msgdef, str(digest or ""), count, ext, owner
+    )
 
 
 class _SqliteStorage:
@@ -49,13 +80,6 @@ class _SqliteStorage:
 
     def __init__(self, path: Path) -> None:
         import apsw
-        from rosbags.interfaces import (
-            Connection,
-            ConnectionExtRosbag2,
-            MessageDefinition,
-            MessageDefinitionFormat,
-        )
-        from rosbags.rosbag2.metadata import parse_qos
 
         self.path = path
         self.first_from: dict[int, int] = {}  # connection → a rowid at or before its first message
@@ -73,30 +97,16 @@ class _SqliteStorage:
             select = ["id", "name", "type", "serialization_format"]
             select.append("offered_qos_profiles" if "offered_qos_profiles" in cols else "''")
             select.append("type_description_hash" if "type_description_hash" in cols else "''")
-            defs: dict[str, Any] = {}
+            defs: dict[str, tuple[str, str]] = {}
             if "message_definitions" in tables:
-                fmts = {
-                    "ros2msg": MessageDefinitionFormat.MSG,
-                    "ros2idl": MessageDefinitionFormat.IDL,
-                }
                 for name, enc, text, _ in self.dbconn.execute(
                     "SELECT topic_type, encoding, encoded_message_definition, "
                     "type_description_hash FROM message_definitions ORDER BY id"
                 ):
-                    if enc in fmts and name not in defs:
-                        defs[name] = MessageDefinition(fmts[enc], text or "")
-            none = MessageDefinition(MessageDefinitionFormat.NONE, "")
+                    if enc in _DEFINITION_FORMATS and name not in defs:
+                        defs[name] = (enc, text or "")
             self.connections = [
-                Connection(
-                    int(cid),
-                    str(name),
-                    str(typ),
-                    defs.get(str(typ), none),
-                    str(digest or ""),
-                    -1,
-                    ConnectionExtRosbag2(str(fmt), parse_qos(qos or [])),
-                    self,
-                )
+                _connection(self, cid, name, typ, fmt, qos, defs.get(str(typ), ("", "")), digest)
                 for cid, name, typ, fmt, qos, digest in self.dbconn.execute(
                     f"SELECT {', '.join(select)} FROM topics ORDER BY id"
                 )
@@ -139,8 +149,8 @@ class _SqliteStorage:
             else:
                 a = self._next_id(b)
 
-    def fetch(self, ids: list[int], data: bool = True) -> Block:
-        """Log times (and payloads) of the messages of connections `ids`, in rowid order.
+    def fetch(self, ids: list[int]) -> Block:
+        """Log times and payloads of the messages of connections `ids`, in rowid order.
 
         The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
         columns of one aggregate step come from the same row, so they stay aligned) in rowid
@@ -150,39 +160,24 @@ class _SqliteStorage:
         where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
         (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
         if encoding != "UTF-8":
-            return self._fetch_rows(where, data)
-        cols = "count(*), group_concat(timestamp, ',')"
-        inner = "timestamp"
-        if data:
-            cols += ", group_concat(length(data), ','), CAST(group_concat(data, x'') AS BLOB)"
-            inner += ", data"
+            return self._fetch_rows(where)
         query = (
-            f"SELECT {cols} FROM (SELECT {inner} FROM messages WHERE {where} "
-            "AND id >= ? AND id < ? ORDER BY id)"
+            "SELECT count(*), group_concat(timestamp, ','), group_concat(length(data), ','), "
+            "CAST(group_concat(data, x'') AS BLOB) FROM (SELECT timestamp, data FROM messages "
+            f"WHERE {where} AND id >= ? AND id < ? ORDER BY id)"
         )
         times: list[I64] = [np.zeros(0, np.int64)]
         lengths: list[I64] = [np.zeros(0, np.int64)]
         blobs: list[bytes] = []
-        for _, row in self._ranges(query) if ids else ():
-            ts = np.fromstring(row[1], dtype=np.int64, sep=",")
-            if ts.size != row[0]:
-                return self._fetch_rows(where, data)
+        for _, (count, stamps, sizes, blob) in self._ranges(query) if ids else ():
+            ts = np.fromstring(stamps, dtype=np.int64, sep=",")
+            ln = np.fromstring(sizes, dtype=np.int64, sep=",")
+            if ts.size != count or ln.size != count or int(ln.sum()) != len(blob or b""):
+                return self._fetch_rows(where)
             times.append(ts)
-            ln = (
-                np.fromstring(row[2], dtype=np.int64, sep=",")
-                if data
-                else np.zeros(ts.size, np.int64)
-            )
-            blob = (row[3] or b"") if data else b""
-            if ln.size != row[0] or int(ln.sum()) != len(blob):
-                return self._fetch_rows(where, data)
             lengths.append(ln)
-            blobs.append(blob)
-        ln = np.concatenate(lengths)
-        starts = np.zeros(ln.size, dtype=np.int64)
-        if ln.size > 1:
-            np.cumsum(ln[:-1], out=starts[1:])
-        return Block(b"".join(blobs), starts, ln, np.concatenate(times))
+            blobs.append(blob or b"")
+        return Block.of(b"".join(blobs), np.concatenate(lengths), np.concatenate(times))
 
     def first(self, ids: list[int], scanned: bool) -> bytes | None:
         """The payload of the first message of connections `ids` (none if a scan of the times
@@ -233,39 +228,27 @@ class _SqliteStorage:
             out[cid] = all_ts[order[a0:b0]]
         return out
 
-    def _fetch_rows(self, where: str, data: bool) -> Block:
+    def _fetch_rows(self, where: str) -> Block:
         rows = self.dbconn.execute(
-            f"SELECT timestamp{', data' if data else ''} FROM messages WHERE {where} ORDER BY id"
+            f"SELECT timestamp, data FROM messages WHERE {where} ORDER BY id"
         ).fetchall()
-        ts = np.fromiter(map(itemgetter(0), rows), dtype=np.int64, count=len(rows))
-        if not data:
-            return Block(b"", np.zeros(ts.size, np.int64), np.zeros(ts.size, np.int64), ts)
-        return block_from_payloads(ts, [bytes(r[1]) for r in rows])
+        return block_from_payloads([r[0] for r in rows], [bytes(r[1]) for r in rows])
 
 
-class Ros2Bag:
+class Ros2Bag(Container):
     """A ROS 2 bag folder (or loose storage files), read storage file by storage file."""
 
     fmt = "ros2bag"
-    ros1 = False
 
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.display = str(path)
-        self.notes: list[str] = []
-        self.common_notes: list[str] = []
-        self.details: dict[str, object] = {}
-        self.topics: dict[str, Topic] = {}
+        super().__init__(path)
         self.storages: list[Any] = []  # _SqliteStorage / rosbags McapReader
         self.kinds: list[str] = []
         self.origins: list[Path] = []  # the user's file of each storage
-        self.meta: dict[str, Any] | None = None
         self.meta_counts: dict[str, int] = {}
-        self.qos_differs: set[str] = set()
         self._tmp = tempfile.TemporaryDirectory(prefix="slpv-ros2bag-")
         self._conns: dict[str, list[tuple[int, Any]]] = {}  # topic → (storage no, connection)
         self._times: dict[str, I64] | None = None
-        self._zstd: Any = None
         try:
             self._open()
         except BaseException:
@@ -368,15 +351,7 @@ class Ros2Bag:
             self.notes.append(f"metadata version {version} is newer than known (9): read anyway")
 
     def _open_storage(self, file: Path, i: int, file_compressed: bool) -> None:
-        try:
-            with file.open("rb") as fh:
-                head = fh.read(64)
-        except OSError as err:
-            raise _err(file, f"cannot read ({err.strerror or err})") from err
-        if not head:
-            raise _err(file, "the storage file is empty (0 bytes)")
-        if head.startswith(_LFS):
-            raise _err(file, "is a Git LFS pointer, not the data (run `git lfs pull`)")
+        head = read_head(file, what="the data", empty="the storage file is empty (0 bytes)")
         work = Path(self._tmp.name) / f"{i:03d}"
         work.mkdir()
         src = file
@@ -452,11 +427,7 @@ class Ros2Bag:
             for _, c in conns:
                 n, k = types.get(c.msgtype, (0, 0))
                 types[c.msgtype] = (n + max(int(c.msgcount), 0), k + 1)
-            msgtype = max(types, key=lambda t: types[t])
-            notes: list[str] = []
-            if len(types) > 1:
-                others = ", ".join(t for t in types if t != msgtype)
-                notes.append(f"connections of other types ({others}) skipped")
+            msgtype, notes = majority_type(types)
             conns[:] = [(s, c) for s, c in conns if c.msgtype == msgtype]
             known = all(int(c.msgcount) >= 0 for _, c in conns)
             count = sum(int(c.msgcount) for _, c in conns) if known else -1
@@ -486,7 +457,6 @@ class Ros2Bag:
                 self.topics[name] = Topic(name, str(mt.get("type", "?")), 0, None)
 
     def count_notes(self, name: str, count: int) -> list[str]:
-        """Notes on a topic once its message count is known."""
         notes = []
         meta = self.meta_counts.get(name)
         if meta is not None and meta != count:
@@ -505,12 +475,11 @@ class Ros2Bag:
 
     # -- data
 
+    @cached_property
     def _decompressor(self) -> Any:
-        if self._zstd is None:
-            import zstandard
+        import zstandard
 
-            self._zstd = zstandard.ZstdDecompressor()
-        return self._zstd
+        return zstandard.ZstdDecompressor()
 
     def _payload(self, data: bytes) -> bytes:
         """A message blob, zstd-decompressed when it is a zstd frame (message compression;
@@ -520,10 +489,10 @@ class Ros2Bag:
         import zstandard
 
         try:
-            out: bytes = self._decompressor().decompress(data)
+            out: bytes = self._decompressor.decompress(data)
         except zstandard.ZstdError:
             try:
-                out = self._decompressor().decompressobj().decompress(data)
+                out = self._decompressor.decompressobj().decompress(data)
             except zstandard.ZstdError as err:
                 raise _err(self.display, f"a message does not decompress ({err})") from err
         return out
@@ -597,36 +566,20 @@ class _McapStorage:
     connections rosbag2 describes in its channels (type, definition, QoS metadata)."""
 
     def __init__(self, path: Path) -> None:
-        from rosbags.interfaces import (
-            Connection,
-            ConnectionExtRosbag2,
-            MessageDefinition,
-            MessageDefinitionFormat,
-        )
-        from rosbags.rosbag2.metadata import parse_qos
-
         self.file = McapFile(path)
-        fmts = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
         counts = self.file.stats.channel_message_counts if self.file.stats else None
         self.connections = []
         for cid, ch in sorted(self.file.channels.items()):
             schema = self.file.schemas.get(ch.schema_id)
-            fmt = fmts.get(schema.encoding) if schema is not None else None
-            msgdef = MessageDefinition(
-                fmt or MessageDefinitionFormat.NONE,
-                schema.data.decode("utf-8", "replace") if fmt and schema is not None else "",
-            )
-            qos = parse_qos(ch.metadata.get("offered_qos_profiles", "") or [])
+            name = schema.name if schema is not None else ""
+            definition = ("", "")
+            if schema is not None and schema.encoding in _DEFINITION_FORMATS:
+                definition = (schema.encoding, schema.data.decode("utf-8", "replace"))
+            qos = ch.metadata.get("offered_qos_profiles", "")
+            count = -1 if counts is None else counts.get(cid, 0)
             self.connections.append(
-                Connection(
-                    cid,
-                    ch.topic,
-                    schema.name if schema is not None else "",
-                    msgdef,
-                    "",
-                    -1 if counts is None else counts.get(cid, 0),
-                    ConnectionExtRosbag2(ch.message_encoding, qos),
-                    self,
+                _connection(
+                    self, cid, ch.topic, name, ch.message_encoding, qos, definition, "", count
                 )
             )
 

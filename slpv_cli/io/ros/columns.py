@@ -1,10 +1,10 @@
 """Payload blocks → signal columns: the one decoding step under every message-log reader.
 
-A container reader (MCAP, ROS 1 bag, ROS 2 sqlite3 / mcap storage) yields `Block`s: the raw
-payloads of one topic (one buffer, starts, lengths, log times). `TopicRead` decodes the
-requested leaves of every block, by byte offset (`ros.locate`, cross-checked against the
-library's deserializer) or by the deserializer, and `finish` turns them into `Series` with ONE
-policy for every format (README, "Reading message logs"):
+A container reader (MCAP, ROS 1 bag, ROS 2 sqlite3 / mcap storage; a bag is a `Container`)
+yields `Block`s: the raw payloads of one topic (one buffer, starts, lengths, log times).
+`TopicRead` decodes the requested leaves of every block, by byte offset (`ros.locate`,
+cross-checked against the library's deserializer) or by the deserializer, and `finish` turns
+them into `Series` with ONE policy for every format (README, "Reading message logs"):
 
 - a dynamic array shorter than the index (or a JSON field missing / null): that message is
   skipped for that signal, with a note; no message holding the field is a LogError;
@@ -17,8 +17,9 @@ policy for every format (README, "Reading message logs"):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -27,7 +28,7 @@ import numpy.typing as npt
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import Series, SignalRequest
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.locate import Locator, extract
+from slpv_cli.io.ros.locate import Locator, extract, unread
 from slpv_cli.io.ros.typesys import Decoder, Topic
 
 I64 = npt.NDArray[np.int64]
@@ -60,14 +61,67 @@ class Block:
         s = int(self.starts[i])
         return memoryview(self.data)[s : s + int(self.lengths[i])]
 
+    @classmethod
+    def of(cls, data: bytes, lengths: I64, times: Sequence[int] | I64) -> Block:
+        """The block of payloads laid end to end in `data`."""
+        starts = np.zeros(lengths.size, dtype=np.int64)
+        if lengths.size > 1:
+            np.cumsum(lengths[:-1], out=starts[1:])
+        return cls(data, starts, lengths, np.asarray(times, dtype=np.int64))
+
 
 def block_from_payloads(times: Sequence[int] | I64, payloads: Sequence[bytes]) -> Block:
-    n = len(payloads)
-    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
-    starts = np.zeros(n, dtype=np.int64)
-    if n > 1:
-        np.cumsum(lengths[:-1], out=starts[1:])
-    return Block(b"".join(payloads), starts, lengths, np.asarray(times, dtype=np.int64))
+    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+    return Block.of(b"".join(payloads), lengths, times)
+
+
+def path_error(path: Path | str, msg: str) -> LogError:
+    return LogError(f"{path}: {msg}")
+
+
+def majority_type(weights: dict[str, Any]) -> tuple[str, list[str]]:
+    """The message type of a topic recorded over connections of several types: the one of
+    largest weight (message count, ...); a note names the others, which are skipped."""
+    msgtype = max(weights, key=lambda t: weights[t])
+    others = ", ".join(t for t in weights if t != msgtype)
+    return msgtype, [f"connections of other types ({others}) skipped"] if others else []
+
+
+class Container:
+    """A bag as the ROS layer sees it (`ros1_bag.Ros1Bag`, `ros2_bag.Ros2Bag`): its topics,
+    notes and details, and per topic the log times and the payload blocks."""
+
+    fmt = ""
+    ros1 = False
+    meta: dict[str, Any] | None = None  # metadata.yaml (ROS 2)
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.display = str(path)
+        self.notes: list[str] = []  # for LogInfo.notes
+        self.common_notes: list[str] = []  # also for every Series
+        self.details: dict[str, object] = {}
+        self.topics: dict[str, Topic] = {}
+        self.qos_differs: set[str] = set()  # topics whose metadata.yaml QoS is not the storage's
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def times(self, topic: str) -> I64:
+        raise NotImplementedError
+
+    def first_raw(self, topic: str) -> bytes | None:
+        raise NotImplementedError
+
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
+        raise NotImplementedError
+
+    def count_notes(self, name: str, count: int) -> list[str]:
+        """Notes on a topic once its message count is known."""
+        return []
+
+    def qos_note(self, counts: dict[str, int]) -> str | None:
+        return None
 
 
 @dataclass
@@ -200,12 +254,7 @@ class TopicRead:
             vals, valid, decoded = got.values, got.valid, got.done
             todo = np.flatnonzero(~decoded)
         else:
-            vals = [
-                np.full(n, "", dtype=object) if leaf.label else np.full(n, np.nan)
-                for leaf in self.leaves
-            ]
-            valid = [np.zeros(n, dtype=np.bool_) for _ in range(k)]
-            decoded = np.zeros(n, dtype=np.bool_)
+            vals, valid, decoded = unread([leaf.label for leaf in self.leaves], n)
             todo = np.arange(n, dtype=np.int64)
         if todo.size:
             self._library(block, todo, vals, valid, decoded)
