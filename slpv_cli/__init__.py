@@ -15,10 +15,11 @@ import os
 from typing import TYPE_CHECKING, Any
 
 # polars' allocator (jemalloc) keeps freed pages for 10 s: after the parse of a 1-hour CSV that
-# is ≈ 250 MB of resident memory held through the analysis. Given back within 0.2 s, the peak of
-# `slpv analyze` on that log drops by ≈ 50 MB at no measured cost (bench/bench_analyze.py). A
-# setting of the user's own wins; it has no effect where polars was imported before slpv_cli.
-os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:200,muzzy_decay_ms:0")
+# is ≈ 250 MB of resident memory held through the analysis. Given back at once, the peak of
+# `slpv analyze` on that log is 956 MB every run instead of 1,003–1,012 (measured; 961–1,044
+# with 0.2 s), for ≈ 0.3 s more writing the results (bench/bench_analyze.py). A setting of the
+# user's own wins; it has no effect where polars was imported before slpv_cli.
+os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:0,muzzy_decay_ms:0")
 
 __version__ = "0.1.0"
 
