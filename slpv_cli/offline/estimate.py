@@ -258,12 +258,15 @@ def offline_estimate(
     if undecided.any():
         notes.append("neither side decided")
     todo = set(range(len(switches)))
+    models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
         bounds = _segment_bounds(sigma, missing)
-        moved = _relocate_by_segments(switches, todo, bounds, ev, ev_conf, Zc, gc, width, transient)
+        moved = _relocate_by_segments(
+            switches, todo, bounds, ev, ev_conf, Zc, gc, width, transient, models
+        )
         if not moved:
             break
-        # next round: the switches whose own models changed (a neighbour moved)
+        # next round: the moved switches and their neighbours (whose sides may have changed)
         todo = {j for i in moved for j in (i - 1, i, i + 1)}
         for i, sw in moved.items():  # the moved switches
             was = switches[i]
@@ -292,12 +295,15 @@ def _relocate_by_segments(
     g: F64,
     width: int,
     transient: int,
+    models: dict[tuple[int, ...], SegmentFit | None],
 ) -> dict[int, Switch]:
     """Each located switch once more by the likelihood of y, searched within ξ/2 of it, the
     two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
     drifting linearly where 2W are there; the likeliest of the plain and bias-compensated
     fits), instead of constant on up to W beyond the first interval; the switches of `todo`
-    only (positions). Returns the switches that moved, by position. `ev` locates (the exact
+    only (positions), skipping those whose two refits are in `models` already (the same
+    samples as in an earlier round: the same answer). Returns the switches that moved, by
+    position. `ev` locates (the exact
     discretization), `ev_fit` refits (the configured one, as `_segments`).
 
     Measured (bench/offline_accuracy.py, the paper's system, plain and jittered, seeds 0–9:
@@ -315,9 +321,18 @@ def _relocate_by_segments(
         grams.append(ev_fit.noise_gram)
     reach = 2 * width
 
-    def near(a: int, b: int, at_end: bool) -> SegmentFit | None:
+    def near(a: int, b: int, at_end: bool) -> tuple[SegmentFit | None, bool]:
         """θ on [a, b) beside a switch (at b if `at_end`, else at a), the variants judged on
-        the 2ξ next to the switch (where the model is used)."""
+        the 2ξ next to the switch (where the model is used); and whether it was known."""
+        cuts = [
+            x
+            for sw in switches
+            if sw.method != "gap" and sw.lo < b and sw.hi >= a
+            for x in (sw.lo, sw.hi)
+        ]
+        key = (a, b, int(at_end), *cuts)
+        if key in models:
+            return models[key], True
         spans = spans_without(excluded, a, b)
         orders = [1] if b - a >= reach else [0]
         probe = spans_without(
@@ -328,7 +343,9 @@ def _relocate_by_segments(
         def choose(fits: list[SegmentFit]) -> int:
             return likeliest(fits, probe, ev_fit, 2 * transient)
 
-        return refit_chosen(Z, g, spans, transient, orders, grams, choose, stderr=False)
+        fit = refit_chosen(Z, g, spans, transient, orders, grams, choose, stderr=False)
+        models[key] = fit
+        return fit, False
 
     starts = {a: b for _m, a, b in segments}  # (mode, start, end) → start: end
     ends = {b: a for _m, a, b in segments}
@@ -337,9 +354,9 @@ def _relocate_by_segments(
         if i not in todo or sw.method != "fit" or sw.index not in starts or sw.index not in ends:
             continue
         first, last = ends[sw.index], starts[sw.index]  # the two segments' outer ends
-        fit_old = near(max(first, sw.index - reach), sw.index, True)
-        fit_new = near(sw.index, min(last, sw.index + reach), False)
-        if fit_old is None or fit_new is None:
+        fit_old, known_old = near(max(first, sw.index - reach), sw.index, True)
+        fit_new, known_new = near(sw.index, min(last, sw.index + reach), False)
+        if fit_old is None or fit_new is None or (known_old and known_new):
             continue
         span = (
             max(first + 1, sw.index - transient // 2),
