@@ -5,7 +5,8 @@
 2. Per gap-free piece, anchors where both agree, a bracket per switch between them
    (brackets.py), and the switch located inside it (`_locate`: a change-point fit, then the
    likelihood of y with each mode's model and the state carried across the split;
-   locate.py, likelihood.py, innovation.py), with an interval.
+   locate.py, likelihood.py, innovation.py), with an interval; then once more, each mode's θ
+   refitted on up to 2T of its segment beside the switch (`_relocate_by_segments`).
 3. σ_offline: the piece's modes between the located switches; null inside gaps and where
    neither side decided. A change of mode across a gap is searched within T + ξ on either side
    of it (BIC), else placed inside the gap; the log's last T + ξ likewise.
@@ -303,8 +304,8 @@ def _relocate_by_segments(
     fits), instead of constant on up to W beyond the first interval; the switches of `todo`
     only (positions), skipping those whose two refits are in `models` already (the same
     samples as in an earlier round: the same answer). Returns the switches that moved, by
-    position. `ev` locates (the exact
-    discretization), `ev_fit` refits (the configured one, as `_segments`).
+    position. `ev` locates (the exact discretization), `ev_fit` refits (the configured one, as
+    `_segments`).
 
     Measured (bench/offline_accuracy.py, the paper's system, plain and jittered, seeds 0–9:
     20 logs): the mean location errors summed over the logs 2.27 → 1.74 s, logs over one of
@@ -321,12 +322,13 @@ def _relocate_by_segments(
         grams.append(ev_fit.noise_gram)
     reach = 2 * width
 
-    def near(a: int, b: int, at_end: bool) -> tuple[SegmentFit | None, bool]:
+    def near(a: int, b: int, at_end: bool, nbrs: list[Switch]) -> tuple[SegmentFit | None, bool]:
         """θ on [a, b) beside a switch (at b if `at_end`, else at a), the variants judged on
-        the 2ξ next to the switch (where the model is used); and whether it was known."""
+        the 2ξ next to the switch (where the model is used); and whether it was known. Only
+        the intervals of `nbrs` (the switch and its neighbours) can reach into [a, b)."""
         cuts = [
             x
-            for sw in switches
+            for sw in nbrs
             if sw.method != "gap" and sw.lo < b and sw.hi >= a
             for x in (sw.lo, sw.hi)
         ]
@@ -354,8 +356,9 @@ def _relocate_by_segments(
         if i not in todo or sw.method != "fit" or sw.index not in starts or sw.index not in ends:
             continue
         first, last = ends[sw.index], starts[sw.index]  # the two segments' outer ends
-        fit_old, known_old = near(max(first, sw.index - reach), sw.index, True)
-        fit_new, known_new = near(sw.index, min(last, sw.index + reach), False)
+        nbrs = switches[max(0, i - 1) : i + 2]
+        fit_old, known_old = near(max(first, sw.index - reach), sw.index, True, nbrs)
+        fit_new, known_new = near(sw.index, min(last, sw.index + reach), False, nbrs)
         if fit_old is None or fit_new is None or (known_old and known_new):
             continue
         span = (

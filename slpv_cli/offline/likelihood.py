@@ -90,35 +90,19 @@ def split_by_likelihood(
     q_grid: tuple[float, ...],
     q_start: float | None = None,
 ) -> InnovationFit | None:
-    """The split of greatest likelihood of y in [lo, hi], the span reaching `margin` beyond it
-    on either side (inside [left, right)); log sample numbers. `q_grid`, `q_start`: as in
-    innovation.locate_by_innovations."""
-    s_ = max(left, lo - margin)
-    e_ = min(right, hi + margin + 1)
-    lo_c, hi_c = max(lo, s_ + 1), min(hi, e_ - 2)
-    if hi_c < lo_c:
-        return None
-    blk = np.zeros(e_ - s_, dtype=np.int64)
-    old = mode_model(theta_old, ev.n, ev.m, ev.h, blk)
-    new = mode_model(theta_new, ev.n, ev.m, ev.h, blk)
-    if old is None or new is None:
-        return None
-    fit = locate_by_innovations(
-        ev.y[s_:e_],
-        ev.u[s_:e_],
-        ~ev.missing[s_:e_],
-        old,
-        new,
-        ev.noise_var,
-        lo_c - s_,
-        hi_c - s_,
-        ev.h,
-        q_grid,
-        q_start,
+    """The split of greatest likelihood of y in [lo, hi] between two constant θ, the span
+    reaching `margin` beyond it on either side (inside [left, right)); log sample numbers.
+    `q_grid`, `q_start`: as in innovation.locate_by_innovations."""
+    return split_by_drift(
+        ev, lo, hi, left, right, margin, _held(theta_old), _held(theta_new), q_grid, q_start, 0
     )
-    if fit is None:
-        return None
-    return InnovationFit(fit.index + s_, fit.lo + s_, fit.hi + s_, fit.q, fit.loglik)
+
+
+def _held(theta: F64) -> Callable[[F64], F64]:
+    def at(k: F64) -> F64:
+        return np.broadcast_to(theta, (np.size(k), theta.size)).copy()
+
+    return at
 
 
 def split_by_drift(
@@ -130,20 +114,24 @@ def split_by_drift(
     margin: int,
     at_old: Callable[[F64], F64],
     at_new: Callable[[F64], F64],
+    q_grid: tuple[float, ...] = Q_GRID,
+    q_start: float | None = SIDE_Q,
+    block: int = BLOCK,
 ) -> InnovationFit | None:
     """The split of greatest likelihood of y in [lo, hi] with each mode's θ drifting as
     `at_old` / `at_new` give it at the samples asked (a segment's refit: SegmentFit.at), in
-    blocks of BLOCK samples, the span reaching `margin` beyond; the process-noise level
-    climbed from SIDE_Q (measured: from the level the switch was first located at did
-    worse)."""
+    blocks of `block` samples (0: one block), the span reaching `margin` beyond; the
+    process-noise level climbed from SIDE_Q by default (measured: from the level the switch
+    was first located at did worse)."""
     s_ = max(left, lo - margin)
     e_ = min(right, hi + margin + 1)
     lo_c, hi_c = max(lo, s_ + 1), min(hi, e_ - 2)
     if hi_c < lo_c:
         return None
     M = e_ - s_
-    blk = np.arange(M, dtype=np.int64) // BLOCK
-    mids: F64 = s_ + BLOCK * (np.arange(int(blk[-1]) + 1, dtype=np.float64) + 0.5)
+    size = block if block > 0 else M
+    blk = np.arange(M, dtype=np.int64) // size
+    mids: F64 = s_ + size * (np.arange(int(blk[-1]) + 1, dtype=np.float64) + 0.5)
     old = mode_model(at_old(mids), ev.n, ev.m, ev.h, blk)
     new = mode_model(at_new(mids), ev.n, ev.m, ev.h, blk)
     if old is None or new is None:
@@ -158,8 +146,8 @@ def split_by_drift(
         lo_c - s_,
         hi_c - s_,
         ev.h,
-        Q_GRID,
-        SIDE_Q,
+        q_grid,
+        q_start,
     )
     if fit is None:
         return None
