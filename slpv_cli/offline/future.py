@@ -93,8 +93,8 @@ def future_reading(
     two read alike, and the window takes the past side's mode at t + T − 1 as its candidate.
     Every start within 2T + 2ξ before and 2ξ after a change of the past side (a switch is
     detected at most T + ξ after it happens; a gap's edges and the log's start are changes
-    too) is solved. Measured on the 1-hour log: a fifth of the windows, the same σ_offline
-    (tests/test_offline_future.py)."""
+    too) is solved: on the 1-hour log (a switch a minute) 2T + 4ξ of every 60 s, about a
+    quarter of the windows, with the same σ as solving them all (tests/test_offline.py)."""
     N = Y.size
     rows = np.arange(0, N, every)
     solve: B8 | None = None
