@@ -14,12 +14,15 @@ from __future__ import annotations
 import os
 from typing import TYPE_CHECKING, Any
 
-# polars' allocator (jemalloc) keeps freed pages for 10 s: after the parse of a 1-hour CSV that
-# is ≈ 250 MB of resident memory held through the analysis. Given back at once, the peak of
-# `slpv analyze` on that log is 956 MB every run instead of 1,003–1,012 (measured; 961–1,044
-# with 0.2 s), for ≈ 0.3 s more writing the results (bench/bench_analyze.py). A setting of the
-# user's own wins; it has no effect where polars was imported before slpv_cli.
-os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:0,muzzy_decay_ms:0")
+# polars' allocator (jemalloc) keeps freed pages for 0.5–1 s (polars' own setting), and after
+# the parse of a 1-hour CSV that is ≈ 250 MB of resident memory held into the analysis. Given
+# back at once, the peak of `slpv analyze` on that log is 956 MB every run instead of
+# 1,003–1,053 (measured; 961–1,044 with 0.2 s), for ≈ 0.3 s more writing the results
+# (bench/bench_analyze.py). Polars prefixes its defaults to this variable and writes it back,
+# so a process started by one that imported polars inherits them: those are replaced too; a
+# setting of the user's own is kept. No effect where polars was imported before slpv_cli.
+if os.environ.get("_RJEM_MALLOC_CONF", "") in ("", "dirty_decay_ms:500,muzzy_decay_ms:1000"):
+    os.environ["_RJEM_MALLOC_CONF"] = "dirty_decay_ms:0,muzzy_decay_ms:0"
 
 __version__ = "0.1.0"
 
