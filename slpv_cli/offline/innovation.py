@@ -105,6 +105,68 @@ def _expm_taylor(M: F64, s: int, out: F64) -> None:  # pragma: no cover - compil
                 out[b, i, j] = E[i, j]
 
 
+@njit(cache=True)
+def _discretize(
+    A: F64, beta: F64, h: float, F: F64, gam1: F64, gam2: F64, Qd: F64
+) -> bool:  # pragma: no cover - compiled
+    """Per block: the first-order hold's e^{H h} (svf.first_order_hold: F, Γ1, Γ2) and Van
+    Loan's e^{V h} for Qd, by the scaled Taylor series of `_expm_taylor` (each matrix scaled
+    by its own norm). False when a result is not finite."""
+    B, n, _ = A.shape
+    k1, k2 = n + 2, 2 * n
+    H = np.zeros((1, k1, k1))
+    V = np.zeros((1, k2, k2))
+    EH = np.empty((1, k1, k1))
+    EV = np.empty((1, k2, k2))
+    for b in range(B):
+        H[:] = 0.0
+        V[:] = 0.0
+        for i in range(n):
+            for j in range(n):
+                H[0, i, j] = A[b, i, j] * h
+                V[0, i, j] = -A[b, i, j] * h
+                V[0, n + i, n + j] = A[b, j, i] * h
+            H[0, i, n] = beta[b, i] * h
+        H[0, n, n + 1] = 1.0
+        V[0, n - 1, 2 * n - 1] = h
+        _expm_taylor(H, _squarings(H[0]), EH)
+        _expm_taylor(V, _squarings(V[0]), EV)
+        for i in range(n):
+            for j in range(n):
+                F[b, i, j] = EH[0, i, j]
+            gam1[b, i] = EH[0, i, n]
+            gam2[b, i] = EH[0, i, n + 1]
+        for i in range(n):  # Qd = E22ᵀ E12, symmetrized
+            for j in range(n):
+                acc = 0.0
+                for l_ in range(n):
+                    acc += EV[0, n + l_, n + i] * EV[0, l_, n + j]
+                Qd[b, i, j] = acc
+        for i in range(n):
+            for j in range(i + 1, n):
+                v = 0.5 * (Qd[b, i, j] + Qd[b, j, i])
+                Qd[b, i, j] = v
+                Qd[b, j, i] = v
+    return bool(np.all(np.isfinite(F)) and np.all(np.isfinite(Qd)))
+
+
+@njit(cache=True)
+def _squarings(M: F64) -> int:  # pragma: no cover - compiled
+    """s with ‖M‖₁ / 2^s ≤ 1/2 (the Taylor series' range, as expm_batch)."""
+    k = M.shape[0]
+    norm = 0.0
+    for j in range(k):
+        col = 0.0
+        for i in range(k):
+            col += abs(M[i, j])
+        norm = max(norm, col)
+    s = 0
+    while norm > 0.5:
+        norm *= 0.5
+        s += 1
+    return s
+
+
 def mode_model(
     theta: F64, n: int, m: int, h: float, blk: npt.NDArray[np.int64]
 ) -> ModeModel | None:
@@ -116,21 +178,12 @@ def mode_model(
     A = np.zeros((B, n, n))
     A[:, np.arange(n - 1), np.arange(1, n)] = 1.0
     A[:, -1, :] = th[:, :n]
-    beta = betas(th, n, m)
-    H = np.zeros((B, n + 2, n + 2))  # first-order hold (svf.first_order_hold)
-    H[:, :n, :n] = A * h
-    H[:, :n, n] = beta * h
-    H[:, n, n + 1] = 1.0
-    E = expm_batch(H)
-    F, gam1, gam2 = E[:, :n, :n], E[:, :n, n], E[:, :n, n + 1]
-    V = np.zeros((B, 2 * n, 2 * n))  # Van Loan
-    V[:, :n, :n] = -A * h
-    V[:, n - 1, 2 * n - 1] = h
-    V[:, n:, n:] = np.swapaxes(A, 1, 2) * h
-    EV = expm_batch(V)
-    Qd = np.swapaxes(EV[:, n:, n:], 1, 2) @ EV[:, :n, n:]
-    Qd = 0.5 * (Qd + np.swapaxes(Qd, 1, 2))
-    if not (np.all(np.isfinite(F)) and np.all(np.isfinite(Qd))):
+    beta = np.ascontiguousarray(betas(th, n, m))
+    F = np.empty((B, n, n))
+    gam1 = np.empty((B, n))
+    gam2 = np.empty((B, n))
+    Qd = np.empty((B, n, n))
+    if not _discretize(A, beta, h, F, gam1, gam2, Qd):
         return None
     rho = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
     blk = np.ascontiguousarray(np.clip(blk, 0, B - 1), dtype=np.int64)
