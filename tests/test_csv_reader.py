@@ -486,7 +486,7 @@ def test_integer_counts_since_boot(tmp_path: Path) -> None:
     info = inspect_csv(p)
     assert info.details["time_unit"] == "us"
     note = info.topics[0].note
-    assert note is not None and "guess" in note
+    assert note is not None and "guess" in note and "in seconds" in note  # no unit key exists
     assert info.topics[0].rate_hz == pytest.approx(250.0)
 
 

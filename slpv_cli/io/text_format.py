@@ -398,7 +398,8 @@ def guess_time_unit(values: F64, integral: bool) -> tuple[str, str | None]:
                 rate = 1.0 / (step * TIME_UNITS[unit])
                 note = (
                     f"integer time stamps stepping by {step:g}: taken as {unit} "
-                    f"({rate:.4g} Hz); a guess, declare the unit if it is wrong"
+                    f"({rate:.4g} Hz); a guess from the step: if it is wrong, give the "
+                    "column in seconds"
                 )
                 return unit, note
     return "s", None
