@@ -73,9 +73,13 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
     parts = []
     for a, b in spans:  # loop over pieces of a segment, not samples
         z = Z[a:b]
-        if deg > 0:
+        if deg > 0:  # [Ψ τ⁰, Ψ τ¹, …, Y], written in place
             tau = ((np.arange(a, b) - centre) / half)[:, None]
-            X = np.column_stack([z[:, :r] * tau**j for j in range(deg + 1)] + [z[:, r]])
+            X = np.empty((b - a, q + 1))
+            X[:, :r] = z[:, :r]
+            for j in range(1, deg + 1):  # the drift's orders
+                np.multiply(X[:, (j - 1) * r : j * r], tau, out=X[:, j * r : (j + 1) * r])
+            X[:, q] = z[:, r]
         else:
             X = z
         k = min(b - a, g.shape[0])  # the free responses have decayed beyond g's length
