@@ -88,6 +88,10 @@ def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
         raise ConfigError(f"workers: {workers} — give a number of worker processes ≥ 1")
     import dask
 
+    # each nanny writes its workers' settings (OMP/MKL/OPENBLAS_NUM_THREADS=1, PYTHONHASHSEED,
+    # …) into this process's environment before it spawns them, and leaves them there: the
+    # caller's environment is given back once they run (a restarted worker gets them again)
+    saved = dict(os.environ)
     try:
         with dask.config.set(LOCAL_CONFIG):  # the nannies hand the config to their workers
             cluster = dd.LocalCluster(
@@ -102,11 +106,25 @@ def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
                 env=worker_env(workers),
             )
     except (OSError, TimeoutError) as err:
+        _restore_environ(saved)
         raise ClusterError(f"cannot start a local Dask cluster: {err}") from None
-    with cluster, dd.Client(cluster) as client:
-        yield client
-        # reached only when the batch ended normally (every result in, every folder written)
-        client.run(_exit_without_teardown, on_error="ignore")
+    _restore_environ(saved)
+    try:
+        with cluster, dd.Client(cluster) as client:
+            yield client
+            # reached only when the batch ended normally (every result in, every folder written)
+            client.run(_exit_without_teardown, on_error="ignore")
+    finally:
+        _restore_environ(saved)
+
+
+def _restore_environ(saved: dict[str, str]) -> None:
+    """os.environ as it was (`saved`): keys added since removed, changed ones reset."""
+    for key in [k for k in os.environ if k not in saved]:
+        del os.environ[key]
+    for key, value in saved.items():
+        if os.environ.get(key) != value:
+            os.environ[key] = value
 
 
 def _exit_without_teardown() -> None:

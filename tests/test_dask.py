@@ -210,7 +210,9 @@ def test_cluster_user_errors(batch: Path, tmp_path: Path, monkeypatch: pytest.Mo
 def test_local_cluster_listens_on_loopback_only_and_a_client_can_be_given(
     batch: Path, tmp_path: Path
 ) -> None:
+    env = dict(os.environ)
     with cluster.dask_client(None, 1) as client:
+        assert dict(os.environ) == env  # the nannies' settings are the workers', not ours
         info = client.scheduler_info()
         assert info["address"].startswith("tcp://127.0.0.1:")
         assert [w.split(":")[1] for w in info["workers"]] == ["//127.0.0.1"]
@@ -220,12 +222,14 @@ def test_local_cluster_listens_on_loopback_only_and_a_client_can_be_given(
             "malloc_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),  # not Dask's 65536
             "profile": False,
             "tick": "500ms",
+            "blas": "1",  # Dask's one BLAS thread per worker still reaches them
         }]  # fmt: skip
         doc = api.analyze_many(
             [batch / "run5.csv"], batch / "paper.toml", tmp_path, scheduler=client
         )
         assert doc["logs"][0]["ok"] and client.status == "running"  # the caller's client stays
     assert client.status == "closed"
+    assert dict(os.environ) == env
 
 
 def _worker_state() -> dict[str, Any]:
@@ -236,6 +240,7 @@ def _worker_state() -> dict[str, Any]:
         "malloc_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
         "profile": dask.config.get("distributed.worker.profile.enabled"),
         "tick": dask.config.get("distributed.admin.tick.interval"),
+        "blas": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
 
 
