@@ -312,7 +312,9 @@ def _relocate_by_segments(
     the issue's targets 8 → 2. The whole segment's refit as the model did about as well there
     (1.73 s, 1 log over) but worse on long segments, where a drift of low order no longer
     follows θ (the 1-hour log, 60 s segments: max error 0.35 → 0.79 s); judging the variants
-    on the whole 2W rather than the 2ξ next to the switch, 1.80 s."""
+    on the whole 2W rather than the 2ξ next to the switch, 1.80 s. SEGMENT_ROUNDS: 1 round
+    gave 2.06 s (6 logs over), 3 rounds 1.90 s (4 over) — the count of 2 was picked on these
+    same logs."""
     excluded = ev.missing.copy()
     for sw in switches:
         if sw.method != "gap":
