@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -23,8 +22,6 @@ from slpv_cli.analysis import (
     ObserverNeverRan,
     ObserverRun,
     OfflineTruth,
-    SwitchErrors,
-    SwitchMatch,
     TheoremInfo,
     TimeFractions,
     UnbridgedGap,
@@ -132,26 +129,6 @@ def _observer(
         state_rms=rms,
     )
     return run.x_hat, info
-
-
-def _switch_errors(found: dict[str, object]) -> SwitchErrors:
-    """offline.estimate.switch_errors' record as typed values."""
-    f: Any = found
-    return SwitchErrors(
-        matched=[
-            SwitchMatch(
-                located=int(r["located"]),
-                true_time=float(r["true_time"]),
-                error=float(r["error"]),
-                inside_interval=bool(r["inside_interval"]),
-            )
-            for r in f["matched"]
-        ],
-        mean_abs_error=f["mean_abs_error"],
-        max_abs_error=f["max_abs_error"],
-        missed=list(f["missed"]),
-        invented=list(f["invented"]),
-    )
 
 
 def _no_stage(_name: str) -> AbstractContextManager[None]:
@@ -300,7 +277,7 @@ def analyze(
             found = switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi)
             off_truth = OfflineTruth(
                 accuracy=float(np.mean((off.sigma == truth_idx)[outside])),
-                switches=_switch_errors(found),
+                switches=found,
             )
     x_hat, observer = None, None
     if gains is not None:

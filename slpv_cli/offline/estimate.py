@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.analysis import SwitchErrors, SwitchMatch
 from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
@@ -614,13 +615,13 @@ def _segments(
 
 def switch_errors(
     switches: list[Switch], truth_idx: npt.NDArray[np.int64], t: F64, tolerance: float
-) -> dict[str, object]:
+) -> SwitchErrors:
     """Each true switch matched to the nearest located one with the same modes (within
     `tolerance` s): location errors, the missed and the invented."""
     change = np.flatnonzero(truth_idx[1:] != truth_idx[:-1]) + 1
     true = [(float(t[k]), int(truth_idx[k - 1]), int(truth_idx[k])) for k in change.tolist()]
     used: set[int] = set()
-    rows: list[dict[str, object]] = []
+    rows: list[SwitchMatch] = []
     for i, s in enumerate(switches):
         ts = float(t[min(s.index, t.size - 1)])
         best, best_err = None, math.inf
@@ -633,23 +634,14 @@ def switch_errors(
         if best is not None and abs(best_err) <= tolerance:
             used.add(best)
             lo, hi = float(t[s.lo]), float(t[min(s.hi, t.size - 1)])
-            rows.append(
-                {
-                    "located": i,
-                    "true_time": true[best][0],
-                    "error": best_err,
-                    "inside_interval": lo <= true[best][0] <= hi + (t[1] - t[0]),
-                }
-            )
-    errors = [abs(float(r_["error"])) for r_ in rows]  # type: ignore[arg-type]
-    return {
-        "matched": rows,
-        "mean_abs_error": float(np.mean(errors)) if errors else None,
-        "max_abs_error": float(np.max(errors)) if errors else None,
-        "missed": [true[j][0] for j in range(len(true)) if j not in used],
-        "invented": [
-            i
-            for i in range(len(switches))
-            if i not in {int(r_["located"]) for r_ in rows}  # type: ignore[call-overload]
-        ],
-    }
+            inside = bool(lo <= true[best][0] <= hi + (t[1] - t[0]))
+            rows.append(SwitchMatch(i, true[best][0], best_err, inside))
+    errors = [abs(r_.error) for r_ in rows]
+    matched = {r_.located for r_ in rows}
+    return SwitchErrors(
+        matched=rows,
+        mean_abs_error=float(np.mean(errors)) if errors else None,
+        max_abs_error=float(np.max(errors)) if errors else None,
+        missed=[true[j][0] for j in range(len(true)) if j not in used],
+        invented=[i for i in range(len(switches)) if i not in matched],
+    )
