@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -73,7 +73,6 @@ class Offline:
     switches: list[Switch]
     segments: list[OfflineSegment]
     undecided: B8  # outside gaps, neither side decided
-    notes: list[str] = field(default_factory=list)
 
 
 class _LocalFilter:
@@ -186,7 +185,6 @@ def offline_estimate(
     min_len = max(4 * (r + p), width // 5)
     sigma = np.full(N, -1, dtype=np.int16)
     switches: list[Switch] = []
-    notes: list[str] = []
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
     done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
     for plan in plans:
@@ -257,8 +255,6 @@ def offline_estimate(
     switches.sort(key=lambda sw: sw.index)
     undecided = (f < 0) & (b < 0) & ~missing
     sigma[undecided | missing] = -1
-    if undecided.any():
-        notes.append("neither side decided")
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
@@ -283,7 +279,6 @@ def offline_estimate(
         switches=switches,
         segments=segments,
         undecided=undecided,
-        notes=notes,
     )
 
 
