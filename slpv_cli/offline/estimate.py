@@ -311,13 +311,8 @@ def _relocate_by_segments(
     on the whole 2W rather than the 2ξ next to the switch, 1.80 s. SEGMENT_ROUNDS: 1 round
     gave 2.06 s (6 logs over), 3 rounds 1.90 s (4 over) — the count of 2 was picked on these
     same logs."""
-    excluded = ev.missing.copy()
-    for sw in switches:
-        if sw.method != "gap":
-            excluded[sw.lo : sw.hi + 1] = True
-    grams: list[tuple[F64, F64] | None] = [None]
-    if ev_fit.noise_gram is not None:
-        grams.append(ev_fit.noise_gram)
+    excluded = _excluded(ev.missing, switches)
+    grams = ev_fit.noises
     reach = 2 * width
 
     def near(a: int, b: int, at_end: bool, nbrs: list[Switch]) -> tuple[SegmentFit | None, bool]:
@@ -541,6 +536,16 @@ def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
     return float(e @ e)
 
 
+def _excluded(missing: B8, switches: list[Switch]) -> B8:
+    """The samples no refit uses: the gaps and the switches' uncertainty intervals (a switch
+    in a gap has the gap as its interval)."""
+    out = missing.copy()
+    for sw in switches:  # loop over switches, not samples
+        if sw.method != "gap":
+            out[sw.lo : sw.hi + 1] = True
+    return out
+
+
 def _segment_bounds(sigma: I16, missing: B8) -> list[tuple[int, int, int]]:
     """The runs of one mode, (mode, start, end): a gap inside a run of the same mode does not
     split it; runs of null σ are left out."""
@@ -573,10 +578,8 @@ def _segments(
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
     on its samples outside gaps and outside the uncertainty intervals of its switches; segments
     of at least `long` samples with θ drifting linearly along them (refit.py)."""
-    excluded = missing.copy()
-    for s in switches:
-        if s.method != "gap":
-            excluded[s.lo : s.hi + 1] = True
+    excluded = _excluded(missing, switches)
+    grams: list[tuple[F64, F64] | None] = [None] if ev is None else ev.noises
     out: list[OfflineSegment] = []
     for mode, s0, s1 in _segment_bounds(sigma, missing):  # segments
         spans = spans_without(excluded, s0, s1)
@@ -584,9 +587,6 @@ def _segments(
         # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
         length = s1 - s0
         orders = [0] if length < long else ([1, 2] if 2 * length >= 3 * long else [1])
-        grams: list[tuple[F64, F64] | None] = [None]
-        if ev is not None and ev.noise_gram is not None:
-            grams.append(ev.noise_gram)
 
         def choose(fits: list[SegmentFit], spans: list[tuple[int, int]] = spans) -> int:
             return 0 if ev is None else likeliest(fits, spans, ev, 2 * max_lag)

@@ -51,16 +51,19 @@ class Evidence:
     noise_var: float  # white output noise on y (ident/noise.py)
     noise_gram: tuple[F64, F64] | None  # (Σ_ΨΨ, Σ_ΨY) of the regressors Z is built from
 
+    @property
+    def noises(self) -> list[tuple[F64, F64] | None]:
+        """The refits' variants (refit.refit_variants): plain, and bias-compensated where the
+        noise's Gram is known."""
+        return [None] if self.noise_gram is None else [None, self.noise_gram]
+
 
 def side_theta(Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int, q: float) -> F64 | None:
     """One mode's θ on [a, b) beside a switch: the plain or the bias-compensated least
     squares, whichever model gives y there the greater likelihood at the process-noise level
     q (measured: judging at q = 0.1 or at the best of 0.01, 0.1, 1 picks alike)."""
     spans = spans_without(ev.missing, a, b)
-    grams: list[tuple[F64, F64] | None] = [None]
-    if ev.noise_gram is not None:
-        grams.append(ev.noise_gram)
-    cands = [f.theta for f in refit_variants(Z, g, spans, max_lag, 0, grams, stderr=False)]
+    cands = [f.theta for f in refit_variants(Z, g, spans, max_lag, 0, ev.noises, stderr=False)]
     if len(cands) <= 1 or ev.noise_var <= 0 or b - a < 8:
         return cands[0] if cands else None
     ok = ~ev.missing[a:b]
