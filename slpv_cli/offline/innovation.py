@@ -54,55 +54,52 @@ class ModeModel:
 
 def expm_batch(M: F64) -> F64:
     """e^M for a stack of small matrices (B, k, k): scaling and squaring with an 18-term Taylor
-    series (relative error ≈ 1e-16 once ‖M‖₁ ≤ 1/2), one scaling for the whole stack, compiled
-    (SciPy's expm costs ≈ 10 ms per 6 × 6 call on a busy machine; the models here need
-    hundreds)."""
+    series (relative error ≈ 1e-16 once ‖M‖₁ ≤ 1/2), each matrix scaled by its own norm,
+    compiled (SciPy's expm costs ≈ 10 ms per 6 × 6 call on a busy machine; the models here
+    need hundreds)."""
     M = np.ascontiguousarray(M, dtype=np.float64)
-    norm = float(np.max(np.sum(np.abs(M), axis=-2))) if M.size else 0.0
-    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
     out = np.empty_like(M)
-    _expm_taylor(M, s, out)
+    _expm_taylor(M, out)
     return out
 
 
 @njit(cache=True)
-def _expm_taylor(M: F64, s: int, out: F64) -> None:  # pragma: no cover - compiled
+def _expm_taylor(M: F64, out: F64) -> None:  # pragma: no cover - compiled
     B, k, _ = M.shape
-    scale = 1.0 / 2.0**s
     X = np.empty((k, k))
     term = np.empty((k, k))
     nxt = np.empty((k, k))
     E = np.empty((k, k))
     for b in range(B):
+        s = _squarings(M[b])
+        scale = 1.0 / 2.0**s
         for i in range(k):
             for j in range(k):
                 X[i, j] = M[b, i, j] * scale
                 term[i, j] = X[i, j]
                 E[i, j] = X[i, j] + (1.0 if i == j else 0.0)
         for d in range(2, 19):  # the series' terms
+            _matmul(term, X, nxt)
             for i in range(k):
                 for j in range(k):
-                    acc = 0.0
-                    for l_ in range(k):
-                        acc += term[i, l_] * X[l_, j]
-                    nxt[i, j] = acc / d
-            for i in range(k):
-                for j in range(k):
-                    term[i, j] = nxt[i, j]
-                    E[i, j] += nxt[i, j]
+                    term[i, j] = nxt[i, j] / d
+                    E[i, j] += term[i, j]
         for _ in range(s):  # squaring
-            for i in range(k):
-                for j in range(k):
-                    acc = 0.0
-                    for l_ in range(k):
-                        acc += E[i, l_] * E[l_, j]
-                    nxt[i, j] = acc
-            for i in range(k):
-                for j in range(k):
-                    E[i, j] = nxt[i, j]
-        for i in range(k):
-            for j in range(k):
-                out[b, i, j] = E[i, j]
+            _matmul(E, E, nxt)
+            E[:, :] = nxt
+        out[b] = E
+
+
+@njit(cache=True)
+def _matmul(A: F64, B: F64, out: F64) -> None:  # pragma: no cover - compiled
+    """out = A B for small square matrices, out not aliasing A or B."""
+    k = A.shape[0]
+    for i in range(k):
+        for j in range(k):
+            acc = 0.0
+            for l_ in range(k):
+                acc += A[i, l_] * B[l_, j]
+            out[i, j] = acc
 
 
 @njit(cache=True)
@@ -129,8 +126,8 @@ def _discretize(
             H[0, i, n] = beta[b, i] * h
         H[0, n, n + 1] = 1.0
         V[0, n - 1, 2 * n - 1] = h
-        _expm_taylor(H, _squarings(H[0]), EH)
-        _expm_taylor(V, _squarings(V[0]), EV)
+        _expm_taylor(H, EH)
+        _expm_taylor(V, EV)
         for i in range(n):
             for j in range(n):
                 F[b, i, j] = EH[0, i, j]
@@ -152,7 +149,7 @@ def _discretize(
 
 @njit(cache=True)
 def _squarings(M: F64) -> int:  # pragma: no cover - compiled
-    """s with ‖M‖₁ / 2^s ≤ 1/2 (the Taylor series' range, as expm_batch)."""
+    """s with ‖M‖₁ / 2^s ≤ 1/2 (the Taylor series' range)."""
     k = M.shape[0]
     norm = 0.0
     for j in range(k):
