@@ -93,28 +93,27 @@ def dask_client(scheduler: Any, workers: int | None) -> Iterator[Client]:
     # caller's environment is given back once they run (a restarted worker gets them again)
     saved = dict(os.environ)
     try:
-        with dask.config.set(LOCAL_CONFIG):  # the nannies hand the config to their workers
-            cluster = dd.LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                # no dashboard; the scheduler's own HTTP endpoint (health) on a loopback port
-                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                silence_logs=logging.ERROR,
-                env=worker_env(workers),
-            )
-    except (OSError, TimeoutError) as err:
-        _restore_environ(saved)
-        raise ClusterError(f"cannot start a local Dask cluster: {err}") from None
-    _restore_environ(saved)
-    try:
+        try:
+            with dask.config.set(LOCAL_CONFIG):  # the nannies hand the config to their workers
+                cluster = dd.LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    # no dashboard; the scheduler's own HTTP endpoint (health) on a loopback port
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                    silence_logs=logging.ERROR,
+                    env=worker_env(workers),
+                )
+        except (OSError, TimeoutError) as err:
+            raise ClusterError(f"cannot start a local Dask cluster: {err}") from None
+        _restore_environ(saved)  # the workers run: the caller's environment back for the batch
         with cluster, dd.Client(cluster) as client:
             yield client
             # reached only when the batch ended normally (every result in, every folder written)
             client.run(_exit_without_teardown, on_error="ignore")
-    finally:
+    finally:  # and after it (or a failed start), whatever a restarted worker's nanny wrote
         _restore_environ(saved)
 
 
