@@ -112,6 +112,15 @@ class BatchWriter:
             raise ValueError("one payload per log time")
         lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=t.size)
         flat = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+        self.add_packed(channel_id, t, flat, lengths)
+
+    def add_packed(self, channel_id: int, log_times: I64, flat: U8, lengths: I64) -> None:
+        """Payloads of different lengths already packed: `flat` holds them one after the other,
+        `lengths` their byte counts."""
+        t = np.asarray(log_times, dtype=np.int64)
+        lengths = np.asarray(lengths, dtype=np.int64)
+        if lengths.size != t.size or int(lengths.sum()) != flat.size:
+            raise ValueError("one length per log time, summing to the packed bytes")
         self.topics.append(_Topic(channel_id, t, flat, lengths))
 
     def write(self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20) -> None:

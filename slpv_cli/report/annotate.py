@@ -18,26 +18,28 @@ written at every change of σ̂, so switches are exact.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import polars as pl
 
 from slpv_cli.analysis import Analysis
 from slpv_cli.io.mcap_writer import BatchWriter
 from slpv_cli.types import Candidate
+
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+U8 = npt.NDArray[np.uint8]
+Packed = tuple[U8, I64]
 
 STATUS = {
     Candidate.NO_BOX: "unfit",
     Candidate.AMBIGUOUS: "ambiguous",
     Candidate.INVALID: "untrusted",
 }
-
-
-def _num(v: float) -> str:
-    return "null" if not math.isfinite(v) else repr(float(v))
+STATUS_LABELS = ("assigned", "held", "no_window", "unfit", "ambiguous", "untrusted")
 
 
 def _schema(title: str, props: dict[str, Any]) -> bytes:
@@ -46,18 +48,86 @@ def _schema(title: str, props: dict[str, Any]) -> bytes:
     return json.dumps(doc).encode()
 
 
-def _payloads(names: list[str], cols: list[npt.NDArray[np.float64]]) -> list[bytes]:
-    keys = [json.dumps(n) for n in names]
-    rows = zip(*(c.tolist() for c in cols), strict=True)
-    return [
-        ("{" + ",".join(f"{k}:{_num(v)}" for k, v in zip(keys, row, strict=True)) + "}").encode()
-        for row in rows
-    ]
+# The payloads are built in bulk: each message's JSON text is one row of a polars string column
+# (numbers formatted by polars, which round-trips every float64 exactly), then packed into one
+# byte buffer for the writer. One Python encode per message took 8.9 s for the 1.8 M messages
+# of a one-hour 1 kHz log (bench/bench_analyze.py).
+
+
+def _objects(fields: dict[str, pl.Expr]) -> pl.Expr:
+    """One JSON object text per row, ``{"key":value,…}``; the values are JSON texts already."""
+    parts: list[pl.Expr] = []
+    for i, (key, value) in enumerate(fields.items()):  # a few fields
+        parts += [pl.lit(("{" if i == 0 else ",") + json.dumps(key) + ":"), value]
+    return pl.concat_str([*parts, pl.lit("}")])
+
+
+def _number(col: str) -> pl.Expr:
+    """A float column as JSON numbers, null where not finite."""
+    c = pl.col(col)
+    return pl.when(c.is_finite()).then(c.cast(pl.String)).otherwise(pl.lit("null"))
+
+
+def _integer(col: str, valid: str) -> pl.Expr:
+    """An integer column as JSON, null where `valid` is false."""
+    return pl.when(pl.col(valid)).then(pl.col(col).cast(pl.String)).otherwise(pl.lit("null"))
+
+
+def _choice(texts: list[str], index: npt.NDArray[np.int64]) -> pl.Series:
+    """`texts` (JSON texts) picked by `index`, one per row."""
+    return pl.Series(texts, dtype=pl.String).gather(index)
+
+
+def _names(labels: list[str] | tuple[str, ...]) -> list[str]:
+    """Labels as JSON strings, and null last (the index len(labels))."""
+    return [json.dumps(x) for x in labels] + ["null"]
+
+
+def _packed(df: pl.DataFrame, fields: dict[str, pl.Expr]) -> tuple[U8, I64]:
+    """The rows of `df` as JSON objects: one byte buffer and each message's length."""
+    rows = df.select(_objects(fields)).to_series()
+    lengths = rows.str.len_bytes().to_numpy().astype(np.int64)
+    flat = np.frombuffer(rows.str.join("").item().encode("ascii"), dtype=np.uint8)
+    return flat, lengths
+
+
+def _numbers(names: list[str], cols: list[F64]) -> tuple[U8, I64]:
+    df = pl.DataFrame({f"c{i}": np.asarray(c, np.float64) for i, c in enumerate(cols)})
+    return _packed(df, {name: _number(f"c{i}") for i, name in enumerate(names)})
 
 
 def sample_indices(n: int, h: float, max_rate: float) -> npt.NDArray[np.intp]:
     stride = max(1, round(1.0 / (max_rate * h)))
     return np.arange(0, n, stride)
+
+
+def _mode_payloads(a: Analysis, midx: npt.NDArray[np.intp], modes: list[str]) -> tuple[U8, I64]:
+    """/slpv/mode at the rows `midx`: σ̂, its segment in summary.json and θ̂'s status."""
+    sig = a.signals
+    s = a.sigma.astype(np.int64)[midx]
+    c = a.candidate.astype(np.int64)[midx]
+    complete = np.asarray(a.ls.complete, dtype=bool)[midx]
+    seg_start = np.array([sg.start for sg in a.segments], dtype=np.float64)
+    seg = np.searchsorted(seg_start, sig.t[midx] + 1e-9 * sig.h, side="right") - 1
+    status = np.full(midx.size, -1, dtype=np.int64)  # an index into STATUS_LABELS
+    status[(c >= 0) & (s == c)] = 0
+    status[(c >= 0) & (s != c)] = 1
+    invalid = c == Candidate.INVALID
+    status[invalid & ~complete] = 2  # warm-up, or a window touching a gap
+    for code, label in STATUS.items():  # three codes
+        status[(c == code) & ~(invalid & ~complete)] = STATUS_LABELS.index(label)
+    if np.any(status < 0):
+        raise ValueError(f"unknown candidate codes {sorted(set(c[status < 0].tolist()))}")
+    df = pl.DataFrame(
+        {
+            "mode": _choice(_names(modes), np.where(s >= 0, s, len(modes))),
+            "seg": seg,
+            "ok": s >= 0,
+            "status": _choice(_names(STATUS_LABELS), status),
+        }
+    )
+    fields = {"mode": pl.col("mode"), "segment": _integer("seg", "ok"), "status": pl.col("status")}
+    return _packed(df, fields)
 
 
 def _add_offline(
@@ -76,18 +146,23 @@ def _add_offline(
     near = np.zeros(sigma.size, dtype=bool)
     for sw in off.switches:  # loop over switches, not samples
         near[sw.lo : sw.hi + 1] = True
-    pays = []
-    for k, sg in zip(midx.tolist(), seg.tolist(), strict=True):  # messages, ≤ 100 Hz
-        m = int(sigma[k])
-        body = {
-            "mode": modes[m] if m >= 0 else None,
-            "segment": int(sg) if m >= 0 and sg >= 0 else None,
-            "in_switch_interval": bool(near[k]),
+    m = sigma[midx]
+    df = pl.DataFrame(
+        {
+            "mode": _choice(_names(modes), np.where(m >= 0, m, len(modes))),
+            "seg": seg,
+            "ok": (m >= 0) & (seg >= 0),
+            "near": _choice(["false", "true"], near[midx].astype(np.int64)),
         }
-        pays.append(json.dumps(body).encode())
+    )
+    fields = {
+        "mode": pl.col("mode"),
+        "segment": _integer("seg", "ok"),
+        "in_switch_interval": pl.col("near"),
+    }
     props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
              "in_switch_interval": {"type": "boolean"}}  # fmt: skip
-    add("/slpv/mode_offline", "slpv.ModeOffline", props, stamps_all[midx], pays)
+    add("/slpv/mode_offline", "slpv.ModeOffline", props, stamps_all[midx], _packed(df, fields))
 
 
 def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0) -> int:
@@ -102,52 +177,35 @@ def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0) -> int:
     num = {"type": ["number", "null"]}
     total = 0
 
-    def add(topic: str, title: str, props: dict[str, Any], times: Any, pays: list[bytes]) -> None:
+    def add(topic: str, title: str, props: dict[str, Any], times: Any, pays: Packed) -> None:
         nonlocal total
         cid = w.add_channel(topic, "json", w.add_schema(title, "jsonschema", _schema(title, props)))
-        w.add_messages(cid, times, pays)
-        total += len(pays)
+        w.add_packed(cid, times, *pays)
+        total += int(pays[1].size)
 
-    add("/slpv/u", "slpv.Input", {"value": num}, stamps, _payloads(["value"], [sig.u[idx]]))
+    add("/slpv/u", "slpv.Input", {"value": num}, stamps, _numbers(["value"], [sig.u[idx]]))
     y_names, y_cols = ["value"], [sig.y[idx]]
     if a.x_hat is not None:
         y_names.append("y_hat")
         y_cols.append(a.x_hat[idx, 0])
-    add("/slpv/y", "slpv.Output", dict.fromkeys(y_names, num), stamps, _payloads(y_names, y_cols))
+    add("/slpv/y", "slpv.Output", dict.fromkeys(y_names, num), stamps, _numbers(y_names, y_cols))
 
     names = a.config.names
     cols = [a.ls.theta[idx, i] for i in range(len(names))] + [a.ls.eta1[idx]]
     add("/slpv/theta", "slpv.Theta", dict.fromkeys([*names, "eta1"], num), stamps,
-        _payloads([*names, "eta1"], cols))  # fmt: skip
+        _numbers([*names, "eta1"], cols))  # fmt: skip
     if a.x_hat is not None:
         xn = [f"x{i}" for i in range(a.x_hat.shape[1])]
         add("/slpv/x_hat", "slpv.State", dict.fromkeys(xn, num), stamps,
-            _payloads(xn, [a.x_hat[idx, i] for i in range(len(xn))]))  # fmt: skip
+            _numbers(xn, [a.x_hat[idx, i] for i in range(len(xn))]))  # fmt: skip
 
     # σ̂ at the sampled rows and at every change, with its segment index in summary.json
     change = np.flatnonzero(np.diff(a.sigma.astype(np.int64))) + 1
     midx = np.union1d(idx, change)
-    seg_start = np.array([s.start for s in a.segments])
     modes = [b.name for b in a.config.modes]
-    pays = []
-    for k in midx.tolist():
-        s = int(a.sigma[k])
-        c = int(a.candidate[k])
-        if s >= 0:
-            seg = int(np.searchsorted(seg_start, sig.t[k] + 1e-9 * sig.h, side="right") - 1)
-            body = {"mode": modes[s], "segment": seg}
-        else:
-            body = {"mode": None, "segment": None}
-        if c >= 0:
-            body["status"] = "assigned" if s == c else "held"
-        elif c == Candidate.INVALID and not a.ls.complete[k]:
-            body["status"] = "no_window"  # warm-up, or a window touching a gap
-        else:
-            body["status"] = STATUS[Candidate(c)]
-        pays.append(json.dumps(body).encode())
     props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
              "status": {"type": "string"}}  # fmt: skip
-    add("/slpv/mode", "slpv.Mode", props, stamps_all[midx], pays)
+    add("/slpv/mode", "slpv.Mode", props, stamps_all[midx], _mode_payloads(a, midx, modes))
     if a.offline is not None:
         _add_offline(add, a, idx, stamps_all, modes)
     w.write(path)
