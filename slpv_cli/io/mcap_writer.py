@@ -14,9 +14,12 @@ struct). 60 k samples × 4 topics take about 0.1 s.
 
 from __future__ import annotations
 
+import os
 import struct
+import threading
 import zlib
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -160,7 +163,11 @@ class BatchWriter:
         # chunk k holds the records starting in [k·chunk_size, (k+1)·chunk_size)
         bounds = np.flatnonzero(np.diff(rec_start // chunk_size)) + 1
         cuts = np.concatenate([[0], bounds, [rec_start.size]]).astype(np.int64)
-        compress = _compressor(compression)
+        spans = [
+            (int(rec_start[a]), int(rec_start[b - 1] + rec_len[b - 1]))
+            for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True)
+        ]
+        packed_chunks = _compress_all(compression, [stream[r0:r1] for r0, r1 in spans])
         schemas = b"".join(
             _record(3, struct.pack("<H", sid) + _text(name) + _text(enc) + _blob(data))
             for sid, name, enc, data in self.schemas
@@ -177,13 +184,12 @@ class BatchWriter:
             fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
             fh.write(schemas + channels)
             chunk_indexes: list[bytes] = []
-            for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True):
-                r0 = int(rec_start[a])
-                r1 = int(rec_start[b - 1] + rec_len[b - 1])
-                body = stream[r0:r1].tobytes()
-                packed = compress(body)
+            for a, b, (r0, r1), packed in zip(
+                cuts[:-1].tolist(), cuts[1:].tolist(), spans, packed_chunks, strict=True
+            ):
+                body = stream[r0:r1]
                 t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
-                head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body))
+                head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body.data))
                 chunk = head + _text(compression) + struct.pack("<Q", len(packed))
                 chunk_off = fh.tell()
                 fh.write(struct.pack("<BQ", 6, len(chunk) + len(packed)) + chunk)
@@ -262,18 +268,35 @@ def _blob(b: bytes) -> bytes:
     return struct.pack("<I", len(b)) + b
 
 
-def _compressor(compression: str) -> Callable[[bytes], bytes]:
+def _compress_all(compression: str, bodies: list[U8]) -> list[bytes]:
+    """Every chunk compressed, on up to 4 threads (zstd and lz4 release the GIL); one
+    compressor per thread (a zstd context is not thread-safe)."""
+    local = threading.local()
+
+    def one(body: U8) -> bytes:
+        if not hasattr(local, "compress"):
+            local.compress = _compressor(compression)
+        return cast(bytes, local.compress(body))
+
+    workers = max(1, min(4, os.cpu_count() or 1, len(bodies)))
+    if workers == 1:
+        return [one(b) for b in bodies]
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(one, bodies))
+
+
+def _compressor(compression: str) -> Callable[[U8 | bytes], bytes]:
     if compression == "zstd":
         import zstandard
 
         cctx = zstandard.ZstdCompressor(level=3)
-        return cast("Callable[[bytes], bytes]", cctx.compress)
+        return cast("Callable[[U8 | bytes], bytes]", cctx.compress)
     if compression == "lz4":
         import lz4.frame
 
-        return cast("Callable[[bytes], bytes]", lz4.frame.compress)
+        return cast("Callable[[U8 | bytes], bytes]", lz4.frame.compress)
     if compression == "":
-        return bytes
+        return lambda body: bytes(body)
     raise ValueError(f"compression '{compression}': use 'zstd', 'lz4' or ''")
 
 
