@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -110,17 +111,26 @@ class Result:
     def _write_into(self, folder: Path) -> None:
         by_name = {name: folder / name for name in self.outputs}
         a = self.analysis
-        write_with(
-            by_name["timeseries.parquet"],
-            lambda p: self.timeseries.write_parquet(p, compression="lz4"),
-        )
-        write_text(by_name["segments.csv"], segments_csv(self.summary))
-        if "report.html" in by_name:
-            from slpv_cli.report.html_report import render_report
+        # annotated.mcap is written on a thread of its own beside the others: its string
+        # formatting (polars) and compression release the GIL while the report is built in
+        # Python (the one-hour MCAP's results: measured in the note of issue 9)
+        with ThreadPoolExecutor(1) as pool:
+            annotated = None
+            if "annotated.mcap" in by_name:
+                from slpv_cli.report.annotate import write_annotated
 
-            write_text(by_name["report.html"], render_report(a, self.summary))
-        if "annotated.mcap" in by_name:
-            from slpv_cli.report.annotate import write_annotated
+                annotated = pool.submit(
+                    write_with, by_name["annotated.mcap"], lambda p: write_annotated(p, a)
+                )
+            write_with(
+                by_name["timeseries.parquet"],
+                lambda p: self.timeseries.write_parquet(p, compression="lz4"),
+            )
+            write_text(by_name["segments.csv"], segments_csv(self.summary))
+            if "report.html" in by_name:
+                from slpv_cli.report.html_report import render_report
 
-            write_with(by_name["annotated.mcap"], lambda p: write_annotated(p, a))
+                write_text(by_name["report.html"], render_report(a, self.summary))
+            if annotated is not None:
+                annotated.result()
         write_text(by_name["summary.json"], json.dumps(self.summary, indent=2) + "\n")
