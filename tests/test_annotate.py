@@ -1,7 +1,7 @@
-"""annotated.mcap built in bulk (report/annotate.py) against a slow reference that encodes every
-message by itself with json.dumps, decoded with the mcap library's stock reader: the same
-topics, stamps and objects, on a jittered log with gaps (null σ̂, no_window, null θ̂), with the
-observer's x̂ and the offline estimate."""
+"""annotated.mcap built in bulk and block by block (report/annotate.py) against a slow reference
+that encodes every message by itself with json.dumps, decoded with the mcap library's stock
+reader: the same topics, stamps and objects whatever the block size, on a jittered log with gaps
+(null σ̂, no_window, null θ̂), with the observer's x̂ and the offline estimate."""
 
 from __future__ import annotations
 
@@ -18,17 +18,25 @@ from conftest import make_config, signals_of, sim_columns
 from mcap.reader import make_reader
 
 from slpv_cli.pipeline import Analysis, analyze
-from slpv_cli.report.annotate import STATUS, sample_indices, write_annotated
+from slpv_cli.report.annotate import BLOCK, STATUS, sample_indices, write_annotated
 from slpv_cli.types import Candidate
 
 Messages = dict[str, list[tuple[int, dict[str, Any]]]]
 
 
 def _decoded(path: Path) -> Messages:
+    """The messages by topic (through the summary's chunk indexes, CRCs checked), after checking
+    that the summary's statistics count them."""
     out: Messages = defaultdict(list)
     with path.open("rb") as fh:
-        for _schema, channel, message in make_reader(fh).iter_messages():
+        reader = make_reader(fh, validate_crcs=True)
+        for _schema, channel, message in reader.iter_messages():
             out[channel.topic].append((message.log_time, json.loads(message.data)))
+        summary = reader.get_summary()
+    assert summary is not None and summary.statistics is not None
+    by_id = {c.id: c.topic for c in summary.channels.values()}
+    counts = {by_id[k]: v for k, v in summary.statistics.channel_message_counts.items()}
+    assert counts == {k: len(v) for k, v in out.items()}
     return dict(out)
 
 
@@ -126,11 +134,14 @@ def jittered(paper_doc_base: dict[str, Any]) -> Analysis:
     return analyze(cfg, signals_of(cols, cfg), gains=np.full((2, 3), 2.0))
 
 
-def test_bulk_payloads_equal_the_per_message_reference(jittered: Analysis, tmp_path: Path) -> None:
+@pytest.mark.parametrize("block", [BLOCK, 997])  # one block; 41 blocks (edges anywhere)
+def test_bulk_payloads_equal_the_per_message_reference(
+    jittered: Analysis, tmp_path: Path, block: int
+) -> None:
     a = jittered
     assert a.x_hat is not None and a.offline is not None
     assert Candidate.INVALID in set(np.unique(a.candidate).tolist()) and np.any(a.sigma < 0)
-    count = write_annotated(tmp_path / "a.mcap", a)
+    count = write_annotated(tmp_path / "a.mcap", a, block=block)
     got, want = _decoded(tmp_path / "a.mcap"), _reference(a)
     assert set(got) == set(want)
     assert count == sum(len(v) for v in want.values())

@@ -14,13 +14,14 @@ struct). 60 k samples × 4 topics take about 0.1 s.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 import threading
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
@@ -91,6 +92,7 @@ class BatchWriter:
         self.schemas: list[tuple[int, str, str, bytes]] = []
         self.channels: list[tuple[int, int, str, str]] = []
         self.topics: list[_Topic] = []
+        self._out: _Out | None = None
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = len(self.schemas) + 1
@@ -128,7 +130,52 @@ class BatchWriter:
 
     def write(self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20) -> None:
         """Write the file: records merged by log time, chunks of about `chunk_size` bytes."""
-        # ---- all messages, merged by log time (stable: equal times keep topic order)
+        with self.streaming(path, compression, chunk_size):
+            pass
+
+    @contextlib.contextmanager
+    def streaming(
+        self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20
+    ) -> Iterator[BatchWriter]:
+        """Write the file block by block: the schemas and channels added so far are written
+        first; each `flush()` inside writes the messages added since (later log times than the
+        block before) as chunks and forgets them; the summary follows at the end. Memory is set
+        by a block, not by the file."""
+        try:
+            fh = path.open("wb")
+        except OSError as err:
+            raise OutputError(f"{path}: cannot write ({err.strerror})") from err
+        with fh:
+            self._out = _Out(fh, compression, chunk_size, len(self.channels))
+            try:
+                fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
+                fh.write(self._schemas() + self._channels())
+                yield self
+                self.flush()
+                self._summary()
+            finally:
+                self._out = None
+
+    def _schemas(self) -> bytes:
+        return b"".join(
+            _record(3, struct.pack("<H", sid) + _text(name) + _text(enc) + _blob(data))
+            for sid, name, enc, data in self.schemas
+        )
+
+    def _channels(self) -> bytes:
+        return b"".join(
+            _record(4, struct.pack("<HH", cid, sid) + _text(topic) + _text(enc) + b"\0\0\0\0")
+            for cid, sid, topic, enc in self.channels
+        )
+
+    def flush(self) -> None:
+        """Write the messages added since the last flush (inside `streaming`) as chunks."""
+        out = self._out
+        if out is None:
+            raise ValueError("flush() writes inside streaming()")
+        if not self.topics:
+            return
+        # ---- the block's messages, merged by log time (stable: equal times keep topic order)
         chan_l, seq_l, time_l, plen_l, pstart_l, pays = [], [], [], [], [], []
         base = 0
         for tp in self.topics:
@@ -140,17 +187,25 @@ class BatchWriter:
                 lengths, flat = tp.lengths, tp.payloads
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) + base
             chan_l.append(np.full(n, tp.channel_id, np.int32))
-            seq_l.append(np.arange(n, dtype=np.int64))
+            first = int(out.counts[tp.channel_id])
+            seq_l.append(np.arange(first, first + n, dtype=np.int64))
+            out.counts[tp.channel_id] += n
             time_l.append(tp.log_times)
             plen_l.append(lengths)
             pstart_l.append(starts)
             pays.append(flat)
             base += int(flat.size)
-        if not time_l:
-            raise ValueError("no messages to write")
+        self.topics = []
         logt = np.concatenate(time_l)
+        if logt.size == 0:
+            return
+        if out.t_max is not None and int(logt.min()) < out.t_max:
+            raise ValueError("a block's messages must not be older than the block before")
         order = np.argsort(logt, kind="stable")
         logt = logt[order]
+        out.total += int(logt.size)
+        out.t_min = int(logt[0]) if out.t_min is None else out.t_min
+        out.t_max = int(logt[-1])
         chan = np.concatenate(chan_l)[order]
         seq = np.concatenate(seq_l)[order]
         plen = np.concatenate(plen_l)[order]
@@ -161,98 +216,113 @@ class BatchWriter:
         stream = np.empty(int(rec_len.sum()), np.uint8)
         _pack(stream, rec_start, chan, seq, logt, logt, pay, pstart, plen)
         # chunk k holds the records starting in [k·chunk_size, (k+1)·chunk_size)
-        bounds = np.flatnonzero(np.diff(rec_start // chunk_size)) + 1
+        bounds = np.flatnonzero(np.diff(rec_start // out.chunk_size)) + 1
         cuts = np.concatenate([[0], bounds, [rec_start.size]]).astype(np.int64)
         spans = [
             (int(rec_start[a]), int(rec_start[b - 1] + rec_len[b - 1]))
             for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True)
         ]
+        compression, fh = out.compression, out.fh
         packed_chunks = _compress_all(compression, [stream[r0:r1] for r0, r1 in spans])
-        schemas = b"".join(
-            _record(3, struct.pack("<H", sid) + _text(name) + _text(enc) + _blob(data))
-            for sid, name, enc, data in self.schemas
-        )
-        channels = b"".join(
-            _record(4, struct.pack("<HH", cid, sid) + _text(topic) + _text(enc) + b"\0\0\0\0")
-            for cid, sid, topic, enc in self.channels
-        )
-        try:
-            fh = path.open("wb")
-        except OSError as err:
-            raise OutputError(f"{path}: cannot write ({err.strerror})") from err
-        with fh:
-            fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
-            fh.write(schemas + channels)
-            chunk_indexes: list[bytes] = []
-            for a, b, (r0, r1), packed in zip(
-                cuts[:-1].tolist(), cuts[1:].tolist(), spans, packed_chunks, strict=True
-            ):
-                body = stream[r0:r1]
-                t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
-                head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body.data))
-                chunk = head + _text(compression) + struct.pack("<Q", len(packed))
-                chunk_off = fh.tell()
-                fh.write(struct.pack("<BQ", 6, len(chunk) + len(packed)) + chunk)
-                fh.write(packed)
-                chunk_len = fh.tell() - chunk_off
-                mi_start = fh.tell()
-                index_map = b""
-                c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
-                for cid in np.flatnonzero(np.bincount(c_chan)).tolist():
-                    sel = c_chan == cid
-                    pairs = np.empty((int(sel.sum()), 2), "<u8")
-                    pairs[:, 0] = c_t[sel]
-                    pairs[:, 1] = c_off[sel]
-                    raw = pairs.tobytes()
-                    index_map += struct.pack("<HQ", cid, fh.tell())
-                    fh.write(_record(7, struct.pack("<HI", cid, len(raw)) + raw))
-                chunk_indexes.append(
-                    _record(
-                        8,
-                        struct.pack("<QQQQI", t0, t1, chunk_off, chunk_len, len(index_map))
-                        + index_map
-                        + struct.pack("<Q", fh.tell() - mi_start)
-                        + _text(compression)
-                        + struct.pack("<QQ", len(packed), len(body)),
-                    )
+        for a, b, (r0, r1), packed in zip(
+            cuts[:-1].tolist(), cuts[1:].tolist(), spans, packed_chunks, strict=True
+        ):
+            body = stream[r0:r1]
+            t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
+            head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body.data))
+            chunk = head + _text(compression) + struct.pack("<Q", len(packed))
+            chunk_off = fh.tell()
+            fh.write(struct.pack("<BQ", 6, len(chunk) + len(packed)) + chunk)
+            fh.write(packed)
+            chunk_len = fh.tell() - chunk_off
+            mi_start = fh.tell()
+            index_map = b""
+            c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
+            for cid in np.flatnonzero(np.bincount(c_chan)).tolist():
+                sel = c_chan == cid
+                pairs = np.empty((int(sel.sum()), 2), "<u8")
+                pairs[:, 0] = c_t[sel]
+                pairs[:, 1] = c_off[sel]
+                raw = pairs.tobytes()
+                index_map += struct.pack("<HQ", cid, fh.tell())
+                fh.write(_record(7, struct.pack("<HI", cid, len(raw)) + raw))
+            out.chunk_indexes.append(
+                _record(
+                    8,
+                    struct.pack("<QQQQI", t0, t1, chunk_off, chunk_len, len(index_map))
+                    + index_map
+                    + struct.pack("<Q", fh.tell() - mi_start)
+                    + _text(compression)
+                    + struct.pack("<QQ", len(packed), len(body)),
                 )
-            fh.write(_record(0x0F, struct.pack("<I", 0)))  # data end (no data section CRC)
-            # ---- summary: schemas, channels, statistics, chunk indexes; then their offsets
-            counts = np.bincount(chan, minlength=len(self.channels) + 1)
-            count_map = b"".join(
-                struct.pack("<HQ", cid, int(counts[cid])) for cid, *_ in self.channels
             )
-            stats = _record(
-                0x0B,
-                struct.pack(
-                    "<QHIIIIQQI",
-                    int(logt.size),
-                    len(self.schemas),
-                    len(self.channels),
-                    0,
-                    0,
-                    len(chunk_indexes),
-                    int(logt.min()),
-                    int(logt.max()),
-                    len(count_map),
-                )
-                + count_map,
+
+    def _summary(self) -> None:
+        """Data end, then the summary: schemas, channels, statistics, chunk indexes, and their
+        offsets; the footer."""
+        out = self._out
+        assert out is not None
+        if out.t_min is None or out.t_max is None:
+            raise ValueError("no messages to write")
+        fh = out.fh
+        fh.write(_record(0x0F, struct.pack("<I", 0)))  # data end (no data section CRC)
+        count_map = b"".join(
+            struct.pack("<HQ", cid, int(out.counts[cid])) for cid, *_ in self.channels
+        )
+        stats = _record(
+            0x0B,
+            struct.pack(
+                "<QHIIIIQQI",
+                out.total,
+                len(self.schemas),
+                len(self.channels),
+                0,
+                0,
+                len(out.chunk_indexes),
+                out.t_min,
+                out.t_max,
+                len(count_map),
             )
-            summary_start = fh.tell()
-            groups = [(3, schemas), (4, channels), (0x0B, stats), (8, b"".join(chunk_indexes))]
-            summary = b""
-            offsets = b""
-            for opcode, data in groups:
-                offsets += _record(
-                    0x0E, struct.pack("<BQQ", opcode, summary_start + len(summary), len(data))
-                )
-                summary += data
-            summary_offset_start = summary_start + len(summary)
-            summary += offsets
-            footer_fields = struct.pack("<QQ", summary_start, summary_offset_start)
-            crc = zlib.crc32(summary + struct.pack("<BQ", 2, 20) + footer_fields)
-            fh.write(summary)
-            fh.write(_record(2, footer_fields + struct.pack("<I", crc)) + MAGIC)
+            + count_map,
+        )
+        summary_start = fh.tell()
+        groups = [
+            (3, self._schemas()),
+            (4, self._channels()),
+            (0x0B, stats),
+            (8, b"".join(out.chunk_indexes)),
+        ]
+        summary = b""
+        offsets = b""
+        for opcode, data in groups:
+            offsets += _record(
+                0x0E, struct.pack("<BQQ", opcode, summary_start + len(summary), len(data))
+            )
+            summary += data
+        summary_offset_start = summary_start + len(summary)
+        summary += offsets
+        footer_fields = struct.pack("<QQ", summary_start, summary_offset_start)
+        crc = zlib.crc32(summary + struct.pack("<BQ", 2, 20) + footer_fields)
+        fh.write(summary)
+        fh.write(_record(2, footer_fields + struct.pack("<I", crc)) + MAGIC)
+
+
+@dataclass
+class _Out:
+    """What a file being written keeps between blocks."""
+
+    fh: Any
+    compression: str
+    chunk_size: int
+    n_channels: int
+    chunk_indexes: list[bytes] = field(default_factory=list)
+    total: int = 0
+    t_min: int | None = None
+    t_max: int | None = None
+    counts: I64 = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.counts = np.zeros(self.n_channels + 1, dtype=np.int64)
 
 
 def _record(opcode: int, body: bytes) -> bytes:

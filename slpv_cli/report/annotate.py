@@ -18,6 +18,8 @@ written at every change of σ̂, so switches are exact.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -130,29 +132,23 @@ def _mode_payloads(a: Analysis, midx: npt.NDArray[np.intp], modes: list[str]) ->
     return _packed(df, fields)
 
 
-def _add_offline(
-    add: Any, a: Analysis, idx: npt.NDArray[np.intp], stamps_all: Any, modes: list[str]
-) -> None:
-    """/slpv/mode_offline: σ_offline at the sampled rows and at every change, with its offline
-    segment index (summary.json offline.segments) and whether the sample lies inside a located
-    switch's uncertainty interval."""
+def _offline_payloads(
+    a: Analysis, rows: npt.NDArray[np.intp], modes: list[str], near: npt.NDArray[np.bool_]
+) -> Packed:
+    """/slpv/mode_offline at `rows`: σ_offline, its offline segment index (summary.json
+    offline.segments) and whether the sample lies inside a located switch's uncertainty
+    interval (`near`)."""
     off = a.offline
     assert off is not None
-    sigma = off.sigma.astype(np.int64)
-    change = np.flatnonzero(np.diff(sigma)) + 1
-    midx = np.union1d(idx, change)
     starts = np.array([s.start for s in off.segments], dtype=np.int64)
-    seg = np.searchsorted(starts, midx, side="right") - 1
-    near = np.zeros(sigma.size, dtype=bool)
-    for sw in off.switches:  # loop over switches, not samples
-        near[sw.lo : sw.hi + 1] = True
-    m = sigma[midx]
+    seg = np.searchsorted(starts, rows, side="right") - 1
+    m = off.sigma.astype(np.int64)[rows]
     df = pl.DataFrame(
         {
             "mode": _choice(_names(modes), np.where(m >= 0, m, len(modes))),
             "seg": seg,
             "ok": (m >= 0) & (seg >= 0),
-            "near": _choice(["false", "true"], near[midx].astype(np.int64)),
+            "near": _choice(["false", "true"], near[rows].astype(np.int64)),
         }
     )
     fields = {
@@ -160,53 +156,98 @@ def _add_offline(
         "segment": _integer("seg", "ok"),
         "in_switch_interval": pl.col("near"),
     }
-    props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
-             "in_switch_interval": {"type": "boolean"}}  # fmt: skip
-    add("/slpv/mode_offline", "slpv.ModeOffline", props, stamps_all[midx], _packed(df, fields))
+    return _packed(df, fields)
 
 
-def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0) -> int:
-    """Write the annotated MCAP; returns the number of messages."""
+def _with_changes(idx: npt.NDArray[np.intp], sigma: npt.NDArray[Any]) -> npt.NDArray[np.intp]:
+    """The sampled rows and every row where σ changes."""
+    change = np.flatnonzero(np.diff(sigma.astype(np.int64))) + 1
+    return np.union1d(idx, change)
+
+
+@dataclass(frozen=True)
+class _Channel:
+    topic: str
+    title: str  # the JSON Schema's title
+    props: dict[str, Any]  # its properties
+    rows: npt.NDArray[np.intp]  # the grid rows it is written at
+    payloads: Callable[[npt.NDArray[np.intp]], Packed]  # its messages at some of them
+
+
+BLOCK = 1 << 18  # grid samples per block written (≈ 4.4 min at 1 kHz; ≈ 2.6 k rows per topic)
+
+
+def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0, block: int = BLOCK) -> int:
+    """Write the annotated MCAP block by block (`block` grid samples at a time, so its memory
+    is set by the block, not by the log); returns the number of messages."""
     sig = a.signals
-    n = sig.t.size
-    idx = sample_indices(n, sig.h, max_rate)
+    idx = sample_indices(sig.t.size, sig.h, max_rate)
     origin = sig.epoch_start_ns if sig.epoch_start_ns is not None else 0
-    stamps_all = origin + np.round(sig.t * 1e9).astype(np.int64)
-    stamps = stamps_all[idx]
-    w = BatchWriter(profile="")
+    modes = [b.name for b in a.config.modes]
+    names = a.config.names
     num = {"type": ["number", "null"]}
-    total = 0
-
-    def add(topic: str, title: str, props: dict[str, Any], times: Any, pays: Packed) -> None:
-        nonlocal total
-        cid = w.add_channel(topic, "json", w.add_schema(title, "jsonschema", _schema(title, props)))
-        w.add_packed(cid, times, *pays)
-        total += int(pays[1].size)
-
-    add("/slpv/u", "slpv.Input", {"value": num}, stamps, _numbers(["value"], [sig.u[idx]]))
-    y_names, y_cols = ["value"], [sig.y[idx]]
+    label = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]}}
+    y_names, y_cols = ["value"], [sig.y]
     if a.x_hat is not None:
         y_names.append("y_hat")
-        y_cols.append(a.x_hat[idx, 0])
-    add("/slpv/y", "slpv.Output", dict.fromkeys(y_names, num), stamps, _numbers(y_names, y_cols))
+        y_cols.append(a.x_hat[:, 0])
+    theta_cols = [a.ls.theta[:, i] for i in range(len(names))] + [a.ls.eta1]
 
-    names = a.config.names
-    cols = [a.ls.theta[idx, i] for i in range(len(names))] + [a.ls.eta1[idx]]
-    add("/slpv/theta", "slpv.Theta", dict.fromkeys([*names, "eta1"], num), stamps,
-        _numbers([*names, "eta1"], cols))  # fmt: skip
+    def numbers(keys: list[str], cols: list[F64]) -> Callable[[npt.NDArray[np.intp]], Packed]:
+        return lambda rows: _numbers(keys, [c[rows] for c in cols])
+
+    topics = [
+        _Channel("/slpv/u", "slpv.Input", {"value": num}, idx, numbers(["value"], [sig.u])),
+        _Channel("/slpv/y", "slpv.Output", dict.fromkeys(y_names, num), idx,
+                 numbers(y_names, y_cols)),
+        _Channel("/slpv/theta", "slpv.Theta", dict.fromkeys([*names, "eta1"], num), idx,
+                 numbers([*names, "eta1"], theta_cols)),
+    ]  # fmt: skip
     if a.x_hat is not None:
-        xn = [f"x{i}" for i in range(a.x_hat.shape[1])]
-        add("/slpv/x_hat", "slpv.State", dict.fromkeys(xn, num), stamps,
-            _numbers(xn, [a.x_hat[idx, i] for i in range(len(xn))]))  # fmt: skip
-
+        xh = a.x_hat
+        xn = [f"x{i}" for i in range(xh.shape[1])]
+        cols = [xh[:, i] for i in range(len(xn))]
+        topics.append(
+            _Channel("/slpv/x_hat", "slpv.State", dict.fromkeys(xn, num), idx, numbers(xn, cols))
+        )
     # σ̂ at the sampled rows and at every change, with its segment index in summary.json
-    change = np.flatnonzero(np.diff(a.sigma.astype(np.int64))) + 1
-    midx = np.union1d(idx, change)
-    modes = [b.name for b in a.config.modes]
-    props = {"mode": {"type": ["string", "null"]}, "segment": {"type": ["integer", "null"]},
-             "status": {"type": "string"}}  # fmt: skip
-    add("/slpv/mode", "slpv.Mode", props, stamps_all[midx], _mode_payloads(a, midx, modes))
+    topics.append(
+        _Channel(
+            "/slpv/mode",
+            "slpv.Mode",
+            label | {"status": {"type": "string"}},
+            _with_changes(idx, a.sigma),
+            lambda rows: _mode_payloads(a, rows, modes),
+        )
+    )
     if a.offline is not None:
-        _add_offline(add, a, idx, stamps_all, modes)
-    w.write(path)
+        near = np.zeros(sig.t.size, dtype=bool)
+        for sw in a.offline.switches:  # loop over switches, not samples
+            near[sw.lo : sw.hi + 1] = True
+        topics.append(
+            _Channel(
+                "/slpv/mode_offline",
+                "slpv.ModeOffline",
+                label | {"in_switch_interval": {"type": "boolean"}},
+                _with_changes(idx, a.offline.sigma),
+                lambda rows: _offline_payloads(a, rows, modes, near),
+            )
+        )
+    w = BatchWriter(profile="")
+    cids = [
+        w.add_channel(
+            c.topic, "json", w.add_schema(c.title, "jsonschema", _schema(c.title, c.props))
+        )
+        for c in topics
+    ]
+    total = 0
+    with w.streaming(path) as out:
+        for k0 in range(0, sig.t.size, block):  # blocks of the log, not samples
+            for cid, c in zip(cids, topics, strict=True):  # a few topics
+                rows = c.rows[np.searchsorted(c.rows, k0) : np.searchsorted(c.rows, k0 + block)]
+                if rows.size:
+                    stamps = origin + np.round(sig.t[rows] * 1e9).astype(np.int64)
+                    out.add_packed(cid, stamps, *c.payloads(rows))
+                    total += int(rows.size)
+            out.flush()
     return total
