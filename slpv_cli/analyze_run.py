@@ -19,7 +19,7 @@ import numpy.typing as npt
 from threadpoolctl import threadpool_limits
 
 from slpv_cli.config import Config
-from slpv_cli.errors import LogError
+from slpv_cli.errors import ConfigError, LogError
 from slpv_cli.io.grid import to_grid
 from slpv_cli.io.read_log import detect_format, read_log
 from slpv_cli.io.result_folder import check_result_folder
@@ -55,7 +55,13 @@ def analyze_loaded(
     whole-log estimate."""
     stage = stage or silent
     name = label if label is not None else str(log)
-    names = output_names(detect_format(log), report, annotate)
+    fmt = detect_format(log)
+    if cfg.signals.time_unit is not None and fmt != "csv":
+        raise ConfigError(
+            f"{cfg.path}: signals.time_unit = '{cfg.signals.time_unit}' applies to CSV and text "
+            f"logs; {log} is a message log, whose stamps carry their unit: remove it"
+        )
+    names = output_names(fmt, report, annotate)
     with stage(f"reading {log.name}"):
         # the true states are only read when the observer runs (they cost memory on long logs)
         raw = read_log(log, cfg.signals, with_states=gains is not None)

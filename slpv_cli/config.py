@@ -33,6 +33,7 @@ class SignalsConfig:
     truth: str | None
     truth_states: tuple[str, ...]
     u_interpolation: str | None = None  # "hold" | "linear"; None: by log format
+    time_unit: str | None = None  # CSV: "s" | "ms" | "us" | "ns"; None: from the name/values
 
 
 @dataclass(frozen=True)
@@ -251,7 +252,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
     sig = doc["signals"]
     if "time" not in sig and "sample_time" not in sig:
         raise ConfigError(
-            f"{source}: signals: give 'time' (a column in seconds) or 'sample_time' "
+            f"{source}: signals: give 'time' (the time column) or 'sample_time' "
             "(rows are then sample_time apart)"
         )
     signals = SignalsConfig(
@@ -263,7 +264,13 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         truth=sig.get("truth"),
         truth_states=tuple(sig.get("truth_states", ())),
         u_interpolation=sig.get("u_interpolation"),
+        time_unit=sig.get("time_unit"),
     )
+    if signals.time_unit is not None and signals.time is None:
+        raise ConfigError(
+            f"{source}: signals.time_unit = '{signals.time_unit}' needs signals.time (the "
+            "column it is the unit of)"
+        )
     if signals.truth_states and len(signals.truth_states) != n:
         raise ConfigError(
             f"{source}: signals.truth_states: {len(signals.truth_states)} columns given, "

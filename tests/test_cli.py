@@ -346,3 +346,14 @@ def test_simulate_bad_schedule(sim_config: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     assert_user_error(invoke("simulate", bad, "--out", tmp_path / "x.csv"), "nine")
+
+
+def test_time_unit_on_a_message_log_is_refused_before_reading(tmp_path: Path) -> None:
+    root = Path(__file__).resolve().parent.parent / "sample_logs"
+    text = (root / "paper_example_mcap.toml").read_text(encoding="utf-8")
+    assert text.count("[signals]\n") == 1
+    cfg = tmp_path / "unit.toml"
+    cfg.write_text(text.replace("[signals]\n", '[signals]\ntime_unit = "ms"\n'), encoding="utf-8")
+    res = invoke("analyze", root / "paper_example.mcap", "--config", cfg, "--out", tmp_path / "o")
+    assert_user_error(res, str(cfg), "signals.time_unit = 'ms'", "message log")
+    assert not (tmp_path / "o").exists()

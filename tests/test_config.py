@@ -318,3 +318,13 @@ def test_simulation_table_parsed_into_the_config(
     assert cfg.simulation is not None
     with pytest.raises(ConfigError, match="fit in memory"):
         cfg.simulation.check_memory()
+
+
+def test_time_unit_is_one_of_four_and_needs_a_time_column(tmp_path: Path) -> None:
+    ok = load_config(write(tmp_path, edit('time = "t"\n', 'time = "t"\ntime_unit = "ms"\n')))
+    assert ok.signals.time_unit == "ms"
+    assert load_config(write(tmp_path, BASE)).signals.time_unit is None
+    msg = config_error(tmp_path, edit('time = "t"\n', 'time = "t"\ntime_unit = "min"\n'))
+    assert "time_unit" in msg
+    msg = config_error(tmp_path, edit('time = "t"\n', 'sample_time = 0.001\ntime_unit = "ms"\n'))
+    assert "signals.time_unit = 'ms' needs signals.time" in msg

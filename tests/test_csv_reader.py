@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -486,8 +487,23 @@ def test_integer_counts_since_boot(tmp_path: Path) -> None:
     info = inspect_csv(p)
     assert info.details["time_unit"] == "us"
     note = info.topics[0].note
-    assert note is not None and "guess" in note and "in seconds" in note  # no unit key exists
+    assert note is not None and "guess" in note and "signals.time_unit" in note
     assert info.topics[0].rate_hz == pytest.approx(250.0)
+
+
+def test_declared_time_unit_replaces_the_guess(tmp_path: Path) -> None:
+    """signals.time_unit: the same counts read as ns where µs were guessed, and a plain `t`
+    column of ms (read as seconds by default) read as ms; date strings refuse it."""
+    stamps = 123_456_789 + np.arange(6) * 4000
+    p = write(tmp_path, "px4.csv", "timestamp,u,y\n" + "".join(f"{s},1,2\n" for s in stamps))
+    raw = read_csv(p, replace(sig("u", "y", "timestamp"), time_unit="ns"))
+    np.testing.assert_allclose(raw.t, stamps * 1e-9)
+    assert not any("guess" in n for n in raw.notes)
+    q = write(tmp_path, "ms.csv", "t,u,y\n0,1,2\n10,3,4\n20,5,6\n")
+    assert read_csv(q, replace(sig("u", "y", "t"), time_unit="ms")).t.tolist() == [0.0, 0.01, 0.02]
+    d = write(tmp_path, "d.csv", "t,u,y\n2024-03-01T12:00:00Z,1,2\n2024-03-01T12:00:01Z,3,4\n")
+    with pytest.raises(LogError, match=r"d\.csv: signals\.time_unit = 'ms'.*date/time strings"):
+        read_csv(d, replace(sig("u", "y", "t"), time_unit="ms"))
 
 
 def test_iso_date_strings(tmp_path: Path) -> None:

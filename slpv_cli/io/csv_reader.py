@@ -258,9 +258,16 @@ def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> F64:
     return num.to_numpy()
 
 
-def _time(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> TimeColumn:
+def _time(
+    df: pl.DataFrame, name: str, path: Path, dialect: Dialect, unit: str | None
+) -> TimeColumn:
     col = df.get_column(name)
-    tc = to_time(col, dialect.decimal_comma)
+    tc = to_time(col, dialect.decimal_comma, unit)
+    if unit is not None and tc is not None and tc.unit == "datetime":
+        raise LogError(
+            f"{path}: signals.time_unit = '{unit}', but time column '{name}' holds date/time "
+            "strings (their unit is read from them): remove signals.time_unit"
+        )
     if tc is None:
         first = col.drop_nulls().head(3).to_list()
         raise LogError(
@@ -276,7 +283,8 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     """Read the time, u, y (and optional truth) columns of a CSV / text log; the true-state
     columns only `with_states` (they cost memory on long logs and only the observer uses them).
 
-    The unit of a numeric time column is guessed (see :mod:`slpv_cli.io.text_format`).
+    The unit of a numeric time column is `signals.time_unit`, else guessed (see
+    :mod:`slpv_cli.io.text_format`).
     Date/time strings become seconds since the epoch."""
     _check_file(path)
     dialect = sniff(path)
@@ -311,7 +319,7 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     u = _numeric(df, signals.u, path, dialect)
     y = _numeric(df, signals.y, path, dialect)
     if signals.time:
-        tc = _time(df, signals.time, path, dialect)
+        tc = _time(df, signals.time, path, dialect, signals.time_unit)
         t = tc.seconds
         notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
         if tc.format:

@@ -398,8 +398,8 @@ def guess_time_unit(values: F64, integral: bool) -> tuple[str, str | None]:
                 rate = 1.0 / (step * TIME_UNITS[unit])
                 note = (
                     f"integer time stamps stepping by {step:g}: taken as {unit} "
-                    f"({rate:.4g} Hz); a guess from the step: if it is wrong, give the "
-                    "column in seconds"
+                    f"({rate:.4g} Hz); a guess from the step: if it is wrong, set "
+                    "signals.time_unit"
                 )
                 return unit, note
     return "s", None
@@ -493,8 +493,11 @@ def numeric_strings(col: pl.Series, decimal_comma: bool) -> tuple[pl.Series, pl.
     return f, s.is_not_null() & f.is_null()
 
 
-def to_time(col: pl.Series, decimal_comma: bool = False) -> TimeColumn | None:
-    """Interpret one column as time stamps; None when it is neither numbers nor date strings."""
+def to_time(
+    col: pl.Series, decimal_comma: bool = False, unit: str | None = None
+) -> TimeColumn | None:
+    """Interpret one column as time stamps; None when it is neither numbers nor date strings.
+    `unit` (signals.time_unit) is the unit of a numeric column, instead of the guess."""
     notes: list[str] = []
     if col.dtype in (pl.Datetime, pl.Date):
         ns = col.cast(pl.Datetime("ns")).dt.timestamp("ns")
@@ -528,7 +531,7 @@ def to_time(col: pl.Series, decimal_comma: bool = False) -> TimeColumn | None:
         head = values[: min(values.size, 1000)]
         head = head[np.isfinite(head)]
         integral = bool(head.size) and bool(np.all(head == np.round(head)))
-    unit = unit_from_name(col.name)
+    unit = unit or unit_from_name(col.name)
     if unit is None:
         unit, note = guess_time_unit(values, integral)
         if note:
