@@ -270,8 +270,10 @@ def _signal_lines(
         Line("y", pick.y, f"output ({reason['y']})"),
     ]
     if pick.time is not None:
-        what = "log/receive time of each message" if pick.time == "log" else "time column, s"
+        what = "log/receive time of each message" if pick.time == "log" else "time column"
         lines.append(Line("time", pick.time, what))
+    if pick.time_unit is not None:  # written out, so a wrong guess is seen and set right here
+        lines.append(Line("time_unit", pick.time_unit, "its unit, from its name or values"))
     lines.append(Line("sample_time", _r(h, 6), h_why))
     if gap is not None:
         lines.append(Line("max_gap", gap, f"s: {gap_why}"))
@@ -299,6 +301,8 @@ def _doc(
     sig: dict[str, object] = {"u": pick.u, "y": pick.y, "sample_time": _r(h, 6)}
     if pick.time is not None:
         sig["time"] = pick.time
+    if pick.time_unit is not None:
+        sig["time_unit"] = pick.time_unit
     if gap is not None:
         sig["max_gap"] = gap
     if hold:

@@ -9,8 +9,10 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import polars as pl
 import pytest
-from conftest import dump_toml
+from conftest import dump_toml, paper_sim_table, sim_columns
 from typer.testing import CliRunner, Result
 
 from slpv_cli.cli import app
@@ -258,3 +260,20 @@ def test_pick_prefers_names() -> None:
     assert (p.u, p.y, p.time) == ("u", "y", "t")
     # the simulator's truth columns are never candidates
     assert not {"sigma", "rho", "x0", "x1", "x2"} & set(p.u_candidates + p.y_candidates)
+
+
+def test_init_writes_a_guessed_time_unit_and_analyze_reads_it(
+    tmp_path: Path, paper_doc_base: dict[str, Any]
+) -> None:
+    """A CSV stamped in µs since boot (no unit in the name): init writes time_unit = "us", so
+    the guess is in the config to be checked, and the analysis reads the log by it."""
+    doc = {"model": paper_doc_base["model"], "simulation": paper_sim_table(paper_doc_base)}
+    cols = sim_columns(doc)
+    stamps = 5_000_000 + np.round(cols["t"] * 1e6).astype(np.int64)
+    log = tmp_path / "px4.csv"
+    pl.DataFrame({"timestamp": stamps, "u": cols["u"], "y": cols["y"]}).write_csv(log)
+    cfg = init(log, tmp_path / "c.toml")
+    assert cfg["signals"]["time"] == "timestamp" and cfg["signals"]["time_unit"] == "us"
+    summary = analyze(log, tmp_path / "c.toml", tmp_path / "o")
+    assert summary["log"]["sample_time"] == pytest.approx(1e-3)
+    assert summary["log"]["start"] == pytest.approx(5.0)

@@ -44,6 +44,7 @@ class Pick:
     time: str | None  # CSV: the time column (None: no time column); messages: "log"
     u_candidates: list[str]  # the others, likeliest first
     y_candidates: list[str]
+    time_unit: str | None = None  # CSV: the numeric time column's unit when it is not s
 
 
 def _tokens(path: str) -> list[str]:
@@ -112,6 +113,7 @@ def pick_signals(info: LogInfo, u: str | None = None, y: str | None = None) -> P
     us, ys = rank(info)
     is_csv = info.format == "csv"
     time = info.details.get("time_column") if is_csv else "log"
+    unit = info.details.get("time_unit")
     if u is None:
         if not us:
             raise LogError(f"{info.path}: no numeric signal to use as u (see `slpv inspect`)")
@@ -135,6 +137,7 @@ def pick_signals(info: LogInfo, u: str | None = None, y: str | None = None) -> P
         time=str(time) if time else None,
         u_candidates=[p for p in us if p not in (u, y)],
         y_candidates=[p for p in ys if p not in (u, y)],
+        time_unit=unit if is_csv and time and unit in ("ms", "us", "ns") else None,
     )
 
 
