@@ -170,3 +170,21 @@ def test_non_finite_numbers_are_null_and_floats_round_trip(tmp_path: Path) -> No
     assert back[:3] == [None, None, None]
     assert back[3:] == x[3:].tolist()
     assert math.copysign(1.0, back[3]) == -1.0
+
+
+def test_streaming_writer_refuses_late_channels_and_older_blocks(tmp_path: Path) -> None:
+    from slpv_cli.io.mcap_writer import BatchWriter
+
+    w = BatchWriter(profile="")
+    cid = w.add_channel("/x", "json", w.add_schema("X", "jsonschema", b"{}"))
+    pays = np.frombuffer(b"{}{}", np.uint8)
+    with pytest.raises(ValueError, match="older"), w.streaming(tmp_path / "x.mcap") as out:
+        out.add_packed(cid, np.array([10, 20]), pays, np.array([2, 2]))
+        out.flush()
+        with pytest.raises(ValueError, match="before streaming"):
+            out.add_channel("/late", "json", 1)
+        out.add_packed(cid, np.array([15, 30]), pays, np.array([2, 2]))
+        out.flush()
+    with pytest.raises(ValueError, match="no messages"):
+        BatchWriter().write(tmp_path / "empty.mcap")
+    assert not (tmp_path / "empty.mcap").exists()

@@ -95,11 +95,15 @@ class BatchWriter:
         self._out: _Out | None = None
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        if self._out is not None:
+            raise ValueError("schemas and channels are added before streaming()")
         sid = len(self.schemas) + 1
         self.schemas.append((sid, name, encoding, data))
         return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        if self._out is not None:
+            raise ValueError("schemas and channels are added before streaming()")
         cid = len(self.channels) + 1
         self.channels.append((cid, schema_id, topic, message_encoding))
         return cid
@@ -130,6 +134,8 @@ class BatchWriter:
 
     def write(self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20) -> None:
         """Write the file: records merged by log time, chunks of about `chunk_size` bytes."""
+        if not any(tp.log_times.size for tp in self.topics):
+            raise ValueError("no messages to write")
         with self.streaming(path, compression, chunk_size):
             pass
 
