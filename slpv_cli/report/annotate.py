@@ -53,7 +53,7 @@ def _schema(title: str, props: dict[str, Any]) -> bytes:
 # The payloads are built in bulk: each message's JSON text is one row of a polars string column
 # (numbers formatted by polars, which round-trips every float64 exactly), then packed into one
 # byte buffer for the writer. One Python encode per message took 8.9 s for the 1.8 M messages
-# of a one-hour 1 kHz log (bench/bench_analyze.py).
+# of a one-hour 1 kHz log; this way 2.2–2.7 s, compression included (in-process, warm).
 
 
 def _objects(fields: dict[str, pl.Expr]) -> pl.Expr:
@@ -85,7 +85,7 @@ def _names(labels: list[str] | tuple[str, ...]) -> list[str]:
     return [json.dumps(x) for x in labels] + ["null"]
 
 
-def _packed(df: pl.DataFrame, fields: dict[str, pl.Expr]) -> tuple[U8, I64]:
+def _packed(df: pl.DataFrame, fields: dict[str, pl.Expr]) -> Packed:
     """The rows of `df` as JSON objects: one byte buffer and each message's length."""
     rows = df.select(_objects(fields)).to_series()
     lengths = rows.str.len_bytes().to_numpy().astype(np.int64)
@@ -93,7 +93,7 @@ def _packed(df: pl.DataFrame, fields: dict[str, pl.Expr]) -> tuple[U8, I64]:
     return flat, lengths
 
 
-def _numbers(names: list[str], cols: list[F64]) -> tuple[U8, I64]:
+def _numbers(names: list[str], cols: list[F64]) -> Packed:
     df = pl.DataFrame({f"c{i}": np.asarray(c, np.float64) for i, c in enumerate(cols)})
     return _packed(df, {name: _number(f"c{i}") for i, name in enumerate(names)})
 
@@ -103,7 +103,7 @@ def sample_indices(n: int, h: float, max_rate: float) -> npt.NDArray[np.intp]:
     return np.arange(0, n, stride)
 
 
-def _mode_payloads(a: Analysis, midx: npt.NDArray[np.intp], modes: list[str]) -> tuple[U8, I64]:
+def _mode_payloads(a: Analysis, midx: npt.NDArray[np.intp], modes: list[str]) -> Packed:
     """/slpv/mode at the rows `midx`: σ̂, its segment in summary.json and θ̂'s status."""
     sig = a.signals
     s = a.sigma.astype(np.int64)[midx]
