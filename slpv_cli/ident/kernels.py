@@ -39,14 +39,13 @@ def _lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:  # pragma: no cover -
 
 @njit(cache=True)
 def _svf_regressor(
-    Ad: F64, B0: F64, B1: F64, lam: F64, y: F64, u: F64, n: int, m: int
+    Ad: F64, B0: F64, B1: F64, lam: F64, y: F64, u: F64, n: int, m: int, xy: F64, xu: F64
 ) -> tuple[F64, F64]:  # pragma: no cover - compiled
+    """xy, xu: the filter states at the first sample, advanced in place to the last one's."""
     N = y.shape[0]
     p = Ad.shape[0]
     Y = np.empty(N)
     psi = np.empty((N, n + m + 1))
-    xy = np.zeros(p)
-    xu = np.zeros(p)
     ny = np.empty(p)
     nu = np.empty(p)
     for k in range(N):
@@ -77,10 +76,22 @@ def _svf_regressor(
 
 
 def svf_regressor(
-    Ad: F64, B0: F64, B1: F64, lam: F64, y: F64, u: F64, n: int, m: int
+    Ad: F64,
+    B0: F64,
+    B1: F64,
+    lam: F64,
+    y: F64,
+    u: F64,
+    n: int,
+    m: int,
+    state: tuple[F64, F64] | None = None,
 ) -> tuple[F64, F64]:
-    """(Y, Ψ) of eq. (5) in one pass over y and u: the filter states of eqs. (7)–(8) with zero
-    initial state; Y = yf_n, from eq. (9) when n = p (lam = [1, λ1 … λp])."""
+    """(Y, Ψ) of eq. (5) in one pass over y and u: the filter states of eqs. (7)–(8) from zero
+    (or from `state` = (x_y, x_u) at the first sample, which is advanced in place to the last
+    sample's: a long log filtered block by block, the last sample shared); Y = yf_n, from
+    eq. (9) when n = p (lam = [1, λ1 … λp])."""
+    p = Ad.shape[0]
+    xy, xu = state if state is not None else (np.zeros(p), np.zeros(p))
     result: tuple[F64, F64] = _svf_regressor(
         np.ascontiguousarray(Ad),
         np.ascontiguousarray(B0),
@@ -90,6 +101,8 @@ def svf_regressor(
         np.ascontiguousarray(u, dtype=np.float64),
         int(n),
         int(m),
+        xy,
+        xu,
     )
     return result
 
@@ -197,12 +210,13 @@ def _windowed_ls(
     stride: int,
     theta: F64,
     eta: F64,
+    start: int,
 ) -> None:  # pragma: no cover - compiled
     N, r = psi.shape
     nt = r * (r + 1) // 2
-    nblocks = (N + block - 1) // block
+    nblocks = (N - start + block - 1) // block
     for b in prange(nblocks):
-        s0 = b * block
+        s0 = start + b * block
         s1 = min(N, s0 + block)
         has = False
         for k in range(s0, s1):
@@ -277,10 +291,13 @@ def windowed_ls(
     usable: npt.NDArray[np.bool_],
     block: int,
     stride: int,
+    start: int = 0,
 ) -> tuple[F64, F64]:
     """θ̂ (N, r) and [η1, η2] (N, 2) of every window of `width` samples ending at a usable row
     (NaN elsewhere; θ̂ NaN where Υ is not positive definite). Sums re-anchored every `block`
-    samples; η evaluated exactly (Jacobi) every `stride` usable samples and held in between."""
+    samples from row `start` on (the rows before it are the windows' history only: their rows
+    of the result are NaN); η evaluated exactly (Jacobi) every `stride` usable samples and held
+    in between."""
     N, r = psi.shape
     theta = np.full((N, r), np.nan)
     eta = np.full((N, 2), np.nan)
@@ -293,6 +310,7 @@ def windowed_ls(
         int(stride),
         theta,
         eta,
+        int(start),
     )
     return theta, eta
 

@@ -61,15 +61,20 @@ def solve_windows(
     usable: B8,
     min_excitation: float = 0.0,
     max_condition: float = 1e8,
+    start: int = 0,
+    block: int | None = None,
 ) -> WindowedLS:
     """θ̂, η1, η2 at every sample whose window of `width` samples is `usable` (eq. 6, Asm. 4).
 
     `usable[k]` says the window ending at k is complete and free of gaps (the caller accounts for
     the filter transient). Windows with η1 ≤ min_excitation or η2/η1 > max_condition are not
-    trusted: θ̂ is not solved there (NaN).
+    trusted: θ̂ is not solved there (NaN). The sums are re-anchored every `block` (default
+    max(W, BLOCK)) samples from row `start` on; the rows before it only feed the first windows
+    (causal_blocks.py: a log block by block).
     """
     stride = eta_stride(width)
-    theta, eta = windowed_ls(Y, psi, width, usable, block=max(width, BLOCK), stride=stride)
+    block = max(width, BLOCK) if block is None else block
+    theta, eta = windowed_ls(Y, psi, width, usable, block=block, stride=stride, start=start)
     eta1, eta2 = eta[:, 0], eta[:, 1]
     with np.errstate(invalid="ignore"):
         trusted = (eta1 > min_excitation) & (eta1 > 0) & (eta2 <= max_condition * eta1)

@@ -64,31 +64,48 @@ def box_candidates(
 
 @njit(cache=True)
 def _algorithm1(
-    cand: npt.NDArray[np.int16], confirm: int
+    cand: npt.NDArray[np.int16], confirm: int, state: npt.NDArray[np.int64]
 ) -> npt.NDArray[np.int16]:  # pragma: no cover
+    """state = [σ̂, the current candidate's run, the previous candidate] before the first sample
+    (the run 0 at the log's start), updated in place to after the last."""
     N = cand.shape[0]
     sigma = np.empty(N, dtype=np.int16)
-    current = UNDECIDED
-    run = 0
+    current = state[0]
+    run = state[1]
+    prev = state[2]
     for k in range(N):
         c = cand[k]
-        if k > 0 and c == cand[k - 1]:
+        if run > 0 and c == prev:
             run += 1
         else:
             run = 1
+        prev = c
         if c == INVALID:
             current = UNDECIDED  # θ̂ invalid: the decision is not carried across
         elif c >= 0 and run >= confirm:
             current = c
         sigma[k] = current
+    state[0] = current
+    state[1] = run
+    state[2] = prev
     return sigma
 
 
-def algorithm1(cand: npt.NDArray[np.int16], confirm: int) -> npt.NDArray[np.int16]:
+def algorithm1(
+    cand: npt.NDArray[np.int16], confirm: int, state: npt.NDArray[np.int64] | None = None
+) -> npt.NDArray[np.int16]:
     """σ̂ per sample (UNDECIDED, -1, where undefined) from the per-sample unique-box candidates
     (Algorithm 1): a candidate mode becomes σ̂ once it held `confirm` samples in a row; an
-    INVALID candidate drops the decision."""
+    INVALID candidate drops the decision. `state` (`algorithm1_start()`, updated in place)
+    carries the decision from one block of a log to the next."""
     result: npt.NDArray[np.int16] = _algorithm1(
-        np.ascontiguousarray(cand, dtype=np.int16), int(confirm)
+        np.ascontiguousarray(cand, dtype=np.int16),
+        int(confirm),
+        algorithm1_start() if state is None else state,
     )
     return result
+
+
+def algorithm1_start() -> npt.NDArray[np.int64]:
+    """Algorithm 1's state at the log's start: undecided, no run."""
+    return np.array([UNDECIDED, 0, 0], dtype=np.int64)
