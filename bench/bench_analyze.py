@@ -94,9 +94,9 @@ def stages(log: Path, cfg_path: Path) -> None:
 def _stages(log: Path, cfg_path: Path) -> None:
     from slpv_cli.config import load_config
     from slpv_cli.io.csv_reader import read_csv
-    from slpv_cli.io.grid import to_grid
     from slpv_cli.pipeline import analyze
     from slpv_cli.report.summary import build_summary, timeseries
+    from slpv_cli.signal.grid import to_grid
 
     cfg = load_config(cfg_path)
     t = [time.perf_counter()]
@@ -141,8 +141,8 @@ def slow_baseline(log: Path, cfg_path: Path, seconds: float = 20.0) -> None:
     from slpv_cli.config import load_config
     from slpv_cli.ident.svf import discretize, filtered_regressor
     from slpv_cli.io.csv_reader import read_csv
-    from slpv_cli.io.grid import to_grid
     from slpv_cli.pipeline import filter_info
+    from slpv_cli.signal.grid import to_grid
 
     cfg = load_config(cfg_path)
     sig = to_grid(read_csv(log, cfg.signals), None, None)

@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from slpv_cli.config import parse_config
-from slpv_cli.io.grid import to_grid
 from slpv_cli.pipeline import analyze, filter_info
+from slpv_cli.signal.grid import to_grid
 from slpv_cli.sim.simulate import simulate, spec_from_config
 from slpv_cli.types import RawLog, Signals
 

@@ -20,13 +20,13 @@ from threadpoolctl import threadpool_limits
 
 from slpv_cli.config import Config
 from slpv_cli.errors import LogError
-from slpv_cli.io.grid import to_grid
 from slpv_cli.io.read_log import detect_format, read_log
 from slpv_cli.io.result_folder import check_result_folder
 from slpv_cli.pipeline import analyze
 from slpv_cli.report.progress import Stage, silent
 from slpv_cli.report.summary import build_summary
 from slpv_cli.result import Result, output_names
+from slpv_cli.signal.grid import to_grid
 
 
 @dataclass(frozen=True)

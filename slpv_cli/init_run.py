@@ -29,8 +29,8 @@ from slpv_cli.errors import ConfigError, DataError, LogError, SlpvError
 from slpv_cli.filter_design import filter_lambdas, transient
 from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.io.atomic import check_writable, write_text
-from slpv_cli.io.grid import max_gap_text, to_grid
 from slpv_cli.io.read_log import inspect_log, read_log
+from slpv_cli.signal.grid import max_gap_text, to_grid
 from slpv_cli.types import RawLog, param_names
 
 NO_TIME_STEP = 1.0  # a CSV without a time column: rows are taken 1 s apart until told otherwise

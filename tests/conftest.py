@@ -17,8 +17,8 @@ import pytest
 from fuzz_logs_setup import fuzz_logs  # noqa: F401 - the fuzzing suite's logs (a fixture)
 
 from slpv_cli.config import Config, parse_config
-from slpv_cli.io.grid import to_grid
 from slpv_cli.pipeline import Analysis, analyze
+from slpv_cli.signal.grid import to_grid
 from slpv_cli.sim.simulate import simulate, spec_from_config
 from slpv_cli.types import RawLog, Signals
 

@@ -13,7 +13,7 @@ import pytest
 from test_cli import assert_user_error, invoke
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.grid import BRIDGE_BUDGET, to_grid
+from slpv_cli.signal.grid import BRIDGE_BUDGET, to_grid
 from slpv_cli.types import RawLog
 
 JUMP_ROW = 8000  # 8 s into the 20 s log (mode 1 until 10 s, then mode 2)

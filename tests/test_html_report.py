@@ -31,12 +31,12 @@ from conftest import PaperRuns, make_config, sim_columns
 from slpv_cli.analysis import LogNote
 from slpv_cli.config import Config
 from slpv_cli.ident.windowed_ls import WindowedLS
-from slpv_cli.io.grid import to_grid
 from slpv_cli.modes.algorithm1 import accuracy, segments, spans
 from slpv_cli.pipeline import Analysis, analyze
 from slpv_cli.report.html_report import best_pair, render_report
 from slpv_cli.report.plots import PALETTE, categorical_runs, minmax_decimate, thin_points
 from slpv_cli.report.summary import build_summary
+from slpv_cli.signal.grid import to_grid
 from slpv_cli.types import Candidate, Gap, RawLog
 
 F64 = npt.NDArray[np.float64]

@@ -21,10 +21,10 @@ from conftest import (
 from slpv_cli.filter_design import butterworth_lambdas, transient_time
 from slpv_cli.ident.bound import TheoremTerms, theorem1
 from slpv_cli.ident.svf import impulse_norms
-from slpv_cli.io.grid import to_grid
 from slpv_cli.pipeline import Analysis
 from slpv_cli.report.summary import bound_dict, build_summary, timeseries
 from slpv_cli.report.warning_text import warning_texts
+from slpv_cli.signal.grid import to_grid
 from slpv_cli.types import UNDECIDED, Candidate, RawLog
 
 H = 0.001

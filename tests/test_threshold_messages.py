@@ -16,10 +16,10 @@ from typer.testing import CliRunner
 from slpv_cli.cli import app
 from slpv_cli.config import parse_config
 from slpv_cli.errors import ConfigError, DataError, InfeasibleError
-from slpv_cli.io.grid import to_grid
 from slpv_cli.lmi import design_decay
 from slpv_cli.pipeline import analyze
 from slpv_cli.report.warning_text import warning_texts
+from slpv_cli.signal.grid import to_grid
 from slpv_cli.types import RawLog
 
 REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "real_logs"

@@ -16,7 +16,7 @@ from slpv_cli.analysis import (
     UnknownTruthLabels,
     UntrustedWindows,
 )
-from slpv_cli.io.grid import max_gap_text
+from slpv_cli.signal.grid import max_gap_text
 
 
 def warning_texts(a: Analysis) -> list[str]:
@@ -27,7 +27,7 @@ def warning_texts(a: Analysis) -> list[str]:
 
 def warning_text(w: AnalysisWarning, gap_limit: str = "signals.max_gap") -> str:
     """One warning as a sentence (`gap_limit`: the gap limit the grid was made with, as
-    `io.grid.max_gap_text` says it)."""
+    `signal.grid.max_gap_text` says it)."""
     cfg_hint = "bound.delta (bound.method = fixed) or bound.fraction (bound.method = separable)"
     match w:
         case LogNote(text=text):
