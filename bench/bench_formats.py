@@ -80,9 +80,9 @@ def main() -> None:
         timed(cmd)
         wall, _ = timed(cmd)
         t0 = time.perf_counter()
-        from slpv_cli.io.mcap_reader import inspect_mcap
+        from slpv_cli.io.message_log import inspect_messages
 
-        inspect_mcap(logs["mcap"])
+        inspect_messages(logs["mcap"])
         took = time.perf_counter() - t0
         print(f"inspect MCAP: {wall:.2f} s as a command, {took:.3f} s in-process")
 

@@ -62,14 +62,9 @@ def slpv_read(key: str, path: Path) -> dict[str, np.ndarray]:
     from slpv_cli.io.messages import SignalRequest, parse_signal_path
 
     reqs = [SignalRequest(t[1:], parse_signal_path(f"{t}.data")) for t in TOPICS]
-    if key == "mcap":
-        from slpv_cli.io.mcap_reader import read_mcap
+    from slpv_cli.io.message_log import read_messages
 
-        got = read_mcap([path], reqs)
-    else:
-        from slpv_cli.io.rosbag_reader import read_bag
-
-        got = read_bag(path, reqs)
+    got = read_messages(path, reqs)
     return {k: s.values for k, s in got.items()}
 
 

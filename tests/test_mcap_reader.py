@@ -19,8 +19,8 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.mcap_reader import inspect_mcap, read_mcap
 from slpv_cli.io.mcap_writer import BatchWriter, float64_payloads, ros2_msgdef, write_mcap
+from slpv_cli.io.message_log import inspect_messages, read_messages
 from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
 from slpv_cli.io.ros.columns import TopicRead
 
@@ -241,7 +241,7 @@ def assert_same(a: dict[str, Series], b: dict[str, Series]) -> None:
 
 @pytest.mark.parametrize("comp", ["none", "zstd", "lz4"])
 def test_ros2_values_and_stamps(files: dict[str, Path], comp: str) -> None:
-    out = read_mcap([files[comp]], ROS2_REQUESTS)
+    out = read_messages([files[comp]], ROS2_REQUESTS)
     check_expected(out)
     assert out["f64"].topic == "/f64" and out["js2"].path == "/js.position[2]"
 
@@ -249,7 +249,8 @@ def test_ros2_values_and_stamps(files: dict[str, Path], comp: str) -> None:
 @pytest.mark.parametrize("comp", ["none", "zstd", "lz4"])
 def test_fast_path_equals_library_path(files: dict[str, Path], comp: str) -> None:
     assert_same(
-        read_mcap([files[comp]], ROS2_REQUESTS), read_mcap([files[comp]], ROS2_REQUESTS, fast=False)
+        read_messages([files[comp]], ROS2_REQUESTS),
+        read_messages([files[comp]], ROS2_REQUESTS, fast=False),
     )
 
 
@@ -266,7 +267,7 @@ def test_layouts_are_read_by_offset_class_by_class(
         original(self, block, idx, *args)
 
     monkeypatch.setattr(TopicRead, "_library", spy)
-    out = read_mcap([files["zstd"]], ROS2_REQUESTS)
+    out = read_messages([files["zstd"]], ROS2_REQUESTS)
     check_expected(out)
     assert not slow, slow
 
@@ -278,14 +279,14 @@ def test_unindexed_unchunked_big_endian(files: dict[str, Path], kind: str) -> No
         req("vx", "/vec.vector.x", "header"),
         req("vz", "/vec.vector.z"),
     ]
-    out = read_mcap([files[kind]], reqs)
+    out = read_messages([files[kind]], reqs)
     np.testing.assert_array_equal(out["f64"].values, F64_DATA)
     np.testing.assert_array_equal(out["f64"].stamps_ns, LOG_NS)
     np.testing.assert_array_equal(out["vx"].stamps_ns, HDR_NS)
     np.testing.assert_array_equal(out["vx"].values, VEC[:, 0])
     np.testing.assert_array_equal(out["vz"].values, VEC[:, 2])
-    assert_same(out, read_mcap([files[kind]], reqs, fast=False))
-    info = inspect_mcap(files[kind])
+    assert_same(out, read_messages([files[kind]], reqs, fast=False))
+    info = inspect_messages(files[kind])
     assert {t.name: t.count for t in info.topics} == {"/f64": N, "/vec": N}
     assert info.details["indexed"] is (kind in ("big_endian",))
     rate = info.topics[0].rate_hz
@@ -303,10 +304,10 @@ def test_split_log_is_concatenated_and_sorted(tmp_path: Path) -> None:
         w.write(tmp_path / f"part_{i}.mcap", chunk_size=1024)
         parts.append(tmp_path / f"part_{i}.mcap")
     reqs = [req("f", "/f64.data")]
-    out = read_mcap(parts[::-1], reqs)  # given in the wrong order
+    out = read_messages(parts[::-1], reqs)  # given in the wrong order
     np.testing.assert_array_equal(out["f"].stamps_ns, LOG_NS)
     np.testing.assert_array_equal(out["f"].values, F64_DATA)
-    assert_same(out, read_mcap(parts, reqs, fast=False))
+    assert_same(out, read_messages(parts, reqs, fast=False))
 
 
 def test_json_channels(files: dict[str, Path]) -> None:
@@ -319,7 +320,7 @@ def test_json_channels(files: dict[str, Path]) -> None:
         req("name", "/js/sample.name", kind="label"),
         req("free", "/js/free.v"),
     ]
-    out = read_mcap([files["json"]], reqs)
+    out = read_messages([files["json"]], reqs)
     np.testing.assert_array_equal(out["v"].values, F64_DATA)
     np.testing.assert_array_equal(out["v"].stamps_ns, LOG_NS)
     np.testing.assert_array_equal(out["v_stamp"].stamps_ns, HDR_NS)
@@ -329,8 +330,8 @@ def test_json_channels(files: dict[str, Path]) -> None:
     np.testing.assert_array_equal(out["flag"].values, (K % 2).astype(float))
     assert out["name"].labels is not None and list(out["name"].labels) == list(MODE_VAR)
     np.testing.assert_array_equal(out["free"].values, K.astype(float))
-    assert_same(out, read_mcap([files["json"]], reqs, fast=False))
-    info = inspect_mcap(files["json"])
+    assert_same(out, read_messages([files["json"]], reqs, fast=False))
+    info = inspect_messages(files["json"])
     fields = {t.name: t.numeric_fields for t in info.topics}
     assert "/js/sample.nested.arr[2]" in fields["/js/sample"] and fields["/js/free"] == [
         "/js/free.v"
@@ -355,17 +356,17 @@ def test_ros2idl_schema(tmp_path: Path) -> None:
             w.add_message(ch, int(LOG_NS[k]), b"\x00\x01\x00\x00" + body, int(LOG_NS[k]))
         w.finish()
     reqs = [req("v", "/s.value"), req("c", "/s.count"), req("n", "/s.name", kind="label")]
-    out = read_mcap([path], reqs)
+    out = read_messages([path], reqs)
     np.testing.assert_array_equal(out["v"].values, F64_DATA)
     np.testing.assert_array_equal(out["c"].values, K.astype(float))
     assert out["n"].labels is not None and set(out["n"].labels) == {"ab"}
-    assert_same(out, read_mcap([path], reqs, fast=False))
-    info = inspect_mcap(path)
+    assert_same(out, read_messages([path], reqs, fast=False))
+    info = inspect_messages(path)
     assert info.topics[0].numeric_fields == ["/s.value", "/s.count"]
 
 
 def test_inspect_synthetic(files: dict[str, Path]) -> None:
-    info = inspect_mcap(files["zstd"])
+    info = inspect_messages(files["zstd"])
     assert info.format == "mcap" and info.details["indexed"] is True
     assert info.details["compression"] == "zstd" and int(str(info.details["chunks"])) > 4
     topics = {t.name: t for t in info.topics}
@@ -394,45 +395,48 @@ def test_request_errors(files: dict[str, Path]) -> None:
     p = [files["zstd"]]
     raises(
         r"no topic '/nope'; the topics are: .*/f64 \[std_msgs/msg/Float64\]",
-        lambda: read_mcap(p, [req("x", "/nope.data")]),
+        lambda: read_messages(p, [req("x", "/nope.data")]),
     )
     raises(
         r"/vec.vector.w: .*has no field 'w'.*numeric fields of /vec .*/vec.vector.x",
-        lambda: read_mcap(p, [req("x", "/vec.vector.w")]),
+        lambda: read_messages(p, [req("x", "/vec.vector.w")]),
     )
     raises(
         r"has no field 'speed'.*/vec.header.stamp.sec",
-        lambda: read_mcap(p, [req("x", "/vec.speed")]),
+        lambda: read_messages(p, [req("x", "/vec.speed")]),
     )
     raises(
         r"field 'data' of /mode is a string, not numeric",
-        lambda: read_mcap(p, [req("x", "/mode.data")]),
+        lambda: read_messages(p, [req("x", "/mode.data")]),
     )
     raises(
         r"/f64 \(std_msgs/msg/Float64\) has no std_msgs/Header",
-        lambda: read_mcap(p, [req("x", "/f64.data", "header")]),
+        lambda: read_messages(p, [req("x", "/f64.data", "header")]),
     )
     raises(
-        r"'position' is an array .*position\[0\]", lambda: read_mcap(p, [req("x", "/js.position")])
+        r"'position' is an array .*position\[0\]",
+        lambda: read_messages(p, [req("x", "/js.position")]),
     )
     raises(
         r"'vector' of /vec is a geometry_msgs/msg/Vector3 message.*numeric fields: .*/vec.vector.x",
-        lambda: read_mcap(p, [req("x", "/vec.vector")]),
+        lambda: read_messages(p, [req("x", "/vec.vector")]),
     )
     raises(
-        r"no message of /js holds this field", lambda: read_mcap(p, [req("x", "/js.position[5]")])
+        r"no message of /js holds this field",
+        lambda: read_messages(p, [req("x", "/js.position[5]")]),
     )
-    raises(r"not a time", lambda: read_mcap(p, [req("x", "/vec.vector.x", "header.frame_id")]))
+    raises(r"not a time", lambda: read_messages(p, [req("x", "/vec.vector.x", "header.frame_id")]))
     raises(
-        r"string, not numeric", lambda: read_mcap([files["json"]], [req("x", "/js/sample.name")])
+        r"string, not numeric",
+        lambda: read_messages([files["json"]], [req("x", "/js/sample.name")]),
     )
     raises(
         r"no field 'nope' \(JSON\)",
-        lambda: read_mcap([files["json"]], [req("x", "/js/sample.nope")]),
+        lambda: read_messages([files["json"]], [req("x", "/js/sample.nope")]),
     )
     raises(
         r"time field /js/sample.t_ns holds 1.7e\+18, not a number of seconds",
-        lambda: read_mcap([files["json"]], [req("x", "/js/sample.value", "t_ns")]),
+        lambda: read_messages([files["json"]], [req("x", "/js/sample.value", "t_ns")]),
     )
 
 
@@ -449,14 +453,15 @@ def test_file_errors(files: dict[str, Path], tmp_path: Path) -> None:
     crlf = tmp_path / "crlf.mcap"
     crlf.write_bytes(whole.replace(b"\r\n", b"\n"))
     reqs = [req("x", "/f64.data")]
-    for fn in (inspect_mcap, lambda q: read_mcap([q], reqs)):
+    for fn in (inspect_messages, lambda q: read_messages([q], reqs)):
         raises(r"lfs.mcap: is a Git LFS pointer", lambda fn=fn: fn(lfs))
         raises(r"empty.mcap: the file is empty", lambda fn=fn: fn(empty))
         raises(r"junk.mcap: not an MCAP file", lambda fn=fn: fn(junk))
         raises(r"half.mcap: truncated or incomplete MCAP", lambda fn=fn: fn(half))
         raises(r"crlf.mcap: .*line-ending conversion", lambda fn=fn: fn(crlf))
         raises(r"no such file", lambda fn=fn: fn(tmp_path / "missing.mcap"))
-        raises(r"is a folder", lambda fn=fn: fn(tmp_path))
+        (tmp_path / "folder").mkdir(exist_ok=True)  # a folder is opened as a ROS 2 bag
+        raises(r"folder: not a ROS 2 bag", lambda fn=fn: fn(tmp_path / "folder"))
 
 
 def test_corrupt_chunk(files: dict[str, Path], tmp_path: Path) -> None:
@@ -474,11 +479,11 @@ def test_corrupt_chunk(files: dict[str, Path], tmp_path: Path) -> None:
     reqs = [req("x", "/f64.data")]
     raises(
         r"corrupt.mcap: corrupt MCAP: chunk at byte \d+ fails its CRC check",
-        lambda: read_mcap([bad], reqs),
+        lambda: read_messages([bad], reqs),
     )
     data[chunk + 9 + 24 : chunk + 9 + 28] = b"\0\0\0\0"  # no CRC: the record scan notices
     bad.write_bytes(bytes(data))
-    raises(r"corrupt.mcap: corrupt MCAP: malformed record", lambda: read_mcap([bad], reqs))
+    raises(r"corrupt.mcap: corrupt MCAP: malformed record", lambda: read_messages([bad], reqs))
     # (mcap's own reader does not notice: it yields a short garbage message and drops the rest)
 
 
@@ -491,8 +496,10 @@ def test_no_messages_and_empty_topic(tmp_path: Path) -> None:
             "/a", "cdr", w.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
         )
         w.finish()
-    raises(r"nothing.mcap: the log holds no messages \(channels: /a\)", lambda: inspect_mcap(none))
-    raises(r"no messages", lambda: read_mcap([none], [req("x", "/a.data")]))
+    raises(
+        r"nothing.mcap: the log holds no messages \(topics: /a\)", lambda: inspect_messages(none)
+    )
+    raises(r"no messages", lambda: read_messages([none], [req("x", "/a.data")]))
     some = tmp_path / "some.mcap"
     with some.open("wb") as fh:
         w = Writer(fh)
@@ -501,9 +508,12 @@ def test_no_messages_and_empty_topic(tmp_path: Path) -> None:
         a, _ = w.register_channel("/a", "cdr", s), w.register_channel("/b", "cdr", s)
         w.add_message(a, 1, b"\x00\x01\x00\x00" + np.float64(1.5).tobytes(), 1)
         w.finish()
-    assert read_mcap([some], [req("x", "/a.data")])["x"].values.tolist() == [1.5]
-    raises(r"topic /b has no messages", lambda: read_mcap([some], [req("x", "/b.data")]))
-    counts = {t.name: t.count for t in inspect_mcap(some).topics}
+    assert read_messages([some], [req("x", "/a.data")])["x"].values.tolist() == [1.5]
+    raises(
+        r"topic /b \(std_msgs/msg/Float64\) has no messages",
+        lambda: read_messages([some], [req("x", "/b.data")]),
+    )
+    counts = {t.name: t.count for t in inspect_messages(some).topics}
     assert counts == {"/a": 1, "/b": 0}
 
 
@@ -517,7 +527,7 @@ REAL_MCAPS = sorted(str(p) for p in REAL.rglob("*.mcap")) if REAL.exists() else 
 @pytest.mark.parametrize("path", REAL_MCAPS, ids=lambda p: p.split("real_logs/")[-1])
 def test_inspect_every_real_mcap(path: str) -> None:
     try:
-        info = inspect_mcap(Path(path))
+        info = inspect_messages(Path(path))
     except LogError as err:
         assert "/bad_inputs/" in path, f"good file rejected: {err}"
         return
@@ -530,39 +540,39 @@ def test_inspect_every_real_mcap(path: str) -> None:
 def test_bad_inputs() -> None:
     raises(
         r"line-ending conversion",
-        lambda: inspect_mcap(BAD / "RISE-Maritime__keelson/2024-05-15.mcap"),
+        lambda: inspect_messages(BAD / "RISE-Maritime__keelson/2024-05-15.mcap"),
     )
     raises(
         r"Git LFS pointer",
-        lambda: read_mcap([BAD / "foxglove__mcap/demo.mcap"], [req("x", "/a.b")]),
+        lambda: read_messages([BAD / "foxglove__mcap/demo.mcap"], [req("x", "/a.b")]),
     )
     arrow = BAD / "zhihongliuus__mcap_arrow/test.mcap"
-    info = inspect_mcap(arrow)
+    info = inspect_messages(arrow)
     assert info.topics[0].count == 1 and "schema encoding 'cdr'" in str(info.topics[0].note)
     raises(
-        r"topic /example: CDR messages with schema encoding 'cdr'",
-        lambda: read_mcap([arrow], [req("x", "/example.data")]),
+        r"topic /example \(.*\) cannot be read: CDR messages with schema encoding 'cdr'",
+        lambda: read_messages([arrow], [req("x", "/example.data")]),
     )
     rmw = BAD / "ros2__rosbag2/mcap_wrong_rmw_test/wrong_rmw_test_0.mcap"
-    info = inspect_mcap(rmw)
+    info = inspect_messages(rmw)
     assert {t.name: t.count for t in info.topics} == {"/test_topic": 3, "/array_topic": 4}
     assert all("wrong_format" in str(t.note) for t in info.topics)
     raises(
         r"message encoding 'wrong_format'.* not supported",
-        lambda: read_mcap([rmw], [req("x", "/test_topic.int32_value")]),
+        lambda: read_messages([rmw], [req("x", "/test_topic.int32_value")]),
     )
     hohnik = REAL / "mcap/Hohnik__LaRobot/test.mcap"
     raises(
-        r"topic pose: message encoding 'protobuf'",
-        lambda: read_mcap([hohnik], [req("x", "pose.position.x")]),
+        r"topic pose \(.*\) cannot be read: message encoding 'protobuf'",
+        lambda: read_messages([hohnik], [req("x", "pose.position.x")]),
     )
-    out = read_mcap([hohnik], [req("x", "mouse.clientX")])  # the JSON channel of the same file
+    out = read_messages([hohnik], [req("x", "mouse.clientX")])  # the JSON channel of the same file
     assert out["x"].values.size == 165
 
 
 @need_real
 def test_demo_steering_and_speed() -> None:
-    info = inspect_mcap(DEMO)
+    info = inspect_messages(DEMO)
     topics = {t.name: t for t in info.topics}
     assert topics["/nissan/vehicle_steering"].numeric_fields == ["/nissan/vehicle_steering.data"]
     assert topics["/nissan/vehicle_speed"].numeric_fields == ["/nissan/vehicle_speed.data"]
@@ -577,30 +587,30 @@ def test_demo_steering_and_speed() -> None:
         req("status", "/nissan/gps/duro/status_string.data", kind="label"),
         req("cov", "/nissan/gps/duro/imu.orientation_covariance[8]"),
     ]
-    out = read_mcap([DEMO], reqs)
-    assert_same(out, read_mcap([DEMO], reqs, fast=False))
+    out = read_messages([DEMO], reqs)
+    assert_same(out, read_messages([DEMO], reqs, fast=False))
     assert out["u"].values.size == out["y"].values.size == 470
     assert -5.4 < out["u"].values.min() < -5.2 and 5.3 < out["y"].values.max() < 5.4
     offset_s = (out["w_log"].stamps_ns[0] - out["w"].stamps_ns[0]) * 1e-9
     assert 72_586_000 < offset_s < 72_587_500  # header.stamp 2023, log_time 2026 (README)
     raises(
         r"index \[9\] is out of range: .* has 9 elements",
-        lambda: read_mcap([DEMO], [req("x", "/nissan/gps/duro/imu.orientation_covariance[9]")]),
+        lambda: read_messages([DEMO], [req("x", "/nissan/gps/duro/imu.orientation_covariance[9]")]),
     )
 
 
 @need_real
 def test_cartpole_json_and_split_bag() -> None:
     reqs = [req("u", "/cartpole/action.value"), req("y", "/cartpole/state.pole_angle")]
-    out = read_mcap([CARTPOLE], reqs)
-    assert_same(out, read_mcap([CARTPOLE], reqs, fast=False))
+    out = read_messages([CARTPOLE], reqs)
+    assert_same(out, read_messages([CARTPOLE], reqs, fast=False))
     assert out["y"].values.size == 9989 and np.all(np.diff(out["y"].stamps_ns) >= 0)
     assert any("backwards" in n for n in out["y"].notes)
     parts = sorted(WBAG.glob("wbag_*.mcap"))
     reqs = [req("a", "AAA.data", kind="label"), req("h", "HHH.data", kind="label")]
-    out = read_mcap(parts, reqs)
-    assert_same(out, read_mcap(parts, reqs, fast=False))
-    infos = [{t.name: t for t in inspect_mcap(p).topics} for p in parts]
+    out = read_messages(parts, reqs)
+    assert_same(out, read_messages(parts, reqs, fast=False))
+    infos = [{t.name: t for t in inspect_messages(p).topics} for p in parts]
     assert out["a"].stamps_ns.size == sum(i["AAA"].count for i in infos)
     assert out["a"].stamps_ns[0] == infos[0]["AAA"].start_ns == 1001  # ns, not epoch (README)
     assert out["a"].stamps_ns[-1] == infos[-1]["AAA"].end_ns
@@ -612,7 +622,7 @@ def test_cartpole_json_and_split_bag() -> None:
 def test_inspect_speed_on_the_largest_real_mcap(capsys: pytest.CaptureFixture[str]) -> None:
     largest = max(REAL_MCAPS, key=lambda p: Path(p).stat().st_size if "bad_inputs" not in p else 0)
     t0 = time.perf_counter()
-    info = inspect_mcap(Path(largest))
+    info = inspect_messages(Path(largest))
     dt = time.perf_counter() - t0
     with capsys.disabled():
         print(
@@ -639,7 +649,7 @@ def test_write_mcap_round_trip(tmp_path: Path) -> None:
         req("truth", "/truth/mode.data", kind="label"),
         *[req(f"x{i}", f"/truth/state.data[{i}]") for i in range(3)],
     ]
-    out = read_mcap([path], reqs)
+    out = read_messages([path], reqs)
     np.testing.assert_array_equal(out["u"].values, u)
     np.testing.assert_array_equal(out["y"].values, y)
     np.testing.assert_array_equal(out["u"].stamps_ns, stamps)
@@ -662,6 +672,6 @@ def test_write_mcap_round_trip(tmp_path: Path) -> None:
     assert seen["/u"][123][1].data == u[123] and seen["/u"][123][0] == stamps[123]
     assert seen["/truth/mode"][-1][1].data == sigma[-1]
     assert list(seen["/truth/state"][7][1].data) == list(states[7])
-    info = inspect_mcap(path)
+    info = inspect_messages(path)
     assert info.details["compression"] == "zstd" and info.details["profile"] == "ros2"
     assert {t.name: t.count for t in info.topics}["/truth/state"] == n

@@ -15,11 +15,10 @@ import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.mcap_reader import inspect_mcap, read_mcap
+from slpv_cli.io.message_log import inspect_messages, read_messages
 from slpv_cli.io.messages import Series, SignalRequest, parse_signal_path
 from slpv_cli.io.read_log import inspect_log
 from slpv_cli.io.ros import columns
-from slpv_cli.io.rosbag_reader import inspect_bag, read_bag
 
 FOXY = get_typestore(Stores.ROS2_FOXY)
 NOETIC = get_typestore(Stores.ROS1_NOETIC)
@@ -111,9 +110,7 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def read(
     key: str, path: Path, requests: list[SignalRequest], fast: bool = True
 ) -> dict[str, Series]:
-    if key == "mcap":
-        return read_mcap([path], requests, fast=fast)
-    return read_bag(path, requests, fast=fast)
+    return read_messages(path, requests, fast=fast)
 
 
 # ------------------------------------------------------------------------------ field paths
@@ -125,8 +122,7 @@ def test_same_field_paths_whatever_way_the_real_bag_is_opened() -> None:
         lambda: inspect_log(CDR_TEST),
         lambda: inspect_log(CDR_TEST / "metadata.yaml"),
         lambda: inspect_log(CDR_TEST / "cdr_test_0.mcap"),
-        lambda: inspect_mcap(CDR_TEST / "cdr_test_0.mcap"),
-        lambda: inspect_bag(CDR_TEST / "cdr_test_0.mcap"),
+        lambda: inspect_messages(CDR_TEST / "cdr_test_0.mcap"),
     ]
     got = [{t.name: t.numeric_fields for t in way().topics} for way in ways]
     assert len(got[0]["/array_topic"]) > 100
@@ -232,7 +228,7 @@ def test_json_channels_follow_the_same_policy(tmp_path: Path) -> None:
             data = b"{not json" if k in BAD else json.dumps(msg).encode()
             w.add_message(ch, stamps[k], data, stamps[k])
         w.finish()
-    out = read_mcap([path], [req("v", "/j.v"), req("a2", "/j.a[2]")])
+    out = read_messages([path], [req("v", "/j.v"), req("a2", "/j.a[2]")])
     keep = ~np.isin(K, [7, 8, *BAD])
     assert sorted(out["v"].values.tolist()) == K[keep].astype(float).tolist()
     assert np.all(np.diff(out["v"].stamps_ns) > 0)
@@ -243,4 +239,4 @@ def test_json_channels_follow_the_same_policy(tmp_path: Path) -> None:
     np.testing.assert_array_equal(out["a2"].values, K[(LEN > 2) & ~np.isin(K, sorted(BAD))])
     # a field no message of the first block holds: taken for a typo, the fields listed
     with pytest.raises(LogError, match=r"/j has no field 'a\[3\]' \(JSON\); the numeric fields"):
-        read_mcap([path], [req("x", "/j.a[3]")])
+        read_messages([path], [req("x", "/j.a[3]")])

@@ -23,8 +23,8 @@ from rosbags.typesys import Stores, get_typestore
 from slpv_cli.errors import LogError
 from slpv_cli.io import mcap_writer as mw
 from slpv_cli.io import rosbag_writer as rw
+from slpv_cli.io.message_log import inspect_messages, read_messages
 from slpv_cli.io.messages import LogInfo, Series, SignalRequest, parse_signal_path
-from slpv_cli.io.rosbag_reader import inspect_bag, read_bag
 from slpv_cli.io.rosbag_writer import DEFAULT_T0_NS, write_ros1_bag, write_ros2_bag
 
 SHARED = Path("/work/shared")
@@ -56,9 +56,9 @@ def same_series(a: Series, b: Series) -> bool:
 
 
 def read_both(path: Path, requests: list[SignalRequest]) -> dict[str, Series]:
-    """read_bag by byte offsets and by rosbags' deserializer: they must agree exactly."""
-    fast = read_bag(path, requests)
-    slow = read_bag(path, requests, fast=False)
+    """read_messages by byte offsets and by rosbags' deserializer: they must agree exactly."""
+    fast = read_messages(path, requests)
+    slow = read_messages(path, requests, fast=False)
     for name in fast:
         assert same_series(fast[name], slow[name]), f"fast and library paths differ for {name}"
     return fast
@@ -130,7 +130,7 @@ def test_writer_replaces_an_existing_bag_and_checks_inputs(tmp_path: Path) -> No
     target = tmp_path / "bag"
     write_ros2_bag(target, T, U, Y)
     write_ros2_bag(target, T[:10], U[:10], Y[:10])  # replaced whole
-    assert inspect_bag(target).topics[0].count == 10
+    assert inspect_messages(target).topics[0].count == 10
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]  # no temporary left over
     with pytest.raises(ValueError, match="same length"):
         write_ros1_bag(tmp_path / "x.bag", T, U[:-1], Y)
@@ -194,7 +194,7 @@ def test_paper_bag_round_trip(paper_bags: dict[str, Path], key: str) -> None:
 
 @pytest.mark.parametrize("key", ["ros1-", "ros1-lz4", "ros2-", "ros2-mcap", "ros2-file"])
 def test_inspect_written_bag(paper_bags: dict[str, Path], key: str) -> None:
-    info = inspect_bag(paper_bags[key])
+    info = inspect_messages(paper_bags[key])
     assert isinstance(info, LogInfo)
     assert info.format == ("ros1bag" if key.startswith("ros1") else "ros2bag")
     assert info.start_ns == STAMPS[0] and info.end_ns == STAMPS[-1]
@@ -224,12 +224,12 @@ def test_loose_storage_files(paper_bags: dict[str, Path], tmp_path: Path) -> Non
     db = next(src.glob("*.db3"))
     single = tmp_path / "alone.db3"
     shutil.copyfile(db, single)
-    out = read_bag(single, [req("u", "/u.data")])
+    out = read_messages(single, [req("u", "/u.data")])
     assert np.array_equal(out["u"].values, U)
     loose = tmp_path / "loose"
     loose.mkdir()
     shutil.copyfile(db, loose / "part_0.db3")
-    info = inspect_bag(loose)
+    info = inspect_messages(loose)
     assert any("no metadata.yaml" in n for n in info.notes)
     assert {t.name: t.count for t in info.topics}["/y"] == N
     assert not list(tmp_path.rglob("*-shm")) and not list(tmp_path.rglob("*-wal"))
@@ -258,7 +258,7 @@ def test_unapplied_wal_is_read_from_a_copy(paper_bags: dict[str, Path], tmp_path
     wal = crashed / (db.name + "-wal")
     assert wal.stat().st_size > 0
     before = _snapshot(crashed)
-    out = read_bag(crashed, [req("u", "/u.data")])
+    out = read_messages(crashed, [req("u", "/u.data")])
     assert out["u"].values.size == N + 1 and out["u"].values[-1] == 42.0
     assert any("write-ahead log" in n for n in out["u"].notes)
     assert _snapshot(crashed) == before  # the user's files were not touched
@@ -390,7 +390,7 @@ def test_header_time_fields_and_arrays(custom_bags: dict[str, Path], key: str) -
     assert out["name"].labels is not None and list(out["name"].labels) == NAMES
     assert np.array_equal(out["secs"].stamps_ns, np.rint(HEAD_NS * 1e-9 * 1e9).astype(np.int64))
     if key == "ros1":  # ROS 1 spelling of the time fields
-        alt = read_bag(
+        alt = read_messages(
             path, [req("s", "/vec.header.stamp.secs"), req("n", "/vec.header.stamp.nsecs")]
         )
         assert np.array_equal(alt["s"].values, HEAD_NS // 10**9)
@@ -414,7 +414,7 @@ def test_big_endian_cdr(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("key", ["ros1", "sqlite3"])
 def test_inspect_header_and_array_fields(custom_bags: dict[str, Path], key: str) -> None:
-    info = inspect_bag(custom_bags[key])
+    info = inspect_messages(custom_bags[key])
     topics = {t.name: t for t in info.topics}
     assert topics["/empty"].count == 0 and topics["/empty"].start_ns is None
     assert topics["/joints"].count == M
@@ -433,28 +433,28 @@ def test_request_errors(
     custom_bags: dict[str, Path], paper_bags: dict[str, Path], key: str
 ) -> None:
     path = custom_bags[key]
-    with pytest.raises(LogError, match=r"no topic /nope.*topics: .*/joints"):
-        read_bag(path, [req("a", "/nope.data")])
+    with pytest.raises(LogError, match=r"no topic '/nope'; the topics are: .*/joints"):
+        read_messages(path, [req("a", "/nope.data")])
     with pytest.raises(LogError, match=r"has no field 'foo'.*numeric fields .*/vec\.vector\.x"):
-        read_bag(path, [req("a", "/vec.vector.foo")])
+        read_messages(path, [req("a", "/vec.vector.foo")])
     with pytest.raises(LogError, match=r"field 'header.frame_id' of /vec is a string, not numeric"):
-        read_bag(path, [req("a", "/vec.header.frame_id")])
+        read_messages(path, [req("a", "/vec.header.frame_id")])
     with pytest.raises(LogError, match=r"'vector' of /vec is a geometry_msgs/msg/Vector3 message"):
-        read_bag(path, [req("a", "/vec.vector.x"), req("b", "/vec.vector")])
+        read_messages(path, [req("a", "/vec.vector.x"), req("b", "/vec.vector")])
     with pytest.raises(LogError, match=r"'position' is an array .*position\[0\]"):
-        read_bag(path, [req("a", "/joints.position")])
+        read_messages(path, [req("a", "/joints.position")])
     with pytest.raises(LogError, match=r"/secs \(std_msgs/msg/Float64\) has no std_msgs/Header"):
-        read_bag(path, [req("a", "/secs.data", "header")])
+        read_messages(path, [req("a", "/secs.data", "header")])
     with pytest.raises(LogError, match=r"/empty \(std_msgs/msg/Float64\) has no messages"):
-        read_bag(path, [req("a", "/empty.data")])
+        read_messages(path, [req("a", "/empty.data")])
     with pytest.raises(LogError, match=r"no message of /joints holds this field"):
-        read_bag(path, [req("a", "/joints.position[7]")])
+        read_messages(path, [req("a", "/joints.position[7]")])
     with pytest.raises(LogError, match=re.escape(str(path))):
-        read_bag(path, [req("a", "/vec.vector.x", "vector")])  # a struct that is no time
+        read_messages(path, [req("a", "/vec.vector.x", "vector")])  # a struct that is no time
     with pytest.raises(LogError, match=r"time source 'header\.\.stamp' is not"):
-        read_bag(path, [req("a", "/vec.vector.x", "header..stamp")])
+        read_messages(path, [req("a", "/vec.vector.x", "header..stamp")])
     with pytest.raises(LogError, match=r"/truth/mode.data.*is a string, not numeric"):
-        read_bag(paper_bags["ros2-"], [req("a", "/truth/mode.data")])
+        read_messages(paper_bags["ros2-"], [req("a", "/truth/mode.data")])
 
 
 # ------------------------------------------------------------------------------- bad inputs
@@ -462,30 +462,42 @@ def test_request_errors(
 
 @needs_real
 @pytest.mark.parametrize(
-    ("rel", "match"),
+    ("rel", "match", "listed"),
     [
-        ("bad_inputs/cruise-automation__rosbag.js/empty-file.bag", "empty"),
-        ("bad_inputs/cruise-automation__rosbag.js/no-messages.bag", "no messages"),
-        ("bad_inputs/cruise-automation__webviz/bag-with-empty-message-definition.bag", "empty"),
-        ("bad_inputs/ros2__rosbag2/mcap_wrong_rmw_test", "wrong_format"),
-        ("bad_inputs/foxglove__mcap/demo.mcap", "Git LFS pointer"),
-        ("ros2_bag/ros2__rosbag2/sqlite3_empty_bag", "no messages"),
+        ("bad_inputs/cruise-automation__rosbag.js/empty-file.bag", "empty", False),
+        ("bad_inputs/cruise-automation__rosbag.js/no-messages.bag", "no messages", False),
+        (
+            "bad_inputs/cruise-automation__webviz/bag-with-empty-message-definition.bag",
+            "empty",
+            True,
+        ),
+        ("bad_inputs/ros2__rosbag2/mcap_wrong_rmw_test", "wrong_format", True),
+        ("bad_inputs/foxglove__mcap/demo.mcap", "Git LFS pointer", False),
+        ("ros2_bag/ros2__rosbag2/sqlite3_empty_bag", "no messages", False),
     ],
 )
-def test_real_bad_inputs(rel: str, match: str) -> None:
+def test_real_bad_inputs(rel: str, match: str, listed: bool) -> None:
+    """A log none of whose topics can be decoded is listed by inspect, with a note saying why
+    (as for MCAP); reading it is one clear error naming the path."""
     path = REAL / rel
-    with pytest.raises(LogError, match=match) as info:
-        inspect_bag(path)
-    assert str(path) in str(info.value)
+    if listed:
+        notes = [
+            n for n in inspect_messages(path).notes if "no topic of the log can be decoded" in n
+        ]
+        assert len(notes) == 1 and re.search(match, notes[0]), notes
+    else:
+        with pytest.raises(LogError, match=match) as info:
+            inspect_messages(path)
+        assert str(path) in str(info.value)
     with pytest.raises(LogError, match=re.escape(str(path))):
-        read_bag(path, [req("a", "/topic.data")])
+        read_messages(path, [req("a", "/topic.data")])
 
 
 @needs_real
 def test_webviz_empty_definition_read() -> None:
     path = REAL / "bad_inputs/cruise-automation__webviz/bag-with-empty-message-definition.bag"
     with pytest.raises(LogError, match=r"/led_array_status.*message definition is empty"):
-        read_bag(path, [req("a", "/led_array_status.data")])
+        read_messages(path, [req("a", "/led_array_status.data")])
 
 
 def test_made_up_bad_inputs(tmp_path: Path, paper_bags: dict[str, Path]) -> None:
@@ -493,50 +505,50 @@ def test_made_up_bad_inputs(tmp_path: Path, paper_bags: dict[str, Path]) -> None
     cut = tmp_path / "cut.bag"
     cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(LogError, match=r"cut\.bag: truncated ROS 1 bag"):
-        inspect_bag(cut)
+        inspect_messages(cut)
     raw = bytearray(good.read_bytes())
     at = raw.index(b"index_pos=") + len(b"index_pos=")
     raw[at : at + 8] = bytes(8)
     unindexed = tmp_path / "unindexed.bag"
     unindexed.write_bytes(bytes(raw))
     with pytest.raises(LogError, match=r"unindexed\.bag: the bag has no index.*reindex"):
-        inspect_bag(unindexed)
+        inspect_messages(unindexed)
     lfs = tmp_path / "pointer.bag"
     lfs.write_text("version https://git-lfs.github.com/spec/v1\noid sha256:abc\nsize 12345\n")
     with pytest.raises(LogError, match=r"pointer\.bag: is a Git LFS pointer"):
-        inspect_bag(lfs)
+        inspect_messages(lfs)
     nothing = tmp_path / "nothing"
     nothing.mkdir()
     (nothing / "readme.txt").write_text("hello")
     with pytest.raises(LogError, match=r"nothing: not a ROS 2 bag: no metadata.yaml"):
-        inspect_bag(nothing)
+        inspect_messages(nothing)
     with pytest.raises(LogError, match="no such file"):
-        inspect_bag(tmp_path / "missing.bag")
+        inspect_messages(tmp_path / "missing.bag")
     text = tmp_path / "notes.bag"
     text.write_text("just some text\n")
     with pytest.raises(LogError, match=r"notes\.bag: not a ROS 1 bag"):
-        inspect_bag(text)
+        inspect_messages(text)
     broken = tmp_path / "broken"
     shutil.copytree(paper_bags["ros2-"], broken)
     for db in broken.glob("*.db3"):
         db.unlink()
     with pytest.raises(LogError, match=r"storage files of metadata\.yaml are missing"):
-        inspect_bag(broken)
+        inspect_messages(broken)
     for key, pattern in (("ros2-", "*.db3"), ("ros2-mcap", "*.mcap")):
         half = tmp_path / f"half-{key}"
         shutil.copytree(paper_bags[key], half)
         for f in half.glob(pattern):
             f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
         with pytest.raises(LogError, match=re.escape(str(half))):
-            inspect_bag(half)
+            inspect_messages(half)
         with pytest.raises(LogError, match=re.escape(str(half))):
-            read_bag(half, [req("u", "/u.data")])
+            read_messages(half, [req("u", "/u.data")])
     garbage = tmp_path / "garbage"
     shutil.copytree(paper_bags["ros2-"], garbage)
     for db in garbage.glob("*.db3"):
         db.write_bytes(b"SQLite format 3\x00" + b"\x00" * 200)
     with pytest.raises(LogError, match="garbage"):
-        read_bag(garbage, [req("u", "/u.data")])
+        read_messages(garbage, [req("u", "/u.data")])
 
 
 # ------------------------------------------------------------------------------- real bags
@@ -554,12 +566,14 @@ def _real_bags() -> list[Path]:
 @pytest.mark.parametrize("path", _real_bags(), ids=lambda p: str(p.relative_to(REAL)))
 def test_every_real_bag_inspects_or_fails_cleanly(path: Path) -> None:
     try:
-        info = inspect_bag(path)
+        info = inspect_messages(path)
     except LogError as err:
         assert str(path) in str(err)
         assert "bad_inputs" in str(path) or path.name == "sqlite3_empty_bag"
         return
-    assert "bad_inputs" not in str(path)
+    if "bad_inputs" in str(path):  # listed, with why none of it can be read
+        assert any(n.startswith("no topic of the log can be decoded") for n in info.notes)
+        return
     assert sum(t.count for t in info.topics) > 0
     assert info.start_ns is not None and info.end_ns is not None and info.start_ns <= info.end_ns
     assert any(t.numeric_fields or t.type.endswith(("String", "Strings")) for t in info.topics)
@@ -571,7 +585,7 @@ def test_qos_trap_folders_report_their_messages(name: str) -> None:
     path = REAL / "ros2_bag/ros2__rosbag2" / name
     with AnyReader([path]) as reader:  # the trap: the folder reader yields nothing
         assert sum(1 for _ in reader.messages()) == 0
-    info = inspect_bag(path)
+    info = inspect_messages(path)
     counts = {t.name: t.count for t in info.topics}
     assert counts["/topic"] == 10 and counts["/rosout"] == 10
     assert any("QoS" in n for n in info.notes)
@@ -599,13 +613,13 @@ def test_real_turtlesim_counts_and_anyreader_values() -> None:
         out["y"].values, ref_v
     )
     for variant in ("example-bz2.bag", "example-lz4.bag"):
-        other = read_bag(path.with_name(variant), [req("y", "/turtle1/pose.linear_velocity")])
+        other = read_messages(path.with_name(variant), [req("y", "/turtle1/pose.linear_velocity")])
         assert same_series(other["y"], out["y"])
     with pytest.raises(
         LogError, match=r"/turtle1/cmd_vel \(geometry_msgs/msg/Twist\) has no std_msgs/Header"
     ):
-        read_bag(path, [req("u", "/turtle1/cmd_vel.linear.x", "header")])
-    info = inspect_bag(path)
+        read_messages(path, [req("u", "/turtle1/cmd_vel.linear.x", "header")])
+    info = inspect_messages(path)
     assert {t.name: t.count for t in info.topics}["/tf"] == 2688  # two connections, merged
 
 
@@ -622,7 +636,7 @@ def test_real_joint_states_and_unsorted_chunks() -> None:
     assert out["u"].values.size == 2725 and out["y"].values.size == 2725
     assert abs(out["u"].values[0] - 1.0875) < 1e-4
     unsorted = REAL / "ros1_bag/cruise-automation__rosbag.js/example-unsorted-chunks.bag"
-    lab = read_bag(unsorted, [req("l", "foo.data", kind="label")])["l"]
+    lab = read_messages(unsorted, [req("l", "foo.data", kind="label")])["l"]
     assert np.all(np.diff(lab.stamps_ns) > 0) and lab.stamps_ns[0] == 10**9
     assert any("epoch" in n for n in lab.notes)
 
@@ -636,13 +650,13 @@ def test_real_ros2_without_definitions_and_with_compression() -> None:
     assert out["y"].values.size == 1565 and out["u"].values.size == 1565
     assert any("default ROS2_FOXY" in n for n in out["y"].notes)
     with pytest.raises(LogError, match=r"/rosout \(rcl_interfaces/msg/Log\) has no messages"):
-        read_bag(path, [req("a", "/rosout.level")])
+        read_messages(path, [req("a", "/rosout.level")])
     for name, counts in (
         ("sqlite3_zstd_file_compression", {"/topic": 383, "/rosout": 392}),
         ("sqlite3_zstd_message_compression", {"/topic": 369, "/rosout": 758}),
     ):
         folder = REAL / "ros2_bag/ros2__rosbag2" / name
-        info = inspect_bag(folder)
+        info = inspect_messages(folder)
         got = {t.name: t.count for t in info.topics}
         assert {k: got[k] for k in counts} == counts
         res = read_both(
@@ -654,23 +668,23 @@ def test_real_ros2_without_definitions_and_with_compression() -> None:
 
 @needs_real
 def test_real_split_mcap_and_service_events() -> None:
-    info = inspect_bag(REAL / "ros2_bag/ros2__rosbag2/mcap_wbag_split5")
+    info = inspect_messages(REAL / "ros2_bag/ros2__rosbag2/mcap_wbag_split5")
     assert sum(t.count for t in info.topics) == 6074 and info.details["files"] == 5
     assert any("metadata.yaml's time span" in n for n in info.notes)
     events = REAL / "ros2_bag/ros2__rosbag2/mcap_bag_with_topics_and_service_events"
-    info = inspect_bag(events)
+    info = inspect_messages(events)
     notes = {t.name: t.note or "" for t in info.topics}
     assert "cannot be decoded" in notes["/test_service1/_service_event"]
-    out = read_bag(events, [req("s", "/test_topic1.string_value", kind="label")])
+    out = read_messages(events, [req("s", "/test_topic1.string_value", kind="label")])
     assert out["s"].labels is not None and out["s"].labels.size == 1
     with pytest.raises(LogError, match=r"/test_service1/_service_event .*cannot be decoded"):
-        read_bag(events, [req("s", "/test_service1/_service_event.info.event_type")])
+        read_messages(events, [req("s", "/test_service1/_service_event.info.event_type")])
     cdr = read_both(
         REAL / "ros2_bag/ros2__rosbag2/sqlite3_cdr_test",
         [req("a", "/array_topic.float64_values[0]"), req("b", "/test_topic.uint64_value"),
          req("c", "/array_topic.alignment_check"), req("d", "/test_topic.bool_value")],
     )  # fmt: skip
-    mc = read_bag(
+    mc = read_messages(
         REAL / "ros2_bag/ros2__rosbag2/mcap_cdr_test",
         [req("a", "/array_topic.float64_values[0]"), req("b", "/test_topic.uint64_value"),
          req("c", "/array_topic.alignment_check"), req("d", "/test_topic.bool_value")],

@@ -18,6 +18,7 @@ import re
 from collections import deque
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -27,7 +28,8 @@ import numpy.typing as npt
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import LFS_PREFIX
 from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
-from slpv_cli.io.ros.columns import Block, block_from_payloads
+from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, majority_type
+from slpv_cli.io.ros.typesys import Topic
 
 I64 = npt.NDArray[np.int64]
 I32 = npt.NDArray[np.int32]
@@ -181,32 +183,6 @@ class McapFile:
             self.notes.append("the summary has no chunk index: records scanned")
         if not self.has_summary:
             self.notes.append("no summary section (unindexed file): records scanned")
-        n = len(self.chunks)
-        # per chunk: message start / end time, file offset, length, uncompressed size
-        self.chunk_table = np.array(
-            [
-                (
-                    c.message_start_time,
-                    c.message_end_time,
-                    c.chunk_start_offset,
-                    c.chunk_length,
-                    c.uncompressed_size,
-                )
-                for c in self.chunks
-            ],
-            dtype=np.int64,
-        ).reshape(n, 5)
-        rows = [
-            (i, cid, off)
-            for i, c in enumerate(self.chunks)
-            for cid, off in c.message_index_offsets.items()
-        ]
-        arr = np.array(rows, dtype=np.int64).reshape(len(rows), 3)
-        self.map_chunk, self.map_chan, self.map_off = (
-            arr[:, 0],
-            arr[:, 1].astype(np.int32),
-            arr[:, 2],
-        )
 
     # ---------------------------------------------------------------- reading
 
@@ -246,6 +222,30 @@ class McapFile:
         rec = np.frombuffer(self._pread(offset + 15, n), "<u8").reshape(-1, 2).astype(np.int64)
         order = np.argsort(rec[:, 1], kind="stable")
         return rec[order, 0], rec[order, 1]
+
+    def times(self, ids: set[int] | None) -> dict[int, I64]:
+        """Log times of channels `ids` (None: all), in file order: from the message index
+        records (no chunk is decompressed), else from the records themselves."""
+        parts: dict[int, list[I64]] = {}
+        if self.indexed and all(c.message_index_offsets for c in self.chunks):
+            for c in self.chunks:
+                for cid, off in c.message_index_offsets.items():
+                    got = self.message_index(off, cid) if ids is None or cid in ids else None
+                    if got is not None:
+                        parts.setdefault(cid, []).append(got[0])
+        else:
+            for cid, block in self.blocks(ids if self.indexed else None):
+                if ids is None or cid in ids:
+                    parts.setdefault(cid, []).append(block.times)
+        return {cid: np.concatenate(p) for cid, p in parts.items()}
+
+    def first(self, ids: list[int]) -> bytes | None:
+        """The payload of the first message (in file order) of channels `ids`."""
+        gen = self.blocks(ids)
+        try:
+            return next((bytes(block.raw(0)) for _, block in gen if block.size), None)
+        finally:
+            gen.close()
 
     def blocks(
         self, channel_ids: Iterable[int] | None, fast: bool = True
@@ -424,3 +424,170 @@ class McapFile:
             raise LogError(f"{self.where}: corrupt MCAP ({type(err).__name__}: {err})") from err
         for cid, (times, datas) in sorted(pending.items()):
             yield cid, block_from_payloads(times, datas)
+
+
+# ----------------------------------------------------------------------------- container
+
+SUPPORTED = "supported: ROS 2 CDR with ros2msg / ros2idl schemas, and JSON"
+
+
+def type_name(f: McapFile, cid: int) -> str:
+    """The schema name of channel `cid` (what inspect shows as its type)."""
+    ch = f.channels[cid]
+    schema = f.schemas.get(ch.schema_id) if ch.schema_id else None
+    return str(schema.name) if schema and schema.name else f"({ch.message_encoding}, no schema)"
+
+
+def _topic(f: McapFile, cid: int, count: int, notes: list[str]) -> Topic:
+    """The ROS layer's view of channel `cid`: CDR (type and definition of its schema), JSON, or
+    a `problem` saying why its messages cannot be decoded."""
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+    from rosbags.typesys.msg import normalize_msgtype
+
+    ch = f.channels[cid]
+    schema = f.schemas.get(ch.schema_id) if ch.schema_id else None
+    name, enc, tname = ch.topic, ch.message_encoding, type_name(f, cid)
+    if enc == "json":
+        return Topic(name, tname, count, notes=notes, json=True)
+    if enc != "cdr":
+        sch = f", schema '{schema.name}' ({schema.encoding})" if schema else ""
+        why = f"message encoding '{enc}'{sch} is not supported ({SUPPORTED})"
+        return Topic(name, tname, count, problem=why, notes=notes)
+    if schema is None:
+        return Topic(name, tname, count, problem="CDR messages without a schema cannot be decoded")
+    if schema.encoding not in ("ros2msg", "ros2idl"):
+        why = (
+            f"CDR messages with schema encoding '{schema.encoding}' (expected ros2msg or "
+            "ros2idl) cannot be decoded"
+        )
+        return Topic(name, tname, count, problem=why, notes=notes)
+    msg = schema.encoding == "ros2msg"
+    fmt = MessageDefinitionFormat.MSG if msg else MessageDefinitionFormat.IDL
+    try:
+        msgtype = normalize_msgtype(tname)
+    except Exception:  # a name rosbags cannot normalize: its definition will not parse either
+        msgtype = tname
+    msgdef = MessageDefinition(fmt, schema.data.decode("utf-8", "replace"))
+    return Topic(name, msgtype, count, msgdef, notes=notes)
+
+
+@contextmanager
+def _corrupt(f: McapFile) -> Iterator[None]:
+    try:
+        yield
+    except CorruptError as err:
+        raise LogError(f"{f.where}: corrupt MCAP: {err}") from err
+
+
+class McapLog(Container):
+    """One MCAP file, or the parts of a split log (concatenated), as a container: a topic per
+    channel topic; a topic recorded over channels of several types keeps the type of most
+    messages (unindexed files: the first met), the others are skipped with a note. Unindexed
+    files make their channels known as they are read. `fast=False` reads the records through
+    the library's `iter_messages` (the reference path of the tests)."""
+
+    fmt = "mcap"
+
+    def __init__(self, paths: Sequence[Path], fast: bool = True) -> None:
+        super().__init__(paths[0])
+        if len(paths) > 1:
+            self.display = f"{paths[0]} (+{len(paths) - 1} more files)"
+        self.fast = fast
+        self.files: list[McapFile] = []
+        self._owner: dict[tuple[int, int], str] = {}  # (file no, channel) → topic
+        self._known: set[tuple[int, int]] = set()
+        self._times: dict[str, I64] | None = None
+        try:
+            for p in paths:
+                self.files.append(McapFile(p))
+        except BaseException:
+            self.close()
+            raise
+        self.complete = all(f.indexed for f in self.files)
+        self.notes = [n for f in self.files for n in f.notes]
+        self._collect()
+
+    def close(self) -> None:
+        for f in self.files:
+            f.close()
+
+    def _collect(self) -> None:
+        """The topics of the channels known so far (a topic's type, once chosen, stays)."""
+        chans: dict[str, dict[str, list[tuple[int, int]]]] = {}
+        for i, f in enumerate(self.files):
+            for cid, ch in sorted(f.channels.items()):
+                chans.setdefault(ch.topic, {}).setdefault(type_name(f, cid), []).append((i, cid))
+                self._known.add((i, cid))
+
+        def count(ids: list[tuple[int, int]]) -> int:  # -1: not in the summary
+            if any(self.files[i].stats is None for i, _ in ids):
+                return -1
+            return sum(self.files[i].stats.channel_message_counts.get(c, 0) for i, c in ids)
+
+        for name, by_type in chans.items():
+            weights = {t: max(count(ids), 0) for t, ids in by_type.items()}
+            tname, notes = majority_type(weights, "channels")
+            if name in self.topics:
+                tname = next(t for t, ids in by_type.items() if ids[0] in self._owner)
+            ids = by_type[tname]
+            self.topics[name] = _topic(self.files[ids[0][0]], ids[0][1], count(ids), notes)
+            self._owner.update(dict.fromkeys(ids, name))
+
+    def _ids(self, i: int, names: Iterable[str]) -> list[int]:
+        want = set(names)
+        return [cid for (j, cid), name in self._owner.items() if j == i and name in want]
+
+    def times(self, topic: str) -> I64:
+        return self.all_times()[topic]
+
+    def all_times(self) -> dict[str, I64]:
+        if self._times is None:
+            parts: dict[str, list[I64]] = {}
+            for i, f in enumerate(self.files):
+                with _corrupt(f):
+                    got = f.times(set(f.channels) if f.indexed else None)
+                self._collect()  # unindexed: the channels the scan met
+                for cid, t in got.items():
+                    if (name := self._owner.get((i, cid))) is not None:
+                        parts.setdefault(name, []).append(t)
+            empty = np.zeros(0, np.int64)
+            self._times = {
+                n: np.concatenate(parts[n]) if n in parts else empty for n in self.topics
+            }
+            self.details = self._details()
+        return self._times
+
+    def _details(self) -> dict[str, object]:
+        comps = {c.compression or "none" for f in self.files for c in f.chunks}
+        comps |= {c for f in self.files for c in f.seen_compressions}
+        return {
+            "profile": self.files[0].profile,
+            "library": self.files[0].library,
+            "compression": ", ".join(sorted(comps)) if comps else "none (unchunked)",
+            "chunks": sum(len(f.chunks) if f.indexed else f.seen_chunks for f in self.files),
+            "indexed": self.complete,
+            "summary": all(f.has_summary for f in self.files),
+            "messages": sum(t.size for t in (self._times or {}).values()),
+            "channels": sum(len(f.channels) for f in self.files),
+        }
+
+    def first_raw(self, topic: str) -> bytes | None:
+        for i, f in enumerate(self.files):
+            with _corrupt(f):
+                raw = f.first(ids) if (ids := self._ids(i, [topic])) else None
+            if raw is not None:
+                return raw
+        return None
+
+    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
+        want = set(topics)
+        for i, f in enumerate(self.files):
+            ids = self._ids(i, want) if f.indexed else None
+            if ids == []:
+                continue
+            with _corrupt(f):
+                for cid, block in f.blocks(ids, self.fast):
+                    if (i, cid) not in self._known:
+                        self._collect()
+                    if self._owner.get((i, cid)) in want:
+                        yield self._owner[(i, cid)], block

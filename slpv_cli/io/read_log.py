@@ -67,15 +67,10 @@ def detect_format(path: Path) -> str:
 
 
 def inspect_log(path: Path) -> LogInfo:
-    fmt = detect_format(path)
-    if fmt == "mcap":
-        from slpv_cli.io.mcap_reader import inspect_mcap
+    if detect_format(path) in MESSAGE_FORMATS:
+        from slpv_cli.io.message_log import inspect_messages
 
-        return inspect_mcap(path)
-    if fmt in ("ros1bag", "ros2bag"):
-        from slpv_cli.io.rosbag_reader import inspect_bag
-
-        return inspect_bag(path)
+        return inspect_messages(path)
     from slpv_cli.io.csv_reader import inspect_csv
 
     return inspect_csv(path)
@@ -97,16 +92,6 @@ def _requests(signals: SignalsConfig, with_states: bool) -> list[SignalRequest]:
                 SignalRequest(f"x{i}", parse_signal_path(p, f"signals.truth_states[{i}]"), time)
             )
     return reqs
-
-
-def _read_messages(path: Path, fmt: str, reqs: list[SignalRequest]) -> dict[str, Series]:
-    if fmt == "mcap":
-        from slpv_cli.io.mcap_reader import read_mcap
-
-        return read_mcap([path], reqs)
-    from slpv_cli.io.rosbag_reader import read_bag
-
-    return read_bag(path, reqs)
 
 
 def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
@@ -166,5 +151,6 @@ def read_log(path: Path, signals: SignalsConfig, with_states: bool = False) -> R
         from slpv_cli.io.csv_reader import read_csv
 
         return read_csv(path, signals, with_states=with_states)
-    reqs = _requests(signals, with_states)
-    return messages_to_raw(path, fmt, _read_messages(path, fmt, reqs))
+    from slpv_cli.io.message_log import read_messages
+
+    return messages_to_raw(path, fmt, read_messages(path, _requests(signals, with_states)))

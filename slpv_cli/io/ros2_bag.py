@@ -501,7 +501,7 @@ class Ros2Bag(Container):
         msg = self._clean(str(err)) or type(err).__name__
         return _err(self.origins[s_no], f"cannot read the {self.kinds[s_no]} storage: {msg}")
 
-    def _all_times(self) -> dict[str, I64]:
+    def all_times(self) -> dict[str, I64]:
         if self._times is None:
             parts: dict[str, list[I64]] = {name: [] for name in self.topics}
             for s_no, storage in enumerate(self.storages):
@@ -522,7 +522,7 @@ class Ros2Bag(Container):
         return self._times
 
     def times(self, topic: str) -> I64:
-        return self._all_times()[topic]
+        return self.all_times()[topic]
 
     def first_raw(self, topic: str) -> bytes | None:
         for s_no, storage in enumerate(self.storages):
@@ -587,11 +587,7 @@ class _McapStorage:
         self.file.close()
 
     def first(self, ids: list[int], scanned: bool) -> bytes | None:
-        gen = self.file.blocks(ids)
-        try:
-            return next((bytes(block.raw(0)) for _, block in gen if block.size), None)
-        finally:
-            gen.close()
+        return self.file.first(ids)
 
     def blocks(self, groups: dict[str, list[int]]) -> Iterator[tuple[str, Block]]:
         owner = {cid: name for name, ids in groups.items() for cid in ids}
@@ -599,18 +595,4 @@ class _McapStorage:
             yield owner[cid], block
 
     def times(self, ids: set[int]) -> dict[int, I64]:
-        """Log times of channels `ids`: the message index records (no chunk is decompressed),
-        else the whole file."""
-        f = self.file
-        parts: dict[int, list[I64]] = {}
-        if f.indexed and all(c.message_index_offsets for c in f.chunks):
-            for c in f.chunks:
-                for cid, off in c.message_index_offsets.items():
-                    got = f.message_index(off, cid) if cid in ids else None
-                    if got is not None:
-                        parts.setdefault(cid, []).append(got[0])
-        else:
-            for cid, block in f.blocks(ids if f.indexed else None):
-                if cid in ids:
-                    parts.setdefault(cid, []).append(block.times)
-        return {cid: np.concatenate(p) for cid, p in parts.items()}
+        return self.file.times(ids)

@@ -79,12 +79,12 @@ def path_error(path: Path | str, msg: str) -> LogError:
     return LogError(f"{path}: {msg}")
 
 
-def majority_type(weights: dict[str, Any]) -> tuple[str, list[str]]:
-    """The message type of a topic recorded over connections of several types: the one of
-    largest weight (message count, ...); a note names the others, which are skipped."""
+def majority_type(weights: dict[str, Any], what: str = "connections") -> tuple[str, list[str]]:
+    """The message type of a topic recorded over connections (channels) of several types: the
+    one of largest weight (message count, ...); a note names the others, which are skipped."""
     msgtype = max(weights, key=lambda t: weights[t])
     others = ", ".join(t for t in weights if t != msgtype)
-    return msgtype, [f"connections of other types ({others}) skipped"] if others else []
+    return msgtype, [f"{what} of other types ({others}) skipped"] if others else []
 
 
 class Container:
@@ -93,6 +93,7 @@ class Container:
 
     fmt = ""
     ros1 = False
+    complete = True  # every topic known before the data are read (not so: unindexed MCAP)
     meta: dict[str, Any] | None = None  # metadata.yaml (ROS 2)
 
     def __init__(self, path: Path) -> None:
@@ -109,6 +110,10 @@ class Container:
 
     def times(self, topic: str) -> I64:
         raise NotImplementedError
+
+    def all_times(self) -> dict[str, I64]:
+        """The log times of every topic (after this, `topics` is complete)."""
+        return {name: self.times(name) for name in self.topics}
 
     def first_raw(self, topic: str) -> bytes | None:
         raise NotImplementedError

@@ -64,6 +64,7 @@ class Topic:
     digest: str = ""
     problem: str | None = None  # cannot be decoded at all (e.g. unknown serialization format)
     notes: list[str] = field(default_factory=list)
+    json: bool = False  # JSON messages (MCAP), decoded by `mcap_json`
 
 
 class Types:

@@ -1,0 +1,285 @@
+"""Message logs → `LogInfo` (inspect) and `Series` (read): one front end over every container.
+
+Accepted inputs: an MCAP file or the parts of a split MCAP log (`mcap_file.McapLog`: ROS 2 CDR
+and JSON messages), a ROS 1 ``.bag`` (`ros1_bag`), a ROS 2 bag folder, its metadata.yaml, a
+folder of storage files without metadata.yaml, or a single .db3 file (`ros2_bag`). The
+containers (`ros.columns.Container`) only yield topics, log times and raw payload blocks; the
+ROS layer (`ros/`) chooses the definition (`ros.typesys`: the log's own, else the default
+typestore), resolves the signal paths and turns the blocks into series with the policy every
+format shares (`ros.columns`; JSON: `mcap_json`). Only requested topics are decoded. Every
+problem with the input is a `LogError` naming the path.
+
+Inspecting reads the log times only (MCAP: its message index records; a file without them is
+scanned) and the first message of each topic (its fields; for CDR a test decode).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from slpv_cli.errors import LogError
+from slpv_cli.io.mcap_file import McapLog
+from slpv_cli.io.mcap_json import JsonRead, json_fields
+from slpv_cli.io.messages import (
+    MCAP_MAGIC,
+    SQLITE_MAGIC,
+    ZSTD_MAGIC,
+    LogInfo,
+    Series,
+    SignalRequest,
+    TopicInfo,
+    rate_and_jitter,
+    read_head,
+)
+from slpv_cli.io.ros import fields as rf
+from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, TopicRead, finish, fmt_ns
+from slpv_cli.io.ros.columns import path_error as _err
+from slpv_cli.io.ros.fields import short_list
+from slpv_cli.io.ros.typesys import Topic, Types, ros1_md5
+from slpv_cli.io.ros1_bag import Ros1Bag
+from slpv_cli.io.ros2_bag import Ros2Bag
+
+_QOS_TOPIC_NOTE = "metadata.yaml's QoS differs from the storage's: read from the storage directly"
+
+
+@contextlib.contextmanager
+def _open(paths: Sequence[Path], fast: bool) -> Iterator[Container]:
+    if not paths:
+        raise LogError("no log given")
+    path = Path(paths[0])
+    if len(paths) > 1 or path.suffix == ".mcap":
+        kind = "mcap"
+    elif not path.exists():
+        raise _err(path, "no such file or directory")
+    elif path.is_dir() or path.name == "metadata.yaml":
+        kind = "ros2"
+        path = path if path.is_dir() else path.parent
+    else:
+        kind = _head(path)
+    bag: Container
+    if kind == "mcap":
+        bag = McapLog([Path(p) for p in paths], fast)
+    elif kind in ("ros1", "ros2"):
+        bag = Ros1Bag(path) if kind == "ros1" else Ros2Bag(path)
+    elif path.suffix == ".bag":
+        raise _err(path, "not a ROS 1 bag (no '#ROSBAG V2.0' header)")
+    else:
+        raise _err(path, "not a ROS bag (neither a ROS 1 .bag nor a ROS 2 storage file)")
+    try:
+        yield bag
+    finally:
+        bag.close()
+
+
+def _head(path: Path) -> str:
+    head = read_head(path, empty="the file is empty (0 bytes)")
+    if head.startswith(MCAP_MAGIC):
+        return "mcap"
+    if head.startswith(b"#ROSBAG"):
+        return "ros1"
+    return "ros2" if head.startswith((SQLITE_MAGIC, ZSTD_MAGIC)) else ""
+
+
+# =============================================================================== inspect
+
+
+def inspect_messages(path: Path) -> LogInfo:
+    """Topics, types, counts, log-time spans, rates, jitter and numeric field paths of a log
+    (log times only: no payload is decoded except the first message of each topic)."""
+    path = Path(path)
+    with _open([path], True) as bag:
+        all_times = bag.all_times()  # (an unindexed MCAP knows its topics once read)
+        names = sorted(bag.topics)
+        types = Types(bag.ros1)
+        infos: list[TopicInfo] = []
+        decodable = 0
+        problems: list[str] = []
+        counts: dict[str, int] = {}
+        for name in names:
+            tp = bag.topics[name]
+            times = all_times[name]
+            count = counts[name] = int(times.size)
+            notes = list(tp.notes) + bag.count_notes(name, count)
+            if name in bag.qos_differs and count:
+                notes.append(_QOS_TOPIC_NOTE)
+            fields: list[str] = []
+            if tp.problem:
+                notes.append(tp.problem)
+                problems.append(f"{name}: {tp.problem}")
+            elif tp.json:
+                fields, more = _json_fields(bag.first_raw(name) if count else None, name)
+                notes += more
+                decodable += count > 0
+            else:
+                need_test = not bag.ros1 or _ros1_suspect(types, tp)
+                first = bag.first_raw(name) if count and need_test else None
+                decoder, note = types.choose(tp, first)
+                if note:
+                    notes.append(note)
+                if decoder is None and count:
+                    problems.append(f"{name}: {note}")
+                elif count:
+                    decodable += 1
+                # the fields of the definition a reader would use, decodable or not
+                listed_by = decoder or next(iter(types.candidates(tp)[0]), None)
+                if listed_by is not None:
+                    try:
+                        listing = rf.numeric_fields(listed_by.fielddefs, tp.msgtype, bag.ros1)
+                    except rf.PathError as err:
+                        listing = ([], [], [])
+                        notes.append(f"fields not listed ({err})")
+                    fields, more = rf.listed(name, *listing)
+                    notes += more
+            if not count:
+                notes.append("no messages")
+            back = int((times[1:] < times[:-1]).sum())
+            if back:
+                notes.append(
+                    f"log time goes backwards {back} times (concatenated runs?); rate from the "
+                    "sorted times"
+                )
+            rate, jitter = rate_and_jitter(times)
+            infos.append(
+                TopicInfo(
+                    name=name,
+                    type=tp.msgtype,
+                    count=count,
+                    start_ns=int(times.min()) if count else None,
+                    end_ns=int(times.max()) if count else None,
+                    rate_hz=rate,
+                    jitter=jitter,
+                    numeric_fields=fields,
+                    note="; ".join(dict.fromkeys(notes)) if notes else None,
+                )
+            )
+        if not any(counts.values()):
+            names_ = short_list(names) if names else "none"
+            raise _err(path, f"the log holds no messages (topics: {names_})")
+        notes = list(bag.notes)
+        if decodable == 0:  # listed all the same: what the log holds, and why it is no use
+            notes.append("no topic of the log can be decoded: " + "; ".join(problems))
+        if (qnote := bag.qos_note(counts)) is not None:
+            notes.append(qnote)
+        if (dnote := types.defaulted_note()) is not None:
+            notes.append(dnote)
+        start = min(t.start_ns for t in infos if t.start_ns is not None)
+        end = max(t.end_ns for t in infos if t.end_ns is not None)
+        if start < EPOCH_NEAR_NS:
+            notes.append(
+                f"log times start {fmt_ns(start)} after the epoch: relative or simulated "
+                "time, not wall-clock time"
+            )
+        if bag.meta is not None and (note := _metadata_span_note(bag.meta, start, end)):
+            notes.append(note)
+        return LogInfo(str(path), bag.fmt, start, end, infos, notes, dict(bag.details))
+
+
+def _json_fields(raw: bytes | None, name: str) -> tuple[list[str], list[str]]:
+    first: Any = None
+    with contextlib.suppress(ValueError, UnicodeDecodeError, TypeError):
+        first = json.loads(raw)  # type: ignore[arg-type]
+    fields, notes = rf.listed(name, *json_fields(first))
+    if first is not None and not isinstance(first, dict):
+        notes.append("JSON messages are not objects: no field paths")
+    return fields, notes
+
+
+def _ros1_suspect(types: Types, tp: Topic) -> bool:
+    """A ROS 1 definition that needs a test decode (empty, or not matching its md5)."""
+    if tp.msgdef is None or not tp.msgdef.data.strip():
+        return True
+    emb = types.embedded(tp.msgtype, tp.msgdef)
+    return isinstance(emb, str) or ros1_md5(emb, tp.msgtype) != tp.digest
+
+
+def _metadata_span_note(meta: dict[str, Any], start: int, end: int) -> str | None:
+    try:
+        m_start = int(meta["starting_time"]["nanoseconds_since_epoch"])
+        m_dur = int(meta["duration"]["nanoseconds"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    tol = min(10**6, max(1, (end - start) // 100))  # 1 ms, or 1 % of a very short span
+    if abs(m_start - start) > tol or abs(m_start + m_dur - end) > tol:
+        return (
+            f"metadata.yaml's time span ({m_start} ns + {m_dur} ns) does not match the "
+            f"messages ({start} … {end} ns); the messages' times are used"
+        )
+    return None
+
+
+# =============================================================================== read
+
+
+def read_messages(
+    paths: Path | Sequence[Path], requests: list[SignalRequest], *, fast: bool = True
+) -> dict[str, Series]:
+    """The requested signals (only their topics are decoded) of a log (several paths: the
+    parts of a split MCAP log), each sorted by its time stamps (stable: equal stamps keep log
+    order). `fast=False` decodes every message with the library (the reference path)."""
+    with _open([paths] if isinstance(paths, Path) else list(paths), fast) as bag:
+        by_topic: dict[str, list[SignalRequest]] = {}
+        for req in requests:
+            by_topic.setdefault(req.path.topic, []).append(req)
+        if bag.complete:
+            _check_topics(bag, by_topic, None)
+        types = Types(bag.ros1)
+        reads: dict[str, TopicRead | JsonRead] = {}
+        for name, block in bag.iter_blocks(list(by_topic)):
+            if name not in reads:
+                reads[name] = _plan(bag, types, bag.topics[name], by_topic[name], fast, block)
+            reads[name].add(block)
+        _check_topics(bag, by_topic, reads)
+        out: dict[str, Series] = {}
+        for name, rd in reads.items():
+            source = rd.decoder.source if isinstance(rd, TopicRead) else "JSON"
+            out.update(finish(bag.display, name, rd, source))
+        for series in out.values():
+            series.notes.extend(bag.common_notes)
+        return {req.name: out[req.name] for req in requests}
+
+
+def _check_topics(bag: Container, wanted: dict[str, Any], read: dict[str, Any] | None) -> None:
+    """Every wanted topic exists, can be read and has messages (once `read`: had a block)."""
+    for name in wanted:
+        tp = bag.topics.get(name)
+        if tp is None:
+            have = [f"{t} [{bag.topics[t].msgtype}]" for t in sorted(bag.topics)]
+            listing = short_list(have, 40) if have else "(none)"
+            raise _err(bag.display, f"no topic '{name}'; the topics are: {listing}")
+        if tp.problem:
+            raise _err(bag.display, f"topic {name} ({tp.msgtype}) cannot be read: {tp.problem}")
+        if tp.count == 0 if read is None else name not in read:
+            raise _err(bag.display, f"topic {name} ({tp.msgtype}) has no messages")
+
+
+def _plan(
+    bag: Container,
+    types: Types,
+    topic: Topic,
+    requests: list[SignalRequest],
+    fast: bool,
+    block: Any,
+) -> TopicRead | JsonRead:
+    """The read of one topic, planned on its first block."""
+    name = topic.name
+    if topic.problem:
+        raise _err(bag.display, f"topic {name} ({topic.msgtype}) cannot be read: {topic.problem}")
+    rd: TopicRead | JsonRead
+    if topic.json:
+        rd = JsonRead(bag.display, name, requests)
+    else:
+        decoder, note = types.choose(topic, bytes(block.raw(0)))
+        if decoder is None:
+            raise _err(bag.display, f"topic {name} ({topic.msgtype}) {note}")
+        rd = TopicRead(bag.display, topic, decoder, requests, fast)
+        rd.notes += [note] if note else []
+    if name in bag.qos_differs:
+        rd.notes.append(_QOS_TOPIC_NOTE)
+    if name in types.defaulted:
+        rd.notes.append(f"decoded with the default {types.default_name} typestore (no definition)")
+    rd.notes += topic.notes
+    return rd
