@@ -240,7 +240,21 @@ class McapFile:
         return {cid: np.concatenate(p) for cid, p in parts.items()}
 
     def first(self, ids: list[int]) -> bytes | None:
-        """The payload of the first message (in file order) of channels `ids`."""
+        """The payload of the first message (in file order) of channels `ids`; indexed files
+        find it through the message indexes (no compiled scan to load: inspect stays fast)."""
+        for i, c in enumerate(self.chunks if self.indexed else ()):
+            got = [
+                self.message_index(c.message_index_offsets[cid], cid)
+                for cid in ids
+                if cid in c.message_index_offsets
+            ]
+            offs = [int(g[1][0]) for g in got if g is not None and g[1].size]
+            if offs:
+                data, pos = self.read_chunk(i), min(offs)
+                end = pos + 9 + int.from_bytes(data[pos + 1 : pos + 9], "little")
+                if data[pos] != 0x05 or pos + 31 > end or end > len(data):
+                    raise CorruptError(f"no message record at offset {pos} of a chunk")
+                return data[pos + 31 : end]
         gen = self.blocks(ids)
         try:
             return next((bytes(block.raw(0)) for _, block in gen if block.size), None)
