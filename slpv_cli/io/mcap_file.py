@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import io
 import os
-import re
 from collections import deque
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -26,8 +25,8 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import LFS_PREFIX
 from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
+from slpv_cli.io.messages import read_head
 from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, majority_type
 from slpv_cli.io.ros.typesys import Topic
 
@@ -39,17 +38,6 @@ BATCH = 1 << 16  # unchunked messages per block
 
 class CorruptError(Exception):
     """A malformed record; turned into a LogError naming the file."""
-
-
-def _lfs_message(path: Path, head: bytes) -> str:
-    text = head.decode("utf-8", "replace")
-    found = [m.group(1) for m in (re.search(r"oid (\S+)", text),) if m]
-    found += [f"{m.group(1)} bytes" for m in (re.search(r"size (\d+)", text),) if m]
-    extra = f" ({', '.join(found)})" if found else ""
-    return (
-        f"{path}: is a Git LFS pointer{extra}, not the log itself: fetch the real file "
-        "(`git lfs pull`, or download it from the repository's LFS storage)"
-    )
 
 
 def _magic_message(path: Path, head: bytes) -> str:
@@ -119,8 +107,7 @@ class McapFile:
         if path.is_dir():
             raise LogError(f"{path}: is a folder, expected an .mcap file")
         self.size = path.stat().st_size
-        if self.size == 0:
-            raise LogError(f"{path}: the file is empty (0 bytes)")
+        self.head = read_head(path, 256, empty="the file is empty (0 bytes)")
         self.fh: BinaryIO = path.open("rb")
         self.seen_chunks = 0  # chunk records decompressed by a scan
         self.seen_compressions: set[str] = set()
@@ -139,9 +126,7 @@ class McapFile:
     def _open(self) -> None:
         from mcap.reader import SeekingReader
 
-        head = self.fh.read(256)
-        if head.startswith(LFS_PREFIX):
-            raise LogError(_lfs_message(self.path, head))
+        head = self.head
         if not head.startswith(MAGIC):
             if not head.strip(b" \t\r\n\x00"):
                 raise LogError(f"{self.path}: the file is empty (only blanks / zero bytes)")

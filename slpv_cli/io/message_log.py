@@ -25,15 +25,11 @@ from slpv_cli.errors import LogError
 from slpv_cli.io.mcap_file import McapLog
 from slpv_cli.io.mcap_json import JsonRead, json_fields
 from slpv_cli.io.messages import (
-    MCAP_MAGIC,
-    SQLITE_MAGIC,
-    ZSTD_MAGIC,
     LogInfo,
     Series,
     SignalRequest,
     TopicInfo,
     rate_and_jitter,
-    read_head,
 )
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, TopicRead, finish, fmt_ns
@@ -48,40 +44,25 @@ _QOS_TOPIC_NOTE = "metadata.yaml's QoS differs from the storage's: read from the
 
 @contextlib.contextmanager
 def _open(paths: Sequence[Path], fast: bool) -> Iterator[Container]:
+    from slpv_cli.io.read_log import detect_format
+
     if not paths:
         raise LogError("no log given")
     path = Path(paths[0])
-    if len(paths) > 1 or path.suffix == ".mcap":
-        kind = "mcap"
-    elif not path.exists():
-        raise _err(path, "no such file or directory")
-    elif path.is_dir() or path.name == "metadata.yaml":
-        kind = "ros2"
-        path = path if path.is_dir() else path.parent
-    else:
-        kind = _head(path)
+    fmt = "mcap" if len(paths) > 1 else detect_format(path)
     bag: Container
-    if kind == "mcap":
+    if fmt == "mcap":
         bag = McapLog([Path(p) for p in paths], fast)
-    elif kind in ("ros1", "ros2"):
-        bag = Ros1Bag(path) if kind == "ros1" else Ros2Bag(path)
-    elif path.suffix == ".bag":
-        raise _err(path, "not a ROS 1 bag (no '#ROSBAG V2.0' header)")
+    elif fmt == "ros1bag":
+        bag = Ros1Bag(path)
+    elif fmt == "ros2bag":
+        bag = Ros2Bag(path.parent if path.name == "metadata.yaml" else path)
     else:
-        raise _err(path, "not a ROS bag (neither a ROS 1 .bag nor a ROS 2 storage file)")
+        raise _err(path, "not a message log (neither MCAP nor a ROS 1 or ROS 2 bag)")
     try:
         yield bag
     finally:
         bag.close()
-
-
-def _head(path: Path) -> str:
-    head = read_head(path, empty="the file is empty (0 bytes)")
-    if head.startswith(MCAP_MAGIC):
-        return "mcap"
-    if head.startswith(b"#ROSBAG"):
-        return "ros1"
-    return "ros2" if head.startswith((SQLITE_MAGIC, ZSTD_MAGIC)) else ""
 
 
 # =============================================================================== inspect

@@ -123,16 +123,11 @@ class LogInfo:
 
 
 def rate_and_jitter(stamps_ns: I64) -> tuple[float | None, float | None]:
-    """Rate from the median interval and jitter = std(dt) / median(dt)."""
+    """Rate from the median interval and jitter = std(dt) / median(dt) (stamps sorted first)."""
     if stamps_ns.size < 2:
         return None, None
-    return interval_rate(np.diff(np.sort(stamps_ns)))
-
-
-def interval_rate(dt_ns: npt.ArrayLike) -> tuple[float | None, float | None]:
-    """Rate from the median of intervals (ns) and jitter = their std / median."""
-    dt = np.asarray(dt_ns, dtype=np.float64)
-    med = float(np.median(dt)) if dt.size else 0.0
+    dt = np.diff(np.sort(stamps_ns)).astype(np.float64)
+    med = float(np.median(dt))
     if med <= 0:
         return None, None
     return 1e9 / med, float(np.std(dt) / med)
@@ -153,11 +148,18 @@ def read_head(
     LFS pointer (standing in for `what`)."""
     try:
         with path.open("rb") as fh:
-            head = fh.read(size)
+            head = fh.read(max(size, 256))
     except OSError as err:
         raise LogError(f"{path}: cannot read ({err.strerror or err})") from err
     if not head:
         raise LogError(f"{path}: {empty}")
     if head.startswith(LFS_PREFIX):
-        raise LogError(f"{path}: is a Git LFS pointer, not {what} (run `git lfs pull`)")
-    return head
+        text = head.decode("utf-8", "replace")
+        found = [m.group(1) for m in (re.search(r"oid (\S+)", text),) if m]
+        found += [f"{m.group(1)} bytes" for m in (re.search(r"size (\d+)", text),) if m]
+        extra = f" ({', '.join(found)})" if found else ""
+        raise LogError(
+            f"{path}: is a Git LFS pointer{extra}, not {what}: fetch the real file "
+            "(`git lfs pull`, or download it from the repository's LFS storage)"
+        )
+    return head[:size]

@@ -37,18 +37,13 @@ def detect_format(path: Path) -> str:
     """'csv', 'mcap', 'ros1bag' or 'ros2bag' from the path and the file's first bytes."""
     if not path.exists():
         raise LogError(f"{path}: no such file or folder")
-    if path.is_dir():
-        if (
-            (path / "metadata.yaml").exists()
-            or any(path.glob("*.db3*"))
-            or any(path.glob("*.mcap"))
-        ):
-            return "ros2bag"
-        raise LogError(
-            f"{path}: a folder, but not a ROS 2 bag (no metadata.yaml, .db3 or .mcap inside)"
-        )
+    if path.is_dir():  # a ROS 2 bag, or `ros2_bag` says why not
+        return "ros2bag"
     if path.name == "metadata.yaml":  # the metadata of a ROS 2 bag: the bag is its folder
         return "ros2bag"
+    suffix = path.suffix.lower()
+    if suffix == ".mcap":  # the MCAP container says best what is wrong with it
+        return "mcap"
     head = read_head(path)
     if head.startswith(MCAP_MAGIC):
         return "mcap"
@@ -56,11 +51,8 @@ def detect_format(path: Path) -> str:
         return "ros1bag"
     if head.startswith(SQLITE_MAGIC):
         return "ros2bag"
-    suffix = path.suffix.lower()
-    if suffix == ".mcap":
-        raise LogError(f"{path}: not an MCAP file (bad magic bytes {head[:8]!r})")
     if suffix == ".bag":
-        raise LogError(f"{path}: not a ROS bag (bad magic bytes {head[:9]!r})")
+        raise LogError(f"{path}: not a ROS 1 bag (bad magic bytes {head[:9]!r})")
     if suffix in {".db3", ".zstd"}:
         return "ros2bag"
     return "csv"

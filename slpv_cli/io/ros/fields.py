@@ -25,23 +25,6 @@ from slpv_cli.io.messages import parse_fields
 
 Fielddefs = dict[str, tuple[Any, list[tuple[str, Any]]]]
 
-SIZES: dict[str, int] = {
-    "bool": 1,
-    "byte": 1,
-    "char": 1,
-    "int8": 1,
-    "uint8": 1,
-    "int16": 2,
-    "uint16": 2,
-    "int32": 4,
-    "uint32": 4,
-    "int64": 8,
-    "uint64": 8,
-    "float32": 4,
-    "float64": 8,
-}
-NUMERIC = frozenset(SIZES)
-STRINGS = frozenset({"string", "wstring"})
 # numpy dtypes of the base types (rosbags: byte is signed, char unsigned)
 DTYPES: dict[str, str] = {
     "bool": "u1",
@@ -58,6 +41,9 @@ DTYPES: dict[str, str] = {
     "float32": "f4",
     "float64": "f8",
 }
+SIZES: dict[str, int] = {name: int(dt[1]) for name, dt in DTYPES.items()}  # bytes
+NUMERIC = frozenset(SIZES)
+STRINGS = frozenset({"string", "wstring"})
 TIME_TYPES = frozenset({"builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration"})
 # ROS 1 spells the time fields secs/nsecs; rosbags maps ROS 1 time to builtin_interfaces/Time
 ROS1_TIME_NAMES = {"sec": "secs", "nanosec": "nsecs"}
