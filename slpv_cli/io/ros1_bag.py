@@ -108,6 +108,7 @@ class Ros1Bag(Container):
         return fields, dlen
 
     def _read_index(self) -> None:
+        from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
         from rosbags.rosbag1.reader import normalize
         from rosbags.typesys.msg import normalize_msgtype
 
@@ -198,40 +199,30 @@ class Ros1Bag(Container):
         for cid, c in conns.items():
             by_topic.setdefault(c["topic"], []).append(cid)
         for topic, cids in sorted(by_topic.items()):
-            parts_t, parts_c, parts_o, parts_id = [], [], [], []
             types: dict[str, int] = {}
             for cid in cids:
-                n_conn = 0
-                for entries, chunk_no in per_conn.get(cid, []):
-                    parts_t.append(
-                        entries["sec"].astype(np.int64) * 10**9 + entries["nsec"].astype(np.int64)
-                    )
-                    parts_c.append(np.full(entries.size, chunk_no, dtype=np.int32))
-                    parts_o.append(entries["off"].astype(np.int64))
-                    parts_id.append(np.full(entries.size, cid, dtype=np.int64))
-                    n_conn += entries.size
-                types[conns[cid]["type"]] = types.get(conns[cid]["type"], 0) + n_conn
-            times = np.concatenate(parts_t) if parts_t else np.zeros(0, np.int64)
-            chunk_nos = np.concatenate(parts_c) if parts_c else np.zeros(0, np.int32)
-            offsets = np.concatenate(parts_o) if parts_o else np.zeros(0, np.int64)
-            ids = np.concatenate(parts_id) if parts_id else np.zeros(0, np.int64)
+                n = sum(e.size for e, _ in per_conn.get(cid, []))
+                types[conns[cid]["type"]] = types.get(conns[cid]["type"], 0) + n
             msgtype, notes = majority_type(types)
-            if len(types) > 1:
-                keep = np.isin(ids, [c for c in cids if conns[c]["type"] == msgtype])
-            else:
-                keep = np.ones(ids.size, dtype=np.bool_)
-            order = np.argsort(times[keep], kind="stable")
+            parts = [
+                (e, k, cid)
+                for cid in cids
+                if conns[cid]["type"] == msgtype
+                for e, k in per_conn.get(cid, [])
+            ]
+            sizes = np.array([e.size for e, _, _ in parts], dtype=np.int64)
+            entries = np.concatenate([e for e, _, _ in parts]) if parts else np.zeros(0, dtype)
+            times = entries["sec"].astype(np.int64) * 10**9 + entries["nsec"].astype(np.int64)
+            order = np.argsort(times, kind="stable")
             self._entries[topic] = (
-                times[keep][order],
-                chunk_nos[keep][order],
-                offsets[keep][order],
-                ids[keep][order],
+                times[order],
+                np.repeat(np.array([k for _, k, _ in parts], dtype=np.int32), sizes)[order],
+                entries["off"].astype(np.int64)[order],
+                np.repeat(np.array([c for _, _, c in parts], dtype=np.int64), sizes)[order],
             )
             first = next(c for c in cids if conns[c]["type"] == msgtype)
             with_def = [c for c in cids if conns[c]["type"] == msgtype and conns[c]["msgdef"]]
             src = conns[with_def[0]] if with_def else conns[first]
-            from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
-
             self.topics[topic] = Topic(
                 topic,
                 msgtype,
