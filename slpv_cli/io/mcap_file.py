@@ -444,22 +444,21 @@ def _topic(f: McapFile, cid: int, count: int, notes: list[str]) -> Topic:
     from rosbags.typesys.msg import normalize_msgtype
 
     ch = f.channels[cid]
-    schema = f.schemas.get(ch.schema_id) if ch.schema_id else None
+    schema: Any = f.schemas.get(ch.schema_id) if ch.schema_id else None
     name, enc, tname = ch.topic, ch.message_encoding, type_name(f, cid)
-    if enc == "json":
-        return Topic(name, tname, count, notes=notes, json=True)
-    if enc != "cdr":
+    why = None
+    if enc not in ("cdr", "json"):
         sch = f", schema '{schema.name}' ({schema.encoding})" if schema else ""
         why = f"message encoding '{enc}'{sch} is not supported ({SUPPORTED})"
-        return Topic(name, tname, count, problem=why, notes=notes)
-    if schema is None:
-        return Topic(name, tname, count, problem="CDR messages without a schema cannot be decoded")
-    if schema.encoding not in ("ros2msg", "ros2idl"):
+    elif enc == "cdr" and schema is None:
+        why = "CDR messages without a schema cannot be decoded"
+    elif enc == "cdr" and schema.encoding not in ("ros2msg", "ros2idl"):
         why = (
             f"CDR messages with schema encoding '{schema.encoding}' (expected ros2msg or "
             "ros2idl) cannot be decoded"
         )
-        return Topic(name, tname, count, problem=why, notes=notes)
+    if why or enc == "json":
+        return Topic(name, tname, count, problem=why, notes=notes, json=enc == "json")
     msg = schema.encoding == "ros2msg"
     fmt = MessageDefinitionFormat.MSG if msg else MessageDefinitionFormat.IDL
     try:
