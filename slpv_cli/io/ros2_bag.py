@@ -497,21 +497,27 @@ class Ros2Bag(Container):
                 raise _err(self.display, f"a message does not decompress ({err})") from err
         return out
 
-    def _storage_error(self, s_no: int, err: Exception) -> LogError:
-        msg = self._clean(str(err)) or type(err).__name__
-        return _err(self.origins[s_no], f"cannot read the {self.kinds[s_no]} storage: {msg}")
+    @contextlib.contextmanager
+    def _reading(self, s_no: int) -> Iterator[None]:
+        """Any error of storage file `s_no` as one LogError naming the user's file."""
+        try:
+            yield
+        except LogError as err:
+            raise LogError(self._clean(str(err))) from err
+        except CorruptError as err:
+            raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
+        except Exception as err:
+            msg = self._clean(str(err)) or type(err).__name__
+            what = f"cannot read the {self.kinds[s_no]} storage: {msg}"
+            raise _err(self.origins[s_no], what) from err
 
     def all_times(self) -> dict[str, I64]:
         if self._times is None:
             parts: dict[str, list[I64]] = {name: [] for name in self.topics}
             for s_no, storage in enumerate(self.storages):
                 by_id = {c.id: n for n, cs in self._conns.items() for s, c in cs if s == s_no}
-                try:
+                with self._reading(s_no):
                     per_conn = storage.times(set(by_id))
-                except (LogError, CorruptError) as err:
-                    raise LogError(self._clean(str(err))) from err
-                except Exception as err:
-                    raise self._storage_error(s_no, err) from err
                 for cid, arr in per_conn.items():
                     if cid in by_id:
                         parts[by_id[cid]].append(arr)
@@ -527,13 +533,8 @@ class Ros2Bag(Container):
     def first_raw(self, topic: str) -> bytes | None:
         for s_no, storage in enumerate(self.storages):
             ids = [c.id for s, c in self._conns.get(topic, []) if s == s_no and c.msgcount != 0]
-            try:
+            with self._reading(s_no):
                 raw = storage.first(ids, scanned=self._times is not None) if ids else None
-            except LogError:
-                raise
-            except Exception as err:
-                msg = self._clean(str(err)) or type(err).__name__
-                raise _err(self.display, f"cannot read the storage ({msg})") from err
             if raw is not None:
                 return self._payload(raw)
         return None
@@ -543,7 +544,7 @@ class Ros2Bag(Container):
         MCAP: per chunk), message-compressed payloads decompressed."""
         for s_no, storage in enumerate(self.storages):
             groups = {n: [c.id for s, c in self._conns.get(n, []) if s == s_no] for n in topics}
-            try:
+            with self._reading(s_no):
                 for name, block in storage.blocks({k: v for k, v in groups.items() if v}):
                     last = block.size - 1
                     if block.size and (
@@ -553,12 +554,6 @@ class Ros2Bag(Container):
                         datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
                         block = block_from_payloads(block.times, datas)
                     yield name, block
-            except LogError:
-                raise
-            except CorruptError as err:
-                raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
-            except Exception as err:
-                raise self._storage_error(s_no, err) from err
 
 
 class _McapStorage:
