@@ -1,4 +1,5 @@
-"""ROS 1 / ROS 2 bag reader and writer (slpv_cli.io.rosbag_reader, rosbag_writer, ros_fields).
+"""ROS 1 / ROS 2 bags through the message-log reader (slpv_cli.io.message_log over ros1_bag and
+ros2_bag) and the bag writer (rosbag_writer).
 
 Small bags are written here from known arrays (with slpv's writers and with rosbags' own
 writers and serializers) and read back; the real bags of /work/shared/real_logs are read in
