@@ -102,12 +102,8 @@ class McapFile:
 
     def __init__(self, path: Path) -> None:
         self.path, self.where = path, str(path)
-        if not path.exists():
-            raise LogError(f"{path}: no such file")
-        if path.is_dir():
-            raise LogError(f"{path}: is a folder, expected an .mcap file")
+        self.head = read_head(path, 256, empty="the file is empty (0 bytes)")  # (or unreadable)
         self.size = path.stat().st_size
-        self.head = read_head(path, 256, empty="the file is empty (0 bytes)")
         self.fh: BinaryIO = path.open("rb")
         self.seen_chunks = 0  # chunk records decompressed by a scan
         self.seen_compressions: set[str] = set()
