@@ -40,11 +40,7 @@ _WS_RUNS = re.compile(rb"[ \t]+")
 
 
 def _check_file(path: Path) -> None:
-    if not path.exists():
-        raise LogError(f"{path}: no such file")
-    if path.is_dir():
-        raise LogError(f"{path}: is a directory, expected a CSV log")
-    head = read_head(path, 200)
+    head = read_head(path, 200)  # (a missing or unreadable file: one line naming it)
     if not head.strip():
         raise LogError(f"{path}: the file is empty")
     size = path.stat().st_size
