@@ -37,12 +37,12 @@ from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
 from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
-from slpv_cli.io.grid import max_gap_text
 from slpv_cli.modes.algorithm1 import accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
 from slpv_cli.offline.estimate import offline_estimate, switch_errors
+from slpv_cli.signal.grid import max_gap_text
 from slpv_cli.types import Candidate, Signals
 
 __all__ = ["ZETA_SAMPLES", "Analysis", "FilterInfo", "analyze", "filter_info"]

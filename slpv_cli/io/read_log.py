@@ -37,18 +37,13 @@ def detect_format(path: Path) -> str:
     """'csv', 'mcap', 'ros1bag' or 'ros2bag' from the path and the file's first bytes."""
     if not path.exists():
         raise LogError(f"{path}: no such file or folder")
-    if path.is_dir():
-        if (
-            (path / "metadata.yaml").exists()
-            or any(path.glob("*.db3*"))
-            or any(path.glob("*.mcap"))
-        ):
-            return "ros2bag"
-        raise LogError(
-            f"{path}: a folder, but not a ROS 2 bag (no metadata.yaml, .db3 or .mcap inside)"
-        )
+    if path.is_dir():  # a ROS 2 bag, or `ros2_bag` says why not
+        return "ros2bag"
     if path.name == "metadata.yaml":  # the metadata of a ROS 2 bag: the bag is its folder
         return "ros2bag"
+    suffix = path.suffix.lower()
+    if suffix == ".mcap":  # the MCAP container says best what is wrong with it
+        return "mcap"
     head = read_head(path)
     if head.startswith(MCAP_MAGIC):
         return "mcap"
@@ -56,26 +51,18 @@ def detect_format(path: Path) -> str:
         return "ros1bag"
     if head.startswith(SQLITE_MAGIC):
         return "ros2bag"
-    suffix = path.suffix.lower()
-    if suffix == ".mcap":
-        raise LogError(f"{path}: not an MCAP file (bad magic bytes {head[:8]!r})")
     if suffix == ".bag":
-        raise LogError(f"{path}: not a ROS bag (bad magic bytes {head[:9]!r})")
+        raise LogError(f"{path}: not a ROS 1 bag (bad magic bytes {head[:9]!r})")
     if suffix in {".db3", ".zstd"}:
         return "ros2bag"
     return "csv"
 
 
 def inspect_log(path: Path) -> LogInfo:
-    fmt = detect_format(path)
-    if fmt == "mcap":
-        from slpv_cli.io.mcap_reader import inspect_mcap
+    if detect_format(path) in MESSAGE_FORMATS:
+        from slpv_cli.io.message_log import inspect_messages
 
-        return inspect_mcap(path)
-    if fmt in ("ros1bag", "ros2bag"):
-        from slpv_cli.io.rosbag_reader import inspect_bag
-
-        return inspect_bag(path)
+        return inspect_messages(path)
     from slpv_cli.io.csv_reader import inspect_csv
 
     return inspect_csv(path)
@@ -97,16 +84,6 @@ def _requests(signals: SignalsConfig, with_states: bool) -> list[SignalRequest]:
                 SignalRequest(f"x{i}", parse_signal_path(p, f"signals.truth_states[{i}]"), time)
             )
     return reqs
-
-
-def _read_messages(path: Path, fmt: str, reqs: list[SignalRequest]) -> dict[str, Series]:
-    if fmt == "mcap":
-        from slpv_cli.io.mcap_reader import read_mcap
-
-        return read_mcap([path], reqs)
-    from slpv_cli.io.rosbag_reader import read_bag
-
-    return read_bag(path, reqs)
 
 
 def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
@@ -166,5 +143,6 @@ def read_log(path: Path, signals: SignalsConfig, with_states: bool = False) -> R
         from slpv_cli.io.csv_reader import read_csv
 
         return read_csv(path, signals, with_states=with_states)
-    reqs = _requests(signals, with_states)
-    return messages_to_raw(path, fmt, _read_messages(path, fmt, reqs))
+    from slpv_cli.io.message_log import read_messages
+
+    return messages_to_raw(path, fmt, read_messages(path, _requests(signals, with_states)))
