@@ -34,9 +34,10 @@ from slpv_cli.config import Config, check_sampling
 from slpv_cli.errors import ConfigError, DataError
 from slpv_cli.filter_design import filter_lambdas, transient
 from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
+from slpv_cli.ident.causal_blocks import CausalBlocks, causal_reading
 from slpv_cli.ident.discretization_rule import choose_discretization
-from slpv_cli.ident.svf import discretize, filtered_regressor, impulse_norms
-from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count, solve_windows
+from slpv_cli.ident.svf import discretize, impulse_norms
+from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count
 from slpv_cli.modes.algorithm1 import accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
@@ -165,14 +166,15 @@ def analyze(
             f"{2 * cfg.r * h:.4g} s"
         )
     check_sampling(cfg, h, N)
-    with stage("state-variable filter"):
-        disc = discretize(fi.lambdas, h, fi.discretization)
-        Y, psi = filtered_regressor(sig.y, sig.u, fi.lambdas, cfg.n, cfg.m, disc)
-    # a window is usable when it and the filter transient before it saw no gap
+    disc = discretize(fi.lambdas, h, fi.discretization)
+    with stage("state-variable filter and windowed least squares"):
+        # block by block (ident/causal_blocks.py): a window is usable when it and the filter
+        # transient before it saw no gap
+        blocks = CausalBlocks(
+            disc, fi.lambdas, cfg.n, cfg.m, W, Xi, cfg.min_excitation, cfg.max_condition
+        )
+        Y, psi, usable, ls = causal_reading(sig.y, sig.u, sig.missing, blocks)
     clean = sliding_count(sig.missing, W + Xi) == 0
-    usable = clean & (np.arange(N) >= W + Xi - 1)
-    with stage("windowed least squares"):
-        ls = solve_windows(Y, psi, W, usable, cfg.min_excitation, cfg.max_condition)
     warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
     untrusted = usable & ~ls.valid
     untrusted_spans = spans(untrusted, sig.t, h)

@@ -112,3 +112,24 @@ def test_blocks_equal_the_whole_log(
     # 20 s windows mix the modes' drifting θ more, and mode 2 stays unfit at δ = 2)
     decided = set(np.unique(whole["sigma"]).tolist()) - {-1}
     assert not whole["usable"].all() and decided >= ({0, 1} if window == 5.0 else {0})
+
+
+def test_the_pipeline_is_the_same_whatever_its_block(
+    log: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`analyze` reads the log block by block (causal_blocks.BLOCK_SAMPLES): a prime block of
+    7,919 samples gives the same θ̂, σ̂ and offline estimate as the one-block default here."""
+    from slpv_cli.ident import causal_blocks
+    from slpv_cli.pipeline import analyze
+
+    cfg, sig = log["cfg"], log["sig"]
+    one = analyze(cfg, sig)
+    monkeypatch.setattr(causal_blocks, "BLOCK_SAMPLES", 7919)
+    many = analyze(cfg, sig)
+    assert sig.t.size > 8 * 7919
+    np.testing.assert_array_equal(many.ls.theta, one.ls.theta)
+    np.testing.assert_array_equal(many.sigma, one.sigma)
+    assert many.delta == one.delta
+    assert one.offline is not None and many.offline is not None
+    np.testing.assert_array_equal(many.offline.sigma, one.offline.sigma)
+    assert many.offline.switches == one.offline.switches

@@ -127,6 +127,35 @@ class CausalBlocks:
         return Y, psi
 
 
+BLOCK_SAMPLES = 1 << 20  # the pipeline's block (≈ 17 min at 1 kHz): 64 anchors of the sums
+
+
+def causal_reading(
+    y: F64,
+    u: F64,
+    missing: B8,
+    blocks: CausalBlocks,
+    block: int | None = None,
+) -> tuple[F64, F64, B8, WindowedLS]:
+    """The whole log's (Y, Ψ, usable, windowed LS) computed block by block by `blocks` (fresh),
+    gathered into whole-log arrays for the stages that still need them (`block`: default
+    BLOCK_SAMPLES)."""
+    block = BLOCK_SAMPLES if block is None else block
+    N = int(y.size)
+    r = blocks.n + blocks.m + 1
+    Y, psi = np.empty(N), np.empty((N, r))
+    usable, valid = np.empty(N, dtype=bool), np.empty(N, dtype=bool)
+    theta, eta1, eta2 = np.empty((N, r)), np.empty(N), np.empty(N)
+    for k0 in range(0, N, block):  # blocks of the log, not samples
+        k1 = min(N, k0 + block)
+        b = blocks.feed(y[k0:k1], u[k0:k1], missing[k0:k1])
+        Y[k0:k1], psi[k0:k1], usable[k0:k1] = b.Y, b.psi, b.usable
+        theta[k0:k1], eta1[k0:k1], eta2[k0:k1] = b.ls.theta, b.ls.eta1, b.ls.eta2
+        valid[k0:k1] = b.ls.valid
+    ls = WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable.copy())
+    return Y, psi, usable, ls
+
+
 class Algorithm1Blocks:
     """Algorithm 1 over consecutive blocks of candidates (modes.kernels.algorithm1), its
     decision and the current candidate's run carried across."""
