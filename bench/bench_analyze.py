@@ -9,6 +9,7 @@ of each stage in-process, and a slow per-window baseline on a slice for scale. N
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -43,13 +44,24 @@ def make_log(hours: float) -> tuple[Path, Path]:
     ]
     if not log.exists():
         t0 = time.perf_counter()
-        cols = simulate(spec_from_config(sim, 3, 0))
-        t1 = time.perf_counter()
         keep = ["t", "u", "y", "sigma", "rho", "x0", "x1", "x2"]
-        pl.DataFrame({k: cols[k] for k in keep}).write_csv(log, float_precision=6)
+        # longer than an hour: hour after hour (seeds 2014, 2015, …; each starts at rest, in
+        # mode 1), so the simulator's memory stays that of one hour
+        hour = dict(sim)
+        hour["duration"] = min(duration, 3600.0)
+        hour["schedule"] = [s for s in sim["schedule"] if s["start"] < hour["duration"]]
+        samples = 0
+        with log.open("wb") as fh:
+            for k in range(max(1, math.ceil(duration / 3600.0))):  # hours, not samples
+                hour["seed"] = int(sim.get("seed", 2014)) + k
+                cols = simulate(spec_from_config(hour, 3, 0))
+                frame = pl.DataFrame({c: cols[c] for c in keep})
+                frame = frame.with_columns(pl.col("t") + 3600.0 * k)
+                frame.write_csv(fh, float_precision=6, include_header=k == 0)
+                samples += frame.height
         print(
-            f"simulated {cols['t'].size} samples in {t1 - t0:.2f} s, "
-            f"wrote {log.stat().st_size / 1e6:.0f} MB CSV in {time.perf_counter() - t1:.2f} s"
+            f"simulated and wrote {samples} samples in {time.perf_counter() - t0:.2f} s "
+            f"({log.stat().st_size / 1e6:.0f} MB CSV)"
         )
     # the analysis part of the sample config (the [simulation] table is not needed)
     cfg_path.write_text(text.split("[simulation]")[0])

@@ -182,9 +182,11 @@ def _check_size(
     count: int,
     span: float,
     ranges: list[tuple[float, int, int]],
+    columns: int,
 ) -> None:
-    """Refuse a grid of fewer than 2 points or more than fits in memory, before allocating it."""
-    from slpv_cli.limits import GRID_BYTES_PER_SAMPLE, max_samples
+    """Refuse a grid of fewer than 2 points or more than fits in memory (for a model of
+    `columns` regressors), before allocating it."""
+    from slpv_cli.limits import grid_bytes_per_sample, max_samples
 
     what = (
         f"signals.sample_time = {h:g} s"
@@ -196,7 +198,7 @@ def _check_size(
             f"{source}: {what} is longer than the span u and y share ({span:.6g} s): fewer "
             f"than 2 grid points (range of signals.sample_time: [1e-09, {span:.6g}] s)"
         )
-    fits = max_samples(GRID_BYTES_PER_SAMPLE)
+    fits = max_samples(grid_bytes_per_sample(columns))
     if count > fits:
         covered = h * count
         raise LogError(
@@ -240,8 +242,14 @@ def _hold(t: F64, grid: F64, h: float) -> npt.NDArray[np.intp]:
 
 
 def to_grid(
-    raw: RawLog, sample_time: float | None, max_gap: float | None, u_policy: str = "linear"
+    raw: RawLog,
+    sample_time: float | None,
+    max_gap: float | None,
+    u_policy: str = "linear",
+    columns: int = 16,
 ) -> Signals:
+    """The log on its uniform grid (see the module docstring); `columns`: the model's r, which
+    sizes the memory each grid point costs the analysis (16, the most, when not known)."""
     yc, notes = _clean(raw.source, "y", raw.t, raw.y)
     notes = list(raw.notes) + notes
     u_t = raw.t if raw.u_t is None else raw.u_t
@@ -264,7 +272,7 @@ def to_grid(
     long = _long_gaps(_gap_spans(yc, ylim) + _gap_spans(uc, ulim), t0, t1, h, yc.t.size)
     ranges = _lattice_ranges(t0, t1, h, long)
     count = int(sum(b - a for _, a, b in ranges))
-    _check_size(raw.source, sample_time, h, count, t1 - t0, ranges)
+    _check_size(raw.source, sample_time, h, count, t1 - t0, ranges, columns)
     grid = _lattice(h, ranges)
     notes += _jump_notes(long, t0, t1)
     y_on = _uniform(yc.t, grid, h)
