@@ -9,7 +9,6 @@ of each stage in-process, and a slow per-window baseline on a slice for scale. N
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -43,25 +42,24 @@ def make_log(hours: float) -> tuple[Path, Path]:
         for k in range(int(duration // 60.0))
     ]
     if not log.exists():
+        import slpv_cli.limits
+
         t0 = time.perf_counter()
+        # one simulation of the whole duration (the plant's state continuous): the simulator's
+        # memory budget (half the free memory at ≈ 1.2 kB per sample) refuses more than a few
+        # hours at 1 kHz, so this benchmark lifts it; an 8-hour log takes ≈ 8 GB to make
+        budget = slpv_cli.limits.available_memory
+        slpv_cli.limits.available_memory = lambda: 1 << 50
+        try:
+            cols = simulate(spec_from_config(sim, 3, 0))
+        finally:
+            slpv_cli.limits.available_memory = budget
+        t1 = time.perf_counter()
         keep = ["t", "u", "y", "sigma", "rho", "x0", "x1", "x2"]
-        # longer than an hour: hour after hour (seeds 2014, 2015, …; each starts at rest, in
-        # mode 1), so the simulator's memory stays that of one hour
-        hour = dict(sim)
-        hour["duration"] = min(duration, 3600.0)
-        hour["schedule"] = [s for s in sim["schedule"] if s["start"] < hour["duration"]]
-        samples = 0
-        with log.open("wb") as fh:
-            for k in range(max(1, math.ceil(duration / 3600.0))):  # hours, not samples
-                hour["seed"] = int(sim.get("seed", 2014)) + k
-                cols = simulate(spec_from_config(hour, 3, 0))
-                frame = pl.DataFrame({c: cols[c] for c in keep})
-                frame = frame.with_columns(pl.col("t") + 3600.0 * k)
-                frame.write_csv(fh, float_precision=6, include_header=k == 0)
-                samples += frame.height
+        pl.DataFrame({k: cols[k] for k in keep}).write_csv(log, float_precision=6)
         print(
-            f"simulated and wrote {samples} samples in {time.perf_counter() - t0:.2f} s "
-            f"({log.stat().st_size / 1e6:.0f} MB CSV)"
+            f"simulated {cols['t'].size} samples in {t1 - t0:.2f} s, "
+            f"wrote {log.stat().st_size / 1e6:.0f} MB CSV in {time.perf_counter() - t1:.2f} s"
         )
     # the analysis part of the sample config (the [simulation] table is not needed)
     cfg_path.write_text(text.split("[simulation]")[0])

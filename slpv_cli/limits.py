@@ -10,10 +10,10 @@ def grid_bytes_per_sample(columns: int = 16) -> int:
     """Bytes `slpv analyze` needs per grid sample for a model of `columns` = r = n + m + 1
     regressors, with margin: t, u, y, the gaps, σ̂ and σ_offline, η1, η2, Y (≈ 60 B), Ψ and θ̂
     (8 B × r each) and the copies the stages and writers make of some of them. Measured peak RSS
-    per sample on the paper's system (r = 4), defaults with the report and a truth column:
-    ≈ 270 B on a 1-hour log (fixed costs included), ≈ 180–200 B on 8 hours; this gives 352 B
-    there (the previous flat 1,024 B refused an 8-hour 1 kHz log on a 24 GB machine that
-    holds it in ≈ 6 GB)."""
+    per sample on the paper's system (r = 4), every default on: 230–270 B on a 1-hour log
+    (fixed costs included), 170 B on 8 hours as CSV (4.9 GB), 196 B as MCAP (5.6 GB); this
+    gives 352 B there (the previous flat 1,024 B refused that 8-hour 1 kHz log on a 24 GB
+    machine)."""
     return 160 + 48 * columns
 
 
