@@ -160,9 +160,11 @@ def _offline_payloads(
 
 
 def _with_changes(idx: npt.NDArray[np.intp], sigma: npt.NDArray[Any]) -> npt.NDArray[np.intp]:
-    """The sampled rows and every row where σ changes."""
-    change = np.flatnonzero(np.diff(sigma.astype(np.int64))) + 1
-    return np.union1d(idx, change)
+    """The sampled rows and every row where σ changes, in order (a mask: no sort)."""
+    rows = np.zeros(sigma.size, dtype=bool)
+    rows[idx] = True
+    rows[1:] |= sigma[1:] != sigma[:-1]
+    return np.flatnonzero(rows)
 
 
 @dataclass(frozen=True)
@@ -241,7 +243,7 @@ def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0, block: int
         for c in topics
     ]
     total = 0
-    with w.streaming(path) as out:
+    with w.streaming(path, level=1) as out:
         for k0 in range(0, sig.t.size, block):  # blocks of the log, not samples
             for cid, c in zip(cids, topics, strict=True):  # a few topics
                 rows = c.rows[np.searchsorted(c.rows, k0) : np.searchsorted(c.rows, k0 + block)]
