@@ -53,7 +53,7 @@ def _schema(title: str, props: dict[str, Any]) -> bytes:
 # The payloads are built in bulk: each message's JSON text is one row of a polars string column
 # (numbers formatted by polars, which round-trips every float64 exactly), then packed into one
 # byte buffer for the writer. One Python encode per message took 8.9 s for the 1.8 M messages
-# of a one-hour 1 kHz log; this way 2.2–2.7 s, compression included (in-process, warm).
+# of a one-hour 1 kHz log; this way 1.6–1.7 s, compression included (in-process, warm).
 
 
 def _objects(fields: dict[str, pl.Expr]) -> pl.Expr:
