@@ -49,6 +49,10 @@ class TheoremInfo:
     terms: TheoremTerms
     phi_plus_given: bool  # φ+ from bound.phi_plus; else max ‖Ψ‖2 (φ is not measured)
     result: TheoremBound
+    # where on the log (s) the extremes δ rests on were taken: one glitch sets them all
+    psi_norm_at: float | None = None
+    eta1_at: float | None = None
+    eta2_at: float | None = None
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,14 @@ def filter_info(cfg: Config, h: float | None = None) -> FilterInfo:
     )
 
 
-def _delta(cfg: Config, fi: FilterInfo, ls: WindowedLS, psi_norm: float, stride: int) -> BoundInfo:
+def _delta(
+    cfg: Config,
+    fi: FilterInfo,
+    ls: WindowedLS,
+    psi_norm: tuple[float, float],
+    stride: int,
+    t: F64,
+) -> BoundInfo:
     """δ by bound.method: fixed, a fraction of the separability limit, or Theorem 1 / Remark 2
     with the terms measured on the log (η1 min, η2 max over the valid windows, ‖Ψ‖2)."""
     b = cfg.bound
@@ -92,14 +99,15 @@ def _delta(cfg: Config, fi: FilterInfo, ls: WindowedLS, psi_norm: float, stride:
             "separable", b.fraction * limit, stride, fraction=b.fraction, separability_limit=limit
         )
     assert b.eps_theta is not None and b.eps_plus is not None
-    ok = ls.valid
-    eta1 = float(np.nanmin(ls.eta1[ok]))
-    eta2 = float(np.nanmax(ls.eta2[ok]))
-    phi_plus = float(b.phi_plus) if b.phi_plus else psi_norm
+    ok = np.flatnonzero(ls.valid)
+    k1 = int(ok[np.nanargmin(ls.eta1[ok])])
+    k2 = int(ok[np.nanargmax(ls.eta2[ok])])
+    eta1, eta2 = float(ls.eta1[k1]), float(ls.eta2[k2])
+    phi_plus = float(b.phi_plus) if b.phi_plus else psi_norm[0]
     terms = TheoremTerms(
         T=cfg.window,
         f_l1=fi.f_l1,
-        psi_norm=psi_norm,
+        psi_norm=psi_norm[0],
         eta1=eta1,
         eta2=eta2,
         eps_theta=float(b.eps_theta),
@@ -108,7 +116,14 @@ def _delta(cfg: Config, fi: FilterInfo, ls: WindowedLS, psi_norm: float, stride:
         r=cfg.r,
     )
     res = theorem1(terms)
-    theorem = TheoremInfo(terms=terms, phi_plus_given=bool(b.phi_plus), result=res)
+    theorem = TheoremInfo(
+        terms=terms,
+        phi_plus_given=bool(b.phi_plus),
+        result=res,
+        psi_norm_at=psi_norm[1],
+        eta1_at=float(t[k1]),
+        eta2_at=float(t[k2]),
+    )
     return BoundInfo("theorem", res.delta, stride, separability_limit=limit, theorem=theorem)
 
 
@@ -204,8 +219,10 @@ def analyze(
         warnings.append(UnbridgedGap(g.start, g.end, g.duration, g.end + cfg.window + fi.xi))
     after = clean
     after[:Xi] = False  # after the first transient, outside gaps
-    psi_norm = float(np.sqrt(np.max(np.einsum("ij,ij->i", psi, psi)[after])))
-    bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W))
+    norms = np.where(after, np.einsum("ij,ij->i", psi, psi), -np.inf)
+    k_psi = int(np.argmax(norms))
+    psi_norm = (float(np.sqrt(norms[k_psi])), float(sig.t[k_psi]))
+    bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W), sig.t)
     delta = bound.delta
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
     with stage("Algorithm 1"):

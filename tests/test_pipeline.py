@@ -187,9 +187,35 @@ def test_psi_norm_is_max_of_filtered_regressor(clean: tuple[dict, Analysis]) -> 
     disc = discretize(a.filter.lambdas, sig.h, a.filter.discretization)
     _, psi = filtered_regressor(sig.y, sig.u, a.filter.lambdas, 3, 0, disc)
     after = np.arange(sig.t.size) >= a.transient_samples
-    expected = float(np.sqrt(np.max(np.sum(psi[after] ** 2, axis=1))))
-    assert a.bound.theorem is not None
-    assert a.bound.theorem.terms.psi_norm == pytest.approx(expected, rel=1e-12)
+    norms = np.where(after, np.sum(psi**2, axis=1), -np.inf)
+    expected = float(np.sqrt(np.max(norms)))
+    th = a.bound.theorem
+    assert th is not None
+    assert th.terms.psi_norm == pytest.approx(expected, rel=1e-12)
+    # and where: the extremes δ rests on, named by time (a glitch there sets δ for the log)
+    assert th.psi_norm_at == sig.t[int(np.argmax(norms))]
+    ok = np.flatnonzero(a.ls.valid)
+    assert th.eta1_at == sig.t[ok[np.argmin(a.ls.eta1[ok])]]
+    assert th.eta2_at == sig.t[ok[np.argmax(a.ls.eta2[ok])]]
+    terms = bound_dict(a.bound)["terms"]
+    assert (terms["psi_norm_at"], terms["eta1_min_at"]) == (th.psi_norm_at, th.eta1_at)
+
+
+def test_a_glitch_that_sets_delta_is_found_by_its_time(paper_runs: PaperRuns) -> None:
+    """A 50 ms burst on y at t = 23 s raises ‖Ψ‖2, hence Theorem 1's δ, for the whole log;
+    summary.json names the time it came from."""
+    doc = paper_runs.doc()
+    cols = dict(sim_columns(doc))
+    y = cols["y"].copy()
+    burst = (cols["t"] >= 23.0) & (cols["t"] < 23.05)
+    y[burst] += 5.0
+    cols["y"] = y
+    base = paper_runs.get("clean")[1]
+    a = run_pipeline(doc, cols)
+    th, th0 = a.bound.theorem, base.bound.theorem
+    assert th is not None and th0 is not None and th.psi_norm_at is not None
+    assert th.terms.psi_norm > 3 * th0.terms.psi_norm and a.delta > base.delta
+    assert 23.0 <= th.psi_norm_at <= 23.05 + a.filter.xi
 
 
 def test_summary_serializes_bound(clean: tuple[dict, Analysis]) -> None:
