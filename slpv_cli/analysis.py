@@ -209,6 +209,17 @@ class UnknownTruthLabels:
 
 
 @dataclass(frozen=True)
+class ThetaBoundOutlier:
+    """Theorem 1's ‖Ψ‖2 (hence δ for the whole log) comes from one moment far above the rest
+    of the log (the largest ‖Ψ(t)‖2 farther than T + ξ from it): a glitch, a reset, a kick."""
+
+    psi_norm: float
+    at: float  # s
+    elsewhere: float  # the largest ‖Ψ(t)‖2 farther than T + ξ from `at`
+    delta: float
+
+
+@dataclass(frozen=True)
 class ObserverNeverRan:
     """Gains were given but σ̂ was never decided."""
 
@@ -222,6 +233,7 @@ AnalysisWarning = (
     | CommonIntersection
     | UnfitWindows
     | UnknownTruthLabels
+    | ThetaBoundOutlier
     | ObserverNeverRan
 )
 

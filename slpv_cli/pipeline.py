@@ -23,6 +23,7 @@ from slpv_cli.analysis import (
     ObserverRun,
     OfflineTruth,
     TheoremInfo,
+    ThetaBoundOutlier,
     TimeFractions,
     UnbridgedGap,
     UnfitWindows,
@@ -47,6 +48,8 @@ from slpv_cli.signal.grid import max_gap_text
 from slpv_cli.types import Candidate, Signals
 
 __all__ = ["ZETA_SAMPLES", "Analysis", "FilterInfo", "analyze", "filter_info"]
+
+OUTLIER_FACTOR = 2.0  # ‖Ψ‖2's max is one moment's when it is this × the largest elsewhere
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -224,6 +227,14 @@ def analyze(
     psi_norm = (float(np.sqrt(norms[k_psi])), float(sig.t[k_psi]))
     bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W), sig.t)
     delta = bound.delta
+    if bound.theorem is not None:
+        # the largest ‖Ψ‖2 farther than T + ξ from the max: near the max on normal logs (1.13×
+        # below it on the sample, 1.02× on two 1-hour bench logs), far below it after a glitch
+        rest = norms.copy()
+        rest[max(0, k_psi - W - Xi) : k_psi + W + Xi + 1] = -np.inf
+        elsewhere = float(np.sqrt(np.max(rest))) if np.isfinite(rest).any() else 0.0
+        if psi_norm[0] > OUTLIER_FACTOR * elsewhere > 0:
+            warnings.append(ThetaBoundOutlier(psi_norm[0], psi_norm[1], elsewhere, delta))
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
     with stage("Algorithm 1"):
         lo = np.stack([b.lo for b in cfg.modes]) - delta

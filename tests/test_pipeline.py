@@ -18,6 +18,7 @@ from conftest import (
     sim_columns,
 )
 
+from slpv_cli.analysis import ThetaBoundOutlier
 from slpv_cli.filter_design import butterworth_lambdas, transient_time
 from slpv_cli.ident.bound import TheoremTerms, theorem1
 from slpv_cli.ident.svf import impulse_norms
@@ -216,6 +217,12 @@ def test_a_glitch_that_sets_delta_is_found_by_its_time(paper_runs: PaperRuns) ->
     assert th is not None and th0 is not None and th.psi_norm_at is not None
     assert th.terms.psi_norm > 3 * th0.terms.psi_norm and a.delta > base.delta
     assert 23.0 <= th.psi_norm_at <= 23.05 + a.filter.xi
+    # and a warning says so, naming the time; the clean log has none
+    found = [w for w in a.warnings if isinstance(w, ThetaBoundOutlier)]
+    assert len(found) == 1 and found[0].at == th.psi_norm_at and found[0].delta == a.delta
+    text = [t for t in warning_texts(a) if "one moment sets δ" in t]
+    assert len(text) == 1 and f"t = {th.psi_norm_at:.6g} s" in text[0]
+    assert not any(isinstance(w, ThetaBoundOutlier) for w in base.warnings)
 
 
 def test_summary_serializes_bound(clean: tuple[dict, Analysis]) -> None:

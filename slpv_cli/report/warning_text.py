@@ -11,6 +11,7 @@ from slpv_cli.analysis import (
     Indistinguishable,
     LogNote,
     ObserverNeverRan,
+    ThetaBoundOutlier,
     UnbridgedGap,
     UnfitWindows,
     UnknownTruthLabels,
@@ -39,6 +40,13 @@ def warning_text(w: AnalysisWarning, gap_limit: str = "signals.max_gap") -> str:
                 f"identification.min_excitation = {w.min_excitation:g} or η2/η1 > "
                 f"identification.max_condition = {w.max_condition:g}), longest "
                 f"{a:.4g}–{b:.4g} s; θ̂ is not given there"
+            )
+        case ThetaBoundOutlier():
+            return (
+                f"Theorem 1's δ = {w.delta:.4g} rests on ‖Ψ‖2 = {w.psi_norm:.4g} at t = "
+                f"{w.at:.6g} s, {w.psi_norm / w.elsewhere:.3g}× the largest anywhere else in "
+                f"the log ({w.elsewhere:.4g}): one moment sets δ for the whole log; look at the "
+                f"log there (a spike, a reset), cut it out, or give {cfg_hint}"
             )
         case UnbridgedGap():
             return (
