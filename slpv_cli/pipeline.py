@@ -228,8 +228,8 @@ def analyze(
     bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W), sig.t)
     delta = bound.delta
     if bound.theorem is not None:
-        # the largest ‖Ψ‖2 farther than T + ξ from the max: near the max on normal logs (1.13×
-        # below it on the sample, 1.02× on two 1-hour bench logs), far below it after a glitch
+        # the largest ‖Ψ‖2 farther than T + ξ from the max: on normal logs the max is 1.13×
+        # it (the sample) or 1.02× (two 1-hour bench logs); after a glitch, many times
         rest = norms.copy()
         rest[max(0, k_psi - W - Xi) : k_psi + W + Xi + 1] = -np.inf
         elsewhere = float(np.sqrt(np.max(rest))) if np.isfinite(rest).any() else 0.0
