@@ -297,12 +297,7 @@ def _absorb(
     S = I + LᵀΛL (symmetric positive definite): Λ̃ = Λ − V S⁻¹ Vᵀ, V = ΛL. V, S, C (S's
     Cholesky factor, its upper triangle zero), inv (1 / C's diagonal), X, z are work arrays."""
     n = Lam.shape[0]
-    for i in range(n):
-        for j in range(n):
-            v = 0.0
-            for k in range(n):
-                v += Lam[i, k] * L[k, j]
-            V[i, j] = v
+    _matmul(Lam, L, V)
     for i in range(n):
         for j in range(n):
             v = 1.0 if i == j else 0.0
