@@ -230,9 +230,9 @@ def analyze(
     if bound.theorem is not None:
         # the largest ‖Ψ‖2 farther than T + ξ from the max: on normal logs the max is 1.13×
         # it (the sample) or 1.02× (two 1-hour bench logs); after a glitch, many times
-        rest = norms.copy()
-        rest[max(0, k_psi - W - Xi) : k_psi + W + Xi + 1] = -np.inf
-        elsewhere = float(np.sqrt(np.max(rest))) if np.isfinite(rest).any() else 0.0
+        parts = (norms[: max(0, k_psi - W - Xi)], norms[k_psi + W + Xi + 1 :])
+        far = max((float(np.max(p)) for p in parts if p.size), default=-np.inf)
+        elsewhere = math.sqrt(far) if math.isfinite(far) else 0.0
         if psi_norm[0] > OUTLIER_FACTOR * elsewhere > 0:
             warnings.append(ThetaBoundOutlier(psi_norm[0], psi_norm[1], elsewhere, delta))
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
