@@ -35,6 +35,7 @@ PAPER_BOXES = {
 # switches every 12 s over 40 s (the last segment is 16 s, longer than T + ξ)
 PAPER_SCHEDULE = [(0.0, "1"), (12.0, "2"), (24.0, "1")]
 PAPER_DURATION = 40.0
+PAPER_NOISE = 0.05477  # the paper's noise: variance 0.003
 
 
 # ------------------------------------------------------------------------------- TOML writer
@@ -112,6 +113,25 @@ def paper_sim_table(base: Mapping[str, Any], **overrides: Any) -> dict[str, Any]
     sim["schedule"] = [{"start": s, "mode": m} for s, m in PAPER_SCHEDULE]
     sim.update(overrides)
     return sim
+
+
+def paper_noise_doc(
+    base: dict[str, Any], schedule: list[tuple[float, str]], **sim: Any
+) -> dict[str, Any]:
+    """The sample config with δ fixed at 2, the truth column, and a 100 s simulation at the
+    paper's output noise following `schedule` ((start, mode) pairs); `sim` overrides or adds
+    [simulation] keys."""
+    doc = copy.deepcopy(base)
+    doc.pop("observer", None)
+    doc["bound"] = {"method": "fixed", "delta": 2.0}
+    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
+    doc["simulation"] |= {
+        "duration": 100.0,
+        "output_noise_std": PAPER_NOISE,
+        "schedule": [{"start": s, "mode": m} for s, m in schedule],
+        **sim,
+    }
+    return doc
 
 
 def make_config(doc: Mapping[str, Any], path: str = "test_config.toml") -> Config:

@@ -5,7 +5,6 @@ reader: the same topics, stamps and objects whatever the block size, on a jitter
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 from collections import defaultdict
@@ -14,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import make_config, signals_of, sim_columns
+from conftest import make_config, paper_noise_doc, signals_of, sim_columns
 from mcap.reader import make_reader
 
 from slpv_cli.pipeline import Analysis, analyze
@@ -115,19 +114,15 @@ def _reference(a: Analysis, max_rate: float = 100.0) -> Messages:
 
 @pytest.fixture(scope="module")
 def jittered(paper_doc_base: dict[str, Any]) -> Analysis:
-    doc = copy.deepcopy(paper_doc_base)
-    doc.pop("observer", None)
-    doc["bound"] = {"method": "fixed", "delta": 2.0}
-    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
-    doc["simulation"] |= {
-        "duration": 40.0,
-        "output_noise_std": 0.05477,
-        "jitter_std": 0.0002,
-        "drop_fraction": 0.005,
-        "gaps": [[12.0, 12.03], [27.0, 27.06]],
-        "schedule": [{"start": 0.0, "mode": "1"}, {"start": 17.3, "mode": "2"}],
-        "seed": 5,
-    }
+    doc = paper_noise_doc(
+        paper_doc_base,
+        [(0.0, "1"), (17.3, "2")],
+        duration=40.0,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+        gaps=[[12.0, 12.03], [27.0, 27.06]],
+        seed=5,
+    )
     cols = sim_columns(doc)
     cfg = make_config({k: v for k, v in doc.items() if k != "simulation"})
     # any gains make the observer run (x̂ is only written here, not judged)

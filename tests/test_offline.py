@@ -5,13 +5,20 @@ slow per-split least squares."""
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
 import numpy as np
 import pytest
-from conftest import THREE_MODE_BOXES, THREE_MODE_SIM, make_config, signals_of, sim_columns
+from conftest import (
+    PAPER_NOISE,
+    THREE_MODE_BOXES,
+    THREE_MODE_SIM,
+    make_config,
+    paper_noise_doc,
+    signals_of,
+    sim_columns,
+)
 
 from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.svf import discretize, filtered_regressor
@@ -21,24 +28,6 @@ from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.locate import free_split_costs
 from slpv_cli.pipeline import Analysis, analyze, filter_info
-
-PAPER_NOISE = 0.05477  # variance 0.003
-
-
-def _paper_doc(
-    base: dict[str, Any], schedule: list[tuple[float, str]], **sim: Any
-) -> dict[str, Any]:
-    doc = copy.deepcopy(base)
-    doc.pop("observer", None)
-    doc["bound"] = {"method": "fixed", "delta": 2.0}
-    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
-    doc["simulation"] |= {
-        "duration": 100.0,
-        "output_noise_std": PAPER_NOISE,
-        "schedule": [{"start": s, "mode": m} for s, m in schedule],
-        **sim,
-    }
-    return doc
 
 
 def _run(doc: dict[str, Any]) -> tuple[dict[str, np.ndarray], Analysis]:
@@ -59,7 +48,7 @@ PAPER_SCHEDULE = [(0.0, "1"), (14.3, "2"), (31.0, "1"), (43.7, "2"), (62.2, "1")
 
 @pytest.fixture(scope="module")
 def paper_run(paper_doc_base: dict[str, Any]) -> tuple[dict[str, np.ndarray], Analysis]:
-    return _run(_paper_doc(paper_doc_base, PAPER_SCHEDULE, seed=31))
+    return _run(paper_noise_doc(paper_doc_base, PAPER_SCHEDULE, seed=31))
 
 
 def test_paper_system_at_its_noise(paper_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
@@ -149,7 +138,7 @@ def test_three_modes_n2_m1(three_mode_run: tuple[dict[str, np.ndarray], Analysis
 
 
 def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
-    doc = _paper_doc(
+    doc = paper_noise_doc(
         paper_doc_base,
         PAPER_SCHEDULE,
         seed=8,
@@ -182,7 +171,7 @@ def test_dwell_shorter_than_the_window(
     0.4 s cannot be told from the blend of its neighbours and is folded into the mode around
     it — no switch is invented for it and the others stay in place."""
     schedule = [(0.0, "1"), (20.0, "2"), (40.0, "1"), (40.0 + dwell, "2"), (60.0, "1"), (80.0, "2")]
-    _, a = _run(_paper_doc(paper_doc_base, schedule, seed=12))
+    _, a = _run(paper_noise_doc(paper_doc_base, schedule, seed=12))
     assert a.offline is not None
     times = [float(a.signals.t[s.index]) for s in a.offline.switches]
     want = [20.0, 40.0, 40.0 + dwell, 60.0, 80.0] if resolved else [20.0, 60.0, 80.0]
@@ -200,7 +189,7 @@ def test_switches_in_the_first_and_last_window(paper_doc_base: dict[str, Any]) -
     model, neither reading tells the modes apart there, and the first segment takes the mode
     that follows (a known limit, stated in the README)."""
     schedule = [(0.0, "2"), (2.5, "1"), (30.0, "2"), (57.5, "1")]
-    doc = _paper_doc(paper_doc_base, schedule, seed=4, duration=60.0)
+    doc = paper_noise_doc(paper_doc_base, schedule, seed=4, duration=60.0)
     _, a = _run(doc)
     assert a.offline is not None and a.offline_truth is not None
     sw = a.offline_truth.switches
@@ -247,7 +236,7 @@ def test_no_offline(paper_run: tuple[dict[str, np.ndarray], Analysis]) -> None:
 def test_future_reading_shortcut_reads_as_every_window(paper_doc_base: dict[str, Any]) -> None:
     """The future side solved only near changes of the past side (and read off the past side
     elsewhere) gives the same σ as solving every window, on a jittered log with gaps."""
-    doc = _paper_doc(
+    doc = paper_noise_doc(
         paper_doc_base,
         PAPER_SCHEDULE,
         seed=12,
