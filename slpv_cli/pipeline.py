@@ -45,7 +45,7 @@ from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
 from slpv_cli.offline.estimate import offline_estimate, switch_errors
 from slpv_cli.signal.grid import max_gap_text
-from slpv_cli.types import Candidate, Signals
+from slpv_cli.types import Candidate, Signals, Tick
 
 __all__ = ["ZETA_SAMPLES", "Analysis", "FilterInfo", "analyze", "filter_info"]
 
@@ -150,7 +150,7 @@ def _observer(
     return run.x_hat, info
 
 
-def _no_stage(_name: str) -> AbstractContextManager[None]:
+def _no_stage(_name: str) -> AbstractContextManager[Tick | None]:
     return nullcontext()
 
 
@@ -158,11 +158,12 @@ def analyze(
     cfg: Config,
     sig: Signals,
     gains: F64 | None = None,
-    stage: Callable[[str], AbstractContextManager[None]] = _no_stage,
+    stage: Callable[[str], AbstractContextManager[Tick | None]] = _no_stage,
     offline: bool = True,
 ) -> Analysis:
     """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂. `stage(name)`
-    wraps each stage (the CLI shows progress with it). `offline` adds the whole-log estimate
+    wraps each stage (the CLI shows progress with it; a block-by-block stage calls the tick it
+    yields, if any, after each block). `offline` adds the whole-log estimate
     (offline/: past and future readings, located switches, per-segment θ)."""
     fi = filter_info(cfg, sig.h)
     h = sig.h
@@ -185,13 +186,13 @@ def analyze(
         )
     check_sampling(cfg, h, N)
     disc = discretize(fi.lambdas, h, fi.discretization)
-    with stage("state-variable filter and windowed least squares"):
+    with stage("state-variable filter and windowed least squares") as tick:
         # block by block (ident/causal_blocks.py): a window is usable when it and the filter
         # transient before it saw no gap
         blocks = CausalBlocks(
             disc, fi.lambdas, cfg.n, cfg.m, W, Xi, cfg.min_excitation, cfg.max_condition
         )
-        Y, psi, usable, ls = causal_reading(sig.y, sig.u, sig.missing, blocks)
+        Y, psi, usable, ls = causal_reading(sig.y, sig.u, sig.missing, blocks, tick=tick)
     clean = sliding_count(sig.missing, W + Xi) == 0
     warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
     untrusted = usable & ~ls.valid

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import TYPE_CHECKING
@@ -19,6 +20,10 @@ B8 = npt.NDArray[np.bool_]
 def param_names(n: int, m: int) -> list[str]:
     """θ's entries in the order of eq. (2): a0 … a_{n-1}, b0 … b_m."""
     return [f"a{i}" for i in range(n)] + [f"b{j}" for j in range(m + 1)]
+
+
+Tick = Callable[[int, int], None]
+"""(done, total): how far a running stage is through its blocks (report/progress.py shows it)."""
 
 
 class Candidate(IntEnum):

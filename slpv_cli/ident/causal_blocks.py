@@ -26,6 +26,7 @@ from slpv_cli.ident.kernels import svf_regressor
 from slpv_cli.ident.svf import DiscreteFilter
 from slpv_cli.ident.windowed_ls import BLOCK, WindowedLS, sliding_count, solve_windows
 from slpv_cli.modes.kernels import algorithm1, algorithm1_start
+from slpv_cli.types import Tick
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -136,12 +137,14 @@ def causal_reading(
     missing: B8,
     blocks: CausalBlocks,
     block: int | None = None,
+    tick: Tick | None = None,
 ) -> tuple[F64, F64, B8, WindowedLS]:
     """The whole log's (Y, Ψ, usable, windowed LS) computed block by block by `blocks` (fresh),
     gathered into whole-log arrays for the stages that still need them (`block`: default
-    BLOCK_SAMPLES)."""
+    BLOCK_SAMPLES; `tick(done, total)` after each block)."""
     block = BLOCK_SAMPLES if block is None else block
     N = int(y.size)
+    total = -(-N // block)
     r = blocks.n + blocks.m + 1
     Y, psi = np.empty(N), np.empty((N, r))
     usable, valid = np.empty(N, dtype=bool), np.empty(N, dtype=bool)
@@ -152,6 +155,8 @@ def causal_reading(
         Y[k0:k1], psi[k0:k1], usable[k0:k1] = b.Y, b.psi, b.usable
         theta[k0:k1], eta1[k0:k1], eta2[k0:k1] = b.ls.theta, b.ls.eta1, b.ls.eta2
         valid[k0:k1] = b.ls.valid
+        if tick is not None:
+            tick(k0 // block + 1, total)
     ls = WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable.copy())
     return Y, psi, usable, ls
 
