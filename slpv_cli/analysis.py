@@ -265,6 +265,7 @@ class Analysis:
     observer: ObserverRun | None = None
     offline: Offline | None = None  # the whole-log estimate (past and future)
     offline_truth: OfflineTruth | None = None  # its accuracy and switch errors, with a truth
+    truth_index: npt.NDArray[np.int16] | None = None  # the true mode per sample (-1: none)
 
     @property
     def mode_names(self) -> list[str]:

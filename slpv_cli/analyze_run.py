@@ -68,6 +68,7 @@ def analyze_loaded(
         raw = dataclasses.replace(raw, source=name)
         policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
         sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy, cfg.r)
+        del raw  # the read columns the grid did not take over (its own t, at least) go now
     # One BLAS thread: the offline estimate's products and solves have a few columns, where a
     # second OpenBLAS thread only spins (≈ 35 % more CPU, and slower); and the same count in
     # every process (a Dask worker's too) keeps theta_stderr identical to the last digit.

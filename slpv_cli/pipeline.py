@@ -150,6 +150,17 @@ def _observer(
     return run.x_hat, info
 
 
+def truth_indices(truth: pl.Series, names: list[str]) -> tuple[npt.NDArray[np.int16], list[str]]:
+    """The true mode index per sample (-1: null, or a label that is no configured mode) and the
+    unknown labels, sorted. Through the labels' codes (an Enum of the distinct labels): a
+    string-keyed replace over an hour's 3.6 M labels held ≈ 150 MB for a 7 MB result."""
+    labels = truth.unique().drop_nulls().sort().to_list()
+    codes = truth.cast(pl.Enum(labels)).to_physical().cast(pl.Int64).fill_null(-1).to_numpy()
+    lookup = {nm: k for k, nm in enumerate(names)}
+    lut = np.array([lookup.get(lb, -1) for lb in labels] + [-1], dtype=np.int16)  # [-1]: null
+    return lut[codes], [lb for lb in labels if lb not in lookup]
+
+
 def _no_stage(_name: str) -> AbstractContextManager[Tick | None]:
     return nullcontext()
 
@@ -223,7 +234,8 @@ def analyze(
         warnings.append(UnbridgedGap(g.start, g.end, g.duration, g.end + cfg.window + fi.xi))
     after = clean
     after[:Xi] = False  # after the first transient, outside gaps
-    norms = np.where(after, np.einsum("ij,ij->i", psi, psi), -np.inf)
+    norms = np.einsum("ij,ij->i", psi, psi)  # ‖Ψ‖2², in place: one N-length array
+    norms[~after] = -np.inf
     k_psi = int(np.argmax(norms))
     psi_norm = (float(np.sqrt(norms[k_psi])), float(sig.t[k_psi]))
     bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W), sig.t)
@@ -236,6 +248,7 @@ def analyze(
         elsewhere = math.sqrt(far) if math.isfinite(far) else 0.0
         if psi_norm[0] > OUTLIER_FACTOR * elsewhere > 0:
             warnings.append(ThetaBoundOutlier(psi_norm[0], psi_norm[1], elsewhere, delta))
+    del norms  # not held through the offline estimate (29 MB an hour at 1 kHz)
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
     with stage("Algorithm 1"):
         lo = np.stack([b.lo for b in cfg.modes]) - delta
@@ -295,10 +308,9 @@ def analyze(
             )
     acc = None
     off_truth = None
+    truth_idx = None
     if sig.truth is not None:
-        lookup = {nm: k for k, nm in enumerate(names)}
-        truth_idx = sig.truth.replace_strict(lookup, default=-1, return_dtype=pl.Int64).to_numpy()
-        unknown = sorted(set(sig.truth.unique().drop_nulls().to_list()) - set(names))
+        truth_idx, unknown = truth_indices(sig.truth, names)
         if unknown:
             warnings.append(UnknownTruthLabels(tuple(unknown[:5])))
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
@@ -337,4 +349,5 @@ def analyze(
         observer=observer,
         offline=off,
         offline_truth=off_truth,
+        truth_index=truth_idx,
     )

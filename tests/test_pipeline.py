@@ -481,3 +481,19 @@ def test_grid_longer_interval_is_gap() -> None:
     assert sig.gaps[0].end == pytest.approx(9.841)
     assert sig.missing.sum() == 4
     assert sig.t.size == 20_000
+
+
+def test_truth_indices_match_a_plain_lookup_with_nulls_and_unknown_labels() -> None:
+    import polars as pl
+
+    from slpv_cli.pipeline import truth_indices
+
+    rng = np.random.default_rng(5)
+    labels = np.array(["2", "1", "X", "slow", None], dtype=object)
+    values = labels[rng.integers(0, labels.size, 10_000)].tolist()
+    idx, unknown = truth_indices(pl.Series("truth", values, dtype=pl.Utf8), ["1", "2", "slow"])
+    lookup = {"1": 0, "2": 1, "slow": 2}
+    np.testing.assert_array_equal(idx, [lookup.get(v, -1) if v else -1 for v in values])
+    assert idx.dtype == np.int16 and unknown == ["X"]
+    idx, unknown = truth_indices(pl.Series("truth", [None, None], dtype=pl.Utf8), ["1"])
+    assert idx.tolist() == [-1, -1] and unknown == []

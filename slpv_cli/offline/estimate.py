@@ -609,7 +609,7 @@ def _segments(
 
 
 def switch_errors(
-    switches: list[Switch], truth_idx: npt.NDArray[np.int64], t: F64, tolerance: float
+    switches: list[Switch], truth_idx: npt.NDArray[np.int16], t: F64, tolerance: float
 ) -> SwitchErrors:
     """Each true switch matched to the nearest located one with the same modes (within
     `tolerance` s): location errors, the missed and the invented."""

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import polars as pl
 
 from slpv_cli.analysis import Analysis
 from slpv_cli.report import plots
@@ -36,7 +35,7 @@ from slpv_cli.report.html_format import (
     text_colour,
     vec,
 )
-from slpv_cli.report.plots import F64, I64, Frame, LegendItem, Svg, esc
+from slpv_cli.report.plots import F64, Frame, LegendItem, Svg, esc
 from slpv_cli.types import Candidate
 
 # --------------------------------------------------------------------------- shared context
@@ -59,14 +58,7 @@ class FigureContext:
         self.delta = float(s["delta"])
         self.lo = np.array([[m["box"][p][0] for p in self.params] for m in s["modes"]])
         self.hi = np.array([[m["box"][p][1] for p in self.params] for m in s["modes"]])
-        self.truth: I64 | None = None
-        if sig.truth is not None:
-            lookup = {nm: k for k, nm in enumerate(self.names)}
-            self.truth = (
-                sig.truth.replace_strict(lookup, default=-1, return_dtype=pl.Int64)
-                .fill_null(-1)
-                .to_numpy()
-            )
+        self.truth: npt.NDArray[np.int16] | None = a.truth_index
         self.gaps = (
             np.array([g.start for g in sig.gaps], dtype=np.float64),
             np.array([g.end for g in sig.gaps], dtype=np.float64),
