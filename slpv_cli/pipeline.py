@@ -38,7 +38,7 @@ from slpv_cli.ident.bound import TheoremTerms, separability_limit, theorem1
 from slpv_cli.ident.causal_blocks import CausalBlocks, causal_reading
 from slpv_cli.ident.discretization_rule import choose_discretization
 from slpv_cli.ident.svf import discretize, impulse_norms
-from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_count
+from slpv_cli.ident.windowed_ls import WindowedLS, eta_stride, sliding_clean
 from slpv_cli.modes.algorithm1 import accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
@@ -204,7 +204,7 @@ def analyze(
             disc, fi.lambdas, cfg.n, cfg.m, W, Xi, cfg.min_excitation, cfg.max_condition
         )
         Y, psi, usable, ls = causal_reading(sig.y, sig.u, sig.missing, blocks, tick=tick)
-    clean = sliding_count(sig.missing, W + Xi) == 0
+    clean = sliding_clean(sig.missing, W + Xi)
     warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
     untrusted = usable & ~ls.valid
     untrusted_spans = spans(untrusted, sig.t, h)

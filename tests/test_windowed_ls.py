@@ -293,3 +293,22 @@ def test_min_excitation_and_condition_limits() -> None:
     part = solve_windows(Y, psi, W, usable, min_excitation=mid)
     np.testing.assert_array_equal(part.valid, usable & (res.eta1 > mid))
     assert np.all(np.isnan(part.theta[~part.valid]))
+
+
+@pytest.mark.parametrize("block", [13, 1000, 1 << 20])
+def test_sliding_clean_is_sliding_count_zero_whatever_the_block(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from slpv_cli.ident import windowed_ls
+    from slpv_cli.ident.windowed_ls import sliding_clean, sliding_count
+
+    monkeypatch.setattr(windowed_ls, "CLEAN_BLOCK", block)
+    rng = np.random.default_rng(block)
+    N = 5000
+    for density in (0.0, 0.0005, 0.01, 0.5):
+        flags = rng.random(N) < density
+        flags[1200:1260] = density > 0  # a gap
+        for width in (0, 1, 7, 12, 13, 14, 999, 1000, 1001, N, N + 5):
+            want = sliding_count(flags, width) == 0
+            np.testing.assert_array_equal(sliding_clean(flags, width), want)
+    assert sliding_clean(np.zeros(0, dtype=bool), 5).size == 0

@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from slpv_cli.filter_design import butterworth_lambdas, transient_time
 from slpv_cli.ident.svf import discretize, filtered_regressor
-from slpv_cli.ident.windowed_ls import sliding_count, solve_windows
+from slpv_cli.ident.windowed_ls import sliding_clean, solve_windows
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -134,7 +134,7 @@ def trial(
     N = y.size
     disc = discretize(lambdas, h, discretization)
     Y, psi = filtered_regressor(y, u, lambdas, n, m, disc)
-    usable = (sliding_count(missing, W + Xi) == 0) & (np.arange(N) >= W + Xi - 1)
+    usable = sliding_clean(missing, W + Xi) & (np.arange(N) >= W + Xi - 1)
     ls = solve_windows(Y, psi, W, usable, min_excitation, max_condition)
     ok = ls.valid
     eta = ls.eta1[ok]

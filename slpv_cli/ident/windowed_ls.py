@@ -49,6 +49,25 @@ def sliding_count(flags: B8, width: int) -> npt.NDArray[np.int64]:
     return out
 
 
+CLEAN_BLOCK = 1 << 20  # samples per step of `sliding_clean`
+
+
+def sliding_clean(flags: B8, width: int) -> B8:
+    """sliding_count(flags, width) == 0 — no True in flags[k-width+1 … k] — for every k, block
+    by block: the same exact counts, but only a block's cumulative sums in memory besides the
+    result (the whole log's two int64 arrays were 460 MB transient on an 8-hour 1 kHz log)."""
+    N = len(flags)
+    w = max(0, min(width, N))
+    out = np.empty(N, dtype=bool)
+    for k0 in range(0, N, CLEAN_BLOCK):  # blocks of the log, not samples
+        k1 = min(N, k0 + CLEAN_BLOCK)
+        lo = max(0, k0 - w + 1)  # the first sample any window ending in [k0, k1) holds
+        c = np.concatenate([[0], np.cumsum(flags[lo:k1], dtype=np.int64)])
+        k = np.arange(k0, k1)
+        out[k0:k1] = c[k + 1 - lo] == c[np.maximum(k + 1 - w, lo) - lo]
+    return out
+
+
 def eta_stride(width: int) -> int:
     """η is evaluated every this many samples: the window moves by ≤ 0.2 % of its length."""
     return max(1, width // 500)
