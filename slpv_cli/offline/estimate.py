@@ -550,7 +550,7 @@ def _segment_bounds(sigma: I16, missing: B8) -> list[tuple[int, int, int]]:
     """The runs of one mode, (mode, start, end): a gap inside a run of the same mode does not
     split it; runs of null σ are left out."""
     N = sigma.size
-    lab = sigma.astype(np.int64).copy()
+    lab = sigma.astype(np.int16)  # a copy (σ's own dtype: 2 bytes a sample, not 8)
     # a gap with the same mode on both sides is transparent for the segments
     d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
     for a, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):

@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from slpv_cli.ident.kernels import future_ls
 from slpv_cli.ident.svf import DiscreteFilter
-from slpv_cli.ident.windowed_ls import BLOCK, WindowedLS, eta_stride, sliding_count
+from slpv_cli.ident.windowed_ls import BLOCK, WindowedLS, eta_stride, sliding_clean
 from slpv_cli.modes.algorithm1 import classify
 from slpv_cli.modes.kernels import box_candidates
 
@@ -42,7 +42,7 @@ def future_windows(
     — with `every` > 1 of every `every`-th start only, row a // every; with `solve` (a mask
     over the samples) of the starts it marks only (the others not valid)."""
     N = Y.size
-    ends_clean = sliding_count(missing, width) == 0  # window ending at k is clean
+    ends_clean = sliding_clean(missing, width)  # window ending at k is clean
     usable = np.zeros(N, dtype=bool)
     if width <= N:
         usable[: N - width + 1] = ends_clean[width - 1 :]
