@@ -67,3 +67,21 @@ def test_future_window_ignores_what_came_before() -> None:
     np.testing.assert_allclose(th2[a : a + 500], th1[a : a + 500], atol=1e-6 * scale)
     # the plain filtered signals do differ there: the filter does carry the past in
     assert np.abs(P2[a] - P1[a]).max() > 1e-3
+
+
+def test_union_of_spans_is_the_count_of_covering_spans_above_zero() -> None:
+    """The shortcut's mask (future.py) against the +1/−1 count it replaced, on spans of one
+    length around sorted edges (overlapping, adjacent, clipped at both ends, empty)."""
+    from slpv_cli.offline.future import _union_of_spans
+
+    rng = np.random.default_rng(3)
+    N = 20_000
+    for count, before, after in ((0, 10, 5), (1, 10, 5), (40, 300, 50), (400, 300, 50), (7, 0, 0)):
+        edges = np.sort(rng.integers(0, N + 1, count)).astype(np.int64)
+        edges = np.concatenate([[0], edges, [N]])
+        lo, hi = np.clip(edges - before, 0, N), np.clip(edges + after, 0, N)
+        mark = np.zeros(N + 1, dtype=np.int64)
+        np.add.at(mark, lo, 1)
+        np.add.at(mark, hi, -1)
+        np.testing.assert_array_equal(_union_of_spans(lo, hi, N), np.cumsum(mark[:N]) > 0)
+    assert not _union_of_spans(np.zeros(0, np.int64), np.zeros(0, np.int64), 5).any()

@@ -27,6 +27,22 @@ B8 = npt.NDArray[np.bool_]
 I16 = npt.NDArray[np.int16]
 
 
+def _union_of_spans(starts: npt.NDArray[np.int64], ends: npt.NDArray[np.int64], N: int) -> B8:
+    """The samples inside any [starts[i], ends[i]) (both sorted, as spans of one length around
+    sorted edges are): the overlapping ones merged first, then each merged span set at once —
+    a mask of N, where a +1/−1 count would hold two int64 arrays of N (460 MB on 8 hours)."""
+    out = np.zeros(N, dtype=bool)
+    if starts.size == 0:
+        return out
+    reach = np.maximum.accumulate(ends)
+    first = np.concatenate([[True], starts[1:] > reach[:-1]])  # a span not overlapping before
+    heads = starts[first]
+    tails = reach[np.concatenate([np.flatnonzero(first)[1:] - 1, [ends.size - 1]])]
+    for a, b in zip(heads.tolist(), tails.tolist(), strict=True):  # merged spans, ≤ N / 2T
+        out[a:b] = True
+    return out
+
+
 def future_windows(
     Y: F64,
     psi: F64,
@@ -103,10 +119,8 @@ def future_reading(
         f = np.where(missing, -1, past).astype(np.int16)
         change = np.flatnonzero(f[1:] != f[:-1]) + 1
         edges = np.concatenate([[0], change, [N]])
-        mark = np.zeros(N + 1, dtype=np.int64)  # +1 / −1 at each needed span's ends
-        np.add.at(mark, np.clip(edges - 2 * width - 2 * transient, 0, N), 1)
-        np.add.at(mark, np.clip(edges + 2 * transient, 0, N), -1)
-        needed = np.cumsum(mark[:N]) > 0
+        lo_span = np.clip(edges - 2 * width - 2 * transient, 0, N)
+        needed = _union_of_spans(lo_span, np.clip(edges + 2 * transient, 0, N), N)
         proxy = f[np.minimum(rows + width - 1, N - 1)]
         needed[rows[proxy < 0]] = True  # the past side undecided there: solve
         solve = needed
