@@ -37,3 +37,30 @@ def test_noise_variance_of_a_smooth_signal_with_white_noise() -> None:
     noisy = clean + rng.normal(0.0, 0.0548, t.size)
     assert noise_variance(noisy) == pytest.approx(0.0548**2, rel=0.03)
     assert noise_variance(clean) < 1e-8
+
+
+def test_noise_variance_equals_the_plain_formula_with_gaps_and_nans() -> None:
+    """The in-place version against the formula as first written (differences touching a
+    missing or non-finite sample left out, MAD of the rest)."""
+    import math
+
+    from slpv_cli.ident.noise import DIFF_ORDER, MAD_TO_STD, noise_variance
+
+    def plain(x: np.ndarray, missing: np.ndarray, order: int) -> float:
+        d = np.diff(x, n=order)
+        bad = np.convolve(missing.astype(np.int64), np.ones(order + 1, dtype=np.int64), "valid")
+        d = d[bad == 0]
+        d = d[np.isfinite(d)]
+        mad = float(np.median(np.abs(d - np.median(d))))
+        return (MAD_TO_STD * mad) ** 2 / math.comb(2 * order, order)
+
+    rng = np.random.default_rng(8)
+    x = np.cumsum(rng.standard_normal(50_000)) * 0.01 + 0.05 * rng.standard_normal(50_000)
+    missing = np.zeros(x.size, dtype=bool)
+    missing[1000:1040] = True
+    missing[rng.integers(0, x.size, 200)] = True
+    x[rng.integers(0, x.size, 30)] = np.nan
+    for order in (1, 2, DIFF_ORDER):
+        assert noise_variance(x, missing, order) == plain(x, missing, order)
+        assert noise_variance(x, None, order) == plain(x, np.zeros(x.size, bool), order)
+    assert noise_variance(x[:10], None) == 0.0

@@ -25,6 +25,7 @@ import numpy.typing as npt
 import scipy.linalg
 
 from slpv_cli.ident.svf import DiscreteFilter
+from slpv_cli.ident.windowed_ls import sliding_clean
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -37,13 +38,15 @@ def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -
     """σ² of white noise on x from its `order`-th differences (robust: MAD); differences that
     touch a missing sample are left out."""
     d = np.diff(np.asarray(x, dtype=np.float64), n=order)
+    keep = np.isfinite(d)
     if missing is not None and missing.any():
-        bad = np.convolve(missing.astype(np.int64), np.ones(order + 1, dtype=np.int64), "valid")
-        d = d[bad == 0]
-    d = d[np.isfinite(d)]
+        keep &= sliding_clean(missing, order + 1)[order:]  # d[i] reads x[i … i + order]
+    d = d[keep]  # in place from here: an 8-hour log's differences are 230 MB each
     if d.size < 16:
         return 0.0
-    mad = float(np.median(np.abs(d - np.median(d))))
+    d -= np.median(d)
+    np.abs(d, out=d)
+    mad = float(np.median(d, overwrite_input=True))
     return (MAD_TO_STD * mad) ** 2 / math.comb(2 * order, order)
 
 
