@@ -102,9 +102,8 @@ def _delta(
             "separable", b.fraction * limit, stride, fraction=b.fraction, separability_limit=limit
         )
     assert b.eps_theta is not None and b.eps_plus is not None
-    ok = np.flatnonzero(ls.valid)
-    k1 = int(ok[np.nanargmin(ls.eta1[ok])])
-    k2 = int(ok[np.nanargmax(ls.eta2[ok])])
+    k1 = first_extreme(ls.eta1, ls.valid, largest=False)
+    k2 = first_extreme(ls.eta2, ls.valid, largest=True)
     eta1, eta2 = float(ls.eta1[k1]), float(ls.eta2[k2])
     phi_plus = float(b.phi_plus) if b.phi_plus else psi_norm[0]
     terms = TheoremTerms(
@@ -148,6 +147,28 @@ def _observer(
         state_rms=rms,
     )
     return run.x_hat, info
+
+
+EXTREME_BLOCK = 1 << 20  # samples per step of `first_extreme`
+
+
+def first_extreme(v: F64, mask: npt.NDArray[np.bool_], largest: bool) -> int:
+    """The first sample of the smallest (largest) v where `mask`, NaN left out: as
+    np.nanargmin (nanargmax) over v[mask], block by block instead of through the log-long index
+    and value copies (460 MB on an 8-hour log). ValueError when there is none."""
+    best, best_v = -1, 0.0
+    for k0 in range(0, v.size, EXTREME_BLOCK):  # blocks of the log, not samples
+        seg = v[k0 : k0 + EXTREME_BLOCK]
+        idx = np.flatnonzero(mask[k0 : k0 + EXTREME_BLOCK] & ~np.isnan(seg))
+        if idx.size == 0:
+            continue
+        vals = seg[idx]
+        j = int(np.argmax(vals) if largest else np.argmin(vals))
+        if best < 0 or (vals[j] > best_v if largest else vals[j] < best_v):
+            best, best_v = k0 + int(idx[j]), float(vals[j])
+    if best < 0:
+        raise ValueError("first_extreme: no sample where the mask holds a number")
+    return best
 
 
 def truth_indices(truth: pl.Series, names: list[str]) -> tuple[npt.NDArray[np.int16], list[str]]:

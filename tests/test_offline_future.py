@@ -85,3 +85,21 @@ def test_union_of_spans_is_the_count_of_covering_spans_above_zero() -> None:
         np.add.at(mark, hi, -1)
         np.testing.assert_array_equal(_union_of_spans(lo, hi, N), np.cumsum(mark[:N]) > 0)
     assert not _union_of_spans(np.zeros(0, np.int64), np.zeros(0, np.int64), 5).any()
+
+
+def test_runs_of_are_the_padded_step_runs() -> None:
+    from slpv_cli.offline.brackets import runs_of
+
+    rng = np.random.default_rng(4)
+    for flags in (
+        rng.random(1000) < 0.3,
+        np.ones(10, dtype=bool),
+        np.zeros(10, dtype=bool),
+        np.array([True]),
+        np.array([True, False, True]),
+    ):
+        d = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+        starts, ends = np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()
+        want = list(zip(starts, ends, strict=True))
+        assert runs_of(flags) == want
+    assert runs_of(np.zeros(0, dtype=bool)) == []

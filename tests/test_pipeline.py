@@ -497,3 +497,23 @@ def test_truth_indices_match_a_plain_lookup_with_nulls_and_unknown_labels() -> N
     assert idx.dtype == np.int16 and unknown == ["X"]
     idx, unknown = truth_indices(pl.Series("truth", [None, None], dtype=pl.Utf8), ["1"])
     assert idx.tolist() == [-1, -1] and unknown == []
+
+
+@pytest.mark.parametrize("block", [7, 1 << 20])
+def test_first_extreme_is_nanargmin_over_the_mask(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from slpv_cli import pipeline
+    from slpv_cli.pipeline import first_extreme
+
+    monkeypatch.setattr(pipeline, "EXTREME_BLOCK", block)
+    rng = np.random.default_rng(block)
+    v = np.round(rng.standard_normal(500), 1)  # ties: the first one must win
+    v[rng.integers(0, v.size, 40)] = np.nan
+    for density in (0.02, 0.5, 1.0):
+        mask = rng.random(v.size) < density
+        ok = np.flatnonzero(mask)
+        assert first_extreme(v, mask, largest=False) == ok[np.nanargmin(v[ok])]
+        assert first_extreme(v, mask, largest=True) == ok[np.nanargmax(v[ok])]
+    with pytest.raises(ValueError, match="no sample"):
+        first_extreme(v, np.zeros(v.size, dtype=bool), largest=True)

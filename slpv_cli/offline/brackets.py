@@ -39,9 +39,20 @@ class PiecePlan:
 
 def pieces(missing: B8) -> list[tuple[int, int]]:
     """Maximal runs of samples outside gaps, [start, end)."""
-    ok = ~missing
-    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+    return runs_of(~missing)
+
+
+def runs_of(flags: B8) -> list[tuple[int, int]]:
+    """Maximal runs of True, [start, end), from the samples where `flags` changes (bool
+    temporaries only: an int8 step padded by integer zeros would be int64 over the log)."""
+    N = flags.size
+    if N == 0:
+        return []
+    change = np.flatnonzero(flags[1:] != flags[:-1]) + 1
+    bounds = np.concatenate([[0], change, [N]])
+    first = bounds[:-1]
+    on = flags[first]
+    return list(zip(first[on].tolist(), bounds[1:][on].tolist(), strict=True))
 
 
 def spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:

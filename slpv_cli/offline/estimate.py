@@ -28,7 +28,7 @@ from slpv_cli.analysis import SwitchErrors, SwitchMatch
 from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
-from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
+from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, runs_of, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate, split_by_drift
@@ -552,8 +552,7 @@ def _segment_bounds(sigma: I16, missing: B8) -> list[tuple[int, int, int]]:
     N = sigma.size
     lab = sigma.astype(np.int16)  # a copy (σ's own dtype: 2 bytes a sample, not 8)
     # a gap with the same mode on both sides is transparent for the segments
-    d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
-    for a, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+    for a, e in runs_of(missing):  # the gaps
         if a > 0 and e < N and lab[a - 1] >= 0 and lab[a - 1] == lab[e]:
             lab[a:e] = lab[a - 1]
     starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))
