@@ -27,8 +27,8 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from slpv_cli.ident.kernels import _cholesky
 from slpv_cli.observer.realization import betas
+from slpv_cli.offline.kalman import kernels
 from slpv_cli.offline.locate import CHI2_1_95
 
 F64 = npt.NDArray[np.float64]
@@ -207,256 +207,6 @@ def _prior(y: F64, ok: B8, R: float, model: ModeModel) -> F64:
     return np.diag((100.0 * sy * model.scale) ** 2)
 
 
-@njit(cache=True)
-def _forward(
-    F3: F64,
-    G03: F64,
-    G13: F64,
-    Q3: F64,
-    blk: npt.NDArray[np.int64],
-    R: float,
-    y: F64,
-    u: F64,
-    ok: B8,
-    P0: F64,
-    lo: int,
-    hi: int,
-    ll: F64,
-    a: F64,
-    A: F64,
-) -> None:  # pragma: no cover - compiled
-    """Kalman filter from sample 0: for every k in [lo, hi], ll[k-lo] = log p(y_{<k}) and
-    (a, A)[k-lo] the predicted mean and covariance of x_k given y_{<k}."""
-    n = F3.shape[1]
-    x = np.zeros(n)
-    x[0] = y[0] if ok[0] else 0.0
-    P = P0.copy()
-    acc = 0.0
-    tmp = np.zeros((n, n))
-    xn = np.zeros(n)
-    for k in range(hi + 1):
-        if k >= lo:
-            ll[k - lo] = acc
-            a[k - lo, :] = x
-            A[k - lo, :, :] = P
-        if k == hi:
-            break
-        if ok[k]:
-            S = P[0, 0] + R
-            v = y[k] - x[0]
-            acc += -0.5 * (LOG_2PI + math.log(S) + v * v / S)
-            for i in range(n):
-                x[i] += P[i, 0] * v / S
-            for i in range(n):
-                for j in range(n):
-                    tmp[i, j] = P[i, j] - P[i, 0] * P[0, j] / S
-            for i in range(n):
-                for j in range(n):
-                    P[i, j] = 0.5 * (tmp[i, j] + tmp[j, i])
-        F = F3[blk[k]]
-        G0 = G03[blk[k]]
-        G1 = G13[blk[k]]
-        Q = Q3[blk[k]]
-        for i in range(n):
-            s = G0[i] * u[k] + G1[i] * u[k + 1]
-            for j in range(n):
-                s += F[i, j] * x[j]
-            xn[i] = s
-        x[:] = xn
-        for i in range(n):  # tmp = F P
-            for j in range(n):
-                s = 0.0
-                for l_ in range(n):
-                    s += F[i, l_] * P[l_, j]
-                tmp[i, j] = s
-        for i in range(n):  # P = tmp Fᵀ + Q
-            for j in range(i, n):
-                s = Q[i, j]
-                for l_ in range(n):
-                    s += tmp[i, l_] * F[j, l_]
-                P[i, j] = s
-                P[j, i] = s
-
-
-@njit(cache=True)
-def _absorb(
-    Lam: F64,
-    eta: F64,
-    L: F64,
-    V: F64,
-    S: F64,
-    C: F64,
-    inv: F64,
-    X: F64,
-    z: F64,
-    Lt: F64,
-    et: F64,
-) -> tuple[float, float, bool]:  # pragma: no cover - compiled
-    """For a Gaussian N(μ, LLᵀ) integrated against exp(−½xᵀΛx + ηᵀx): Λ̃ = Λ(I + LLᵀΛ)⁻¹ (Lt),
-    η̃ = (I + ΛLLᵀ)⁻¹η (et), and (ηᵀLLᵀ(I + ΛLLᵀ)⁻¹η, log det(I + LᵀΛL)), by Woodbury with
-    S = I + LᵀΛL (symmetric positive definite): Λ̃ = Λ − V S⁻¹ Vᵀ, V = ΛL. V, S, C (S's
-    Cholesky factor, its upper triangle zero), inv (1 / C's diagonal), X, z are work arrays."""
-    n = Lam.shape[0]
-    _matmul(Lam, L, V)
-    for i in range(n):
-        for j in range(n):
-            v = 1.0 if i == j else 0.0
-            for k in range(n):
-                v += L[k, i] * V[k, j]
-            S[i, j] = v
-    for i in range(n):
-        for j in range(i):
-            S[i, j] = S[j, i] = 0.5 * (S[i, j] + S[j, i])
-    if not _cholesky(S, C, inv):
-        return 0.0, 0.0, False
-    logdet = 0.0
-    for i in range(n):
-        logdet += 2.0 * math.log(C[i, i])
-    # X = C⁻¹ Vᵀ (columns: the rows of V), z = C⁻¹ Lᵀη
-    for c in range(n):
-        for i in range(n):
-            v = V[c, i]
-            for k in range(i):
-                v -= C[i, k] * X[k, c]
-            X[i, c] = v * inv[i]
-    for i in range(n):
-        v = 0.0
-        for k in range(n):
-            v += L[k, i] * eta[k]
-        for k in range(i):
-            v -= C[i, k] * z[k]
-        z[i] = v * inv[i]
-    quad = 0.0
-    for i in range(n):
-        quad += z[i] * z[i]
-    for i in range(n):
-        v = eta[i]
-        for k in range(n):
-            v -= X[k, i] * z[k]
-        et[i] = v
-        for j in range(n):
-            w = Lam[i, j]
-            for k in range(n):
-                w -= X[k, i] * X[k, j]
-            Lt[i, j] = w
-    return quad, logdet, True
-
-
-@njit(cache=True)
-def _backward(
-    F3: F64,
-    G03: F64,
-    G13: F64,
-    LQ3: F64,
-    blk: npt.NDArray[np.int64],
-    R: float,
-    y: F64,
-    u: F64,
-    ok: B8,
-    lo: int,
-    hi: int,
-    Lam_out: F64,
-    eta_out: F64,
-    gam_out: F64,
-) -> bool:  # pragma: no cover - compiled
-    """Backward information filter from the span's end: for k in [lo, hi], p(y_{≥k} | x_k) =
-    exp(−½xᵀΛx + ηᵀx − γ) stored at k − lo. LQ3: the Cholesky factors of the process noise's
-    covariance per block. False when a step is not positive definite."""
-    n = F3.shape[1]
-    M = y.size
-    Lam = np.zeros((n, n))
-    eta = np.zeros(n)
-    gam = 0.0
-    V = np.zeros((n, n))
-    S = np.zeros((n, n))
-    C = np.zeros((n, n))
-    inv = np.zeros(n)
-    X = np.zeros((n, n))
-    z = np.zeros(n)
-    Lt = np.zeros((n, n))
-    et = np.zeros(n)
-    g = np.zeros(n)
-    LF = np.zeros((n, n))
-    for k in range(M - 1, lo - 1, -1):
-        if k < M - 1:
-            # through the transition k → k+1: μ = F x + g
-            b_ = blk[k]
-            F = F3[b_]
-            quad, logdet, good = _absorb(Lam, eta, LQ3[b_], V, S, C, inv, X, z, Lt, et)
-            if not good:
-                return False
-            for i in range(n):
-                g[i] = G03[b_, i] * u[k] + G13[b_, i] * u[k + 1]
-            c = 0.5 * logdet - 0.5 * quad
-            for i in range(n):
-                w = 0.0
-                for j in range(n):
-                    w += Lt[i, j] * g[j]
-                c += 0.5 * g[i] * w - et[i] * g[i]
-                z[i] = et[i] - w  # η̃ − Λ̃g
-            gam += c
-            for i in range(n):  # LF = Λ̃ F
-                for j in range(n):
-                    w = 0.0
-                    for l_ in range(n):
-                        w += Lt[i, l_] * F[l_, j]
-                    LF[i, j] = w
-            for i in range(n):  # Λ = Fᵀ Λ̃ F, η = Fᵀ(η̃ − Λ̃g)
-                w = 0.0
-                for l_ in range(n):
-                    w += F[l_, i] * z[l_]
-                eta[i] = w
-                for j in range(i, n):
-                    w = 0.0
-                    for l_ in range(n):
-                        w += F[l_, i] * LF[l_, j]
-                    Lam[i, j] = w
-                    Lam[j, i] = w
-        if ok[k]:
-            Lam[0, 0] += 1.0 / R
-            eta[0] += y[k] / R
-            gam += 0.5 * y[k] * y[k] / R + 0.5 * (LOG_2PI + math.log(R))
-        if k <= hi:
-            Lam_out[k - lo, :, :] = Lam
-            eta_out[k - lo, :] = eta
-            gam_out[k - lo] = gam
-    return True
-
-
-@njit(cache=True)
-def _join(
-    ll: F64, a: F64, A: F64, Lam: F64, eta: F64, gam: F64, out: F64
-) -> None:  # pragma: no cover - compiled
-    """out = ll + log ∫ N(x; a, A) exp(−½xᵀΛx + ηᵀx − γ) dx, per candidate (−inf where A is
-    not positive definite)."""
-    K, n = a.shape
-    L = np.zeros((n, n))  # A[k]'s Cholesky factor (the upper triangle stays zero)
-    inv_l = np.zeros(n)
-    V = np.zeros((n, n))
-    S = np.zeros((n, n))
-    C = np.zeros((n, n))
-    inv = np.zeros(n)
-    X = np.zeros((n, n))
-    z = np.zeros(n)
-    Lt = np.zeros((n, n))
-    et = np.zeros(n)
-    for k in range(K):
-        if not _cholesky(A[k], L, inv_l):
-            out[k] = -np.inf
-            continue
-        quad, logdet, good = _absorb(Lam[k], eta[k], L, V, S, C, inv, X, z, Lt, et)
-        if not good:
-            out[k] = -np.inf
-            continue
-        v = -0.5 * logdet + 0.5 * quad - gam[k]
-        for i in range(n):
-            w = 0.0
-            for j in range(n):
-                w += Lt[i, j] * a[k, j]
-            v += -0.5 * a[k, i] * w + et[i] * a[k, i]
-        out[k] = ll[k] + v
-
-
 def _state_offsets(old: ModeModel, new: ModeModel, u: F64, h: float, lo: int, hi: int) -> F64:
     """z_new − z_old at every split τ in [lo, hi]: the plant's y, y', …, y⁽ⁿ⁻¹⁾ are continuous
     across a switch, and y⁽ᵏ⁾ = z_{k+1} + Σ_{j=1}^{k} β_j u⁽ᵏ⁻ʲ⁾ (realization.py), so with input
@@ -499,11 +249,14 @@ def split_loglik(
     a = np.empty((K, n))
     A = np.empty((K, n, n))
     P0 = _prior(y, ok, R, old)
-    _forward(old.F, old.G0, old.G1, q_old * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A)
+    passes = kernels(n)
+    passes.forward(
+        old.F, old.G0, old.G1, q_old * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A
+    )
     Lam = np.empty((K, n, n))
     eta = np.empty((K, n))
     gam = np.empty(K)
-    if not _backward(
+    if not passes.backward(
         new.F,
         new.G0,
         new.G1,
@@ -522,7 +275,7 @@ def split_loglik(
         return np.full(K, -np.inf)
     out = np.empty(K)
     a += _state_offsets(old, new, u, h, lo, hi)
-    _join(ll, a, A, Lam, eta, gam, out)
+    passes.join(ll, a, A, Lam, eta, gam, out)
     return out
 
 
@@ -535,7 +288,9 @@ def span_loglik(y: F64, u: F64, ok: B8, model: ModeModel, q: float, R: float) ->
     A = np.empty((1, n, n))
     P0 = _prior(y, ok, R, model)
     Q = q * model.Qd
-    _forward(model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, M - 1, M - 1, ll, a, A)
+    kernels(n).forward(
+        model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, M - 1, M - 1, ll, a, A
+    )
     # log p(y_0): the filter starts at y_0 (zero innovation), variance P0[0, 0] + R
     first = -0.5 * (LOG_2PI + math.log(P0[0, 0] + R)) if ok[0] else 0.0
     return float(ll[0] - first)
