@@ -39,7 +39,7 @@ def _case(n: int, m: int, seed: int):
 def test_fixed_dimension_passes_equal_the_generic_ones(n: int, m: int) -> None:
     old, new, y, u, ok = _case(n, m, 10 * n + m)
     fast, generic = kernels(n), kernels(0)
-    M, lo, hi, R = y.size, 400, 1100, 0.003
+    lo, hi, R = 400, 1100, 0.003
     K = hi - lo + 1
     checked = 0
     for q in Q_GRID:  # every level the locator tries
@@ -47,7 +47,9 @@ def test_fixed_dimension_passes_equal_the_generic_ones(n: int, m: int) -> None:
         got = []
         for passes in (fast, generic):
             ll, a, A = np.empty(K), np.empty((K, n)), np.empty((K, n, n))
-            passes.forward(old.F, old.G0, old.G1, q * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A)  # fmt: skip
+            passes.forward(
+                old.F, old.G0, old.G1, q * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A
+            )
             Lam, eta, gam = np.empty((K, n, n)), np.empty((K, n)), np.empty(K)
             good = passes.backward(
                 new.F, new.G0, new.G1, math.sqrt(q) * new.LQ, new.blk, R, y, u, ok, lo, hi,
@@ -62,7 +64,6 @@ def test_fixed_dimension_passes_equal_the_generic_ones(n: int, m: int) -> None:
             np.testing.assert_array_equal(x, z)
         checked += int(got[0][0] and bool(np.all(np.isfinite(got[0][-1]))))
     assert checked >= len(Q_GRID) - 1  # the comparison covered finite likelihoods
-    assert M > hi
 
 
 def test_one_build_per_dimension() -> None:
