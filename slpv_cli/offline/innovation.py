@@ -200,10 +200,16 @@ def mode_model(
     )
 
 
-def _prior(y: F64, ok: B8, R: float, model: ModeModel) -> F64:
+def y_spread(y: F64, ok: B8) -> float:
+    """The standard deviation of y's valid samples (1 without any): the forward pass's prior
+    scale, computed once by callers that filter the same span with several models."""
+    return float(np.std(y[ok])) if ok.any() else 1.0
+
+
+def _prior(spread: float, R: float, model: ModeModel) -> F64:
     """The forward pass's prior covariance of the first state: wide (100 × y's spread, scaled
     per derivative by the model's fastest pole), so the first samples decide it."""
-    sy = max(float(np.std(y[ok])) if ok.any() else 1.0, math.sqrt(R), 1e-9)
+    sy = max(spread, math.sqrt(R), 1e-9)
     return np.diag((100.0 * sy * model.scale) ** 2)
 
 
@@ -240,15 +246,18 @@ def split_loglik(
     lo: int,
     hi: int,
     h: float,
+    spread: float | None = None,
+    offsets: F64 | None = None,
 ) -> F64:
     """log p(y | old before τ, new from τ) for every τ in [lo, hi] (span-local samples; y, u,
-    ok cover the span, u finite everywhere)."""
+    ok cover the span, u finite everywhere). `spread` (y_spread) and `offsets`
+    (_state_offsets) when the caller has them already (the same span at several q)."""
     K = hi - lo + 1
     n = old.F.shape[1]
     ll = np.empty(K)
     a = np.empty((K, n))
     A = np.empty((K, n, n))
-    P0 = _prior(y, ok, R, old)
+    P0 = _prior(y_spread(y, ok) if spread is None else spread, R, old)
     passes = kernels(n)
     passes.forward(
         old.F, old.G0, old.G1, q_old * old.Qd, old.blk, R, y, u, ok, P0, lo, hi, ll, a, A
@@ -274,19 +283,22 @@ def split_loglik(
     ):
         return np.full(K, -np.inf)
     out = np.empty(K)
-    a += _state_offsets(old, new, u, h, lo, hi)
+    a += _state_offsets(old, new, u, h, lo, hi) if offsets is None else offsets
     passes.join(ll, a, A, Lam, eta, gam, out)
     return out
 
 
-def span_loglik(y: F64, u: F64, ok: B8, model: ModeModel, q: float, R: float) -> float:
-    """log p(y_1 … y_{M-1} | y_0, one mode) by the Kalman filter (the model's fit to a span)."""
+def span_loglik(
+    y: F64, u: F64, ok: B8, model: ModeModel, q: float, R: float, spread: float | None = None
+) -> float:
+    """log p(y_1 … y_{M-1} | y_0, one mode) by the Kalman filter (the model's fit to a span);
+    `spread`: y_spread(y, ok), when the caller has it already."""
     M = y.size
     n = model.F.shape[1]
     ll = np.empty(1)  # only the end is kept
     a = np.empty((1, n))
     A = np.empty((1, n, n))
-    P0 = _prior(y, ok, R, model)
+    P0 = _prior(y_spread(y, ok) if spread is None else spread, R, model)
     Q = q * model.Qd
     kernels(n).forward(
         model.F, model.G0, model.G1, Q, model.blk, R, y, u, ok, P0, M - 1, M - 1, ll, a, A
@@ -347,10 +359,13 @@ def locate_by_innovations(
     okk = ok & np.isfinite(y)
     yy = np.where(okk, y, 0.0)
     seen: dict[int, tuple[float, F64] | None] = {}
+    spread = y_spread(yy, okk)  # the same at every level
+    offsets = _state_offsets(old, new, uu, h, lo, hi)
 
     def level(j: int) -> float:  # the split's best log-likelihood at q_grid[j], cached
         if j not in seen:
-            ll = split_loglik(yy, uu, okk, old, new, q_grid[j], q_grid[j], R, lo, hi, h)
+            qj = q_grid[j]
+            ll = split_loglik(yy, uu, okk, old, new, qj, qj, R, lo, hi, h, spread, offsets)
             seen[j] = (float(np.max(ll)), ll) if np.all(np.isfinite(ll)) else None
         got = seen[j]
         return -math.inf if got is None else got[0]

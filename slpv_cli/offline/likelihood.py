@@ -28,6 +28,7 @@ from slpv_cli.offline.innovation import (
     locate_by_innovations,
     mode_model,
     span_loglik,
+    y_spread,
 )
 from slpv_cli.offline.refit import SegmentFit, refit_variants
 
@@ -70,12 +71,13 @@ def side_theta(Z: Any, g: F64, ev: Evidence, a: int, b: int, max_lag: int, q: fl
     uu = held_input(ev.u[a:b])
     yy = np.where(ok, ev.y[a:b], 0.0)
     blk = np.zeros(b - a, dtype=np.int64)
+    spread = y_spread(yy, ok)
     best, best_ll = cands[0], -math.inf
     for th in cands:  # two candidates
         model = mode_model(th, ev.n, ev.m, ev.h, blk)
         if model is None:
             continue
-        ll = span_loglik(yy, uu, ok, model, q, ev.noise_var)
+        ll = span_loglik(yy, uu, ok, model, q, ev.noise_var, spread)
         if math.isfinite(ll) and ll > best_ll:
             best, best_ll = th, ll
     return best
@@ -228,24 +230,26 @@ def likeliest(
     index."""
     if ev.noise_var <= 0 or len(fits) == 1:
         return 0
-    spans = _probes(spans, probe, 3)
+    # each probe's samples, block layout and spread once (the same for every candidate)
+    probes = []
+    for a_, b_ in _probes(spans, probe, 3):  # the segment's gap-free pieces
+        M = b_ - a_
+        if M < 8:
+            continue
+        blk = np.arange(M, dtype=np.int64) // BLOCK
+        mids = np.asarray(a_ + np.arange(int(blk[-1]) + 1) * BLOCK + BLOCK / 2.0, np.float64)
+        ok = ~ev.missing[a_:b_]
+        yy = np.where(ok, ev.y[a_:b_], 0.0)
+        probes.append((blk, mids, yy, held_input(ev.u[a_:b_]), ok, y_spread(yy, ok)))
     best, best_ll = 0, -math.inf
     for i, fit in enumerate(fits):  # a few candidates
         total = 0.0
-        for a_, b_ in spans:  # the segment's gap-free pieces
-            M = b_ - a_
-            if M < 8:
-                continue
-            blk = np.arange(M, dtype=np.int64) // BLOCK
-            mids = np.asarray(a_ + np.arange(int(blk[-1]) + 1) * BLOCK + BLOCK / 2.0, np.float64)
-            th = fit.at(mids)
-            model = mode_model(th, ev.n, ev.m, ev.h, blk)
+        for blk, mids, yy, uu, ok, spread in probes:  # at most three
+            model = mode_model(fit.at(mids), ev.n, ev.m, ev.h, blk)
             if model is None:
                 total = -math.inf
                 break
-            ok = ~ev.missing[a_:b_]
-            yy = np.where(ok, ev.y[a_:b_], 0.0)
-            total += span_loglik(yy, held_input(ev.u[a_:b_]), ok, model, 0.1, ev.noise_var)
+            total += span_loglik(yy, uu, ok, model, 0.1, ev.noise_var, spread)
         if math.isfinite(total) and total > best_ll:
             best, best_ll = i, total
     return best
