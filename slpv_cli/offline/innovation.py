@@ -27,7 +27,6 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-from slpv_cli.observer.realization import betas
 from slpv_cli.offline.kalman import kernels
 from slpv_cli.offline.locate import CHI2_1_95
 
@@ -170,34 +169,75 @@ def mode_model(
     """The discretized realization of θ per block (theta: (B, r), or (r,) for one block; blk:
     the block of every sample); None when it is not finite. The first-order hold of u as in
     svf.first_order_hold; Qd = ∫₀ʰ e^{As} e_n e_nᵀ e^{Aᵀs} ds by Van Loan's block exponential."""
-    th = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+    th = np.ascontiguousarray(np.atleast_2d(np.asarray(theta, dtype=np.float64)))
     B = th.shape[0]
-    A = np.zeros((B, n, n))
-    A[:, np.arange(n - 1), np.arange(1, n)] = 1.0
-    A[:, -1, :] = th[:, :n]
-    beta = np.ascontiguousarray(betas(th, n, m))
+    A = np.empty((B, n, n))
+    beta = np.empty((B, n))
     F = np.empty((B, n, n))
-    gam1 = np.empty((B, n))
-    gam2 = np.empty((B, n))
+    G0 = np.empty((B, n))
+    G1 = np.empty((B, n))
     Qd = np.empty((B, n, n))
-    if not _discretize(A, beta, h, F, gam1, gam2, Qd):
+    jittered = np.empty((B, n, n))
+    if not _realize(th, n, m, h, A, beta, F, G0, G1, Qd, jittered):
         return None
     rho = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
     blk = np.ascontiguousarray(np.clip(blk, 0, B - 1), dtype=np.int64)
     try:  # Qd is positive definite but spans h … h^(2n-1): a relative jitter keeps it so
-        LQ = np.linalg.cholesky(Qd + 1e-15 * np.max(np.abs(Qd)) * np.eye(n))
+        LQ: F64 = np.asarray(np.linalg.cholesky(jittered), dtype=np.float64)
     except np.linalg.LinAlgError:
         return None
-    return ModeModel(
-        np.ascontiguousarray(F),
-        np.ascontiguousarray(gam1 - gam2),
-        np.ascontiguousarray(gam2),
-        np.ascontiguousarray(Qd),
-        blk,
-        rho ** np.arange(n, dtype=np.float64),
-        np.ascontiguousarray(beta),
-        np.ascontiguousarray(LQ),
-    )
+    return ModeModel(F, G0, G1, Qd, blk, rho ** np.arange(n, dtype=np.float64), beta, LQ)
+
+
+@njit(cache=True)
+def _realize(
+    th: F64,
+    n: int,
+    m: int,
+    h: float,
+    A: F64,
+    beta: F64,
+    F: F64,
+    G0: F64,
+    G1: F64,
+    Qd: F64,
+    jittered: F64,
+) -> bool:  # pragma: no cover - compiled
+    """mode_model's arrays in one compiled pass (the same operations as the numpy steps they
+    replace, so the same bits): the companion A and the realization's β per block
+    (observer/realization.py), their first-order hold (F, G0 = Γ1 − Γ2, G1 = Γ2) and Qd
+    (`_discretize`), and Qd + 1e-15 max|Qd| I for its Cholesky factor. False when not
+    finite."""
+    B = th.shape[0]
+    for b in range(B):
+        for i in range(n):
+            for j in range(n):
+                A[b, i, j] = 1.0 if j == i + 1 else 0.0
+        for j in range(n):
+            A[b, n - 1, j] = th[b, j]
+        full = np.zeros(n + 1)  # full[k] = β_k, index 0 unused
+        for p in range(n - 1, -1, -1):  # β_{n-p} = b_p + Σ_{i>p} a_i β_{i-p}
+            acc = th[b, n + p] if p <= m else 0.0
+            for i in range(p + 1, n):
+                acc += th[b, i] * full[i - p]
+            full[n - p] = acc
+        for k in range(n):
+            beta[b, k] = full[k + 1]
+    gam1 = np.empty((B, n))
+    if not _discretize(A, beta, h, F, gam1, G1, Qd):
+        return False
+    big = 0.0
+    for b in range(B):
+        for i in range(n):
+            G0[b, i] = gam1[b, i] - G1[b, i]
+            for j in range(n):
+                big = max(big, abs(Qd[b, i, j]))
+    c = 1e-15 * big
+    for b in range(B):
+        for i in range(n):
+            for j in range(n):
+                jittered[b, i, j] = Qd[b, i, j] + (c if i == j else 0.0)
+    return True
 
 
 def y_spread(y: F64, ok: B8) -> float:
