@@ -1,6 +1,7 @@
 """The split likelihood's passes compiled for a fixed state dimension (offline/kalman.py)
 against the generic build (n read from the arrays): the same arithmetic, so the same bits, on
-random models with θ drifting over blocks, missing samples and every process-noise level."""
+random models with θ drifting over blocks, missing samples and every process-noise level;
+and mode_model's compiled pass against the numpy and SciPy steps it replaces."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import math
 import numpy as np
 import pytest
 
+from slpv_cli.ident.svf import first_order_hold
+from slpv_cli.observer.realization import betas, companion
 from slpv_cli.offline.innovation import Q_GRID, mode_model
 from slpv_cli.offline.kalman import kernels
 
@@ -69,3 +72,30 @@ def test_fixed_dimension_passes_equal_the_generic_ones(n: int, m: int) -> None:
 def test_one_build_per_dimension() -> None:
     assert kernels(3) is kernels(3)
     assert kernels(3).forward is not kernels(2).forward
+
+
+@pytest.mark.parametrize(("n", "m"), [(1, 0), (2, 1), (3, 0), (3, 2), (5, 1)])
+def test_mode_model_matches_the_realization_and_the_hold(n: int, m: int) -> None:
+    """mode_model's compiled pass against the numpy/SciPy steps it stands for: β as
+    observer.realization.betas (the same bits), F and G0 = Γ1 − Γ2, G1 = Γ2 as
+    svf.first_order_hold with SciPy's expm (to rounding), LQ the Cholesky factor of Qd with
+    its jitter."""
+    rng = np.random.default_rng(n * 7 + m)
+    h = 0.001
+    blocks = 4
+    th = np.column_stack(
+        [rng.uniform(-12.0, -1.0, (blocks, n)), rng.uniform(0.5, 5.0, (blocks, m + 1))]
+    )
+    blk = np.repeat(np.arange(blocks, dtype=np.int64), 50)
+    model = mode_model(th, n, m, h, blk)
+    assert model is not None
+    np.testing.assert_array_equal(model.beta, betas(th, n, m))
+    for b in range(blocks):  # per block
+        ref = first_order_hold(companion(th[b, :n]), betas(th[b], n, m), h)
+        np.testing.assert_allclose(model.F[b], ref.Ad, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(model.G0[b], ref.B0, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(model.G1[b], ref.B1, rtol=1e-9, atol=1e-15)
+    jitter = 1e-15 * np.max(np.abs(model.Qd)) * np.eye(n)
+    np.testing.assert_array_equal(model.LQ, np.linalg.cholesky(model.Qd + jitter))
+    np.testing.assert_array_equal(model.blk, blk)
+    assert np.all(np.isfinite(model.scale)) and model.scale[0] == 1.0
