@@ -3,8 +3,9 @@ paper's system (a switch every 60 s, the sample config's noise)? Not a test: in-
 log simulated in memory, each of `analyze(offline=False)` and `analyze(offline=True)` run
 `--runs` times (after one warm-up of each, so numba's compilation is not counted); prints the
 min and median wall time and the process CPU time of each, and the offline step's added time.
-With `--profile`, a cProfile of one offline run, top 30 by own time. The machine's load is
-printed too: timings on a shared machine vary widely.
+With `--profile`, a cProfile of one offline run, top 30 by own time. One BLAS thread, as
+`slpv analyze` runs (analyze_run.py). The machine's load is printed too: timings on a shared
+machine vary widely.
 
     python bench/offline_speed.py [--hours 1.0] [--runs 3] [--profile]
 """
@@ -18,6 +19,8 @@ import time
 import tomllib
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
 from slpv_cli.config import parse_config
 from slpv_cli.pipeline import analyze
 from slpv_cli.signal.grid import to_grid
@@ -28,6 +31,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:
+    with threadpool_limits(limits=1, user_api="blas"):  # as analyze_run does
+        _main()
+
+
+def _main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--runs", type=int, default=3)
