@@ -299,6 +299,8 @@ def _build(NN: int, STEADY: bool) -> Kernels:
         g = np.zeros(n)
         LF = np.zeros((n, n))
         before = np.zeros((n, n))  # Λ at the step's start (the fixed-point test)
+        if M == 0:
+            return True
         b_ = blk[M - 1]
         F, LQ = F3[b_], LQ3[b_]
         logdet = 0.0
