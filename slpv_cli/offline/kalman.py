@@ -1,5 +1,6 @@
-"""The compiled passes of the two-filter split (innovation.py): the Kalman filter forward, the
-backward information filter and their Gaussian join, each compiled for one state dimension n.
+"""The compiled passes of the two-filter split (innovation.py, method.md §6): the Kalman filter
+forward, the backward information filter and their Gaussian join, each compiled for one state
+dimension n.
 
 The state is tiny (n ≤ 4 or so) and the loops over it run millions of times per log: compiled
 with n a constant (`kernels(n)`), LLVM unrolls them, which halves the time per sample
