@@ -306,7 +306,7 @@ def analyze(
         warnings.append(UnfitWindows(unfit_steady, longest, delta, cfg.bound.method))
     off = None
     if offline:
-        with stage("offline estimate (past and future)"):
+        with stage("offline estimate (past and future)") as tick:
             off = offline_estimate(
                 sig.y,
                 sig.u,
@@ -326,6 +326,7 @@ def analyze(
                 cfg.confirm_samples,
                 cfg.min_excitation,
                 cfg.max_condition,
+                tick=tick,
             )
     acc = None
     off_truth = None

@@ -94,3 +94,30 @@ def test_the_block_stage_ticks_once_per_block(
         yield
 
     analyze(cfg, sig, stage=own, offline=False)
+
+
+def test_the_offline_stage_ticks_per_switch_and_segment_up_to_its_total(
+    small_log: tuple[Any, Any],
+) -> None:
+    from slpv_cli.pipeline import analyze
+
+    cfg, sig = small_log
+    seen: dict[str, list[tuple[int, int]]] = {}
+
+    @contextlib.contextmanager
+    def stage(name: str) -> Iterator[Tick]:
+        calls: list[tuple[int, int]] = []
+        seen[name] = calls
+        yield lambda done, total: calls.append((done, total))
+
+    a = analyze(cfg, sig, stage=stage)
+    assert a.offline is not None
+    ticks = seen["offline estimate (past and future)"]
+    done = [d for d, _ in ticks]
+    totals = {t for _, t in ticks}
+    assert len(totals) == 1 and ticks[-1] == (totals.pop(),) * 2  # one total, reached at the end
+    # the sample's three switches lie inside one gap-free piece, away from the log's edges: a
+    # tick per switch located and per segment refitted, and the closing one
+    assert len(a.offline.switches) == 3
+    assert done == sorted(done)
+    assert len(ticks) == len(a.offline.switches) + len(a.offline.segments) + 1

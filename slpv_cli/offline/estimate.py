@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +37,7 @@ from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import SegmentFit, refit_chosen
 from slpv_cli.offline.stacked import Stacked
+from slpv_cli.types import Tick
 
 F64 = npt.NDArray[np.float64]
 I16 = npt.NDArray[np.int16]
@@ -140,8 +142,11 @@ def offline_estimate(
     confirm: int,
     min_excitation: float,
     max_condition: float,
+    tick: Tick | None = None,
 ) -> Offline:
-    """σ_offline, the located switches and per-segment θ (see the module docstring)."""
+    """σ_offline, the located switches and per-segment θ (see the module docstring).
+    `tick(done, total)`: progress, after each switch located and each segment refitted (total:
+    the brackets and the segments the readings show; the relocation rounds tick nothing)."""
     N = y.size
     r = n + m + 1
     p = len(lambdas)
@@ -186,6 +191,15 @@ def offline_estimate(
     sigma = np.full(N, -1, dtype=np.int16)
     switches: list[Switch] = []
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
+    units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
+    count = 0
+
+    def step() -> None:  # one unit of progress (clamped: the final segments may differ)
+        nonlocal count
+        count += 1
+        if tick is not None and units:
+            tick(min(count, units), units)
+
     done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
     for plan in plans:
         if not plan.modes:
@@ -201,6 +215,7 @@ def offline_estimate(
             idx = min(max(loc.index, left + 1), plan.end - 1)
             switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
             cuts.append(idx)
+            step()
         cuts.append(plan.end)
         for k, mode in enumerate(plan.modes):
             sigma[cuts[k] : cuts[k + 1]] = mode
@@ -272,7 +287,9 @@ def offline_estimate(
             sigma[a_:b_] = sw.old if sw.index > was.index else sw.new
             switches[i] = sw
         sigma[undecided | missing] = -1
-    segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width, ev_conf)
+    segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width, ev_conf, step)
+    if tick is not None and units:
+        tick(units, units)
     return Offline(
         sigma=sigma,
         sigma_future=sigma_b.astype(np.int16),
@@ -573,10 +590,12 @@ def _segments(
     max_lag: int,
     long: int,
     ev: Evidence | None = None,
+    each: Callable[[], None] | None = None,
 ) -> list[OfflineSegment]:
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
     on its samples outside gaps and outside the uncertainty intervals of its switches; segments
-    of at least `long` samples with θ drifting linearly along them (refit.py)."""
+    of at least `long` samples with θ drifting linearly along them (refit.py). `each()` after
+    every segment (progress)."""
     excluded = _excluded(missing, switches)
     grams: list[tuple[F64, F64] | None] = [None] if ev is None else ev.noises
     out: list[OfflineSegment] = []
@@ -604,6 +623,8 @@ def _segments(
                 slope=None if fit is None else fit.slope,
             )
         )
+        if each is not None:
+            each()
     return out
 
 
