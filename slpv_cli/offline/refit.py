@@ -63,9 +63,12 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
     q = (deg + 1) * r
     if total < 4 * (q + p):
         return None
-    idx = np.concatenate([np.arange(a, b) for a, b in spans]).astype(np.float64)
+    idx = np.concatenate([np.arange(a, b, dtype=np.float64) for a, b in spans])
     centre = float(idx.mean())
-    half = max(1.0, float(np.max(np.abs(idx - centre))))
+    # the farthest sample from the centre is the spans' first or last (no |idx − c| array)
+    held = [(a, b) for a, b in spans if b > a]
+    first, last = float(min(a for a, _ in held)), float(max(b for _, b in held) - 1)
+    half = max(1.0, abs(first - centre), abs(last - centre))
     tau_all = (idx - centre) / half
     tau_sums = np.array([float((tau_all**j).sum()) for j in range(2 * deg + 1)])
     N_th = np.zeros((q, q))
@@ -118,7 +121,6 @@ def _solve(
         rhs -= np.concatenate([w[i] * s_py for i in range(deg + 1)])
     try:
         coef = np.linalg.solve(N_th, rhs)
-        cov = np.linalg.inv(N_th)
     except np.linalg.LinAlgError:
         return None
     if not np.all(np.isfinite(coef)):
@@ -127,6 +129,10 @@ def _solve(
     C = np.asarray(coef.reshape(deg + 1, r), dtype=np.float64)
     if not stderr:
         return _fit(ne, C, mom, np.full(r, np.nan), int(ne.idx.size)), 1.0
+    try:
+        cov = np.linalg.inv(N_th)  # only for the standard errors
+    except np.linalg.LinAlgError:
+        return None
     res = []
     for X, gl, Ginv_C in ne.parts:
         c_free = Ginv_C[:, q] - Ginv_C[:, :q] @ coef
