@@ -87,8 +87,8 @@ def test_union_of_spans_is_the_count_of_covering_spans_above_zero() -> None:
     assert not _union_of_spans(np.zeros(0, np.int64), np.zeros(0, np.int64), 5).any()
 
 
-def test_runs_of_are_the_padded_step_runs() -> None:
-    from slpv_cli.offline.brackets import runs_of
+def test_true_runs_are_the_padded_step_runs() -> None:
+    from slpv_cli.signal.runs import true_runs
 
     rng = np.random.default_rng(4)
     for flags in (
@@ -101,5 +101,6 @@ def test_runs_of_are_the_padded_step_runs() -> None:
         d = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
         starts, ends = np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()
         want = list(zip(starts, ends, strict=True))
-        assert runs_of(flags) == want
-    assert runs_of(np.zeros(0, dtype=bool)) == []
+        starts, ends = true_runs(flags)
+        assert list(zip(starts.tolist(), ends.tolist(), strict=True)) == want
+    assert all(r.size == 0 for r in true_runs(np.zeros(0, dtype=bool)))

@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.modes.kernels import algorithm1
+from slpv_cli.signal.runs import true_runs
 from slpv_cli.types import Candidate, Segment
 
 I64 = npt.NDArray[np.int64]
@@ -65,11 +66,7 @@ def segments(sigma: Ints, t: F64, h: float, names: list[str]) -> list[Segment]:
 
 def spans(mask: B8, t: F64, h: float) -> list[tuple[float, float]]:
     """Runs of True as [start, end) in seconds."""
-    if not mask.any():
-        return []
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    a = np.flatnonzero(d == 1)
-    b = np.flatnonzero(d == -1)
+    a, b = true_runs(mask)
     return [(float(t[i]), float(t[j - 1] + h)) for i, j in zip(a, b, strict=True)]
 
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.signal.runs import true_runs
+
 I16 = npt.NDArray[np.int16]
 B8 = npt.NDArray[np.bool_]
 
@@ -39,32 +41,14 @@ class PiecePlan:
 
 def pieces(missing: B8) -> list[tuple[int, int]]:
     """Maximal runs of samples outside gaps, [start, end)."""
-    return runs_of(~missing)
-
-
-def runs_of(flags: B8) -> list[tuple[int, int]]:
-    """Maximal runs of True, [start, end), from the samples where `flags` changes (bool
-    temporaries only: an int8 step padded by integer zeros would be int64 over the log)."""
-    N = flags.size
-    if N == 0:
-        return []
-    change = np.flatnonzero(flags[1:] != flags[:-1]) + 1
-    bounds = np.concatenate([[0], change, [N]])
-    first = bounds[:-1]
-    on = flags[first]
-    return list(zip(first[on].tolist(), bounds[1:][on].tolist(), strict=True))
+    starts, ends = true_runs(~missing)
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 def spans_without(mask: B8, a: int, b: int) -> list[tuple[int, int]]:
     """Runs of ~mask inside [a, b)."""
-    ok = ~mask[a:b]
-    if not ok.any():
-        return []
-    d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
-    return [
-        (a + int(s), a + int(e))
-        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
-    ]
+    starts, ends = true_runs(~mask[a:b])
+    return [(a + s, a + e) for s, e in zip(starts.tolist(), ends.tolist(), strict=True)]
 
 
 def _runs(f: I16, b: I16) -> list[tuple[int, int, int, int]]:

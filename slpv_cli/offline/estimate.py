@@ -29,7 +29,7 @@ from slpv_cli.analysis import SwitchErrors, SwitchMatch
 from slpv_cli.ident.noise import noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
-from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, runs_of, spans_without
+from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate, split_by_drift
@@ -37,6 +37,7 @@ from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import SegmentFit, refit_chosen
 from slpv_cli.offline.stacked import Stacked
+from slpv_cli.signal.runs import true_runs
 from slpv_cli.types import Tick
 
 F64 = npt.NDArray[np.float64]
@@ -569,7 +570,7 @@ def _segment_bounds(sigma: I16, missing: B8) -> list[tuple[int, int, int]]:
     N = sigma.size
     lab = sigma.astype(np.int16)  # a copy (σ's own dtype: 2 bytes a sample, not 8)
     # a gap with the same mode on both sides is transparent for the segments
-    for a, e in runs_of(missing):  # the gaps
+    for a, e in zip(*(r.tolist() for r in true_runs(missing)), strict=True):  # the gaps
         if a > 0 and e < N and lab[a - 1] >= 0 and lab[a - 1] == lab[e]:
             lab[a:e] = lab[a - 1]
     starts = np.flatnonzero(np.concatenate([[True], lab[1:] != lab[:-1]]))

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from slpv_cli.analysis import Analysis
+from slpv_cli.signal.runs import true_runs
 
 OFFLINE_ACCURACY_OVER = "every sample outside gaps"
 
@@ -54,10 +55,9 @@ def offline_summary(a: Analysis) -> dict[str, Any] | None:
     N = t.size
     frac = {nm: float(np.mean(off.sigma == k)) for k, nm in enumerate(names)}
     undecided = off.undecided
-    d = np.diff(np.concatenate([[0], undecided.astype(np.int8), [0]]))
     spans = [
         [_time(t, int(s), h), _time(t, int(e), h)]
-        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+        for s, e in zip(*true_runs(undecided), strict=True)
     ]
     out: dict[str, Any] = {
         "method": (

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from slpv_cli.signal.runs import true_runs
+
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
 B8 = npt.NDArray[np.bool_]
@@ -194,9 +196,7 @@ def mask_spans(t: F64, mask: B8, t_end: float) -> tuple[F64, F64]:
     """Runs of True in `mask` as (start, end) arrays (an end past the last sample is t_end)."""
     if not mask.any():
         return np.empty(0), np.empty(0)
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    a = np.flatnonzero(d == 1)
-    b = np.flatnonzero(d == -1)
+    a, b = true_runs(mask)
     ends = np.where(b < t.size, t[np.minimum(b, t.size - 1)], t_end)
     return t[a], ends
 
