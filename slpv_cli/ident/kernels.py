@@ -152,7 +152,13 @@ def _jacobi(a: F64) -> None:  # pragma: no cover - compiled
 @njit(cache=True)
 def _cholesky(a: F64, L: F64, inv: F64) -> bool:  # pragma: no cover - compiled
     """a = L Lᵀ; inv holds 1 / L[j, j] (so the solve needs no division)."""
-    r = a.shape[0]
+    return _cholesky_n(a, L, inv, a.shape[0])
+
+
+@njit(cache=True, inline="always")
+def _cholesky_n(a: F64, L: F64, inv: F64, r: int) -> bool:  # pragma: no cover - compiled
+    """`_cholesky` of the leading r × r block, r given: a caller compiled for a fixed r (the
+    offline passes, offline/kalman.py) has its loops unrolled."""
     for j in range(r):
         d = a[j, j]
         for k in range(j):

@@ -33,6 +33,8 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from slpv_cli.ident.kernels import _cholesky_n
+
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
 
@@ -56,25 +58,6 @@ def kernels(n: int, steady: bool = True) -> Kernels:
 
 
 @njit(cache=True, inline="always")
-def _cholesky(a: F64, L: F64, inv: F64, r: int) -> bool:  # pragma: no cover - compiled
-    """a = L Lᵀ (r × r); inv holds 1 / L[j, j] — ident.kernels._cholesky with r given."""
-    for j in range(r):
-        d = a[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return False
-        L[j, j] = np.sqrt(d)
-        inv[j] = 1.0 / L[j, j]
-        for i in range(j + 1, r):
-            s = a[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s * inv[j]
-    return True
-
-
-@njit(cache=True, inline="always")
 def _absorb_matrix(
     Lam: F64, L: F64, V: F64, S: F64, C: F64, inv: F64, X: F64, Lt: F64, n: int
 ) -> tuple[float, bool]:  # pragma: no cover - compiled
@@ -95,7 +78,7 @@ def _absorb_matrix(
     for i in range(n):
         for j in range(i):
             S[i, j] = S[j, i] = 0.5 * (S[i, j] + S[j, i])
-    if not _cholesky(S, C, inv, n):
+    if not _cholesky_n(S, C, inv, n):
         return 0.0, False
     logdet = 0.0
     for i in range(n):
@@ -399,7 +382,7 @@ def _build(NN: int, STEADY: bool) -> Kernels:
                         reuse = reuse and A[k, i, j] == A[k - 1, i, j]
                         reuse = reuse and Lam[k, i, j] == Lam[k - 1, i, j]
             if not reuse:
-                if not _cholesky(A[k], L, inv_l, n):
+                if not _cholesky_n(A[k], L, inv_l, n):
                     out[k] = -np.inf
                     continue
                 logdet, good = _absorb_matrix(Lam[k], L, V, S, C, inv, X, Lt, n)
