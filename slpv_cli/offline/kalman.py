@@ -58,6 +58,23 @@ def kernels(n: int, steady: bool = True) -> Kernels:
 
 
 @njit(cache=True, inline="always")
+def _absorb_workspace(
+    n: int,
+) -> tuple[F64, F64, F64, F64, F64, F64, F64, F64]:  # pragma: no cover - compiled
+    """The work arrays of `_absorb` (V, S, C, inv, X, z, Lt, et), zeroed."""
+    return (
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros(n),
+        np.zeros((n, n)),
+        np.zeros(n),
+        np.zeros((n, n)),
+        np.zeros(n),
+    )
+
+
+@njit(cache=True, inline="always")
 def _absorb_matrix(
     Lam: F64, L: F64, V: F64, S: F64, C: F64, inv: F64, X: F64, Lt: F64, n: int
 ) -> tuple[float, bool]:  # pragma: no cover - compiled
@@ -272,14 +289,7 @@ def _build(NN: int, STEADY: bool) -> Kernels:
         Lam = np.zeros((n, n))
         eta = np.zeros(n)
         gam = 0.0
-        V = np.zeros((n, n))
-        S = np.zeros((n, n))
-        C = np.zeros((n, n))
-        inv = np.zeros(n)
-        X = np.zeros((n, n))
-        z = np.zeros(n)
-        Lt = np.zeros((n, n))
-        et = np.zeros(n)
+        V, S, C, inv, X, z, Lt, et = _absorb_workspace(n)
         g = np.zeros(n)
         LF = np.zeros((n, n))
         before = np.zeros((n, n))  # Λ at the step's start (the fixed-point test)
@@ -365,14 +375,7 @@ def _build(NN: int, STEADY: bool) -> Kernels:
         n = NN if NN > 0 else a.shape[1]
         L = np.zeros((n, n))  # A[k]'s Cholesky factor (the upper triangle stays zero)
         inv_l = np.zeros(n)
-        V = np.zeros((n, n))
-        S = np.zeros((n, n))
-        C = np.zeros((n, n))
-        inv = np.zeros(n)
-        X = np.zeros((n, n))
-        z = np.zeros(n)
-        Lt = np.zeros((n, n))
-        et = np.zeros(n)
+        V, S, C, inv, X, z, Lt, et = _absorb_workspace(n)
         logdet = 0.0
         reuse = False  # the previous candidate's matrices hold (A and Λ the same bits)
         for k in range(K):
