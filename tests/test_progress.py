@@ -7,7 +7,8 @@ import contextlib
 import copy
 import io
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from typing import Any
 
 import numpy as np
@@ -56,6 +57,19 @@ def test_terminal_progress_updates_the_spinner_and_quiet_says_nothing() -> None:
         tick(1, 1)  # a no-op
 
 
+def _recording_stage() -> tuple[Callable[[str], AbstractContextManager[Tick]], dict[str, Any]]:
+    """A stage manager that records every stage's ticks, and the record (name → ticks)."""
+    seen: dict[str, list[tuple[int, int]]] = {}
+
+    @contextlib.contextmanager
+    def stage(name: str) -> Iterator[Tick]:
+        calls: list[tuple[int, int]] = []
+        seen[name] = calls
+        yield lambda done, total: calls.append((done, total))
+
+    return stage, seen
+
+
 @pytest.fixture(scope="module")
 def small_log(paper_doc_base: dict[str, Any]) -> tuple[Any, Any]:
     doc = copy.deepcopy(paper_doc_base)
@@ -75,13 +89,7 @@ def test_the_block_stage_ticks_once_per_block(
 
     cfg, sig = small_log
     monkeypatch.setattr(causal_blocks, "BLOCK_SAMPLES", block)
-    seen: dict[str, list[tuple[int, int]]] = {}
-
-    @contextlib.contextmanager
-    def stage(name: str) -> Iterator[Tick]:
-        calls: list[tuple[int, int]] = []
-        seen[name] = calls
-        yield lambda done, total: calls.append((done, total))
+    stage, seen = _recording_stage()
 
     analyze(cfg, sig, stage=stage, offline=False)
     total = -(-sig.t.size // block)
@@ -102,13 +110,7 @@ def test_the_offline_stage_ticks_per_switch_and_segment_up_to_its_total(
     from slpv_cli.pipeline import analyze
 
     cfg, sig = small_log
-    seen: dict[str, list[tuple[int, int]]] = {}
-
-    @contextlib.contextmanager
-    def stage(name: str) -> Iterator[Tick]:
-        calls: list[tuple[int, int]] = []
-        seen[name] = calls
-        yield lambda done, total: calls.append((done, total))
+    stage, seen = _recording_stage()
 
     a = analyze(cfg, sig, stage=stage)
     assert a.offline is not None
