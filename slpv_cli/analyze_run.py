@@ -1,5 +1,5 @@
 """`slpv analyze` end to end: read the log, run the pipeline, build the summary (→ `Result`);
-the CLI's single-log run (outputs checked before the work starts) and its log arguments.
+the CLI's single-log run (outputs checked before the work starts; its log arguments: `log_args`).
 
 One log → DIR/{timeseries.parquet, segments.csv, report.html, annotated.mcap, summary.json}
 (see `result`). Several logs → one such folder per log under DIR, and DIR/index.json +
@@ -9,7 +9,6 @@ DIR/index.html comparing them (see `batch`).
 from __future__ import annotations
 
 import dataclasses
-import glob
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ import numpy.typing as npt
 from threadpoolctl import threadpool_limits
 
 from slpv_cli.config import Config
-from slpv_cli.errors import ConfigError, LogError
+from slpv_cli.errors import ConfigError
 from slpv_cli.io.read_log import detect_format, read_log
 from slpv_cli.io.result_folder import check_result_folder
 from slpv_cli.pipeline import analyze
@@ -97,28 +96,3 @@ def run_analyze(
     with opts.stage("writing the results"):
         written = result.write(out, overwrite=opts.force)
     return result.summary, [str(t) for t in written]
-
-
-def expand_logs(logs: list[Path]) -> list[Path]:
-    """The logs given, with glob patterns the shell left alone (quoted) expanded."""
-    out: list[Path] = []
-    for p in logs:
-        if not p.exists() and glob.has_magic(str(p)):
-            found = sorted(Path(m) for m in glob.glob(str(p)))  # noqa: PTH207 - absolute patterns
-            if not found:
-                raise LogError(f"{p}: no log matches this pattern")
-            out += found
-        else:
-            out.append(p)
-    return out
-
-
-def log_bytes(logs: list[Path]) -> int:
-    """Total size of the logs (a bag folder: its files)."""
-    total = 0
-    for p in logs:
-        if p.is_dir():
-            total += sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
-        elif p.exists():
-            total += p.stat().st_size
-    return total

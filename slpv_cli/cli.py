@@ -237,7 +237,7 @@ def analyze(
     ] = True,
 ) -> None:
     """Estimate the mode σ̂, the parameters θ̂ and their bound δ (and x̂ with --gains)."""
-    from slpv_cli.analyze_run import AnalyzeOptions, expand_logs, log_bytes, run_analyze
+    from slpv_cli.log_args import expand_logs, log_bytes
 
     paths = expand_logs(logs)
     if len(paths) > 1 or workers is not None or scheduler is not None:
@@ -263,6 +263,7 @@ def analyze(
             )
             raise typer.Exit(code=2)
         return
+    from slpv_cli.analyze_run import AnalyzeOptions, run_analyze
     from slpv_cli.report.progress import LONG_LOG_BYTES, make_stage
 
     show = progress if progress is not None else log_bytes(paths) >= LONG_LOG_BYTES

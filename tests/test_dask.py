@@ -207,6 +207,28 @@ def test_cluster_user_errors(batch: Path, tmp_path: Path, monkeypatch: pytest.Mo
     assert not (tmp_path / "o").exists()
 
 
+def test_the_client_of_a_cluster_run_loads_no_analysis(batch: Path, tmp_path: Path) -> None:
+    """The workers analyze; `slpv analyze LOGS… --scheduler` only reads its arguments, the config
+    and the gains before it submits (loading the pipeline would cost seconds before the cluster
+    even starts). Run in a fresh interpreter; the scheduler's address is one nothing listens on."""
+    probe = f"""
+import sys
+from slpv_cli import cluster
+from slpv_cli.cli import app
+cluster.CONNECT_TIMEOUT = "1s"
+try:
+    app(["analyze", {str(batch / "run1.csv")!r}, {str(batch / "run2.csv")!r},
+         "--config", {str(batch / "paper.toml")!r}, "--out", {str(tmp_path / "o")!r},
+         "--scheduler", "tcp://127.0.0.1:9"])
+except SystemExit as end:
+    print("exit", end.code)
+print(sorted(m for m in ("slpv_cli.pipeline", "slpv_cli.offline", "numba") if m in sys.modules))
+"""
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert "cannot reach a Dask scheduler" in res.stderr + res.stdout
+    assert res.stdout.splitlines()[-2:] == ["exit 2", "[]"]
+
+
 def test_local_cluster_listens_on_loopback_only_and_a_client_can_be_given(
     batch: Path, tmp_path: Path
 ) -> None:
