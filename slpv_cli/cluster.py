@@ -129,9 +129,13 @@ def _restore_environ(saved: dict[str, str]) -> None:
 def _exit_without_teardown() -> None:
     """On a local worker, just before the cluster closes: end the process at exit without the
     interpreter's teardown (a spawned worker otherwise spends ≈ 0.5–2 s freeing the modules and
-    memory of the analysis while the command waits for it)."""
+    memory of the analysis while the command waits for it), and say nothing more: the batch is
+    over, and Dask's shutdown races (a heartbeat in flight when the scheduler closes its end,
+    logged as an error with a traceback — seen once in a run of four logs) are not the user's."""
     import atexit
     import sys
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
 
     def leave() -> None:
         sys.stdout.flush()

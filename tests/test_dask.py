@@ -254,6 +254,34 @@ def test_local_cluster_listens_on_loopback_only_and_a_client_can_be_given(
     assert dict(os.environ) == env
 
 
+def test_a_local_worker_says_nothing_once_the_batch_is_over(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    """Dask's shutdown can race (a worker's heartbeat in flight when the scheduler closes logs
+    an error with a traceback): what a worker logs while the cluster closes after a finished
+    batch is not shown. Here a worker thread logs an error as soon as its worker is closing."""
+    with cluster.dask_client(None, 1) as client:
+        client.run(_log_when_closing)
+    err = capfd.readouterr().err
+    assert "late noise" not in err and "Traceback" not in err
+
+
+def _log_when_closing(dask_worker: Any) -> None:
+    import logging
+    import threading
+
+    from distributed.core import Status
+
+    def noise() -> None:
+        while dask_worker.status == Status.running:
+            time.sleep(0.002)
+        for _ in range(50):
+            logging.getLogger("distributed.worker").error("late noise", exc_info=True)
+            time.sleep(0.002)
+
+    threading.Thread(target=noise, daemon=True).start()
+
+
 def _worker_state() -> dict[str, Any]:
     import dask
 
