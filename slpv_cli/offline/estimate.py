@@ -111,6 +111,16 @@ class _Shifted:
     def __init__(self, z: Stacked, a0: int, shape: tuple[int, int]) -> None:
         self.z, self.a0, self.shape = z, a0, shape
 
+    def columns(self, a: int, b: int) -> tuple[F64, F64]:
+        """Ψ and Y of the log's rows [a, b), as views."""
+        lo, hi = self._local(a, b)
+        return self.z.columns(lo, hi)
+
+    def _local(self, start: int, stop: int) -> tuple[int, int]:
+        if start < self.a0 or stop > self.a0 + self.z.shape[0]:
+            raise IndexError(f"rows {start}:{stop} outside the filtered region")
+        return start - self.a0, stop - self.a0
+
     def __getitem__(self, key: Any) -> F64:
         if isinstance(key, tuple):
             rows, cols = key
@@ -119,9 +129,8 @@ class _Shifted:
             return self.z[int(key) - self.a0]
         start = 0 if key.start is None else key.start
         stop = self.shape[0] if key.stop is None else key.stop
-        if start < self.a0 or stop > self.a0 + self.z.shape[0]:
-            raise IndexError(f"rows {start}:{stop} outside the filtered region")
-        return self.z[start - self.a0 : stop - self.a0]
+        lo, hi = self._local(start, stop)
+        return self.z[lo:hi]
 
 
 def offline_estimate(

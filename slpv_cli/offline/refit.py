@@ -54,6 +54,14 @@ class _Normal:
     r: int
     p: int
     tau_sums: F64  # Σ τ^j over the samples, j = 0 … 2 deg (τ the centred, scaled time)
+    cols: npt.NDArray[np.intp] | None = None  # a lower order's columns of `parts` (`_lower`)
+
+    def pieces(self) -> list[tuple[F64, F64, F64]]:
+        """`parts` at this order: their X and G⁻¹C restricted to its columns (made only for
+        the residuals, i.e. for the fit whose standard errors are wanted)."""
+        if self.cols is None:
+            return self.parts
+        return [(X[:, self.cols], gl, G[:, self.cols]) for X, gl, G in self.parts]
 
 
 def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal | None:
@@ -75,16 +83,16 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
     rhs = np.zeros(q)
     parts = []
     for a, b in spans:  # loop over pieces of a segment, not samples
-        z = Z[a:b]
-        if deg > 0:  # [Ψ τ⁰, Ψ τ¹, …, Y], written in place
+        if deg > 0:  # [Ψ τ⁰, Ψ τ¹, …, Y], written in place (from Ψ and Y, not a copy of both)
+            psi, Y = _columns(Z, a, b)
             tau = ((np.arange(a, b) - centre) / half)[:, None]
             X = np.empty((b - a, q + 1))
-            X[:, :r] = z[:, :r]
+            X[:, :r] = psi
             for j in range(1, deg + 1):  # the drift's orders
                 np.multiply(X[:, (j - 1) * r : j * r], tau, out=X[:, j * r : (j + 1) * r])
-            X[:, q] = z[:, r]
+            X[:, q] = Y
         else:
-            X = z
+            X = Z[a:b]
         k = min(b - a, g.shape[0])  # the free responses have decayed beyond g's length
         gl = g[:k]
         Ggg = gl.T @ gl
@@ -99,6 +107,14 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
         rhs += red[:q, q]
         parts.append((X, gl, Ginv_C))
     return _Normal(N_th, rhs, parts, idx, centre, half, deg, r, p, tau_sums)
+
+
+def _columns(Z: F64, a: int, b: int) -> tuple[F64, F64]:
+    """Ψ and Y of rows [a, b) of Z = [Ψ, Y] (an array, or a `stacked.Stacked` view)."""
+    if hasattr(Z, "columns"):
+        cols: tuple[F64, F64] = Z.columns(a, b)
+        return cols
+    return Z[a:b, :-1], Z[a:b, -1]
 
 
 def _solve(
@@ -134,7 +150,7 @@ def _solve(
     except np.linalg.LinAlgError:
         return None
     res = []
-    for X, gl, Ginv_C in ne.parts:
+    for X, gl, Ginv_C in ne.pieces():
         c_free = Ginv_C[:, q] - Ginv_C[:, :q] @ coef
         e_part = X[:, q] - X[:, :q] @ coef
         e_part[: gl.shape[0]] -= gl @ c_free
@@ -167,7 +183,8 @@ def _fit(ne: _Normal, C: F64, mom: F64, se: F64, samples: int) -> SegmentFit:
 def _lower(ne: _Normal, deg: int) -> _Normal:
     """The normal equations of drift order `deg` ≤ ne.deg: θ's columns are ordered by the
     power of τ, and projecting out the free responses acts column by column, so they are the
-    leading blocks of the higher order's (no second pass over the samples)."""
+    leading blocks of the higher order's (no second pass over the samples; its pieces' columns
+    are taken only when residuals are wanted)."""
     if deg == ne.deg:
         return ne
     r = ne.r
@@ -176,7 +193,7 @@ def _lower(ne: _Normal, deg: int) -> _Normal:
     return _Normal(
         ne.N_th[:q, :q].copy(),
         ne.rhs[:q].copy(),
-        [(X[:, cols], gl, G[:, cols]) for X, gl, G in ne.parts],
+        ne.parts,
         ne.idx,
         ne.centre,
         ne.half,
@@ -184,6 +201,7 @@ def _lower(ne: _Normal, deg: int) -> _Normal:
         r,
         ne.p,
         ne.tau_sums,
+        cols if ne.cols is None else ne.cols[cols],
     )
 
 

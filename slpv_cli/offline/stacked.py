@@ -18,6 +18,10 @@ class Stacked:
         self.Y = Y
         self.shape = (int(Y.size), int(psi.shape[1]) + 1)
 
+    def columns(self, a: int, b: int) -> tuple[F64, F64]:
+        """Ψ and Y of rows [a, b), as views."""
+        return self.psi[a:b], self.Y[a:b]
+
     def __getitem__(self, key: Any) -> F64:
         if isinstance(key, tuple):
             rows, cols = key
