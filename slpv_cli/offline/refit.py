@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from slpv_cli.offline.locate import long_run_factor
 
@@ -78,19 +79,14 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
     first, last = float(min(a for a, _ in held)), float(max(b for _, b in held) - 1)
     half = max(1.0, abs(first - centre), abs(last - centre))
     tau_all = (idx - centre) / half
-    tau_sums = np.array([float((tau_all**j).sum()) for j in range(2 * deg + 1)])
+    tau_sums = _power_sums(tau_all, 2 * deg)
     N_th = np.zeros((q, q))
     rhs = np.zeros(q)
     parts = []
     for a, b in spans:  # loop over pieces of a segment, not samples
-        if deg > 0:  # [Ψ τ⁰, Ψ τ¹, …, Y], written in place (from Ψ and Y, not a copy of both)
-            psi, Y = _columns(Z, a, b)
-            tau = ((np.arange(a, b) - centre) / half)[:, None]
+        if deg > 0:  # [Ψ τ⁰, Ψ τ¹, …, Y]
             X = np.empty((b - a, q + 1))
-            X[:, :r] = psi
-            for j in range(1, deg + 1):  # the drift's orders
-                np.multiply(X[:, (j - 1) * r : j * r], tau, out=X[:, j * r : (j + 1) * r])
-            X[:, q] = Y
+            _drift_columns(*_columns(Z, a, b), a, centre, half, deg, X)
         else:
             X = Z[a:b]
         k = min(b - a, g.shape[0])  # the free responses have decayed beyond g's length
@@ -107,6 +103,36 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
         rhs += red[:q, q]
         parts.append((X, gl, Ginv_C))
     return _Normal(N_th, rhs, parts, idx, centre, half, deg, r, p, tau_sums)
+
+
+def _power_sums(tau: F64, top: int) -> F64:
+    """Σ τ^j for j = 0 … top. Up to j = 2 as numpy's τ**j makes them (a count, τ itself, its
+    square); beyond, by repeated products (τ**3 goes through pow(), ≈ 20× slower)."""
+    sums = np.empty(top + 1)
+    sums[0] = float(tau.size)
+    power = tau
+    for j in range(1, top + 1):
+        power = np.square(tau) if j == 2 else tau if j == 1 else power * tau
+        sums[j] = float(power.sum())
+    return sums
+
+
+@njit(cache=True)
+def _drift_columns(
+    psi: F64, Y: F64, a: int, centre: float, half: float, deg: int, X: F64
+) -> None:  # pragma: no cover - compiled
+    """X = [Ψ τ⁰, Ψ τ¹, …, Ψ τ^deg, Y] for the rows a, a + 1, … (τ = (k − centre) / half), row
+    by row in one pass: the same operations per element as the column-block products they
+    replace (so the same bits), without their strided passes over X."""
+    r = psi.shape[1]
+    for i in range(psi.shape[0]):
+        tau = (float(a + i) - centre) / half
+        for c in range(r):
+            X[i, c] = psi[i, c]
+        for j in range(1, deg + 1):
+            for c in range(r):
+                X[i, j * r + c] = X[i, (j - 1) * r + c] * tau
+        X[i, (deg + 1) * r] = Y[i]
 
 
 def _columns(Z: F64, a: int, b: int) -> tuple[F64, F64]:
