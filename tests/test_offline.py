@@ -163,6 +163,27 @@ def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
         assert (a.offline.sigma[after] >= 0).all()
 
 
+@pytest.mark.parametrize("after", [0.05, 0.2])
+def test_a_switch_just_after_a_gap_lies_in_its_interval(
+    paper_doc_base: dict[str, Any], after: float
+) -> None:
+    """A switch 50 ms or 200 ms after a 40 ms gap — closer than the change-point fit beside a
+    gap can see (its shortest side, W/20 = 250 ms here): wherever it is placed, its interval
+    holds the true time, and it is not invented twice."""
+    schedule = [(0.0, "1"), (20.0, "2"), (40.04 + after, "1"), (65.0, "2")]
+    doc = paper_noise_doc(paper_doc_base, schedule, seed=21, duration=90.0, gaps=[[40.0, 40.04]])
+    _, a = _run(doc)
+    assert a.offline is not None and a.offline_truth is not None
+    assert not a.offline_truth.switches.missed and not a.offline_truth.switches.invented
+    t = a.signals.t
+    near = [s for s in a.offline.switches if abs(float(t[s.index]) - 40.0) < 1.0]
+    assert len(near) == 1
+    sw = near[0]
+    true_time = 40.04 + after
+    assert float(t[sw.lo]) - 2e-3 <= true_time <= float(t[sw.hi]) + 2e-3, (sw, t[sw.lo], t[sw.hi])
+    assert abs(float(t[sw.index]) - true_time) <= 0.4
+
+
 @pytest.mark.parametrize(("dwell", "resolved"), [(2.0, True), (0.4, False)])
 def test_dwell_shorter_than_the_window(
     paper_doc_base: dict[str, Any], dwell: float, resolved: bool

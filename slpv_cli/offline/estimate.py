@@ -241,8 +241,9 @@ def offline_estimate(
         head = (pb.start, min(cb[1], pb.start + reach))
         short = max(8 * (r + p), width // 20)
         where = _across_gap(Zc, gc, tail, head, short, filt.Ad)
-        if where is None:
-            switches.append(Switch(pa.end, pa.end, pb.start, old_m, new_m, "gap"))
+        if where is None:  # in the gap, or too close to it for the fit to see (< `short`)
+            lo, hi = max(ca[-2], pa.end - short), min(cb[1], pb.start + short)
+            switches.append(Switch(pa.end, lo, hi, old_m, new_m, "gap"))
             continue
         a_, b_ = where
         loc = _locate(
@@ -565,11 +566,10 @@ def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
 
 def _excluded(missing: B8, switches: list[Switch]) -> B8:
     """The samples no refit uses: the gaps and the switches' uncertainty intervals (a switch
-    in a gap has the gap as its interval)."""
+    at a gap: the gap and the samples beside it where the change may be unseen)."""
     out = missing.copy()
     for sw in switches:  # loop over switches, not samples
-        if sw.method != "gap":
-            out[sw.lo : sw.hi + 1] = True
+        out[sw.lo : sw.hi + 1] = True
     return out
 
 
