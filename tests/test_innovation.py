@@ -129,3 +129,9 @@ def test_locates_a_switch_of_the_paper_system_at_its_noise():
     assert fit is not None
     assert abs(fit.index - 4200) <= 30
     assert fit.lo <= 4200 <= fit.hi
+    # correlated noise (κ > 1, ident.noise.noise_kappa): the same split, a wider interval
+    wide = locate_by_innovations(
+        y, u, np.ones(M, dtype=bool), old, new, 0.05477**2, 2000, 6000, 0.001, kappa=3.0
+    )
+    assert wide is not None and wide.index == fit.index
+    assert wide.lo <= fit.lo and wide.hi >= fit.hi and wide.hi - wide.lo > fit.hi - fit.lo

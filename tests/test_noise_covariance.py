@@ -1,5 +1,6 @@
 """The noise covariances of Ψ and Y (ident/noise.py) against white noise run through the filter,
-and the log-based noise-variance estimate."""
+the log-based noise-variance estimate, and κ, the overstatement of a white-noise likelihood on
+noise that resampling has correlated."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import numpy as np
 import pytest
 
 from slpv_cli.filter_design import butterworth_lambdas
-from slpv_cli.ident.noise import noise_variance, regressor_noise
+from slpv_cli.ident import noise
+from slpv_cli.ident.noise import noise_kappa, noise_variance, regressor_noise
 from slpv_cli.ident.svf import discretize, filtered_regressor
 
 
@@ -64,3 +66,41 @@ def test_noise_variance_equals_the_plain_formula_with_gaps_and_nans() -> None:
         assert noise_variance(x, missing, order) == plain(x, missing, order)
         assert noise_variance(x, None, order) == plain(x, np.zeros(x.size, bool), order)
     assert noise_variance(x[:10], None) == 0.0
+
+
+def _resampled(clean: np.ndarray, std: float, w: np.ndarray, seed: int) -> np.ndarray:
+    """clean + the noise of a log whose samples are each a blend (1 − w, w) of two raw noisy
+    ones — what interpolating jittered stamps onto a grid does."""
+    raw = np.random.default_rng(seed).normal(0.0, std, clean.size + 1)
+    return clean + (1.0 - w) * raw[:-1] + w * raw[1:]
+
+
+def test_noise_kappa_white_and_resampled() -> None:
+    t = np.arange(400_000) * 1e-3
+    clean = 3 * np.sin(10 * t) + 3 * np.sin(t)
+    white = clean + np.random.default_rng(2).normal(0.0, 0.0548, t.size)
+    assert 1.0 <= noise_kappa(white) <= 1.05
+    w = np.random.default_rng(3).uniform(0.0, 0.35, t.size)
+    # MA(1): γ₀ = E[(1−w)² + w²] σ², γ₁ = E[w] E[1−w] σ²; the white estimate (Δ³) is γ₀ − 1.5 γ₁
+    g0 = np.mean((1 - w) ** 2 + w**2)
+    g1 = np.mean(w) * np.mean(1 - w)
+    want = (g0 + 2 * g1) / (g0 - 1.5 * g1)
+    assert noise_kappa(_resampled(clean, 0.0548, w, 4)) == pytest.approx(want, rel=0.1)
+
+
+def test_noise_kappa_of_a_long_log_reads_spread_blocks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Beyond KAPPA_SAMPLES only evenly spread blocks are read (bounded memory): the same κ to
+    sampling error, and the gaps' differences still left out."""
+    t = np.arange(300_000) * 1e-3
+    clean = 3 * np.sin(10 * t) + 3 * np.sin(t)
+    w = np.random.default_rng(5).uniform(0.0, 0.35, t.size)
+    x = _resampled(clean, 0.0548, w, 6)
+    missing = np.zeros(t.size, dtype=bool)
+    missing[1000:1100] = True
+    x[missing] = 1e6  # would wreck the estimate if read
+    whole = noise_kappa(x, missing)
+    monkeypatch.setattr(noise, "KAPPA_SAMPLES", 1 << 16)
+    monkeypatch.setattr(noise, "KAPPA_BLOCK", 1 << 10)
+    spread = noise_kappa(x, missing)
+    assert spread == pytest.approx(whole, rel=0.05)
+    assert spread > 1.5

@@ -21,6 +21,7 @@ from conftest import (
 )
 
 from slpv_cli.filter_design import butterworth_lambdas
+from slpv_cli.ident.noise import noise_kappa
 from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import plan_piece
@@ -153,6 +154,9 @@ def test_jitter_drops_and_short_gaps(paper_doc_base: dict[str, Any]) -> None:
     tr = a.offline_truth
     assert not tr.switches.missed and not tr.switches.invented
     assert tr.accuracy >= 0.985  # the targets on the jittered log
+    # the grid's interpolation of the jittered stamps correlates the noise: κ > 1 widens the
+    # intervals (on 20 held-out logs: 89 % of the true switches in them → 97 %)
+    assert noise_kappa(sig.y, sig.missing) > 1.4
     assert tr.switches.mean_abs_error <= 0.25 and tr.switches.max_abs_error <= 0.5
     # null only inside the gaps: no blind span after them (the causal reading has ≈ 6 s)
     outside = ~sig.missing

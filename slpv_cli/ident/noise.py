@@ -31,23 +31,79 @@ F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
 
 DIFF_ORDER = 3  # Δ³ of white noise has variance 20 σ²
+KAPPA_SAMPLES = 1 << 20  # noise_kappa reads at most this many samples,
+KAPPA_BLOCK = 1 << 12  # in blocks of this many, spread over the log
 MAD_TO_STD = 1.482602218505602  # 1 / Φ⁻¹(3/4)
+
+
+def _differences(x: F64, missing: B8 | None, order: int) -> tuple[F64, B8]:
+    """x's `order`-th differences, and which of them touch no missing sample and are finite."""
+    d = np.diff(np.asarray(x, dtype=np.float64), n=order)
+    keep = np.isfinite(d)
+    if missing is not None and missing.any():
+        keep &= sliding_clean(missing, order + 1)[order:]  # d[i] reads x[i … i + order]
+    return d, keep
+
+
+def _robust_variance(d: F64) -> float:
+    """The variance of d from its median absolute deviation; d is overwritten."""
+    d -= np.median(d)
+    np.abs(d, out=d)
+    return (MAD_TO_STD * float(np.median(d, overwrite_input=True))) ** 2
 
 
 def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -> float:
     """σ² of white noise on x from its `order`-th differences (robust: MAD); differences that
     touch a missing sample are left out."""
-    d = np.diff(np.asarray(x, dtype=np.float64), n=order)
-    keep = np.isfinite(d)
-    if missing is not None and missing.any():
-        keep &= sliding_clean(missing, order + 1)[order:]  # d[i] reads x[i … i + order]
+    d, keep = _differences(x, missing, order)
     d = d[keep]  # in place from here: an 8-hour log's differences are 230 MB each
     if d.size < 16:
         return 0.0
-    d -= np.median(d)
-    np.abs(d, out=d)
-    mad = float(np.median(d, overwrite_input=True))
-    return (MAD_TO_STD * mad) ** 2 / math.comb(2 * order, order)
+    return _robust_variance(d) / math.comb(2 * order, order)
+
+
+def _spread_differences(x: F64, missing: B8 | None, order: int) -> tuple[F64, B8]:
+    """`_differences` of x, or of KAPPA_SAMPLES of it in blocks spread evenly over a longer x
+    (a few MB whatever the log's length); no consecutive pair spans two blocks."""
+    if x.size <= KAPPA_SAMPLES:
+        return _differences(x, missing, order)
+    starts = np.linspace(0, x.size - KAPPA_BLOCK, KAPPA_SAMPLES // KAPPA_BLOCK).astype(int)
+    ds, keeps = [], []
+    for a in starts.tolist():  # a few hundred blocks, not samples
+        b = a + KAPPA_BLOCK
+        d, keep = _differences(x[a:b], None if missing is None else missing[a:b], order)
+        keep[-1] = False  # its pair with the next block's first is not consecutive
+        ds.append(d)
+        keeps.append(keep)
+    return np.concatenate(ds), np.concatenate(keeps)
+
+
+def noise_kappa(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -> float:
+    """κ ≥ 1: how much a white-noise likelihood with `noise_variance` overstates the evidence
+    of x's noise — the ratio of the noise's long-run variance γ₀ + 2γ₁ to that estimate.
+
+    A log put on the grid by interpolating jittered stamps (or resampled before it was logged)
+    averages neighbouring samples' noise: each grid sample's variance γ₀ is lower and
+    neighbours are correlated (γ₁ > 0), while the slow content the models fit keeps the raw
+    noise's density. Under an MA(1) model of the noise, the variances of d = Δᵏx and of
+    d_i ± d_{i+1} (robust, as `noise_variance`) give γ₀ and γ₁: var d = γ₀ S₀ + 2γ₁ S₁ and
+    cov(d_i, d_{i+1}) = γ₀ S₁ + γ₁ (S₀ + S₂), S_j = Σ c_a c_{a+j} over Δᵏ's coefficients.
+    White noise gives κ ≈ 1 (never below: the estimate's scatter is not read as evidence);
+    a log of the paper's system with 0.2 ms stamp jitter at 1 kHz ≈ 1.7."""
+    d, keep = _spread_differences(np.asarray(x, dtype=np.float64), missing, order)
+    pair = keep[:-1] & keep[1:]
+    if np.count_nonzero(pair) < 16:
+        return 1.0
+    v0 = _robust_variance(d[keep])
+    v_sum = _robust_variance((d[:-1] + d[1:])[pair])
+    v_dif = _robust_variance((d[:-1] - d[1:])[pair])
+    c = np.array([(-1.0) ** (order - a) * math.comb(order, a) for a in range(order + 1)])
+    s0, s1 = float(c @ c), float(c[:-1] @ c[1:])
+    s2 = float(c[:-2] @ c[2:]) if order >= 2 else 0.0
+    g0, g1 = np.linalg.solve([[s0, 2.0 * s1], [s1, s0 + s2]], [v0, (v_sum - v_dif) / 4.0])
+    g1 = min(max(float(g1), -0.5 * float(g0)), 0.5 * float(g0))
+    white = v0 / math.comb(2 * order, order)
+    return max(1.0, (float(g0) + 2.0 * g1) / white) if white > 0 else 1.0
 
 
 @dataclass(frozen=True)

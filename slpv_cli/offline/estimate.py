@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.analysis import SwitchErrors, SwitchMatch
-from slpv_cli.ident.noise import noise_variance, regressor_noise
+from slpv_cli.ident.noise import noise_kappa, noise_variance, regressor_noise
 from slpv_cli.ident.svf import DiscreteFilter, discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
@@ -190,9 +190,10 @@ def offline_estimate(
     g = free_response_basis(exact, max(width, 10 * transient))
     var_y = noise_variance(y, missing)  # white output noise, for the location's resolution
     rn_exact = regressor_noise(exact, lambdas, n, m, var_y, 0.0)
-    ev = Evidence(y, u, missing, h, n, m, var_y, (rn_exact.psi_psi, rn_exact.psi_y))
+    kappa = noise_kappa(y, missing)  # > 1 where the grid's noise is not white (resampling)
+    ev = Evidence(y, u, missing, h, n, m, var_y, (rn_exact.psi_psi, rn_exact.psi_y), kappa)
     rn_conf = regressor_noise(filt, lambdas, n, m, var_y, 0.0)
-    ev_conf = Evidence(y, u, missing, h, n, m, var_y, (rn_conf.psi_psi, rn_conf.psi_y))
+    ev_conf = Evidence(y, u, missing, h, n, m, var_y, (rn_conf.psi_psi, rn_conf.psi_y), kappa)
     # the refits and the model comparisons use the configured discretization, the windows' own
     Zc = Stacked(psi, Y)
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
@@ -455,7 +456,9 @@ def _locate(
         )
         if res is not None:
             estimates.append(res[0])
-    reach = _resolution(Z, th_old, th_new, estimates[-1], ev.n, ev.m, ev.h, ev.noise_var)
+    reach = _resolution(  # the evidence of correlated noise is κ times weaker
+        Z, th_old, th_new, estimates[-1], ev.n, ev.m, ev.h, ev.noise_var * ev.noise_kappa
+    )
     lo_i = max(lo, min(estimates) - reach)
     hi_i = min(hi, max(estimates) + reach)
     return Located(estimates[-1], min(lo_i, estimates[-1]), max(hi_i, estimates[-1]), "fit")

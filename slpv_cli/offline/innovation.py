@@ -385,12 +385,15 @@ def locate_by_innovations(
     h: float,
     q_grid: tuple[float, ...] = Q_GRID,
     q_start: float | None = None,
+    kappa: float = 1.0,
 ) -> InnovationFit | None:
     """The split τ in [lo, hi] of the span (y, u, ok) of greatest likelihood, the process
     noise's intensity q chosen by the same likelihood over `q_grid` (one q for both modes):
     every level of it, or with `q_start` a climb from the level nearest it to the neighbour
     that does better until none does (the likelihood is unimodal in log q on the logs
-    measured; 3–4 levels instead of the grid's 7)."""
+    measured; 3–4 levels instead of the grid's 7). The interval: the splits whose
+    log-likelihood is within κ χ²₁(0.95)/2 of the best (κ: ident.noise.noise_kappa, 1 for
+    white noise)."""
     if hi < lo or R <= 0:
         return None
     uu = held_input(u)
@@ -427,7 +430,7 @@ def locate_by_innovations(
         return None
     top, q, ll = max(found, key=lambda x: x[0])
     k = int(np.argmax(ll))
-    inside = ll >= top - 0.5 * CHI2_1_95
+    inside = ll >= top - 0.5 * CHI2_1_95 * kappa
     out_l = np.flatnonzero(~inside[:k])
     out_r = np.flatnonzero(~inside[k:])
     a = int(out_l[-1]) + 1 if out_l.size else 0

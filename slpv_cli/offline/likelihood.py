@@ -51,6 +51,7 @@ class Evidence:
     m: int
     noise_var: float  # white output noise on y (ident/noise.py)
     noise_gram: tuple[F64, F64] | None  # (Σ_ΨΨ, Σ_ΨY) of the regressors Z is built from
+    noise_kappa: float = 1.0  # the white likelihood's overstatement of the evidence (noise.py)
 
     @property
     def noises(self) -> list[tuple[F64, F64] | None]:
@@ -153,6 +154,7 @@ def split_by_drift(
         ev.h,
         q_grid,
         q_start,
+        ev.noise_kappa,
     )
     if fit is None:
         return None
