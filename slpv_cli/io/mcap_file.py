@@ -531,9 +531,6 @@ class McapLog(Container):
         want = set(names)
         return [cid for (j, cid), name in self._owner.items() if j == i and name in want]
 
-    def times(self, topic: str) -> I64:
-        return self.all_times()[topic]
-
     def all_times(self) -> dict[str, I64]:
         if self._times is None:
             parts: dict[str, list[I64]] = {}

@@ -1,4 +1,4 @@
-"""JSON messages of MCAP channels (encoding ``json``) → the columns of `ros.columns.finish`, so
+"""JSON messages of MCAP channels (encoding ``json``) → the columns of `ros.columns.Read`, so
 the same policy applies as to ROS messages: a field missing or null in a message skips that
 message for the signal (with a note); a message that is not JSON is skipped (with a note).
 A time field is ``{sec, nanosec}`` (or ``secs`` / ``nsec`` / ``nsecs``) or a number of seconds.
@@ -12,13 +12,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.errors import LogError
 from slpv_cli.io.messages import NAME, SignalRequest
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.columns import Block, Want
+from slpv_cli.io.ros.columns import Block, Read, Want
 
-I64 = npt.NDArray[np.int64]
-B8 = npt.NDArray[np.bool_]
 _MISSING = object()
 
 
@@ -69,22 +66,13 @@ def _fmt(fields: tuple[str | int, ...]) -> str:
     return "".join(f"[{f}]" if isinstance(f, int) else f".{f}" for f in fields).lstrip(".")
 
 
-class JsonRead:
-    """The `ros.columns.Columns` of one JSON topic (planned on its first message)."""
+class JsonRead(Read):
+    """The `ros.columns.Read` of one JSON topic (planned on its first message)."""
 
     def __init__(self, where: str, topic: str, requests: list[SignalRequest]) -> None:
-        self.where, self.name, self.requests = where, topic, requests
-        self.notes: list[str] = []
+        super().__init__(where, topic, "JSON")
+        self.requests = requests
         self.leaves: list[tuple[tuple[str | int, ...], bool]] = []  # (fields, label)
-        self.wants: list[Want] = []
-        self.times: list[I64] = []
-        self.values: list[list[npt.NDArray[Any]]] = []
-        self.valid: list[list[B8]] = []
-        self.decoded: list[B8] = []
-        self.undecodable = 0
-
-    def _err(self, msg: str) -> LogError:
-        return LogError(f"{self.where}: {msg}")
 
     def _leaf(self, fields: tuple[str | int, ...], label: bool) -> int:
         if (fields, label) not in self.leaves:

@@ -32,7 +32,7 @@ from slpv_cli.io.messages import (
     rate_and_jitter,
 )
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, TopicRead, finish, fmt_ns
+from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, Read, TopicRead, fmt_ns
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic, Types, ros1_md5
@@ -208,16 +208,15 @@ def read_messages(
         if bag.complete:
             _check_topics(bag, by_topic, None)
         types = Types(bag.ros1)
-        reads: dict[str, TopicRead | JsonRead] = {}
+        reads: dict[str, Read] = {}
         for name, block in bag.iter_blocks(list(by_topic)):
             if name not in reads:
                 reads[name] = _plan(bag, types, bag.topics[name], by_topic[name], fast, block)
             reads[name].add(block)
         _check_topics(bag, by_topic, reads)
         out: dict[str, Series] = {}
-        for name, rd in reads.items():
-            source = rd.decoder.source if isinstance(rd, TopicRead) else "JSON"
-            out.update(finish(bag.display, name, rd, source))
+        for rd in reads.values():
+            out.update(rd.finish())
         for series in out.values():
             series.notes.extend(bag.common_notes)
         return {req.name: out[req.name] for req in requests}
@@ -244,12 +243,12 @@ def _plan(
     requests: list[SignalRequest],
     fast: bool,
     block: Any,
-) -> TopicRead | JsonRead:
+) -> Read:
     """The read of one topic, planned on its first block."""
     name = topic.name
     if topic.problem:
         raise _err(bag.display, f"topic {name} ({topic.msgtype}) cannot be read: {topic.problem}")
-    rd: TopicRead | JsonRead
+    rd: Read
     if topic.json:
         rd = JsonRead(bag.display, name, requests)
     else:

@@ -242,8 +242,8 @@ class Ros1Bag(Container):
 
     # -- data
 
-    def times(self, topic: str) -> I64:
-        return self._entries[topic][0]
+    def all_times(self) -> dict[str, I64]:
+        return {topic: entries[0] for topic, entries in self._entries.items()}
 
     def _chunk(self, chunk_no: int) -> bytes:
         compression, pos, dlen, usize = self.chunks[chunk_no]

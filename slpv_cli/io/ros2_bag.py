@@ -527,9 +527,6 @@ class Ros2Bag(Container):
             }
         return self._times
 
-    def times(self, topic: str) -> I64:
-        return self.all_times()[topic]
-
     def first_raw(self, topic: str) -> bytes | None:
         for s_no, storage in enumerate(self.storages):
             ids = [c.id for s, c in self._conns.get(topic, []) if s == s_no and c.msgcount != 0]

@@ -3,16 +3,9 @@
 A container reader (MCAP, ROS 1 bag, ROS 2 sqlite3 / mcap storage; a bag is a `Container`)
 yields `Block`s: the raw payloads of one topic (one buffer, starts, lengths, log times).
 `TopicRead` decodes the requested leaves of every block, by byte offset (`ros.locate`,
-cross-checked against the library's deserializer) or by the deserializer, and `finish` turns
-them into `Series` with ONE policy for every format (README, "Reading message logs"):
-
-- a dynamic array shorter than the index (or a JSON field missing / null): that message is
-  skipped for that signal, with a note; no message holding the field is a LogError;
-- a message the deserializer rejects: skipped, with a note; no decodable message is a LogError;
-- the byte-offset reader disagrees with the deserializer on a cross-checked message: the
-  deserializer is right; it decodes the topic from that block on, with a note;
-- stamps that go backwards: the samples are sorted by stamp (stable), with a note counting the
-  backward steps (and one counting repeated stamps, kept).
+cross-checked against the library's deserializer) or by the deserializer, and `Read.finish`
+turns them into `Series` with ONE policy for every format: short arrays, undecodable messages,
+cross-check failures and backward stamps as the README's table ("Reading message logs") says.
 """
 
 from __future__ import annotations
@@ -20,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -88,8 +81,9 @@ def majority_type(weights: dict[str, Any], what: str = "connections") -> tuple[s
 
 
 class Container:
-    """A bag as the ROS layer sees it (`ros1_bag.Ros1Bag`, `ros2_bag.Ros2Bag`): its topics,
-    notes and details, and per topic the log times and the payload blocks."""
+    """A log as the ROS layer sees it (`mcap_file.McapLog`, `ros1_bag.Ros1Bag`,
+    `ros2_bag.Ros2Bag`): its topics, notes and details, and per topic the log times and the
+    payload blocks."""
 
     fmt = ""
     ros1 = False
@@ -108,12 +102,9 @@ class Container:
     def close(self) -> None:
         raise NotImplementedError
 
-    def times(self, topic: str) -> I64:
-        raise NotImplementedError
-
     def all_times(self) -> dict[str, I64]:
         """The log times of every topic (after this, `topics` is complete)."""
-        return {name: self.times(name) for name in self.topics}
+        raise NotImplementedError
 
     def first_raw(self, topic: str) -> bytes | None:
         raise NotImplementedError
@@ -147,29 +138,116 @@ class _MismatchError(Exception):
     pass
 
 
-class TopicRead:
+class Read:
+    """What `finish` turns into series, for any topic read (`TopicRead`; MCAP's JSON:
+    `mcap_json.JsonRead`): per block the log times, the leaves' values and where they are valid,
+    and which messages decoded."""
+
+    def __init__(self, where: str, name: str, source: str) -> None:
+        self.where, self.name, self.source = where, name, source
+        self.notes: list[str] = []
+        self.wants: list[Want] = []
+        self.times: list[I64] = []
+        self.values: list[list[npt.NDArray[Any]]] = []  # per leaf, per block
+        self.valid: list[list[B8]] = []
+        self.decoded: list[B8] = []
+        self.undecodable = 0
+
+    def _err(self, msg: str) -> LogError:
+        return LogError(f"{self.where}: {msg}")
+
+    def add(self, block: Block) -> None:
+        raise NotImplementedError
+
+    def finish(self) -> dict[str, Series]:
+        """The series of the topic's wants, with the policy of the module doc."""
+        where, name, source = self.where, self.name, self.source
+        times = np.concatenate(self.times) if self.times else np.zeros(0, dtype=np.int64)
+        decoded = np.concatenate(self.decoded) if self.decoded else np.zeros(0, dtype=np.bool_)
+        values = [np.concatenate(v) for v in self.values]
+        valid = [np.concatenate(v) for v in self.valid]
+        base_notes = list(self.notes)
+        if not times.size:
+            raise LogError(f"{where}: topic {name} has no messages")
+        if bad := self.undecodable:
+            base_notes.append(
+                f"{name}: {plural(bad, 'message')} could not be decoded ({source}): skipped"
+            )
+            if not decoded.any():
+                raise LogError(f"{where}: topic {name}: no message could be decoded ({source})")
+        out: dict[str, Series] = {}
+        for want in self.wants:
+            req = want.request
+            notes = list(base_notes)
+            mask = decoded & valid[want.value]
+            for j in want.time:
+                mask &= valid[j]
+            missing = int((decoded & ~mask).sum())
+            if missing:
+                notes.append(
+                    f"{plural(missing, 'message')} without {req.path} (array too short, or the "
+                    "field missing): skipped"
+                )
+            if not mask.any():
+                raise LogError(
+                    f"{where}: {req.path}: no message of {name} holds this field (its arrays are "
+                    "too short, or the field is missing)"
+                )
+            if not want.time:
+                stamps = times[mask]
+            elif want.time_is_struct:
+                sec = values[want.time[0]][mask].astype(np.int64)
+                nsec = values[want.time[1]][mask].astype(np.int64)
+                stamps = sec * 10**9 + nsec
+            else:
+                stamps = _seconds_to_ns(where, req, values[want.time[0]][mask].astype(np.float64))
+            if want.time:
+                offset = np.median((stamps - times[mask]).astype(np.float64))
+                if abs(offset) > 1e8:  # 0.1 s
+                    notes.append(
+                        f"time '{req.time}' runs {offset * 1e-9:+.3f} s (median) from the log times"
+                    )
+            if stamps.size and int(stamps.min()) < EPOCH_NEAR_NS:
+                notes.append(
+                    f"stamps start {fmt_ns(int(stamps.min()))} after the epoch: relative or "
+                    "simulated time"
+                )
+            back = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
+            raw_vals = values[want.value][mask]
+            if back:
+                order = np.argsort(stamps, kind="stable")
+                stamps, raw_vals = stamps[order], raw_vals[order]
+                notes.append(
+                    f"{name}: the time goes backwards {back} times in log order (concatenated runs "
+                    "or restarts?): the samples were sorted by time"
+                )
+            dup = int(np.count_nonzero(np.diff(stamps) == 0)) if stamps.size > 1 else 0
+            if dup:
+                notes.append(f"{name}: {dup} messages repeat an earlier time stamp (kept)")
+            if req.kind == "label":
+                labels = np.asarray([str(v) for v in raw_vals], dtype=np.str_)
+                out[req.name] = Series(name, str(req.path), stamps, np.zeros(0), labels, notes)
+            else:
+                out[req.name] = Series(
+                    name, str(req.path), stamps, raw_vals.astype(np.float64), None, notes
+                )
+        return out
+
+
+class TopicRead(Read):
     """Everything read of one topic: per block the log times and the leaves' values."""
 
     def __init__(
         self, where: str, topic: Topic, decoder: Decoder, requests: list[SignalRequest], fast: bool
     ) -> None:
-        self.where, self.topic, self.decoder = where, topic, decoder
-        self.notes: list[str] = []
+        super().__init__(where, topic.name, decoder.source)
+        self.topic, self.decoder = topic, decoder
         self.leaves: list[Leaf] = []
         self.wants = [self._want(req) for req in requests]
         self.fast = fast
         self.locator = Locator(decoder.fielddefs, cdr=not decoder.ros1) if fast else None
-        self.times: list[I64] = []
-        self.values: list[list[npt.NDArray[Any]]] = [[] for _ in self.leaves]
-        self.valid: list[list[B8]] = [[] for _ in self.leaves]
-        self.decoded: list[B8] = []
-        self.undecodable = 0
-        self.fast_count = 0
 
     # ------------------------------------------------------------------ planning
-
-    def _err(self, msg: str) -> LogError:
-        return LogError(f"{self.where}: {msg}")
 
     def _listing(self) -> str:
         rel, _, _ = rf.numeric_fields(self.decoder.fielddefs, self.topic.msgtype, self.decoder.ros1)
@@ -181,6 +259,8 @@ class TopicRead:
             if (tuple((s.name, s.index) for s in leaf.resolved.steps), leaf.label) == key:
                 return i
         self.leaves.append(Leaf(res, label))
+        self.values.append([])
+        self.valid.append([])
         return len(self.leaves) - 1
 
     def _want(self, req: SignalRequest) -> Want:
@@ -254,7 +334,6 @@ class TopicRead:
                     )
                 else:
                     got = ext
-                    self.fast_count += int(ext.done.sum())
         if got is not None:
             vals, valid, decoded = got.values, got.valid, got.done
             todo = np.flatnonzero(~decoded)
@@ -319,11 +398,6 @@ class TopicRead:
                 if not same:
                     raise _MismatchError(f"message {i}, field {leaf.resolved.text}: {got} vs {ref}")
 
-    # ------------------------------------------------------------------ columns
-
-    def finish(self) -> dict[str, Series]:
-        return finish(self.where, self.topic.name, self, self.decoder.source)
-
 
 def _seconds_to_ns(where: str, req: SignalRequest, secs: npt.NDArray[np.float64]) -> I64:
     if not np.all(np.isfinite(secs)) or np.any(np.abs(secs) >= 9.2e9):
@@ -334,96 +408,3 @@ def _seconds_to_ns(where: str, req: SignalRequest, secs: npt.NDArray[np.float64]
             "nanosec) or time = 'log'"
         )
     return np.rint(secs * 1e9).astype(np.int64)
-
-
-class Columns(Protocol):
-    """What `finish` needs of a topic read (TopicRead, or the JSON reader of MCAP)."""
-
-    @property
-    def notes(self) -> list[str]: ...
-    @property
-    def wants(self) -> list[Want]: ...
-    @property
-    def times(self) -> list[I64]: ...
-    @property
-    def values(self) -> list[list[npt.NDArray[Any]]]: ...
-    @property
-    def valid(self) -> list[list[B8]]: ...
-    @property
-    def decoded(self) -> list[B8]: ...
-    @property
-    def undecodable(self) -> int: ...
-
-
-def finish(where: str, name: str, tr: Columns, source: str) -> dict[str, Series]:
-    """The series of one topic's wants, with the policy of the module doc."""
-    times = np.concatenate(tr.times) if tr.times else np.zeros(0, dtype=np.int64)
-    decoded = np.concatenate(tr.decoded) if tr.decoded else np.zeros(0, dtype=np.bool_)
-    values = [np.concatenate(v) for v in tr.values]
-    valid = [np.concatenate(v) for v in tr.valid]
-    base_notes = list(tr.notes)
-    if not times.size:
-        raise LogError(f"{where}: topic {name} has no messages")
-    if tr.undecodable:
-        base_notes.append(
-            f"{name}: {plural(tr.undecodable, 'message')} could not be decoded ({source}): skipped"
-        )
-        if not decoded.any():
-            raise LogError(f"{where}: topic {name}: no message could be decoded ({source})")
-    out: dict[str, Series] = {}
-    for want in tr.wants:
-        req = want.request
-        notes = list(base_notes)
-        mask = decoded & valid[want.value]
-        for j in want.time:
-            mask &= valid[j]
-        missing = int((decoded & ~mask).sum())
-        if missing:
-            notes.append(
-                f"{plural(missing, 'message')} without {req.path} (array too short, or the "
-                "field missing): skipped"
-            )
-        if not mask.any():
-            raise LogError(
-                f"{where}: {req.path}: no message of {name} holds this field (its arrays are "
-                "too short, or the field is missing)"
-            )
-        if not want.time:
-            stamps = times[mask]
-        elif want.time_is_struct:
-            sec = values[want.time[0]][mask].astype(np.int64)
-            nsec = values[want.time[1]][mask].astype(np.int64)
-            stamps = sec * 10**9 + nsec
-        else:
-            stamps = _seconds_to_ns(where, req, values[want.time[0]][mask].astype(np.float64))
-        if want.time:
-            offset = np.median((stamps - times[mask]).astype(np.float64))
-            if abs(offset) > 1e8:  # 0.1 s
-                notes.append(
-                    f"time '{req.time}' runs {offset * 1e-9:+.3f} s (median) from the log times"
-                )
-        if stamps.size and int(stamps.min()) < EPOCH_NEAR_NS:
-            notes.append(
-                f"stamps start {fmt_ns(int(stamps.min()))} after the epoch: relative or "
-                "simulated time"
-            )
-        back = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
-        raw_vals = values[want.value][mask]
-        if back:
-            order = np.argsort(stamps, kind="stable")
-            stamps, raw_vals = stamps[order], raw_vals[order]
-            notes.append(
-                f"{name}: the time goes backwards {back} times in log order (concatenated runs "
-                "or restarts?): the samples were sorted by time"
-            )
-        dup = int(np.count_nonzero(np.diff(stamps) == 0)) if stamps.size > 1 else 0
-        if dup:
-            notes.append(f"{name}: {dup} messages repeat an earlier time stamp (kept)")
-        if req.kind == "label":
-            labels = np.asarray([str(v) for v in raw_vals], dtype=np.str_)
-            out[req.name] = Series(name, str(req.path), stamps, np.zeros(0), labels, notes)
-        else:
-            out[req.name] = Series(
-                name, str(req.path), stamps, raw_vals.astype(np.float64), None, notes
-            )
-    return out
