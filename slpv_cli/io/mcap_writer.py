@@ -7,9 +7,10 @@ t0_ns + round(t·1e9).
 The messages are laid out with numpy (`BatchWriter`): CDR payloads are built per topic as 2-D
 byte arrays (fixed layout) from templates serialized once by rosbags, the records of all
 topics are merged by log time into one byte array by a compiled kernel, cut into chunks of
-about `chunk_size` bytes, compressed, and written with their message indexes; the schema,
-channel, chunk index, statistics and summary offset records follow the MCAP spec (packed with
-struct). 60 k samples × 4 topics take about 0.1 s.
+about `chunk_size` bytes, compressed, and written with their message indexes (packed with
+numpy); the other records (header, schemas, channels, chunks, chunk indexes, statistics,
+summary offsets, footer) are serialized by the `mcap` library. 60 k samples × 4 topics take
+about 0.1 s.
 """
 
 from __future__ import annotations
@@ -27,6 +28,20 @@ from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from numba import njit
 
 from slpv_cli.errors import OutputError
@@ -89,8 +104,8 @@ class BatchWriter:
 
     def __init__(self, profile: str = "ros2", library: str = LIBRARY) -> None:
         self.profile, self.library = profile, library
-        self.schemas: list[tuple[int, str, str, bytes]] = []
-        self.channels: list[tuple[int, int, str, str]] = []
+        self.schemas: list[Schema] = []
+        self.channels: list[Channel] = []
         self.topics: list[_Topic] = []
         self._out: _Out | None = None
 
@@ -98,14 +113,14 @@ class BatchWriter:
         if self._out is not None:
             raise ValueError("schemas and channels are added before streaming()")
         sid = len(self.schemas) + 1
-        self.schemas.append((sid, name, encoding, data))
+        self.schemas.append(Schema(id=sid, data=data, encoding=encoding, name=name))
         return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
         if self._out is not None:
             raise ValueError("schemas and channels are added before streaming()")
         cid = len(self.channels) + 1
-        self.channels.append((cid, schema_id, topic, message_encoding))
+        self.channels.append(Channel(cid, topic, message_encoding, {}, schema_id))
         return cid
 
     def add_messages(self, channel_id: int, log_times: I64, payloads: U8 | Sequence[bytes]) -> None:
@@ -155,25 +170,13 @@ class BatchWriter:
         with fh:
             self._out = _Out(fh, compression, chunk_size, len(self.channels), level)
             try:
-                fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
-                fh.write(self._schemas() + self._channels())
+                header = Header(self.profile, self.library)
+                fh.write(MAGIC + _serialized(header, *self.schemas, *self.channels))
                 yield self
                 self.flush()
                 self._summary()
             finally:
                 self._out = None
-
-    def _schemas(self) -> bytes:
-        return b"".join(
-            _record(3, struct.pack("<H", sid) + _text(name) + _text(enc) + _blob(data))
-            for sid, name, enc, data in self.schemas
-        )
-
-    def _channels(self) -> bytes:
-        return b"".join(
-            _record(4, struct.pack("<HH", cid, sid) + _text(topic) + _text(enc) + b"\0\0\0\0")
-            for cid, sid, topic, enc in self.channels
-        )
 
     def flush(self) -> None:
         """Write the messages added since the last flush (inside `streaming`) as chunks."""
@@ -236,31 +239,40 @@ class BatchWriter:
         ):
             body = stream[r0:r1]
             t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
-            head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body.data))
-            chunk = head + _text(compression) + struct.pack("<Q", len(packed))
+            chunk = Chunk(
+                compression=compression,
+                data=packed,
+                message_end_time=t1,
+                message_start_time=t0,
+                uncompressed_crc=zlib.crc32(body.data),
+                uncompressed_size=len(body),
+            )
             chunk_off = fh.tell()
-            fh.write(struct.pack("<BQ", 6, len(chunk) + len(packed)) + chunk)
-            fh.write(packed)
+            fh.write(_serialized(chunk))
             chunk_len = fh.tell() - chunk_off
             mi_start = fh.tell()
-            index_map = b""
+            index_offsets: dict[int, int] = {}
             c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
             for cid in np.flatnonzero(np.bincount(c_chan)).tolist():
                 sel = c_chan == cid
                 pairs = np.empty((int(sel.sum()), 2), "<u8")
                 pairs[:, 0] = c_t[sel]
                 pairs[:, 1] = c_off[sel]
-                raw = pairs.tobytes()
-                index_map += struct.pack("<HQ", cid, fh.tell())
-                fh.write(_record(7, struct.pack("<HI", cid, len(raw)) + raw))
+                raw = pairs.tobytes()  # a Message Index record (the library packs pair by pair)
+                index_offsets[cid] = fh.tell()
+                fh.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(raw), cid, len(raw)))
+                fh.write(raw)
             out.chunk_indexes.append(
-                _record(
-                    8,
-                    struct.pack("<QQQQI", t0, t1, chunk_off, chunk_len, len(index_map))
-                    + index_map
-                    + struct.pack("<Q", fh.tell() - mi_start)
-                    + _text(compression)
-                    + struct.pack("<QQ", len(packed), len(body)),
+                ChunkIndex(
+                    chunk_length=chunk_len,
+                    chunk_start_offset=chunk_off,
+                    compression=compression,
+                    compressed_size=len(packed),
+                    message_end_time=t1,
+                    message_index_length=fh.tell() - mi_start,
+                    message_index_offsets=index_offsets,
+                    message_start_time=t0,
+                    uncompressed_size=len(body),
                 )
             )
 
@@ -272,46 +284,36 @@ class BatchWriter:
         if out.t_min is None or out.t_max is None:
             raise ValueError("no messages to write")
         fh = out.fh
-        fh.write(_record(0x0F, struct.pack("<I", 0)))  # data end (no data section CRC)
-        count_map = b"".join(
-            struct.pack("<HQ", cid, int(out.counts[cid])) for cid, *_ in self.channels
+        fh.write(_serialized(DataEnd(0)))  # (no data section CRC)
+        stats = Statistics(
+            attachment_count=0,
+            channel_count=len(self.channels),
+            channel_message_counts={c.id: int(out.counts[c.id]) for c in self.channels},
+            chunk_count=len(out.chunk_indexes),
+            message_count=out.total,
+            message_end_time=out.t_max,
+            message_start_time=out.t_min,
+            metadata_count=0,
+            schema_count=len(self.schemas),
         )
-        stats = _record(
-            0x0B,
-            struct.pack(
-                "<QHIIIIQQI",
-                out.total,
-                len(self.schemas),
-                len(self.channels),
-                0,
-                0,
-                len(out.chunk_indexes),
-                out.t_min,
-                out.t_max,
-                len(count_map),
-            )
-            + count_map,
-        )
-        summary_start = fh.tell()
-        groups = [
-            (3, self._schemas()),
-            (4, self._channels()),
-            (0x0B, stats),
-            (8, b"".join(out.chunk_indexes)),
+        groups: list[tuple[int, Sequence[McapRecord]]] = [
+            (Opcode.SCHEMA, self.schemas),
+            (Opcode.CHANNEL, self.channels),
+            (Opcode.STATISTICS, [stats]),
+            (Opcode.CHUNK_INDEX, out.chunk_indexes),
         ]
-        summary = b""
-        offsets = b""
-        for opcode, data in groups:
-            offsets += _record(
-                0x0E, struct.pack("<BQQ", opcode, summary_start + len(summary), len(data))
-            )
+        summary_start = fh.tell()
+        summary, offsets = b"", []
+        for opcode, records in groups:
+            data = _serialized(*records)
+            offsets.append(SummaryOffset(opcode, summary_start + len(summary), len(data)))
             summary += data
-        summary_offset_start = summary_start + len(summary)
-        summary += offsets
-        footer_fields = struct.pack("<QQ", summary_start, summary_offset_start)
-        crc = zlib.crc32(summary + struct.pack("<BQ", 2, 20) + footer_fields)
+        offsets_start = summary_start + len(summary)
+        summary += _serialized(*offsets)
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offsets_start)
+        crc = zlib.crc32(summary + footer_head)
         fh.write(summary)
-        fh.write(_record(2, footer_fields + struct.pack("<I", crc)) + MAGIC)
+        fh.write(_serialized(Footer(summary_start, offsets_start, crc)) + MAGIC)
 
 
 @dataclass
@@ -323,7 +325,7 @@ class _Out:
     chunk_size: int
     n_channels: int
     level: int = 3
-    chunk_indexes: list[bytes] = field(default_factory=list)
+    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
     total: int = 0
     t_min: int | None = None
     t_max: int | None = None
@@ -333,17 +335,12 @@ class _Out:
         self.counts = np.zeros(self.n_channels + 1, dtype=np.int64)
 
 
-def _record(opcode: int, body: bytes) -> bytes:
-    return struct.pack("<BQ", opcode, len(body)) + body
-
-
-def _text(s: str) -> bytes:
-    b = s.encode("utf-8")
-    return struct.pack("<I", len(b)) + b
-
-
-def _blob(b: bytes) -> bytes:
-    return struct.pack("<I", len(b)) + b
+def _serialized(*records: McapRecord) -> bytes:
+    """MCAP records as the `mcap` library serializes them."""
+    out = RecordBuilder()
+    for rec in records:
+        rec.write(out)
+    return cast(bytes, out.end())  # type: ignore[no-untyped-call]
 
 
 def _compress_all(compression: str, bodies: list[U8], level: int = 3) -> list[bytes]:
