@@ -6,7 +6,7 @@ summary's chunk indexes, decompressed and CRC-checked by the library (`mcap.stre
 helpers; in worker threads: zstandard, lz4 and zlib release the GIL) and their message records
 located by a compiled scan (`mcap_scan.select_messages`). Unindexed files are read in file order
 by the library's `StreamReader` (chunks handed over whole, then scanned the same way).
-`fast=False` reads through the library's `iter_messages` (the reference path of the tests).
+`fast=False` lets the `StreamReader` break the chunks up too (the reference path of the tests).
 Used for .mcap files and for the mcap storage of ROS 2 bags.
 """
 
@@ -249,13 +249,11 @@ class McapFile:
         `channel_ids` None: every channel (what an unindexed file holds is known only after
         reading it)."""
         ids = None if channel_ids is None else sorted(set(channel_ids))
-        if not fast:
-            yield from self._library_blocks(ids)
-        elif self.indexed and ids is not None:
+        if fast and self.indexed and ids is not None:
             if ids:
                 yield from self._indexed_blocks(ids)
         else:
-            yield from self._scan_blocks(None if ids is None else set(ids))
+            yield from self._scan_blocks(None if ids is None else set(ids), library=not fast)
 
     def _select(
         self, data: bytes, slot_of: I32, ids: Sequence[int], where: str
@@ -317,8 +315,9 @@ class McapFile:
                 for fut in pending:
                     fut.cancel()
 
-    def _scan_blocks(self, want: set[int] | None) -> Iterator[tuple[int, Block]]:
-        """Unindexed files: the library's record stream (chunks handed over whole)."""
+    def _scan_blocks(self, want: set[int] | None, library: bool) -> Iterator[tuple[int, Block]]:
+        """Unindexed files: the library's record stream, chunks handed over whole (`library`:
+        the library breaks them up too, and the messages come out one by one)."""
         from mcap.records import Channel, Chunk, DataEnd, Message, Schema
         from mcap.stream_reader import StreamReader
 
@@ -332,7 +331,7 @@ class McapFile:
         self.fh.seek(0)
         count = 0
         try:
-            for rec in StreamReader(self.fh, emit_chunks=True).records:
+            for rec in StreamReader(self.fh, emit_chunks=not library).records:
                 if isinstance(rec, Schema):
                     self.schemas.setdefault(rec.id, rec)
                 elif isinstance(rec, Channel):
@@ -397,29 +396,6 @@ class McapFile:
         if cid not in self.channels:
             raise CorruptError(f"a message refers to channel {cid}, which is never defined")
 
-    def _library_blocks(self, ids: list[int] | None) -> Iterator[tuple[int, Block]]:
-        """The reference path: mcap's iter_messages."""
-        from mcap.reader import make_reader
-
-        pending: dict[int, tuple[list[int], list[bytes]]] = {}
-        topics = None if ids is None else sorted({self.channels[c].topic for c in ids})
-        try:
-            with self.path.open("rb") as fh:
-                for schema, ch, msg in make_reader(fh).iter_messages(
-                    topics=topics, log_time_order=False
-                ):
-                    self.channels.setdefault(ch.id, ch)
-                    if schema is not None:
-                        self.schemas.setdefault(schema.id, schema)
-                    if ids is None or ch.id in ids:
-                        entry = pending.setdefault(ch.id, ([], []))
-                        entry[0].append(msg.log_time)
-                        entry[1].append(msg.data)
-        except Exception as err:  # the library's errors: McapError, ZstdError, struct.error, ...
-            raise LogError(f"{self.where}: corrupt MCAP ({type(err).__name__}: {err})") from err
-        for cid, (times, datas) in sorted(pending.items()):
-            yield cid, block_from_payloads(times, datas)
-
 
 # ----------------------------------------------------------------------------- container
 
@@ -478,7 +454,7 @@ class McapLog(Container):
     channel topic; a topic recorded over channels of several types keeps the type of most
     messages (unindexed files: the first met), the others are skipped with a note. Unindexed
     files make their channels known as they are read. `fast=False` reads the records through
-    the library's `iter_messages` (the reference path of the tests)."""
+    the library's `StreamReader` alone (the reference path of the tests)."""
 
     fmt = "mcap"
 
