@@ -23,6 +23,7 @@ from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter, read_head
 from slpv_cli.io.text_format import (
+    DELIMITER_NAMES,
     F64,
     Dialect,
     TimeColumn,
@@ -488,7 +489,7 @@ def inspect_csv(path: Path) -> LogInfo:
     if time_name is None and df.height:
         notes.append("no time column: give signals.sample_time (rows are equally spaced)")
     details: dict[str, object] = {
-        "delimiter": dialect.delimiter_name,
+        "delimiter": DELIMITER_NAMES[dialect.delimiter],
         "header": "yes" if dialect.header else "no",
     }
     if tc is not None:

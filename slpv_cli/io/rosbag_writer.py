@@ -16,7 +16,7 @@ and an existing `path` is replaced (callers decide about --force).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +25,7 @@ import numpy.typing as npt
 
 from slpv_cli.errors import OutputError
 from slpv_cli.io.atomic import atomic_path
-
-DEFAULT_T0_NS = 1_700_000_000 * 10**9
+from slpv_cli.io.mcap_writer import DEFAULT_T0_NS
 
 TOPIC_U = "/u"
 TOPIC_Y = "/y"
@@ -78,14 +77,7 @@ def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prep
             raise ValueError(f"sigma has {len(labels)} entries for {n} samples")
     xs: npt.NDArray[np.float64] | None = None
     if states is not None:
-        if isinstance(states, Sequence) and not isinstance(states, np.ndarray):
-            arrs = [np.asarray(s, dtype=np.float64).ravel() for s in states]
-            if arrs and all(a.size == n for a in arrs) and len(arrs) != n:
-                xs = np.column_stack(arrs)  # a list of the state columns x0 … x{n-1}
-        if xs is None:
-            xs = np.asarray(states, dtype=np.float64)
-            if xs.ndim == 1:
-                xs = xs.reshape(n, -1) if n else xs.reshape(0, 1)
+        xs = np.asarray(states, dtype=np.float64)
         if xs.ndim != 2 or xs.shape[0] != n:
             raise ValueError(f"states must have shape ({n}, n_states), got {xs.shape}")
     return stamps, uu, yy, labels, xs
@@ -127,10 +119,10 @@ def write_ros2_bag(
 ) -> None:
     """Write a ROS 2 bag folder (metadata.yaml + one .db3 or .mcap file).
 
-    `sigma` (mode names) and `states` (shape (N, n), or a list of the n state columns) are
-    optional: None leaves out /truth/mode or /truth/state. `compression`: None, "message" or
-    "file" (zstd, as `ros2 bag record --compression-mode`; sqlite3 storage only; "message" costs
-    ~20 µs a message in rosbags' writer, e.g. 5 s for 60,000 samples × 4 topics)."""
+    `sigma` (mode names) and `states` (shape (N, n)) are optional: None leaves out /truth/mode
+    or /truth/state. `compression`: None, "message" or "file" (zstd, as `ros2 bag record
+    --compression-mode`; sqlite3 storage only; "message" costs ~20 µs a message in rosbags'
+    writer, e.g. 5 s for 60,000 samples × 4 topics)."""
     from rosbags.rosbag2 import (
         CompressionFormat,
         CompressionMode,

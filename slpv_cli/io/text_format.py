@@ -94,10 +94,6 @@ class Dialect:
     def whitespace(self) -> bool:
         return self.delimiter == " "
 
-    @property
-    def delimiter_name(self) -> str:
-        return DELIMITER_NAMES[self.delimiter]
-
     def column_names(self, names: list[str]) -> list[str]:
         """polars' raw names → the names a user puts in the config."""
         if not self.header:
