@@ -1,12 +1,9 @@
 """CSV and whitespace-delimited text logs → RawLog (columns by name, time in seconds), and what
 ``slpv inspect`` shows of them.
 
-The dialect (delimiter, header row, comments, BOM, decimal comma) is sniffed from the first
-16 KiB (see :mod:`slpv_cli.io.text_format` for the rules, the ``column_1``, ``column_2``, …
-names of header-less files and the time-unit heuristics); polars then reads the whole file, only
-the columns asked for. Comma, semicolon and tab files are read by polars directly;
-whitespace-delimited ``.dat``/``.txt`` files are turned into comma-separated text in memory
-first. Cells padded with spaces (``" 0.000"``) or holding only a space are accepted.
+The dialect is sniffed by :mod:`slpv_cli.io.text_format` (the rules, the names of header-less
+columns and the time-unit heuristics are there); polars then reads the whole file, only the
+columns asked for (whitespace-delimited text turned into comma-separated text in memory first).
 """
 
 from __future__ import annotations
@@ -40,19 +37,25 @@ _WS_EDGES = re.compile(rb"(?m)^[ \t]+|[ \t\r]+$")
 _WS_RUNS = re.compile(rb"[ \t]+")
 
 
-def _check_file(path: Path) -> None:
+TAIL_BYTES = 1 << 20
+
+
+def _check_file(path: Path) -> bytes:
+    """The last TAIL_BYTES of a file that is not empty and does not end in zeros."""
     head = read_head(path, 200)  # (a missing or unreadable file: one line naming it)
     if not head.strip():
         raise LogError(f"{path}: the file is empty")
     size = path.stat().st_size
     with path.open("rb") as fh:
-        fh.seek(max(0, size - 4096))
-        end = fh.read()
+        fh.seek(max(0, size - TAIL_BYTES))
+        tail = fh.read()
+    end = tail[-4096:]
     if b"\x00" not in head and end.count(b"\x00") > len(end) // 2:  # text, then zeros
         raise LogError(
             f"{path}: the file ({size / 1e9:.3g} GB) ends in NUL bytes (zeros), not text: a "
             "preallocated, sparse or damaged file; cut it where the data ends"
         )
+    return tail
 
 
 def _source(path: Path, dialect: Dialect) -> str | bytes:
@@ -111,16 +114,9 @@ def _cannot_read(path: Path, err: Exception) -> LogError:
     return LogError(f"{path}: cannot be read as CSV: {text}")
 
 
-TAIL_BYTES = 1 << 20
-
-
-def _last_line(path: Path, dialect: Dialect, width: int) -> tuple[bool, str | None]:
-    """(drop the last row, a note): a last line without a line break, and with fewer fields
-    than the header, is what a file cut short looks like."""
-    size = path.stat().st_size
-    with path.open("rb") as fh:
-        fh.seek(max(0, size - TAIL_BYTES))
-        tail = fh.read()
+def _last_line(tail: bytes, size: int, dialect: Dialect, width: int) -> tuple[bool, str | None]:
+    """(drop the last row, a note) from the `tail` of a file of `size` bytes: a last line
+    without a line break, and with fewer fields than the header, is a file cut short."""
     eol = b"\r" if dialect.cr_only else b"\n"
     if tail.endswith(eol) or not tail.strip() or (eol not in tail and size > len(tail)):
         return False, None
@@ -283,7 +279,7 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     The unit of a numeric time column is `signals.time_unit`, else guessed (see
     :mod:`slpv_cli.io.text_format`).
     Date/time strings become seconds since the epoch."""
-    _check_file(path)
+    tail = _check_file(path)
     dialect = sniff(path)
     source = _source(path, dialect)
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
@@ -301,7 +297,7 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     overrides = {signals.truth: pl.Utf8} if signals.truth else None
     df = _read(path, source, dialect, columns=wanted, overrides=overrides)
     notes = list(dialect.notes)
-    drop_last, tail_note = _last_line(path, dialect, len(header))
+    drop_last, tail_note = _last_line(tail, path.stat().st_size, dialect, len(header))
     if tail_note:
         notes.append(tail_note)
     if drop_last and df.height:

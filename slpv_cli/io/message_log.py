@@ -1,16 +1,9 @@
-"""Message logs → `LogInfo` (inspect) and `Series` (read): one front end over every container.
-
-Accepted inputs: an MCAP file or the parts of a split MCAP log (`mcap_file.McapLog`: ROS 2 CDR
-and JSON messages), a ROS 1 ``.bag`` (`ros1_bag`), a ROS 2 bag folder, its metadata.yaml, a
-folder of storage files without metadata.yaml, or a single .db3 file (`ros2_bag`). The
-containers (`ros.columns.Container`) only yield topics, log times and raw payload blocks; the
-ROS layer (`ros/`) chooses the definition (`ros.typesys`: the log's own, else the default
-typestore), resolves the signal paths and turns the blocks into series with the policy every
-format shares (`ros.columns`; JSON: `mcap_json`). Only requested topics are decoded. Every
-problem with the input is a `LogError` naming the path.
-
-Inspecting reads the log times only (MCAP: its message index records; a file without them is
-scanned) and the first message of each topic (its fields; for CDR a test decode).
+"""Message logs → `LogInfo` (inspect) and `Series` (read): one front end over every container
+(`ros.columns.Container`: `mcap_file.McapLog` for MCAP files and split MCAP logs, `ros1_bag`,
+`ros2_bag` for bag folders, their metadata.yaml or a .db3) and the one ROS layer (`ros/`; JSON:
+`mcap_json`), as the README's "Reading message logs" describes: only requested topics are
+decoded, inspect reads log times and each topic's first message. Every problem with the input
+is a `LogError` naming the path.
 """
 
 from __future__ import annotations

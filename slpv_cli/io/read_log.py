@@ -1,10 +1,7 @@
 """Any supported log → RawLog: format detection and the message-log signal extraction.
 
-Formats: CSV / whitespace-delimited text; MCAP (ROS 2 CDR or JSON messages); ROS 1 `.bag`;
-ROS 2 bag folders (sqlite3 or mcap storage, split) or a single `.db3`. For message logs the
-config's `signals.u` / `signals.y` are signal paths (`/topic.field[index]`), `signals.time` is
-"log" (default), "header" or a field path, `signals.truth` a path to a string field and
-`signals.truth_states` paths to numeric fields.
+The formats and, for message logs, the config's signal paths (`signals.u`, `y`, `truth`,
+`truth_states`) and time sources (`signals.time`): the README's "Logs" section.
 """
 
 from __future__ import annotations

@@ -160,15 +160,13 @@ class Read:
         raise NotImplementedError
 
     def finish(self) -> dict[str, Series]:
-        """The series of the topic's wants, with the policy of the module doc."""
+        """The series of the topic's wants, with the policy of the module doc (a read is made on
+        a topic's first block, and the containers yield no empty blocks)."""
         where, name, source = self.where, self.name, self.source
-        times = np.concatenate(self.times) if self.times else np.zeros(0, dtype=np.int64)
-        decoded = np.concatenate(self.decoded) if self.decoded else np.zeros(0, dtype=np.bool_)
+        times, decoded = np.concatenate(self.times), np.concatenate(self.decoded)
         values = [np.concatenate(v) for v in self.values]
         valid = [np.concatenate(v) for v in self.valid]
         base_notes = list(self.notes)
-        if not times.size:
-            raise LogError(f"{where}: topic {name} has no messages")
         if bad := self.undecodable:
             base_notes.append(
                 f"{name}: {plural(bad, 'message')} could not be decoded ({source}): skipped"
