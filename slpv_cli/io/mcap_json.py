@@ -100,13 +100,7 @@ class JsonRead(Read):
                     f"message: {listing}"
                 )
             if isinstance(v, dict | list) or (req.kind != "label" and isinstance(v, str)):
-                kind = (
-                    "an object"
-                    if isinstance(v, dict)
-                    else "an array"
-                    if isinstance(v, list)
-                    else "a string"
-                )
+                kind = {dict: "an object", list: "an array"}.get(type(v), "a string")
                 raise self._err(
                     f"field {label} of {self.name} is {kind}, not "
                     + ("a string" if req.kind == "label" else "numeric")

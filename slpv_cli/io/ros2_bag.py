@@ -402,12 +402,8 @@ class Ros2Bag(Container):
 
     @staticmethod
     def _checkpoint(db: Path) -> None:
-        with contextlib.suppress(sqlite3.Error):
-            conn = sqlite3.connect(str(db))
-            try:
-                conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-            finally:
-                conn.close()
+        with contextlib.suppress(sqlite3.Error), contextlib.closing(sqlite3.connect(db)) as conn:
+            conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
 
     def _collect(self, info: dict[str, Any] | None) -> None:
         from rosbags.rosbag2.metadata import parse_qos
