@@ -95,8 +95,8 @@ def _pack(
 class _Topic:
     channel_id: int
     log_times: I64
-    payloads: U8  # (N, L) fixed length, or flat bytes with `lengths`
-    lengths: I64 | None = None
+    payloads: U8  # flat: the payloads one after the other
+    lengths: I64
 
 
 class BatchWriter:
@@ -130,7 +130,7 @@ class BatchWriter:
             arr = np.ascontiguousarray(payloads, dtype=np.uint8)
             if arr.ndim != 2 or arr.shape[0] != t.size:
                 raise ValueError("payloads must be an (N, L) array with N = len(log_times)")
-            self.topics.append(_Topic(channel_id, t, arr))
+            self.add_packed(channel_id, t, arr.reshape(-1), np.full(t.size, arr.shape[1]))
             return
         if len(payloads) != t.size:
             raise ValueError("one payload per log time")
@@ -189,12 +189,7 @@ class BatchWriter:
         chan_l, seq_l, time_l, plen_l, pstart_l, pays = [], [], [], [], [], []
         base = 0
         for tp in self.topics:
-            n = tp.log_times.size
-            if tp.lengths is None:
-                lengths = np.full(n, tp.payloads.shape[1], np.int64)
-                flat = tp.payloads.reshape(-1)
-            else:
-                lengths, flat = tp.lengths, tp.payloads
+            n, lengths, flat = tp.log_times.size, tp.lengths, tp.payloads
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) + base
             chan_l.append(np.full(n, tp.channel_id, np.int32))
             first = int(out.counts[tp.channel_id])
