@@ -1,8 +1,6 @@
-"""MCAP output: `write_mcap` writes a simulated log as ROS 2 CDR messages, zstd-chunked.
-
-Topics: /u and /y (std_msgs/msg/Float64, field `data`), /truth/mode (std_msgs/msg/String) and
-/truth/state (std_msgs/msg/Float64MultiArray, data = [x0 … x{n-1}]); log_time = publish_time =
-t0_ns + round(t·1e9).
+"""MCAP output: `write_mcap` writes a simulated log as ROS 2 CDR messages, zstd-chunked (the
+topics and stamps of `rosbag_writer`; the state array has one dimension, "state"; log_time =
+publish_time).
 
 The messages are laid out with numpy (`BatchWriter`): CDR payloads are built per topic as 2-D
 byte arrays (fixed layout) from templates serialized once by rosbags, the records of all
@@ -444,9 +442,8 @@ def write_mcap(
     compression: str = "zstd",
     chunk_size: int = 1 << 20,
 ) -> None:
-    """The simulated log as an MCAP (ROS 2 CDR, zstd chunks): /u, /y (Float64), /truth/mode
-    (String), /truth/state (Float64MultiArray); times t (s) + t0_ns, as log and publish time.
-    `sigma` / `states` None leave their topic out (a log as a robot writes it: u and y only)."""
+    """The simulated log as an MCAP (see the module doc); `sigma` / `states` None leave their
+    topic out (a log as a robot writes it: u and y only)."""
     from slpv_cli.io import rosbag_writer as rw
 
     data = rw.prepare(t, u, y, sigma, states, t0_ns)
