@@ -228,9 +228,7 @@ def _read(
 
 
 def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> F64:
-    if name not in df.columns:
-        cols = ", ".join(df.columns[:20])
-        raise LogError(f"{path}: no column '{name}' (columns: {cols})")
+    """Column `name` (read_csv has refused the wanted columns the header lacks) as float64."""
     col = df.get_column(name)
     if col.dtype.is_numeric() or col.dtype == pl.Boolean:
         return col.cast(pl.Float64).to_numpy()
