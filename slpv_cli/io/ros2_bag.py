@@ -361,7 +361,7 @@ class Ros2Bag(Container):
             with src.open("rb") as fh:
                 head = fh.read(64)
         reader: Any
-        try:
+        with self._errors(file, "cannot open the storage file"):
             if head.startswith(_SQLITE_MAGIC):
                 kind = "sqlite3"
                 if src == file:  # never open the user's .db3 itself: -shm/-wal would appear
@@ -380,13 +380,6 @@ class Ros2Bag(Container):
                 reader = _McapStorage(src)
             else:
                 raise _err(file, "not a ROS 2 storage file (neither sqlite3 nor MCAP)")
-        except LogError as err:
-            raise LogError(self._clean(str(err))) from err
-        except Exception as err:
-            msg = self._clean(str(err)) or type(err).__name__
-            if "end magic" in msg or "Truncated" in msg:
-                msg += " (the file is truncated, or its recording was not finished)"
-            raise _err(file, f"cannot open the storage file: {msg}") from err
         self.storages.append(reader)
         self.kinds.append(kind)
         self.origins.append(file)
@@ -494,18 +487,23 @@ class Ros2Bag(Container):
         return out
 
     @contextlib.contextmanager
-    def _reading(self, s_no: int) -> Iterator[None]:
-        """Any error of storage file `s_no` as one LogError naming the user's file."""
+    def _errors(self, file: Path, doing: str) -> Iterator[None]:
+        """Any error with storage file `file` as one LogError naming it (the user's file, not
+        our temporary copy), e.g. "`file`: `doing`: why"."""
         try:
             yield
         except LogError as err:
             raise LogError(self._clean(str(err))) from err
         except CorruptError as err:
-            raise _err(self.origins[s_no], f"corrupt MCAP storage: {err}") from err
+            raise _err(file, f"corrupt MCAP storage: {err}") from err
         except Exception as err:
             msg = self._clean(str(err)) or type(err).__name__
-            what = f"cannot read the {self.kinds[s_no]} storage: {msg}"
-            raise _err(self.origins[s_no], what) from err
+            if "end magic" in msg or "Truncated" in msg:
+                msg += " (the file is truncated, or its recording was not finished)"
+            raise _err(file, f"{doing}: {msg}") from err
+
+    def _reading(self, s_no: int) -> contextlib.AbstractContextManager[None]:
+        return self._errors(self.origins[s_no], f"cannot read the {self.kinds[s_no]} storage")
 
     def all_times(self) -> dict[str, I64]:
         if self._times is None:
