@@ -1,15 +1,14 @@
-"""MCAP output: `write_mcap` writes a simulated log as ROS 2 CDR messages, zstd-chunked.
-
-Topics: /u and /y (std_msgs/msg/Float64, field `data`), /truth/mode (std_msgs/msg/String) and
-/truth/state (std_msgs/msg/Float64MultiArray, data = [x0 … x{n-1}]); log_time = publish_time =
-t0_ns + round(t·1e9).
+"""MCAP output: `write_mcap` writes a simulated log as ROS 2 CDR messages, zstd-chunked (the
+topics and stamps of `rosbag_writer`; the state array has one dimension, "state"; log_time =
+publish_time).
 
 The messages are laid out with numpy (`BatchWriter`): CDR payloads are built per topic as 2-D
 byte arrays (fixed layout) from templates serialized once by rosbags, the records of all
 topics are merged by log time into one byte array by a compiled kernel, cut into chunks of
-about `chunk_size` bytes, compressed, and written with their message indexes; the schema,
-channel, chunk index, statistics and summary offset records follow the MCAP spec (packed with
-struct). 60 k samples × 4 topics take about 0.1 s.
+about `chunk_size` bytes, compressed, and written with their message indexes (packed with
+numpy); the other records (header, schemas, channels, chunks, chunk indexes, statistics,
+summary offsets, footer) are serialized by the `mcap` library. 60 k samples × 4 topics take
+about 0.1 s.
 """
 
 from __future__ import annotations
@@ -27,6 +26,20 @@ from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from numba import njit
 
 from slpv_cli.errors import OutputError
@@ -80,8 +93,8 @@ def _pack(
 class _Topic:
     channel_id: int
     log_times: I64
-    payloads: U8  # (N, L) fixed length, or flat bytes with `lengths`
-    lengths: I64 | None = None
+    payloads: U8  # flat: the payloads one after the other
+    lengths: I64
 
 
 class BatchWriter:
@@ -89,8 +102,8 @@ class BatchWriter:
 
     def __init__(self, profile: str = "ros2", library: str = LIBRARY) -> None:
         self.profile, self.library = profile, library
-        self.schemas: list[tuple[int, str, str, bytes]] = []
-        self.channels: list[tuple[int, int, str, str]] = []
+        self.schemas: list[Schema] = []
+        self.channels: list[Channel] = []
         self.topics: list[_Topic] = []
         self._out: _Out | None = None
 
@@ -98,14 +111,14 @@ class BatchWriter:
         if self._out is not None:
             raise ValueError("schemas and channels are added before streaming()")
         sid = len(self.schemas) + 1
-        self.schemas.append((sid, name, encoding, data))
+        self.schemas.append(Schema(id=sid, data=data, encoding=encoding, name=name))
         return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
         if self._out is not None:
             raise ValueError("schemas and channels are added before streaming()")
         cid = len(self.channels) + 1
-        self.channels.append((cid, schema_id, topic, message_encoding))
+        self.channels.append(Channel(cid, topic, message_encoding, {}, schema_id))
         return cid
 
     def add_messages(self, channel_id: int, log_times: I64, payloads: U8 | Sequence[bytes]) -> None:
@@ -115,7 +128,7 @@ class BatchWriter:
             arr = np.ascontiguousarray(payloads, dtype=np.uint8)
             if arr.ndim != 2 or arr.shape[0] != t.size:
                 raise ValueError("payloads must be an (N, L) array with N = len(log_times)")
-            self.topics.append(_Topic(channel_id, t, arr))
+            self.add_packed(channel_id, t, arr.reshape(-1), np.full(t.size, arr.shape[1]))
             return
         if len(payloads) != t.size:
             raise ValueError("one payload per log time")
@@ -155,25 +168,13 @@ class BatchWriter:
         with fh:
             self._out = _Out(fh, compression, chunk_size, len(self.channels), level)
             try:
-                fh.write(MAGIC + _record(1, _text(self.profile) + _text(self.library)))
-                fh.write(self._schemas() + self._channels())
+                header = Header(self.profile, self.library)
+                fh.write(MAGIC + _serialized(header, *self.schemas, *self.channels))
                 yield self
                 self.flush()
                 self._summary()
             finally:
                 self._out = None
-
-    def _schemas(self) -> bytes:
-        return b"".join(
-            _record(3, struct.pack("<H", sid) + _text(name) + _text(enc) + _blob(data))
-            for sid, name, enc, data in self.schemas
-        )
-
-    def _channels(self) -> bytes:
-        return b"".join(
-            _record(4, struct.pack("<HH", cid, sid) + _text(topic) + _text(enc) + b"\0\0\0\0")
-            for cid, sid, topic, enc in self.channels
-        )
 
     def flush(self) -> None:
         """Write the messages added since the last flush (inside `streaming`) as chunks."""
@@ -186,12 +187,7 @@ class BatchWriter:
         chan_l, seq_l, time_l, plen_l, pstart_l, pays = [], [], [], [], [], []
         base = 0
         for tp in self.topics:
-            n = tp.log_times.size
-            if tp.lengths is None:
-                lengths = np.full(n, tp.payloads.shape[1], np.int64)
-                flat = tp.payloads.reshape(-1)
-            else:
-                lengths, flat = tp.lengths, tp.payloads
+            n, lengths, flat = tp.log_times.size, tp.lengths, tp.payloads
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) + base
             chan_l.append(np.full(n, tp.channel_id, np.int32))
             first = int(out.counts[tp.channel_id])
@@ -236,31 +232,40 @@ class BatchWriter:
         ):
             body = stream[r0:r1]
             t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
-            head = struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body.data))
-            chunk = head + _text(compression) + struct.pack("<Q", len(packed))
+            chunk = Chunk(
+                compression=compression,
+                data=packed,
+                message_end_time=t1,
+                message_start_time=t0,
+                uncompressed_crc=zlib.crc32(body.data),
+                uncompressed_size=len(body),
+            )
             chunk_off = fh.tell()
-            fh.write(struct.pack("<BQ", 6, len(chunk) + len(packed)) + chunk)
-            fh.write(packed)
+            fh.write(_serialized(chunk))
             chunk_len = fh.tell() - chunk_off
             mi_start = fh.tell()
-            index_map = b""
+            index_offsets: dict[int, int] = {}
             c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
             for cid in np.flatnonzero(np.bincount(c_chan)).tolist():
                 sel = c_chan == cid
                 pairs = np.empty((int(sel.sum()), 2), "<u8")
                 pairs[:, 0] = c_t[sel]
                 pairs[:, 1] = c_off[sel]
-                raw = pairs.tobytes()
-                index_map += struct.pack("<HQ", cid, fh.tell())
-                fh.write(_record(7, struct.pack("<HI", cid, len(raw)) + raw))
+                raw = pairs.tobytes()  # a Message Index record (the library packs pair by pair)
+                index_offsets[cid] = fh.tell()
+                fh.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(raw), cid, len(raw)))
+                fh.write(raw)
             out.chunk_indexes.append(
-                _record(
-                    8,
-                    struct.pack("<QQQQI", t0, t1, chunk_off, chunk_len, len(index_map))
-                    + index_map
-                    + struct.pack("<Q", fh.tell() - mi_start)
-                    + _text(compression)
-                    + struct.pack("<QQ", len(packed), len(body)),
+                ChunkIndex(
+                    chunk_length=chunk_len,
+                    chunk_start_offset=chunk_off,
+                    compression=compression,
+                    compressed_size=len(packed),
+                    message_end_time=t1,
+                    message_index_length=fh.tell() - mi_start,
+                    message_index_offsets=index_offsets,
+                    message_start_time=t0,
+                    uncompressed_size=len(body),
                 )
             )
 
@@ -272,46 +277,36 @@ class BatchWriter:
         if out.t_min is None or out.t_max is None:
             raise ValueError("no messages to write")
         fh = out.fh
-        fh.write(_record(0x0F, struct.pack("<I", 0)))  # data end (no data section CRC)
-        count_map = b"".join(
-            struct.pack("<HQ", cid, int(out.counts[cid])) for cid, *_ in self.channels
+        fh.write(_serialized(DataEnd(0)))  # (no data section CRC)
+        stats = Statistics(
+            attachment_count=0,
+            channel_count=len(self.channels),
+            channel_message_counts={c.id: int(out.counts[c.id]) for c in self.channels},
+            chunk_count=len(out.chunk_indexes),
+            message_count=out.total,
+            message_end_time=out.t_max,
+            message_start_time=out.t_min,
+            metadata_count=0,
+            schema_count=len(self.schemas),
         )
-        stats = _record(
-            0x0B,
-            struct.pack(
-                "<QHIIIIQQI",
-                out.total,
-                len(self.schemas),
-                len(self.channels),
-                0,
-                0,
-                len(out.chunk_indexes),
-                out.t_min,
-                out.t_max,
-                len(count_map),
-            )
-            + count_map,
-        )
-        summary_start = fh.tell()
-        groups = [
-            (3, self._schemas()),
-            (4, self._channels()),
-            (0x0B, stats),
-            (8, b"".join(out.chunk_indexes)),
+        groups: list[tuple[int, Sequence[McapRecord]]] = [
+            (Opcode.SCHEMA, self.schemas),
+            (Opcode.CHANNEL, self.channels),
+            (Opcode.STATISTICS, [stats]),
+            (Opcode.CHUNK_INDEX, out.chunk_indexes),
         ]
-        summary = b""
-        offsets = b""
-        for opcode, data in groups:
-            offsets += _record(
-                0x0E, struct.pack("<BQQ", opcode, summary_start + len(summary), len(data))
-            )
+        summary_start = fh.tell()
+        summary, offsets = b"", []
+        for opcode, records in groups:
+            data = _serialized(*records)
+            offsets.append(SummaryOffset(opcode, summary_start + len(summary), len(data)))
             summary += data
-        summary_offset_start = summary_start + len(summary)
-        summary += offsets
-        footer_fields = struct.pack("<QQ", summary_start, summary_offset_start)
-        crc = zlib.crc32(summary + struct.pack("<BQ", 2, 20) + footer_fields)
+        offsets_start = summary_start + len(summary)
+        summary += _serialized(*offsets)
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offsets_start)
+        crc = zlib.crc32(summary + footer_head)
         fh.write(summary)
-        fh.write(_record(2, footer_fields + struct.pack("<I", crc)) + MAGIC)
+        fh.write(_serialized(Footer(summary_start, offsets_start, crc)) + MAGIC)
 
 
 @dataclass
@@ -323,7 +318,7 @@ class _Out:
     chunk_size: int
     n_channels: int
     level: int = 3
-    chunk_indexes: list[bytes] = field(default_factory=list)
+    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
     total: int = 0
     t_min: int | None = None
     t_max: int | None = None
@@ -333,17 +328,12 @@ class _Out:
         self.counts = np.zeros(self.n_channels + 1, dtype=np.int64)
 
 
-def _record(opcode: int, body: bytes) -> bytes:
-    return struct.pack("<BQ", opcode, len(body)) + body
-
-
-def _text(s: str) -> bytes:
-    b = s.encode("utf-8")
-    return struct.pack("<I", len(b)) + b
-
-
-def _blob(b: bytes) -> bytes:
-    return struct.pack("<I", len(b)) + b
+def _serialized(*records: McapRecord) -> bytes:
+    """MCAP records as the `mcap` library serializes them."""
+    out = RecordBuilder()
+    for rec in records:
+        rec.write(out)
+    return cast(bytes, out.end())  # type: ignore[no-untyped-call]
 
 
 def _compress_all(compression: str, bodies: list[U8], level: int = 3) -> list[bytes]:
@@ -452,9 +442,8 @@ def write_mcap(
     compression: str = "zstd",
     chunk_size: int = 1 << 20,
 ) -> None:
-    """The simulated log as an MCAP (ROS 2 CDR, zstd chunks): /u, /y (Float64), /truth/mode
-    (String), /truth/state (Float64MultiArray); times t (s) + t0_ns, as log and publish time.
-    `sigma` / `states` None leave their topic out (a log as a robot writes it: u and y only)."""
+    """The simulated log as an MCAP (see the module doc); `sigma` / `states` None leave their
+    topic out (a log as a robot writes it: u and y only)."""
     from slpv_cli.io import rosbag_writer as rw
 
     data = rw.prepare(t, u, y, sigma, states, t0_ns)

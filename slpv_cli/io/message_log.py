@@ -1,16 +1,9 @@
-"""Message logs → `LogInfo` (inspect) and `Series` (read): one front end over every container.
-
-Accepted inputs: an MCAP file or the parts of a split MCAP log (`mcap_file.McapLog`: ROS 2 CDR
-and JSON messages), a ROS 1 ``.bag`` (`ros1_bag`), a ROS 2 bag folder, its metadata.yaml, a
-folder of storage files without metadata.yaml, or a single .db3 file (`ros2_bag`). The
-containers (`ros.columns.Container`) only yield topics, log times and raw payload blocks; the
-ROS layer (`ros/`) chooses the definition (`ros.typesys`: the log's own, else the default
-typestore), resolves the signal paths and turns the blocks into series with the policy every
-format shares (`ros.columns`; JSON: `mcap_json`). Only requested topics are decoded. Every
-problem with the input is a `LogError` naming the path.
-
-Inspecting reads the log times only (MCAP: its message index records; a file without them is
-scanned) and the first message of each topic (its fields; for CDR a test decode).
+"""Message logs → `LogInfo` (inspect) and `Series` (read): one front end over every container
+(`ros.columns.Container`: `mcap_file.McapLog` for MCAP files and split MCAP logs, `ros1_bag`,
+`ros2_bag` for bag folders, their metadata.yaml or a .db3) and the one ROS layer (`ros/`; JSON:
+`mcap_json`), as the README's "Reading message logs" describes: only requested topics are
+decoded, inspect reads log times and each topic's first message. Every problem with the input
+is a `LogError` naming the path.
 """
 
 from __future__ import annotations
@@ -32,7 +25,7 @@ from slpv_cli.io.messages import (
     rate_and_jitter,
 )
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, TopicRead, finish, fmt_ns
+from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, Read, TopicRead, fmt_ns
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic, Types, ros1_md5
@@ -208,16 +201,15 @@ def read_messages(
         if bag.complete:
             _check_topics(bag, by_topic, None)
         types = Types(bag.ros1)
-        reads: dict[str, TopicRead | JsonRead] = {}
+        reads: dict[str, Read] = {}
         for name, block in bag.iter_blocks(list(by_topic)):
             if name not in reads:
                 reads[name] = _plan(bag, types, bag.topics[name], by_topic[name], fast, block)
             reads[name].add(block)
         _check_topics(bag, by_topic, reads)
         out: dict[str, Series] = {}
-        for name, rd in reads.items():
-            source = rd.decoder.source if isinstance(rd, TopicRead) else "JSON"
-            out.update(finish(bag.display, name, rd, source))
+        for rd in reads.values():
+            out.update(rd.finish())
         for series in out.values():
             series.notes.extend(bag.common_notes)
         return {req.name: out[req.name] for req in requests}
@@ -244,12 +236,12 @@ def _plan(
     requests: list[SignalRequest],
     fast: bool,
     block: Any,
-) -> TopicRead | JsonRead:
+) -> Read:
     """The read of one topic, planned on its first block."""
     name = topic.name
     if topic.problem:
         raise _err(bag.display, f"topic {name} ({topic.msgtype}) cannot be read: {topic.problem}")
-    rd: TopicRead | JsonRead
+    rd: Read
     if topic.json:
         rd = JsonRead(bag.display, name, requests)
     else:
