@@ -266,6 +266,9 @@ class SegmentBound:
     cov_oe: dict[int, F64]  # the same without ν1 (output noise only)
     bias: dict[int, F64]  # (r,) order d's linearized bias (the true drift it cannot follow)
     samples: int
+    J: F64  # the Fisher information of (δ_0 … δ_deg, x(t_a)), with ν1
+    mom: F64  # mean(τ^j) over the observed samples, j = 0 … 4
+    theta_mean: F64  # (r,) the true θ averaged over the samples (with aδ)
 
 
 def _tau(a: int, obs: npt.NDArray[np.bool_], t: F64, t0: float, h: float) -> tuple[F64, F64]:
@@ -354,12 +357,62 @@ def segment_bound(
     for key, q1 in (("cov", sp.input_noise_std**2), ("cov_oe", 0.0)):
         E = _whiten(M, obs, Phis, Gams, block, q1, sp.output_noise_std**2)
         J = E[:, :P].T @ E[:, :P]
+        if key == "cov":
+            J_nu = J
         for d in range(deg + 1):
             cov, bias = _avg_cov(J, E[:, :P].T @ E[:, P + d], r, n, d, deg, mom)
             out[key][d] = cov
             if key == "cov":
                 out["bias"][d] = bias
-    return SegmentBound(out["cov"], out["cov_oe"], out["bias"], int(obs.sum()))
+    return SegmentBound(
+        out["cov"],
+        out["cov_oe"],
+        out["bias"],
+        int(obs.sum()),
+        J_nu,
+        mom,
+        ths[obs, 0].mean(axis=0),
+    )
+
+
+def noise_shape_info(plant: Plant, theta: F64, samples: int, mom: F64, deg: int) -> F64:
+    """What the bound above leaves out: the information in the noise's covariance itself
+    (Σ_w depends on θ through ν1's path), ½ tr(Σ⁻¹ Σ_i Σ⁻¹ Σ_j), by Whittle's approximation
+    N/(4π) ∫ ∂_i log Φ ∂_j log Φ dω at the segment's average θ (Φ: the spectrum of
+    w = G_d ν1 + ν2, G_d the exact discretization). Whittle assumes the record long against the
+    noise's correlation time (here ≈ 1/0.07 s for the lightly damped pair of mode 1), so on these
+    segments it overstates: an upper estimate. The drift coefficients: Σ_k τ_k^(a+b) f_ij."""
+    sp = plant.spec
+    n, r, h = plant.n, plant.r, sp.sample_time
+    w = h * np.logspace(-4, np.log10(np.pi / h), 8000)
+    z = np.exp(1j * w)
+
+    def log_spec(th: F64) -> F64:
+        Mx = np.zeros((n + 1, n + 1))
+        Mx[: n - 1, 1:n] = np.eye(n - 1)
+        Mx[n - 1, :n] = th[:n]
+        Mx[n - 1, n] = th[n]
+        E = expm(Mx * h)
+        Ph, G = E[:n, :n], E[:n, n]
+        A = z[:, None, None] * np.eye(n)[None] - Ph[None]
+        x = np.linalg.solve(A, np.broadcast_to(G.astype(complex), (w.size, n))[..., None])
+        gain = np.abs(x[:, 0, 0]) ** 2
+        return np.asarray(np.log(sp.input_noise_std**2 * gain + sp.output_noise_std**2))
+
+    eps = 1e-5
+    dlog = np.empty((r, w.size))
+    for i in range(r):
+        dt = np.zeros(r)
+        dt[i] = eps * max(1.0, abs(theta[i]))
+        dlog[i] = (log_spec(theta + dt) - log_spec(theta - dt)) / (2 * dt[i])
+    prod = dlog[:, None, :] * dlog[None, :, :]
+    f = np.sum(0.5 * (prod[..., 1:] + prod[..., :-1]) * np.diff(w), axis=-1) / (2 * np.pi)
+    q = (deg + 1) * r
+    F2 = np.zeros((q + n, q + n))
+    for a_ in range(deg + 1):
+        for b_ in range(deg + 1):
+            F2[a_ * r : (a_ + 1) * r, b_ * r : (b_ + 1) * r] = samples * mom[a_ + b_] * f
+    return F2
 
 
 TARGET = 3.0
@@ -401,6 +454,18 @@ def log_rows(kind: str, seed: int, rng: np.random.Generator) -> list[dict[str, A
             row[f"bias{d}"] = b.bias[d]
             row[f"p0_{d}"] = p_within(np.zeros(plant.r), b.cov[d], rng)  # efficient, unbiased
             row[f"pb_{d}"] = p_within(b.bias[d], b.cov[d], rng)  # with the order's bias
+        F2 = noise_shape_info(plant, b.theta_mean, b.samples, b.mom, 2)
+        g0 = np.zeros(b.J.shape[0])
+        row["shape"] = max(
+            float(
+                np.max(
+                    1.0
+                    - np.sqrt(np.diag(_avg_cov(b.J + F2, g0, plant.r, plant.n, d, 2, b.mom)[0]))
+                    / row[f"sd{d}"]
+                )
+            )
+            for d in ORDERS
+        )
         rows.append(row)
     return rows
 
@@ -458,6 +523,11 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
     )
     allr = [r for rows in rows_by_log for r in rows]
     E = np.array([r["err"] for r in allr])
+    print(
+        "The information in the noise covariance's own dependence on θ (Whittle, an upper"
+        f" estimate) lowers a CRB sd by at most {100 * max(r['shape'] for r in allr):.2f} %"
+        " (any segment, parameter, order): neglected."
+    )
     print(f"\nPer parameter over {len(allr)} segments (sd: CRB sd with ν1; oe: without ν1):")
     print(
         f"{'par':<4s} {'err mean':>8s} {'err sd':>7s} {'rms':>6s}"
@@ -596,6 +666,32 @@ def validate(reps: int = 40) -> None:
         f"(sd/CRB ≈ 1 ± {1 / np.sqrt(2 * (reps - 1)):.2f}, Mahal. ≈ 1 ± "
         f"{np.sqrt(2 / (4 * reps)):.2f} for an efficient unbiased estimator)"
     )
+    check_bias()
+
+
+def check_bias() -> None:
+    """The linearized bias of a drift order that cannot follow the true drift, against the
+    iterated (nonlinear) fit of that model to the noise-free output, on the paper log's (seed 0)
+    third and fourth true dwells."""
+    _doc, sim = case("paper", 0)
+    spec = spec_from_config(sim, 3, 0)
+    plant = Plant.of(spec)
+    ks = [*spec.switch_samples(), spec.num_samples]
+    clean = simulate(spec_from_config({**sim, "input_noise_std": 0.0}, 3, 0))
+    print("\nLinearized bias vs the iterated noise-free fit (paper seed 0, true dwells):")
+    for seg in (2, 3):
+        a, b = ks[seg], ks[seg + 1]
+        x_start = np.array([clean[f"x{i}"][a] for i in range(3)])
+        bound = segment_bound(plant, a, b, np.zeros(spec.num_samples, dtype=bool), x_start)
+        ths, us, _t = plant.stages(a, b)
+        zero = np.zeros((1, 1, plant.r))
+        y = _outputs(ths, us, np.zeros((b - a, 3)), zero, x_start[None, :], 3, spec.sample_time)
+        for d in ORDERS:
+            fit = _ml_fit(plant, a, y[:, 0], x_start, d, spec.input_noise_std**2, 8, d)
+            print(
+                f"  [{a}, {b}) {LABEL[d]:<6s} linearized {np.round(bound.bias[d], 3)}"
+                f"  iterated {np.round(fit, 3)}"
+            )
 
 
 if __name__ == "__main__":
