@@ -489,6 +489,7 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
     print(hdr)
     tot = {f"{p}{d}": 0.0 for p in ("p0_", "pb_") for d in ORDERS}
     tot["best"] = 0.0
+    none = dict.fromkeys(tot, 1.0)  # P(no log fails)
     over = 0
     for rows in rows_by_log:
         errs = np.array([r["err"] for r in rows])
@@ -502,7 +503,9 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
         best = 1.0 - float(np.prod([max(r[f"pb_{d}"] for d in ORDERS) for r in rows]))
         for k, v in fails.items():
             tot[k] += v
+            none[k] *= 1.0 - v
         tot["best"] += best
+        none["best"] *= 1.0 - best
         print(
             f"{w['kind']:<7s}{w['seed']:>3d} {len(rows):>3d} {e:>+6.2f} {names[pi]:>2s} #{si:<2d}"
             f" {sds[0]:>5.2f}/{sds[1]:>4.2f}/{sds[2]:>4.2f}"
@@ -519,7 +522,11 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
         f" {tot['p0_0']:.2f} / {tot['p0_1']:.2f} / {tot['p0_2']:.2f}\n"
         f"  with each order's bias from the true drift:"
         f" {tot['pb_0']:.2f} / {tot['pb_1']:.2f} / {tot['pb_2']:.2f};"
-        f" the best order per segment: {tot['best']:.2f}"
+        f" the best order per segment: {tot['best']:.2f}\n"
+        f"  P(every log within 3.0), unbiased const / linear / quad:"
+        f" {none['p0_0']:.3f} / {none['p0_1']:.3f} / {none['p0_2']:.3f};"
+        f" with bias: {none['pb_0']:.3f} / {none['pb_1']:.3f} / {none['pb_2']:.3f};"
+        f" best order: {none['best']:.3f}"
     )
     allr = [r for rows in rows_by_log for r in rows]
     E = np.array([r["err"] for r in allr])
