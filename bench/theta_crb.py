@@ -595,15 +595,28 @@ def main() -> None:
     report(logs, names)
 
 
-def _ml_fit(plant: Plant, a: int, y: F64, x_start: F64, deg: int, q1: float, iters: int = 4) -> F64:
+def _ml_fit(
+    plant: Plant,
+    a: int,
+    y: F64,
+    x_start: F64,
+    deg: int,
+    q1: float,
+    iters: int = 4,
+    base_order: int | None = None,
+) -> F64:
     """The Gauss–Newton minimizer of Σ e_k² / S_k (the innovations of y − μ(δ, x_a) through the
-    true noise model): the ML estimate of the order-deg model with the noise covariance known.
+    true noise model): the ML estimate of the order-deg model with the noise covariance known,
+    θ(t) = θ_base(t) + Σ_j δ_j τ^j with θ_base the truth, or (`base_order`) the truth's
+    least-squares polynomial of that degree (a model that cannot follow the true drift).
     Returns the estimated segment average's offset from the truth, L δ̂."""
     sp = plant.spec
     n, r, h = plant.n, plant.r, sp.sample_time
     obs = np.ones(y.size, dtype=bool)
     ths, us, t = plant.stages(a, a + y.size)
     taus, mom = _tau(a, obs, t, plant.t0, h)
+    if base_order is not None:
+        ths = _poly_fit(ths, taus, obs, base_order)
     Phis, Gams = plant.noise_model(ths, 10)
     q = (deg + 1) * r
     D = np.zeros((deg + 1, r))
@@ -628,7 +641,7 @@ def _ml_fit(plant: Plant, a: int, y: F64, x_start: F64, deg: int, q1: float, ite
     return np.asarray(np.kron(mom[None, : deg + 1], np.eye(r)) @ D.ravel())
 
 
-def validate(reps: int = 40) -> None:
+def validate(reps: int = 60) -> None:
     """Monte Carlo check of the bound: an 8 s segment ([4, 12) s, mode 1, θ drifting with ρ) of
     the paper's system, simulated by slpv's simulator with new noise `reps` times; the sd of
     the ML estimate (_ml_fit) of the average θ against the CRB, per drift order 0 and 1, with
@@ -655,7 +668,7 @@ def validate(reps: int = 40) -> None:
         bound = segment_bound(plant, a, b, np.zeros(base.num_samples, dtype=bool), x_start, deg=1)
         est: dict[int, list[F64]] = {0: [], 1: []}
         for rep in range(reps):
-            cols = simulate(spec_from_config({**sim, "seed": 100 + rep}, 3, 0))
+            cols = simulate(spec_from_config({**sim, "seed": 700 + rep}, 3, 0))
             for d in (0, 1):
                 est[d].append(_ml_fit(plant, a, cols["y"][a:b], x_start, d, s1**2))
         for d in (0, 1):
