@@ -1,7 +1,30 @@
 """Is "each segment's θ within 3.0 of the true average" (issue 8) achievable at all? The
-Cramér–Rao bound of each offline segment's average θ, against slpv's refit errors. Not a test.
+Cramér–Rao bound (CRB) of each offline segment's average θ, against slpv's refit errors. Not a
+test.
 
-    python bench/theta_crb.py [--seeds 10] [--first-seed 0] [--cases paper,jitter] [--validate]
+    python bench/theta_crb.py [--seeds 10] [--first-seed 0] [--cases paper,jitter] [--segments]
+    python bench/theta_crb.py --validate      # the Monte Carlo check of the bound (≈ 5-8 min)
+
+For each log of offline_accuracy.case() it runs slpv's analysis as offline_accuracy.run does and,
+per offline segment [a, b) (grid samples), bounds the average θ̄ = mean_k θ(t_k) (+ aδ) given the
+segment's data, u known, on the simulator's own plant (sim/simulate.py, integrated by RK4 at h,
+agreeing with the simulator to 2e-12 noise-free), not slpv's filter:
+
+    y_k = μ_k(δ, x_a) + w_k,  μ: the noise-free output of x' = A(θ(t)) x + e_n Σ_j b_j u^(j),
+    θ(t) = θ_true(t) + Σ_{j≤d} δ_j τ(t)^j   (d = 0 constant, 1 linear, 2 quadratic drift; τ the
+    refit's centred, scaled time), unknowns δ (r (d + 1)) and the state x_a at the start,
+    w = (response to b0 ν1, ν1 white held per sample, var input_noise_std², from a zero state at
+    a) + ν2 (white, var output_noise_std²).
+
+Fisher information F = Sᵀ Σ_w⁻¹ S, S = ∂μ/∂(δ, x_a) by central differences of μ; Σ_w⁻¹ by the
+Kalman filter of w's state-space model (exact ZOH discretization of ν1's path), i.e. the
+innovations likelihood's mean term. CRB of θ̄ = L F⁻¹ Lᵀ with L = [mean τ⁰ … mean τ^d] ⊗ I
+(x_a eliminated as a nuisance). The information in Σ_w's own dependence on θ is estimated by
+Whittle's formula (noise_shape_info) and printed: it is negligible. Since a model of order d
+cannot follow the true, sinusoidal drift of θ with ρ, each order's linearized bias
+L F_d⁻¹ Sᵀ Σ_w⁻¹ (μ_true − μ(θ_true's LS polynomial of degree d)) is printed too, and the
+failure probability P(max over segments × parameters |e| > 3.0) is given for e ~ N(0, CRB) and
+e ~ N(bias, CRB), segments independent.
 """
 
 from __future__ import annotations
@@ -530,6 +553,7 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
     )
     allr = [r for rows in rows_by_log for r in rows]
     E = np.array([r["err"] for r in allr])
+    se = np.array([r["seg"]["stderr"] or [np.nan] * len(names) for r in allr])
     print(
         "The information in the noise covariance's own dependence on θ (Whittle, an upper"
         f" estimate) lowers a CRB sd by at most {100 * max(r['shape'] for r in allr):.2f} %"
@@ -539,26 +563,29 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
     print(
         f"{'par':<4s} {'err mean':>8s} {'err sd':>7s} {'rms':>6s}"
         + "".join(f" {'sd ' + LABEL[d]:>9s}" for d in ORDERS)
-        + f" {'ν1 effect':>9s} {'rms z q':>7s} {'eff q':>6s} {'|bias| l':>8s} {'corr(e,b l)':>11s}"
+        + f" {'ν1 c/q':>9s} {'rms z q':>7s} {'|z q|>3':>7s} {'eff q':>6s} {'se/sd q':>7s}"
+        + f" {'|bias| l':>8s} {'corr(e,b l)':>11s}"
     )
     for j, nm in enumerate(names):
         sd = {d: np.array([r[f"sd{d}"][j] for r in allr]) for d in ORDERS}
-        sd_oe = np.array([r["sd_oe2"][j] for r in allr])
         b1 = np.array([r["bias1"][j] for r in allr])
         e = E[:, j]
         corr = float(np.corrcoef(e, b1)[0, 1])
         print(
             f"{nm:<4s} {e.mean():>+8.3f} {e.std():>7.3f} {np.sqrt(np.mean(e**2)):>6.3f}"
             + "".join(f" {np.median(sd[d]):>9.3f}" for d in ORDERS)
-            + f" {np.median(sd[0] / np.array([r['sd_oe0'][j] for r in allr])):>8.2f}x"
+            + f" {np.median(sd[0] / np.array([r['sd_oe0'][j] for r in allr])):>4.2f}"
+            + f"/{np.median(sd[2] / np.array([r['sd_oe2'][j] for r in allr])):>4.2f}"
             + f" {np.sqrt(np.mean((e / sd[2]) ** 2)):>7.2f}"
+            + f" {np.mean(np.abs(e / sd[2]) > 3):>7.2f}"
             + f" {np.mean(sd[2] ** 2) / np.mean(e**2):>6.2f}"
+            + f" {np.median(se[:, j] / sd[2]):>7.2f}"
             + f" {np.median(np.abs(b1)):>8.3f} {corr:>+11.2f}"
         )
-        del sd_oe
     print(
-        "(sd columns: medians over segments; ν1 effect: median sd/sd_without_ν1, constant θ;"
-        " rms z q = √mean((err/sd_quad)²); eff q = mean(sd_quad²)/mean(err²), 1 = efficient;"
+        "(sd columns: medians over segments; ν1 c/q: median sd / sd without ν1, const / quad;"
+        " rms z q = √mean((err/sd_quad)²); |z q|>3: fraction of segments; eff q ="
+        " mean(sd_quad²)/mean(err²), 1 = efficient; se/sd q: median slpv stderr / sd_quad;"
         " |bias| l: median linear-model bias; corr: slpv's error vs that bias)"
     )
 
