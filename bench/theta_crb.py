@@ -479,16 +479,10 @@ def log_rows(kind: str, seed: int, rng: np.random.Generator) -> list[dict[str, A
             row[f"pb_{d}"] = p_within(b.bias[d], b.cov[d], rng)  # with the order's bias
         F2 = noise_shape_info(plant, b.theta_mean, b.samples, b.mom, 2)
         g0 = np.zeros(b.J.shape[0])
-        row["shape"] = max(
-            float(
-                np.max(
-                    1.0
-                    - np.sqrt(np.diag(_avg_cov(b.J + F2, g0, plant.r, plant.n, d, 2, b.mom)[0]))
-                    / row[f"sd{d}"]
-                )
-            )
-            for d in ORDERS
-        )
+        for d in ORDERS:  # with the noise covariance's own information (Whittle: an over-estimate)
+            cw = _avg_cov(b.J + F2, g0, plant.r, plant.n, d, 2, b.mom)[0]
+            row[f"sdw{d}"] = np.sqrt(np.diag(cw))
+            row[f"pw_{d}"] = p_within(b.bias[d], cw, rng)
         rows.append(row)
     return rows
 
@@ -554,10 +548,19 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
     allr = [r for rows in rows_by_log for r in rows]
     E = np.array([r["err"] for r in allr])
     se = np.array([r["seg"]["stderr"] or [np.nan] * len(names) for r in allr])
+    red = {d: np.max([1.0 - r[f"sdw{d}"] / r[f"sd{d}"] for r in allr], axis=0) for d in ORDERS}
+    fw = {d: sum(_fail(rows, f"pw_{d}") for rows in rows_by_log) for d in ORDERS}
     print(
-        "The information in the noise covariance's own dependence on θ (Whittle, an upper"
-        f" estimate) lowers a CRB sd by at most {100 * max(r['shape'] for r in allr):.2f} %"
-        " (any segment, parameter, order): neglected."
+        "\nThe noise covariance's own dependence on θ (ν1's path; Whittle's estimate, an"
+        " over-estimate on segments not long against ν1's ≈ 14 s correlation time) would lower"
+        " the CRB sd by at most (any segment), per parameter "
+        + ", ".join(names)
+        + ":\n"
+        + "\n".join(
+            f"  {LABEL[d]:<6s} " + " ".join(f"{100 * v:5.1f} %" for v in red[d]) for d in ORDERS
+        )
+        + "\n  expected logs over 3.0 with it (with bias), const / linear / quad:"
+        + f" {fw[0]:.2f} / {fw[1]:.2f} / {fw[2]:.2f}"
     )
     print(f"\nPer parameter over {len(allr)} segments (sd: CRB sd with ν1; oe: without ν1):")
     print(
