@@ -3,7 +3,7 @@ Cramér–Rao bound (CRB) of each offline segment's average θ, against slpv's r
 test.
 
     python bench/theta_crb.py [--seeds 10] [--first-seed 0] [--cases paper,jitter] [--segments]
-    python bench/theta_crb.py --validate      # the Monte Carlo check of the bound (≈ 5-8 min)
+    python bench/theta_crb.py --validate      # the Monte Carlo check of the bound
 
 For each log of offline_accuracy.case() it runs slpv's analysis as offline_accuracy.run does and,
 per offline segment [a, b) (grid samples), bounds the average θ̄ = mean_k θ(t_k) (+ aδ) given the
@@ -25,6 +25,12 @@ cannot follow the true, sinusoidal drift of θ with ρ, each order's linearized 
 L F_d⁻¹ Sᵀ Σ_w⁻¹ (μ_true − μ(θ_true's LS polynomial of degree d)) is printed too, and the
 failure probability P(max over segments × parameters |e| > 3.0) is given for e ~ N(0, CRB) and
 e ~ N(bias, CRB), segments independent.
+
+Caveats: the grid's non-missing samples count as observations (the jittered log's 0.2 ms stamp
+jitter and its 0.5 % interpolated drops are ignored); the whole segment [a, b) is used (the
+refit leaves out its switch intervals), and the state at a is unknown even at t = 0. The
+linearized bias is accurate when small (the quadratic order's; `--validate` compares it with the
+iterated fit) and only indicative when large (the constant and linear orders').
 """
 
 from __future__ import annotations
@@ -572,16 +578,16 @@ def report(rows_by_log: list[list[dict[str, Any]]], names: list[str]) -> None:
     for j, nm in enumerate(names):
         sd = {d: np.array([r[f"sd{d}"][j] for r in allr]) for d in ORDERS}
         b1 = np.array([r["bias1"][j] for r in allr])
-        e = E[:, j]
-        corr = float(np.corrcoef(e, b1)[0, 1])
+        ej = E[:, j]
+        corr = float(np.corrcoef(ej, b1)[0, 1])
         print(
-            f"{nm:<4s} {e.mean():>+8.3f} {e.std():>7.3f} {np.sqrt(np.mean(e**2)):>6.3f}"
+            f"{nm:<4s} {ej.mean():>+8.3f} {ej.std():>7.3f} {np.sqrt(np.mean(ej**2)):>6.3f}"
             + "".join(f" {np.median(sd[d]):>9.3f}" for d in ORDERS)
             + f" {np.median(sd[0] / np.array([r['sd_oe0'][j] for r in allr])):>4.2f}"
             + f"/{np.median(sd[2] / np.array([r['sd_oe2'][j] for r in allr])):>4.2f}"
-            + f" {np.sqrt(np.mean((e / sd[2]) ** 2)):>7.2f}"
-            + f" {np.mean(np.abs(e / sd[2]) > 3):>7.2f}"
-            + f" {np.mean(sd[2] ** 2) / np.mean(e**2):>6.2f}"
+            + f" {np.sqrt(np.mean((ej / sd[2]) ** 2)):>7.2f}"
+            + f" {np.mean(np.abs(ej / sd[2]) > 3):>7.2f}"
+            + f" {np.mean(sd[2] ** 2) / np.mean(ej**2):>6.2f}"
             + f" {np.median(se[:, j] / sd[2]):>7.2f}"
             + f" {np.median(np.abs(b1)):>8.3f} {corr:>+11.2f}"
         )
