@@ -323,7 +323,7 @@ def _relocate_by_segments(
     transient: int,
     models: dict[tuple[int, ...], SegmentFit | None],
 ) -> dict[int, Switch]:
-    """Each located switch once more by the likelihood of y, searched within ξ/2 of it, the
+    """Each located switch once more by the likelihood of y, searched within ξ of it, the
     two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
     drifting linearly where 2W are there; the likeliest of the plain and bias-compensated
     fits), instead of constant on up to W beyond the first interval; the switches of `todo`
@@ -339,7 +339,10 @@ def _relocate_by_segments(
     follows θ (the 1-hour log, 60 s segments: max error 0.35 → 0.79 s); judging the variants
     on the whole 2W rather than the 2ξ next to the switch, 1.80 s. SEGMENT_ROUNDS: 1 round
     gave 2.06 s (6 logs over), 3 rounds 1.90 s (4 over) — the count of 2 was picked on these
-    same logs."""
+    same logs. The search within ξ (it was ξ/2): on the held-out seeds 10–19 the first
+    location can be 2 s off and a round moved it ≤ ξ/2 (sum of the mean errors over those 20
+    logs 3.11 → 2.55 s, logs over a target 11 → 8; seeds 0–9 1.71 → 1.63 s; ±1.5ξ, ±2ξ, ±3ξ
+    gave 2.43, 2.54, 2.64 s there); ≈ 4 % more time on the hour."""
     excluded = _excluded(ev.missing, switches)
     grams = ev_fit.noises
     reach = 2 * width
@@ -384,8 +387,8 @@ def _relocate_by_segments(
         if fit_old is None or fit_new is None or (known_old and known_new):
             continue
         span = (
-            max(first + 1, sw.index - transient // 2),
-            min(last - 2, sw.index + transient // 2),
+            max(first + 1, sw.index - transient),
+            min(last - 2, sw.index + transient),
             first,
             last,
             transient,
