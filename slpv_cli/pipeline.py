@@ -6,8 +6,8 @@ Pure computation on a `Signals` value; reading and writing live in `io/` and `re
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 
 import numpy as np
 import numpy.typing as npt
@@ -45,6 +45,7 @@ from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
 from slpv_cli.offline.estimate import offline_estimate, switch_errors
 from slpv_cli.signal.grid import max_gap_text
+from slpv_cli.spill import Spill, in_memory
 from slpv_cli.types import Candidate, Signals, Tick
 
 __all__ = ["ZETA_SAMPLES", "Analysis", "FilterInfo", "analyze", "filter_info"]
@@ -171,6 +172,30 @@ def first_extreme(v: F64, mask: npt.NDArray[np.bool_], largest: bool) -> int:
     return best
 
 
+def _candidates(ls: WindowedLS, lo: F64, hi: F64, tick: Tick | None) -> npt.NDArray[np.int16]:
+    """Each sample's box candidate (Algorithm 1's input), `EXTREME_BLOCK` samples at a time so
+    that a spilled θ̂ is read block by block (`tick` after each)."""
+    N = ls.valid.size
+    cand = np.empty(N, dtype=np.int16)
+    total = -(-N // EXTREME_BLOCK)
+    for j, k0 in enumerate(range(0, N, EXTREME_BLOCK)):  # blocks of the log, not samples
+        k = slice(k0, k0 + EXTREME_BLOCK)
+        cand[k] = box_candidates(ls.theta[k], lo, hi, ls.valid[k])
+        if tick is not None:
+            tick(j + 1, total)
+    return cand
+
+
+def _squared_norms(psi: F64, spill: Spill) -> F64:
+    """‖Ψ_k‖2² per sample, block by block (a spilled Ψ's pages released after each block)."""
+    norms = np.empty(psi.shape[0])
+    for k0 in range(0, psi.shape[0], EXTREME_BLOCK):  # blocks of the log, not samples
+        p = psi[k0 : k0 + EXTREME_BLOCK]
+        np.einsum("ij,ij->i", p, p, out=norms[k0 : k0 + EXTREME_BLOCK])
+        spill.release()
+    return norms
+
+
 def truth_indices(truth: pl.Series, names: list[str]) -> tuple[npt.NDArray[np.int16], list[str]]:
     """The true mode index per sample (-1: null, or a label that is no configured mode) and the
     unknown labels, sorted. Through the labels' codes (an Enum of the distinct labels): a
@@ -186,17 +211,36 @@ def _no_stage(_name: str) -> AbstractContextManager[Tick | None]:
     return nullcontext()
 
 
+def _releasing(
+    stage: Callable[[str], AbstractContextManager[Tick | None]], spill: Spill
+) -> Callable[[str], AbstractContextManager[Tick | None]]:
+    """`stage` whose tick (after each block) and end also release the spilled arrays' pages."""
+
+    @contextmanager
+    def wrapped(name: str) -> Iterator[Tick | None]:
+        with stage(name) as tick:
+            yield spill.releasing(tick)
+        spill.release()
+
+    return wrapped
+
+
 def analyze(
     cfg: Config,
     sig: Signals,
     gains: F64 | None = None,
     stage: Callable[[str], AbstractContextManager[Tick | None]] = _no_stage,
     offline: bool = True,
+    spill: Spill | None = None,
 ) -> Analysis:
     """The whole estimation; with `gains` (q, n) also the hybrid observer's x̂. `stage(name)`
     wraps each stage (the CLI shows progress with it; a block-by-block stage calls the tick it
     yields, if any, after each block). `offline` adds the whole-log estimate
-    (offline/: past and future readings, located switches, per-segment θ)."""
+    (offline/: past and future readings, located switches, per-segment θ). `spill`: where the
+    log-long arrays (Y, Ψ, θ̂, η) go (default: the heap); its pages are released after each
+    block and stage."""
+    spill = spill if spill is not None else in_memory()
+    stage = _releasing(stage, spill)
     fi = filter_info(cfg, sig.h)
     h = sig.h
     W = round(cfg.window / h)
@@ -224,7 +268,9 @@ def analyze(
         blocks = CausalBlocks(
             disc, fi.lambdas, cfg.n, cfg.m, W, Xi, cfg.min_excitation, cfg.max_condition
         )
-        Y, psi, usable, ls = causal_reading(sig.y, sig.u, sig.missing, blocks, tick=tick)
+        Y, psi, usable, ls = causal_reading(
+            sig.y, sig.u, sig.missing, blocks, tick=tick, empty=spill.empty
+        )
     clean = sliding_clean(sig.missing, W + Xi)
     warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
     untrusted = usable & ~ls.valid
@@ -255,7 +301,7 @@ def analyze(
         warnings.append(UnbridgedGap(g.start, g.end, g.duration, g.end + cfg.window + fi.xi))
     after = clean
     after[:Xi] = False  # after the first transient, outside gaps
-    norms = np.einsum("ij,ij->i", psi, psi)  # ‖Ψ‖2², in place: one N-length array
+    norms = _squared_norms(psi, spill)  # ‖Ψ‖2²: one N-length array
     norms[~after] = -np.inf
     k_psi = int(np.argmax(norms))
     psi_norm = (float(np.sqrt(norms[k_psi])), float(sig.t[k_psi]))
@@ -271,10 +317,10 @@ def analyze(
             warnings.append(ThetaBoundOutlier(psi_norm[0], psi_norm[1], elsewhere, delta))
     del norms  # not held through the offline estimate (29 MB an hour at 1 kHz)
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
-    with stage("Algorithm 1"):
+    with stage("Algorithm 1") as tick:
         lo = np.stack([b.lo for b in cfg.modes]) - delta
         hi = np.stack([b.hi for b in cfg.modes]) + delta
-        cand = box_candidates(ls.theta, lo, hi, ls.valid)
+        cand = _candidates(ls, lo, hi, tick)
         sigma = classify(cand, cfg.confirm_samples)
     names = [b.name for b in cfg.modes]
     segs = segments(sigma, sig.t, h, names)

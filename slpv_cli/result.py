@@ -22,7 +22,8 @@ from slpv_cli.analysis import Analysis
 from slpv_cli.io.atomic import write_text, write_with
 from slpv_cli.io.read_log import MESSAGE_FORMATS
 from slpv_cli.io.result_folder import check_result_folder, staged_folder
-from slpv_cli.report.summary import timeseries
+from slpv_cli.report.summary import timeseries, write_timeseries
+from slpv_cli.spill import release_all
 
 
 def output_names(fmt: str, report: bool, annotate: bool | None) -> list[str]:
@@ -122,9 +123,11 @@ class Result:
                 annotated = pool.submit(
                     write_with, by_name["annotated.mcap"], lambda p: write_annotated(p, a)
                 )
+            # by blocks: the table of a long log is not made whole (its spilled columns'
+            # pages released after each block)
             write_with(
                 by_name["timeseries.parquet"],
-                lambda p: self.timeseries.write_parquet(p, compression="lz4"),
+                lambda p: write_timeseries(str(p), a, after_block=release_all),
             )
             write_text(by_name["segments.csv"], segments_csv(self.summary))
             if "report.html" in by_name:

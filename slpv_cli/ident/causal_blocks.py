@@ -17,6 +17,7 @@ block and that history, not by the log (tests/test_causal_blocks.py)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,17 +139,19 @@ def causal_reading(
     blocks: CausalBlocks,
     block: int | None = None,
     tick: Tick | None = None,
+    empty: Callable[..., np.ndarray] = np.empty,
 ) -> tuple[F64, F64, B8, WindowedLS]:
     """The whole log's (Y, Ψ, usable, windowed LS) computed block by block by `blocks` (fresh),
     gathered into whole-log arrays for the stages that still need them (`block`: default
-    BLOCK_SAMPLES; `tick(done, total)` after each block)."""
+    BLOCK_SAMPLES; `tick(done, total)` after each block; `empty(shape, dtype)` allocates the
+    whole-log arrays: `spill.Spill.empty` keeps them in a file)."""
     block = BLOCK_SAMPLES if block is None else block
     N = int(y.size)
     total = -(-N // block)
     r = blocks.n + blocks.m + 1
-    Y, psi = np.empty(N), np.empty((N, r))
+    Y, psi = empty(N, np.float64), empty((N, r), np.float64)
     usable, valid = np.empty(N, dtype=bool), np.empty(N, dtype=bool)
-    theta, eta1, eta2 = np.empty((N, r)), np.empty(N), np.empty(N)
+    theta, eta1, eta2 = empty((N, r), np.float64), empty(N, np.float64), empty(N, np.float64)
     for k0 in range(0, N, block):  # blocks of the log, not samples
         k1 = min(N, k0 + block)
         b = blocks.feed(y[k0:k1], u[k0:k1], missing[k0:k1])

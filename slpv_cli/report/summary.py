@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 import polars as pl
+from polars.io.plugins import register_io_source
 
 from slpv_cli import __version__
 from slpv_cli.analysis import Analysis, BoundInfo, ObserverRun
@@ -161,31 +163,66 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
     return out
 
 
-def timeseries(a: Analysis) -> pl.DataFrame:
+TIMESERIES_BLOCK = 1 << 18  # rows per block of timeseries.parquet when written by blocks
+
+
+def timeseries(a: Analysis, rows: slice | None = None) -> pl.DataFrame:
     """One row per grid sample: t, u, y, θ̂ (null without a valid window), η1, σ̂ (mode name),
-    and σ_offline (the whole-log estimate) when it was made."""
+    and σ_offline (the whole-log estimate) when it was made; `rows`: those samples only."""
+    k = rows if rows is not None else slice(None)
     names = a.mode_names
     cols = [
-        pl.Series("t", a.signals.t),
-        pl.Series("u", a.signals.u),
-        pl.Series("y", a.signals.y),
+        pl.Series("t", a.signals.t[k]),
+        pl.Series("u", a.signals.u[k]),
+        pl.Series("y", a.signals.y[k]),
     ]
     cols += [
-        pl.Series(f"theta_{p}", a.ls.theta[:, i], nan_to_null=True)
+        pl.Series(f"theta_{p}", a.ls.theta[k, i], nan_to_null=True)
         for i, p in enumerate(a.config.names)
     ]
-    cols.append(pl.Series("eta1", a.ls.eta1, nan_to_null=True))
+    cols.append(pl.Series("eta1", a.ls.eta1[k], nan_to_null=True))
     if a.x_hat is not None:
         cols += [
-            pl.Series(f"x_hat_{i}", a.x_hat[:, i], nan_to_null=True)
+            pl.Series(f"x_hat_{i}", a.x_hat[k, i], nan_to_null=True)
             for i in range(a.x_hat.shape[1])
         ]
     # the names' categorical first, then gathered by code: no string per sample is made
     # (≈ 100 MB per column on a 1-hour log)
     lut = pl.Series("sigma_hat", [*names, None], dtype=pl.Utf8).cast(pl.Categorical)
-    idx = np.where(a.sigma >= 0, a.sigma, len(names))
-    cols.append(lut.gather(idx).alias("sigma_hat"))
+    sigma = a.sigma[k]
+    cols.append(lut.gather(np.where(sigma >= 0, sigma, len(names))).alias("sigma_hat"))
     if a.offline is not None:
-        idx_off = np.where(a.offline.sigma >= 0, a.offline.sigma, len(names))
-        cols.append(lut.gather(idx_off).alias("sigma_offline"))
+        off = a.offline.sigma[k]
+        cols.append(lut.gather(np.where(off >= 0, off, len(names))).alias("sigma_offline"))
     return pl.DataFrame(cols)
+
+
+def write_timeseries(
+    path: str,
+    a: Analysis,
+    block: int = TIMESERIES_BLOCK,
+    after_block: Callable[[], None] | None = None,
+) -> None:
+    """timeseries.parquet (lz4), the rows made and written `block` at a time (polars'
+    streaming sink over a generator of blocks): its content is `timeseries(a)`'s, the memory
+    one block's. `after_block`: called after each block is made (e.g. `Spill.release`)."""
+    N = int(a.signals.t.size)
+    schema = timeseries(a, slice(0, 0)).schema
+
+    def blocks(
+        with_columns: list[str] | None,
+        predicate: pl.Expr | None,
+        n_rows: int | None,
+        _batch_size: int | None,
+    ) -> Iterator[pl.DataFrame]:
+        end = N if n_rows is None else min(N, n_rows)
+        for k0 in range(0, end, block):  # blocks of rows, not samples
+            df = timeseries(a, slice(k0, min(end, k0 + block)))
+            if after_block is not None:
+                after_block()
+            if with_columns is not None:
+                df = df.select(with_columns)
+            yield df if predicate is None else df.filter(predicate)
+
+    lazy = register_io_source(blocks, schema=schema, validate_schema=True)
+    lazy.sink_parquet(path, compression="lz4", row_group_size=block)

@@ -1,0 +1,108 @@
+"""Log-long arrays kept in a temporary file instead of the heap, so that the memory `slpv
+analyze` holds is set by its blocks and not by the log's length.
+
+A `Spill` hands out arrays (`empty`) that are ordinary numpy arrays for small logs and, above
+`min_bytes`, `np.memmap`s of an unlinked temporary file (in `directory`, by default the
+`TMPDIR`): every consumer reads and writes them as any array. The pages a stage touched stay
+resident only until `release()`, which the pipeline calls after each block and each stage
+(``madvise(MADV_DONTNEED)``: the shared mapping's pages leave the process, their contents stay
+in the file and the page cache, which the kernel may write back and evict). The file has no
+name: its space is freed when the last array of it is dropped, also after a crash.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import mmap
+import os
+import tempfile
+import weakref
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["SPILL_MIN_BYTES", "Spill", "in_memory", "release_all"]
+
+SPILL_MIN_BYTES = 16 << 20  # arrays smaller than this stay on the heap (2 M float64)
+ENV_DIR = "SLPV_SPILL_DIR"  # where the temporary files go (default: TMPDIR)
+
+_LIVE: list[weakref.ref[np.memmap]] = []  # every spill's file-backed arrays, while alive
+
+
+def release_all() -> None:
+    """Drop the resident pages of every live file-backed array of any spill (values kept),
+    and hand the heap's free pages back to the system (glibc keeps ≈ 60 MB of an hour's read)."""
+    _LIVE[:] = [ref for ref in _LIVE if ref() is not None]
+    for ref in _LIVE:
+        mm = getattr(ref(), "_mmap", None)
+        if isinstance(mm, mmap.mmap) and not mm.closed:
+            mm.madvise(mmap.MADV_DONTNEED)
+    if _LIVE and _TRIM is not None:
+        _TRIM(0)
+
+
+def _malloc_trim() -> Callable[[int], int] | None:
+    try:
+        trim: Callable[[int], int] = ctypes.CDLL(
+            ctypes.util.find_library("c") or "libc.so.6"
+        ).malloc_trim
+        return trim
+    except (OSError, AttributeError):  # not glibc
+        return None
+
+
+_TRIM = _malloc_trim()
+
+
+class Spill:
+    """An allocator of log-long arrays and the release of their resident pages."""
+
+    def __init__(self, directory: str | None = None, min_bytes: int = SPILL_MIN_BYTES) -> None:
+        self.directory = directory if directory is not None else os.environ.get(ENV_DIR)
+        self.min_bytes = min_bytes
+        self.spilled_bytes = 0
+
+    def empty(self, shape: int | tuple[int, ...], dtype: npt.DTypeLike = np.float64) -> np.ndarray:
+        """An uninitialized array; file-backed when it holds at least `min_bytes`."""
+        shp = (shape,) if isinstance(shape, int) else tuple(shape)
+        nbytes = int(np.prod(shp, dtype=np.int64)) * np.dtype(dtype).itemsize
+        if nbytes < self.min_bytes or nbytes == 0:
+            return np.empty(shp, dtype=dtype)
+        try:
+            with tempfile.TemporaryFile(dir=self.directory, prefix="slpv-spill-") as fh:
+                fh.truncate(nbytes)
+                arr = np.memmap(fh, dtype=dtype, mode="w+", shape=shp)  # the map keeps the file
+        except OSError:  # no room or no such folder: the heap, as without a spill
+            return np.empty(shp, dtype=dtype)
+        _LIVE.append(weakref.ref(arr))
+        self.spilled_bytes += nbytes
+        return arr
+
+    def copy(self, a: np.ndarray) -> np.ndarray:
+        """`a` in an array of this spill (a copy, `a` itself when it stays on the heap)."""
+        out = self.empty(a.shape, a.dtype)
+        if not isinstance(out, np.memmap):
+            return a
+        out[...] = a
+        return out
+
+    def release(self) -> None:
+        """Drop the resident pages of the file-backed arrays (`release_all`)."""
+        release_all()
+
+    def releasing(self, tick: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
+        """`tick` (if any) that also releases this spill's pages, for block-by-block stages."""
+
+        def tick_and_release(done: int, total: int) -> None:
+            self.release()
+            if tick is not None:
+                tick(done, total)
+
+        return tick_and_release
+
+
+def in_memory() -> Spill:
+    """A spill that never uses a file (every array on the heap)."""
+    return Spill(min_bytes=1 << 62)

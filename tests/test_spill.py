@@ -1,0 +1,133 @@
+"""Log-long arrays in a temporary file (slpv_cli/spill.py) and the stages that read them by
+blocks: the analysis with every array spilled (and its pages released after each block) equals
+the analysis on the heap to the last bit — θ̂, η, σ̂, the candidates, the observer's x̂, the
+offline estimate — on the paper's system at its noise with a gap and two switches; the table
+of timeseries.parquet written block by block (block edges at the gap and at a switch) is the
+whole table; the box candidates and ‖Ψ‖² by blocks are the whole-log ones."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import mmap
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+import pytest
+from conftest import make_config, signals_of, sim_columns
+
+import slpv_cli.pipeline as pipeline
+from slpv_cli.analysis import Analysis
+from slpv_cli.modes.kernels import box_candidates
+from slpv_cli.pipeline import analyze
+from slpv_cli.report.summary import timeseries, write_timeseries
+from slpv_cli.spill import Spill, in_memory, release_all
+
+GAINS = np.array([[30.0, 300.0, 1000.0], [40.0, 500.0, 2000.0]])
+
+
+@pytest.fixture(scope="module")
+def log(paper_doc_base: dict[str, Any]) -> dict[str, Any]:
+    doc = copy.deepcopy(paper_doc_base)
+    doc.pop("observer", None)
+    doc["simulation"] |= {
+        "duration": 60.0,
+        "output_noise_std": 0.05477,
+        "gaps": [[27.0, 27.05]],
+        "schedule": [{"start": 0.0, "mode": "1"}, {"start": 19.3, "mode": "2"},
+                     {"start": 41.6, "mode": "1"}],
+        "seed": 5,
+    }  # fmt: skip
+    cols = sim_columns(doc)
+    cfg = make_config({k: v for k, v in doc.items() if k != "simulation"})
+    return {"cfg": cfg, "sig": signals_of(cols, cfg)}
+
+
+@pytest.fixture(scope="module")
+def heap(log: dict[str, Any]) -> Analysis:
+    return analyze(log["cfg"], log["sig"], GAINS, spill=in_memory())
+
+
+@pytest.fixture(scope="module")
+def spilled(log: dict[str, Any]) -> tuple[Analysis, Spill]:
+    sp = Spill(min_bytes=1)  # every array of the log in the file
+    sig = log["sig"]
+    sig = dataclasses.replace(sig, t=sp.copy(sig.t), u=sp.copy(sig.u), y=sp.copy(sig.y))
+    return analyze(log["cfg"], sig, GAINS, spill=sp), sp
+
+
+def test_small_arrays_stay_on_the_heap_and_large_ones_go_to_a_nameless_file() -> None:
+    sp = Spill(min_bytes=1 << 20)
+    small, large = sp.empty(1000), sp.empty((1 << 17, 2), np.float64)
+    assert not isinstance(small, np.memmap)
+    assert isinstance(large, np.memmap) and large.filename is None  # unlinked at creation
+    assert sp.copy(small) is small
+
+
+def test_released_pages_keep_their_values() -> None:
+    sp = Spill(min_bytes=1)
+    a = sp.empty((300_000, 3), np.int64)
+    a[...] = np.arange(a.size).reshape(a.shape)
+    view = a[1000:2000, 1]
+    release_all()
+    assert isinstance(a._mmap, mmap.mmap)
+    np.testing.assert_array_equal(a.ravel(), np.arange(a.size))
+    np.testing.assert_array_equal(view, np.arange(a.size).reshape(a.shape)[1000:2000, 1])
+    a[7, 2] = -1  # written after a release, kept after the next
+    release_all()
+    assert a[7, 2] == -1
+
+
+def test_the_spilled_analysis_is_the_heap_one(
+    heap: Analysis, spilled: tuple[Analysis, Spill]
+) -> None:
+    s, sp = spilled
+    assert sp.spilled_bytes > 0 and isinstance(s.ls.theta, np.memmap)
+    for name in ("theta", "eta1", "eta2", "valid", "complete"):
+        np.testing.assert_array_equal(getattr(s.ls, name), getattr(heap.ls, name), err_msg=name)
+    np.testing.assert_array_equal(s.sigma, heap.sigma)
+    np.testing.assert_array_equal(s.candidate, heap.candidate)
+    assert s.x_hat is not None and heap.x_hat is not None
+    np.testing.assert_array_equal(s.x_hat, heap.x_hat)
+    assert s.delta == heap.delta and s.segments == heap.segments
+    assert s.offline is not None and heap.offline is not None
+    np.testing.assert_array_equal(s.offline.sigma, heap.offline.sigma)
+    assert s.offline.switches == heap.offline.switches
+    for a, b in zip(s.offline.segments, heap.offline.segments, strict=True):
+        assert (a.mode, a.start, a.end) == (b.mode, b.start, b.end)
+        np.testing.assert_array_equal(a.theta, b.theta)
+        np.testing.assert_array_equal(a.stderr, b.stderr)
+
+
+@pytest.mark.parametrize("block", [7919, 27_000, 19_300, 1 << 18])
+def test_timeseries_by_blocks_is_the_whole_table(
+    heap: Analysis, spilled: tuple[Analysis, Spill], tmp_path: Path, block: int
+) -> None:
+    """Block edges: a prime size, at the gap (27.0 s) and at the switch (19.3 s), one block."""
+    whole = timeseries(heap)
+    path = tmp_path / "ts.parquet"
+    calls: list[int] = []
+    write_timeseries(str(path), spilled[0], block, after_block=lambda: calls.append(1))
+    got = pl.read_parquet(path)
+    assert got.schema == whole.schema
+    assert got.equals(whole, null_equal=True)
+    assert len(calls) == -(-whole.height // block)
+    assert timeseries(heap, slice(100, 200)).equals(whole.slice(100, 100), null_equal=True)
+
+
+def test_candidates_and_norms_by_blocks(heap: Analysis, monkeypatch: pytest.MonkeyPatch) -> None:
+    lo = np.stack([b.lo for b in heap.config.modes]) - heap.delta
+    hi = np.stack([b.hi for b in heap.config.modes]) + heap.delta
+    whole = box_candidates(heap.ls.theta, lo, hi, heap.ls.valid)
+    monkeypatch.setattr(pipeline, "EXTREME_BLOCK", 4999)
+    ticks: list[tuple[int, int]] = []
+    got = pipeline._candidates(heap.ls, lo, hi, lambda d, t: ticks.append((d, t)))
+    np.testing.assert_array_equal(got, whole)
+    total = -(-whole.size // 4999)
+    assert ticks == [(k, total) for k in range(1, total + 1)]
+    psi = np.random.default_rng(0).normal(size=(12_345, 4))
+    np.testing.assert_array_equal(
+        pipeline._squared_norms(psi, in_memory()), np.einsum("ij,ij->i", psi, psi)
+    )
