@@ -373,6 +373,7 @@ def analyze(
                 cfg.min_excitation,
                 cfg.max_condition,
                 tick=tick,
+                after_block=spill.release,
             )
     acc = None
     off_truth = None

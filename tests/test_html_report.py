@@ -516,3 +516,48 @@ def test_chromium_renders_the_report(
         text=True,
     ).stdout
     assert dom.count("<svg") == 6 and dom.count("<path") > 50
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_minmax_decimate_by_blocks_is_the_whole_series(seed: int) -> None:
+    """Blocks of a few samples to a few columns: the same points as one pass, with runs of NaN
+    across block and column edges, ±inf, ties (rounded values), the flicker branch (more NaN
+    runs than columns) and a range wider than the series."""
+    from slpv_cli.report.plots import minmax_decimate_blocks
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 5000))
+    t = np.cumsum(rng.uniform(0.5, 1.5, n))
+    v = np.round(rng.normal(size=n), seed % 3)
+    runs, longest = [(0, 1), (30, 40), (2000, 3)][seed % 3]
+    for a in rng.integers(0, n, runs):
+        v[a : a + int(rng.integers(1, longest + 1))] = np.nan
+    if seed % 4 == 3:
+        v[rng.integers(0, n, 5)] = np.inf
+    columns = int(rng.choice([3, 17, 100, 400]))
+    block = int(rng.choice([7, 50, 333, 1024]))
+    t_range = None if seed % 2 else (float(t[0]) - 5.0, float(t[-1]) + 5.0)
+    whole = minmax_decimate(t, v, columns, t_range)
+    calls: list[int] = []
+    blocks = minmax_decimate_blocks(
+        t, lambda k: v[k], columns, t_range, block, after_block=lambda: calls.append(1)
+    )
+    for a, b in zip(whole, blocks, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert len(calls) == (0 if n <= block else 2 * -(-n // block))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_thin_points_by_blocks_is_thin_points(seed: int) -> None:
+    from slpv_cli.report.plots import thin_points_blocks
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(10, 20_000))
+    x, y = np.round(rng.normal(size=(2, n)), 1)
+    x[rng.integers(0, n, n // 7)] = np.nan
+    y[rng.integers(0, n, n // 9)] = np.inf
+    ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
+    max_points = int(rng.choice([5, 100, 5000]))
+    got, finite = thin_points_blocks(x, y, max_points, int(rng.choice([3, 97, 4096])))
+    np.testing.assert_array_equal(got, thin_points(ok, x, y, max_points))
+    assert finite == ok.size

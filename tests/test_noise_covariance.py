@@ -104,3 +104,22 @@ def test_noise_kappa_of_a_long_log_reads_spread_blocks(monkeypatch: pytest.Monke
     spread = noise_kappa(x, missing)
     assert spread == pytest.approx(whole, rel=0.05)
     assert spread > 1.5
+
+
+@pytest.mark.parametrize("block", [5, 97, 1 << 18])
+def test_noise_variance_by_blocks_is_the_whole_logs(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The differences kept block by block: the same values in the same order as the whole
+    log's `np.diff` and mask, with missing samples and non-finite values across block edges."""
+    rng = np.random.default_rng(block)
+    x = np.cumsum(rng.normal(size=5000)) * 1e-3 + rng.normal(scale=0.05, size=5000)
+    x[[96, 97, 1500]] = np.nan
+    missing = np.zeros(5000, dtype=bool)
+    missing[[0, 4, 5, 194, 2000, 2001, 4999]] = True
+    for miss in (None, missing):
+        d, keep = noise._differences(x, miss, 3)
+        monkeypatch.setattr(noise, "DIFF_BLOCK", block)
+        np.testing.assert_array_equal(noise._kept_differences(x, miss, 3), d[keep])
+        expected = noise._robust_variance(d[keep].copy()) / 20.0
+        assert noise.noise_variance(x, miss) == expected

@@ -4,6 +4,8 @@ future-only estimate — what the filter carried in from before a does not chang
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -104,3 +106,47 @@ def test_true_runs_are_the_padded_step_runs() -> None:
         starts, ends = true_runs(flags)
         assert list(zip(starts.tolist(), ends.tolist(), strict=True)) == want
     assert all(r.size == 0 for r in true_runs(np.zeros(0, dtype=bool)))
+
+
+@pytest.mark.parametrize("every", [1, 3, 10, 17])
+@pytest.mark.parametrize("N", [1, 2, 9, 10, 100, 1001])
+def test_each_sample_takes_the_next_rows_reading(N: int, every: int) -> None:
+    from slpv_cli.offline.future import next_row_reading
+
+    rows = np.random.default_rng(N + every).integers(-1, 3, size=-(-N // every)).astype(np.int16)
+    nxt = np.minimum((np.arange(N) + every - 1) // every, rows.size - 1)  # the index formula
+    got = next_row_reading(rows, every, N)
+    assert got.dtype == np.int16
+    np.testing.assert_array_equal(got, rows[nxt])
+
+
+@pytest.mark.parametrize(("every", "W"), [(1, 900), (10, 5000), (7, 20_000)])
+def test_future_windows_by_chunks_are_the_whole_call(
+    every: int, W: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The kernel called on chunks of starts aligned to its blocks (and to `every`), each with
+    the W samples after it: θ̂ and η identical to one call over the log, with a gap, a chunk
+    edge inside a window and a log end inside the last chunk."""
+    from slpv_cli.ident.kernels import future_ls
+    from slpv_cli.ident.windowed_ls import BLOCK, eta_stride
+    from slpv_cli.offline import future
+
+    rng = np.random.default_rng(every)
+    N, h = 150_001, 1e-3
+    t = np.arange(N) * h
+    u = np.sin(3 * t) + 0.5 * np.sin(11 * t + 1) + 0.2 * rng.standard_normal(N)
+    y = np.cumsum(u) * h + 0.3 * np.sin(5 * t) + 0.01 * rng.standard_normal(N)
+    lam = butterworth_lambdas(3, 9.0)
+    filt = discretize(lam, h, "zoh")
+    Y, psi = filtered_regressor(y, u, lam, 3, 0, filt)
+    wanted = np.ones(N, dtype=bool)
+    wanted[N - W + 1 :] = False
+    wanted[40_000:41_000] = False
+    whole = future_ls(Y, psi, W, wanted, max(W, BLOCK), eta_stride(W), filt.Ad, every)
+    monkeypatch.setattr(future, "FUTURE_CHUNK", 1)  # the smallest chunk: one aligned unit
+    calls: list[int] = []
+    got = future._future_ls_chunks(Y, psi, W, wanted, filt, every, lambda: calls.append(1))
+    for a, b in zip(whole, got, strict=True):
+        np.testing.assert_array_equal(a, b)
+    unit = math.lcm(max(W, BLOCK), every)
+    assert len(calls) == -(-N // unit) >= 2

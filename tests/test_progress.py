@@ -119,7 +119,8 @@ def test_the_offline_stage_ticks_per_switch_and_segment_up_to_its_total(
     totals = {t for _, t in ticks}
     assert len(totals) == 1 and ticks[-1] == (totals.pop(),) * 2  # one total, reached at the end
     # the sample's three switches lie inside one gap-free piece, away from the log's edges: a
-    # tick per switch located and per segment refitted, and the closing one
+    # tick when the readings are done (0 of the total), per switch located and per segment
+    # refitted, and the closing one
     assert len(a.offline.switches) == 3
-    assert done == sorted(done)
-    assert len(ticks) == len(a.offline.switches) + len(a.offline.segments) + 1
+    assert done == sorted(done) and done[0] == 0
+    assert len(ticks) == 1 + len(a.offline.switches) + len(a.offline.segments) + 1

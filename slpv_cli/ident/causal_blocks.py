@@ -129,7 +129,7 @@ class CausalBlocks:
         return Y, psi
 
 
-BLOCK_SAMPLES = 1 << 20  # the pipeline's block (≈ 17 min at 1 kHz): 64 anchors of the sums
+BLOCK_SAMPLES = 1 << 18  # the pipeline's block (≈ 4.4 min at 1 kHz): 16 anchors of the sums
 
 
 def causal_reading(

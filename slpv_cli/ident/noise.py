@@ -33,6 +33,7 @@ B8 = npt.NDArray[np.bool_]
 DIFF_ORDER = 3  # Δ³ of white noise has variance 20 σ²
 KAPPA_SAMPLES = 1 << 20  # noise_kappa reads at most this many samples,
 KAPPA_BLOCK = 1 << 12  # in blocks of this many, spread over the log
+DIFF_BLOCK = 1 << 18  # noise_variance's differences are made this many at a time
 MAD_TO_STD = 1.482602218505602  # 1 / Φ⁻¹(3/4)
 
 
@@ -45,6 +46,22 @@ def _differences(x: F64, missing: B8 | None, order: int) -> tuple[F64, B8]:
     return d, keep
 
 
+def _kept_differences(x: F64, missing: B8 | None, order: int) -> F64:
+    """`_differences` of x where kept, made block by block into one array (in place from
+    here: an 8-hour log's differences are 230 MB, `np.diff`'s steps and the mask's copy three
+    times that)."""
+    n = max(0, x.size - order)
+    out = np.empty(n)
+    j = 0
+    for k0 in range(0, n, DIFF_BLOCK):  # blocks of the log, not samples
+        k1 = min(n, k0 + DIFF_BLOCK) + order  # d[i] reads x[i … i + order]
+        d, keep = _differences(x[k0:k1], None if missing is None else missing[k0:k1], order)
+        kept = d[keep]
+        out[j : j + kept.size] = kept
+        j += kept.size
+    return out[:j]
+
+
 def _robust_variance(d: F64) -> float:
     """The variance of d from its median absolute deviation; d is overwritten."""
     d -= np.median(d)
@@ -55,8 +72,7 @@ def _robust_variance(d: F64) -> float:
 def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -> float:
     """σ² of white noise on x from its `order`-th differences (robust: MAD); differences that
     touch a missing sample are left out."""
-    d, keep = _differences(x, missing, order)
-    d = d[keep]  # in place from here: an 8-hour log's differences are 230 MB each
+    d = _kept_differences(np.asarray(x, dtype=np.float64), missing, order)
     if d.size < 16:
         return 0.0
     return _robust_variance(d) / math.comb(2 * order, order)

@@ -49,7 +49,7 @@ def sliding_count(flags: B8, width: int) -> npt.NDArray[np.int64]:
     return out
 
 
-CLEAN_BLOCK = 1 << 20  # samples per step of `sliding_clean`
+CLEAN_BLOCK = 1 << 18  # samples per step of `sliding_clean`
 
 
 def sliding_clean(flags: B8, width: int) -> B8:

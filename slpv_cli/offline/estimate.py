@@ -153,10 +153,12 @@ def offline_estimate(
     min_excitation: float,
     max_condition: float,
     tick: Tick | None = None,
+    after_block: Callable[[], None] | None = None,
 ) -> Offline:
     """σ_offline, the located switches and per-segment θ (see the module docstring).
-    `tick(done, total)`: progress, after each switch located and each segment refitted (total:
-    the brackets and the segments the readings show; the relocation rounds tick nothing)."""
+    `tick(done, total)`: progress, when the readings are done (0), after each switch located and
+    each segment refitted (total: the brackets and the segments the readings show; the
+    relocation rounds tick nothing). `after_block()`: after each chunk of the future reading."""
     N = y.size
     r = n + m + 1
     p = len(lambdas)
@@ -176,6 +178,7 @@ def offline_estimate(
         min_excitation,
         max_condition,
         every,
+        after_block=after_block,
     )
     sigma_b, typical = future.sigma, future.typical
     f = np.where(missing, -1, sigma_past).astype(np.int16)
@@ -204,6 +207,8 @@ def offline_estimate(
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
     units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
     count = 0
+    if tick is not None and units:
+        tick(0, units)  # the readings are done (a spilled Y, Ψ read whole are released)
 
     def step() -> None:  # one unit of progress (clamped: the final segments may differ)
         nonlocal count

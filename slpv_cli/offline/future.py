@@ -11,6 +11,8 @@ filter run on the time-reversed log, whose noise bias has no such symmetry (meas
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,25 +55,59 @@ def future_windows(
     max_condition: float,
     every: int = 1,
     solve: B8 | None = None,
+    after_block: Callable[[], None] | None = None,
 ) -> WindowedLS:
     """θ̂, η1, η2 of every window [a, a + W) that holds no missing sample, indexed by its start a
     — with `every` > 1 of every `every`-th start only, row a // every; with `solve` (a mask
-    over the samples) of the starts it marks only (the others not valid)."""
+    over the samples) of the starts it marks only (the others not valid). Solved by chunks of
+    starts (`after_block()` after each: a spilled Y, Ψ are read a chunk at a time)."""
     N = Y.size
     ends_clean = sliding_clean(missing, width)  # window ending at k is clean
     usable = np.zeros(N, dtype=bool)
     if width <= N:
         usable[: N - width + 1] = ends_clean[width - 1 :]
     wanted = usable if solve is None else usable & solve
-    theta, eta = future_ls(
-        Y, psi, width, wanted, max(width, BLOCK), eta_stride(width), filt.Ad, every
-    )
+    theta, eta = _future_ls_chunks(Y, psi, width, wanted, filt, every, after_block)
     eta1, eta2 = eta[:, 0], eta[:, 1]
     with np.errstate(invalid="ignore"):
         trusted = (eta1 > min_excitation) & (eta1 > 0) & (eta2 <= max_condition * eta1)
     valid = wanted[::every] & trusted & np.all(np.isfinite(theta), axis=1)
     theta[~valid] = np.nan
     return WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable[::every])
+
+
+FUTURE_CHUNK = 1 << 20  # window starts per call of the kernel (rounded to its blocks)
+
+
+def _future_ls_chunks(
+    Y: F64,
+    psi: F64,
+    width: int,
+    wanted: B8,
+    filt: DiscreteFilter,
+    every: int,
+    after_block: Callable[[], None] | None,
+) -> tuple[F64, F64]:
+    """`ident.kernels.future_ls` over the whole log, called on chunks of starts that begin on
+    its blocks' edges (a multiple of its block and of `every`), each with the W samples after
+    it: its blocks see the same data, so θ̂ and η are the whole call's to the last bit."""
+    N, r = psi.shape
+    block = max(width, BLOCK)
+    unit = math.lcm(block, every)
+    chunk = unit * max(1, FUTURE_CHUNK // unit)
+    rows = -(-N // every)
+    theta, eta = np.full((rows, r), np.nan), np.full((rows, 2), np.nan)
+    for k0 in range(0, N, chunk):  # chunks of the log, not samples
+        k1 = min(N, k0 + chunk)
+        e = min(N, k1 + width)
+        use = wanted[k0:e].copy()
+        use[k1 - k0 :] = False  # the next chunk's starts
+        th, et = future_ls(Y[k0:e], psi[k0:e], width, use, block, eta_stride(width), filt.Ad, every)
+        r0, r1 = k0 // every, -(-k1 // every)
+        theta[r0:r1], eta[r0:r1] = th[: r1 - r0], et[: r1 - r0]
+        if after_block is not None:
+            after_block()
+    return theta, eta
 
 
 @dataclass(frozen=True)
@@ -96,6 +132,7 @@ def future_reading(
     max_condition: float,
     every: int,
     shortcut: bool = True,
+    after_block: Callable[[], None] | None = None,
 ) -> FutureReading:
     """The future-side σ of every sample: the windows [t, t + T), one every `every` starts (the
     reading only brackets the switches, which are located on the samples), their box
@@ -125,16 +162,28 @@ def future_reading(
         needed[rows[proxy < 0]] = True  # the past side undecided there: solve
         solve = needed
     future = future_windows(
-        Y, psi, missing, filt, width, min_excitation, max_condition, every, solve
+        Y, psi, missing, filt, width, min_excitation, max_condition, every, solve, after_block
     )
     cand = box_candidates(future.theta, lo_box, hi_box, future.valid)
     if solve is not None:
         take = future.complete & ~solve[rows]
         cand[take] = proxy[take]
-    sigma_rows = classify(cand[::-1].copy(), confirm)[::-1]
-    # a sample takes the reading of the next solved start (the future side looks forward)
-    nxt = np.minimum((np.arange(N) + every - 1) // every, rows.size - 1)
+    sigma_rows = classify(cand[::-1].copy(), confirm)[::-1].astype(np.int16)
     held = [(cand == k) & future.valid for k in range(lo_box.shape[0])]  # solved ones only
     typical = [np.median(future.theta[h], axis=0) if np.any(h) else None for h in held]
     solved = int(rows.size if solve is None else np.count_nonzero(solve[rows] & future.complete))
-    return FutureReading(sigma_rows[nxt].astype(np.int16), typical, solved)
+    return FutureReading(next_row_reading(sigma_rows, every, N), typical, solved)
+
+
+def next_row_reading(rows: I16, every: int, N: int) -> I16:
+    """Per sample k < N, the value of row ⌈k / every⌉ (the last row beyond it): a sample takes
+    the reading of the next solved start (the future side looks forward). Without the index
+    arrays of N (two int64 copies: 460 MB on an 8-hour 1 kHz log)."""
+    out = np.empty(N, dtype=rows.dtype)
+    if N == 0:
+        return out
+    out[0] = rows[0]
+    tail = np.repeat(rows[1:], every)[: N - 1]  # samples (j − 1)·every + 1 … j·every: row j
+    out[1 : 1 + tail.size] = tail
+    out[1 + tail.size :] = rows[-1]
+    return out

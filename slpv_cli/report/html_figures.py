@@ -36,6 +36,7 @@ from slpv_cli.report.html_format import (
     vec,
 )
 from slpv_cli.report.plots import F64, Frame, LegendItem, Svg, esc
+from slpv_cli.spill import release_all
 from slpv_cli.types import Candidate
 
 # --------------------------------------------------------------------------- shared context
@@ -71,8 +72,24 @@ class FigureContext:
     def frame(self, top: float, height: float, y0: float, y1: float, log_y: bool = False) -> Frame:
         return Frame(LEFT, top, PLOT_W, height, self.t0, self.t1, y0, y1, log_y)
 
-    def decimate(self, v: F64) -> tuple[F64, F64]:
-        return plots.minmax_decimate(self.t, v, COLUMNS, (self.t0, self.t1))
+    def decimate(
+        self, v: F64, hide: npt.NDArray[np.bool_] | None = None, positive: bool = False
+    ) -> tuple[F64, F64]:
+        """v (NaN where `hide`, and where v ≤ 0 when `positive`) decimated to the pixel
+        columns, block by block: a spilled array is read a block at a time, its pages released
+        after each (spill.py), and no log-long temporary is made."""
+
+        def values(k: slice) -> F64:
+            vb = np.array(v[k], dtype=np.float64)
+            if hide is not None:
+                vb[hide[k]] = np.nan
+            if positive:
+                vb[~(vb > 0)] = np.nan
+            return vb
+
+        return plots.minmax_decimate_blocks(
+            self.t, values, COLUMNS, (self.t0, self.t1), after_block=release_all
+        )
 
     def legend_y(self, svg: Svg, items: Sequence[LegendItem], y: float = 18.0) -> float:
         return plots.legend(svg, items, LEFT, y, WIDTH - RIGHT)
@@ -127,7 +144,7 @@ def fig_signals(c: FigureContext) -> tuple[str, str]:
         items.append(LegendItem("gap (not bridged)", GAP_FILL, "rect"))
     top = c.legend_y(svg, items) + 4
     for k, (v, name, colour) in enumerate(((sig.u, "u", INK_LIGHT), (sig.y, "y", plots.INK))):
-        tt, vv = c.decimate(np.where(sig.missing, np.nan, v))
+        tt, vv = c.decimate(v, hide=sig.missing)
         y0, y1, _ = axis_range([vv])
         fr = c.frame(top + k * (ph + 14), ph, y0, y1)
         clip = svg.clip(fr)
@@ -249,8 +266,7 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
     i, j, score, disjoint = best_pair(c.lo, c.hi, c.delta)
     pi, pj = c.params[i], c.params[j]
     x, y = a.ls.theta[:, i], a.ls.theta[:, j]
-    ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
-    idx = plots.thin_points(ok, x, y, MAX_POINTS)
+    idx, finite = plots.thin_points_blocks(x, y, MAX_POINTS, after_block=release_all)
     W, H = 760.0, 600.0
     svg = Svg(W, H, "f-plane", f"theta-hat in the ({pi}, {pj}) plane with the mode boxes")
     items = [LegendItem(f"σ̂ = {nm}", plots.mode_colour(k), "dot") for k, nm in enumerate(c.names)]
@@ -294,7 +310,7 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
     clipped = " Points beyond the axes are clipped." if (cx or cy) else ""
     cap = (
         f"<b>θ̂ in the ({esc(pi)}, {esc(pj)}) plane</b> (the paper's Fig. 5): "
-        f"{count(idx.size)} of the {count(ok.size)} valid θ̂ (uniform stride plus the extreme "
+        f"{count(idx.size)} of the {count(finite)} valid θ̂ (uniform stride plus the extreme "
         "points), coloured by σ̂; boxes "
         "Ωσ solid, δ-inflated boxes Ωσδ dashed. This pair was chosen because, of all parameter "
         "pairs, it maximizes the smallest over mode pairs of the larger normalized gap between "
@@ -483,7 +499,7 @@ def fig_observer(c: FigureContext) -> tuple[str, str]:
     for k in range(n):
         series: list[tuple[F64, F64, str, float, float]] = []
         if k == 0:
-            tt, vv = c.decimate(np.where(a.signals.missing, np.nan, a.signals.y))
+            tt, vv = c.decimate(a.signals.y, hide=a.signals.missing)
             series.append((tt, vv, INK_LIGHT, 0.9, 1.0))
         if truth is not None:
             tt, vv = c.decimate(truth[:, k])
@@ -517,10 +533,8 @@ def fig_observer(c: FigureContext) -> tuple[str, str]:
 
 def fig_excitation(c: FigureContext) -> tuple[str, str]:
     a = c.a
-    e1 = np.where(a.ls.eta1 > 0, a.ls.eta1, np.nan)
-    e2 = np.where(a.ls.eta2 > 0, a.ls.eta2, np.nan)
-    t1, v1 = c.decimate(e1)
-    t2, v2 = c.decimate(e2)
+    t1, v1 = c.decimate(a.ls.eta1, positive=True)
+    t2, v2 = c.decimate(a.ls.eta2, positive=True)
     floor = float(a.config.min_excitation)
     vals = np.concatenate([v1[np.isfinite(v1)], v2[np.isfinite(v2)]])
     if floor > 0:

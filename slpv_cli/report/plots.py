@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,14 +102,30 @@ def minmax_decimate(
         raise ValueError("minmax_decimate: t and v must be 1-D arrays of the same length")
     if columns < 1:
         raise ValueError("minmax_decimate: columns must be ≥ 1")
-    n = tt.size
-    if n == 0:
+    if tt.size == 0:
         return np.empty(0), np.empty(0)
+    slots, _ = _slots(tt, vv, columns, t_range, None)
+    return _gather(_finish(slots), tt, vv)
+
+
+def _gather(idx: I64, t: F64, v: F64) -> tuple[F64, F64]:
+    """The decimation's points: (t, v) of the sample indices, NaN at the breaks."""
+    real = idx >= 0
+    safe = np.where(real, idx, 0)
+    return np.where(real, t[safe], np.nan), np.where(real, v[safe], np.nan)
+
+
+def _slots(
+    tt: F64, vv: F64, columns: int, t_range: tuple[float, float] | None, flicker: bool | None
+) -> tuple[I64, I64]:
+    """`minmax_decimate`'s slot table (sample indices, _BREAK, _NONE) and, per slot, the sample
+    where a break's group (or, flickering, its column) starts. `flicker`: the pathological
+    branch (None: when the data flip between finite and NaN more often than there are columns)."""
     bad = ~np.isfinite(vv)
     vf = vv  # only finite groups are read (a group holding ±inf counts as a break)
     cols = _column_starts(tt, columns, t_range)
     flips = np.flatnonzero(bad[1:] != bad[:-1]) + 1
-    if flips.size <= columns:
+    if not (flips.size > columns if flicker is None else flicker):
         # groups homogeneous in finiteness: columns cut further at every finite/NaN change
         starts = np.union1d(cols, flips).astype(np.int64)
         gbad = bad[starts]
@@ -125,6 +141,7 @@ def minmax_decimate(
         two = fin & (second != first)
         slots[two, 1] = second[two]
         slots[gbad, 0] = _BREAK
+        where = np.repeat(starts, 2).reshape(-1, 2)
     else:
         # pathological flicker: per column, finite min and max, a break before a column with NaN
         if np.isinf(vv).any():
@@ -142,12 +159,75 @@ def minmax_decimate(
         slots[ok, 1] = first[ok]
         two = ok & (second != first)
         slots[two, 2] = second[two]
-    idx = _finish(slots)
-    real = idx >= 0
-    safe = np.where(real, idx, 0)
-    t_out = np.where(real, tt[safe], np.nan)
-    v_out = np.where(real, vf[safe], np.nan)
-    return t_out, v_out
+        where = np.repeat(cols, 3).reshape(-1, 3)
+    return slots, where
+
+
+def minmax_decimate_blocks(
+    t: F64,
+    values: Callable[[slice], F64],
+    columns: int,
+    t_range: tuple[float, float] | None = None,
+    block: int = 1 << 18,
+    after_block: Callable[[], None] | None = None,
+) -> tuple[F64, F64]:
+    """`minmax_decimate(t, v)` where `values(slice)` gives v block by block (e.g. a column of a
+    spilled θ̂, with NaN where a mask says): the same points, a block's memory.
+
+    Each block is decimated on the whole range's columns (the branch fixed for the whole
+    series); the blocks' points, their breaks placed at their groups' first samples, are
+    decimated once more: the min and max of a column's run are those of its parts' extremes,
+    first occurrences kept."""
+    n = int(t.size)
+    if n <= block:
+        return minmax_decimate(t, values(slice(0, n)), columns, t_range)
+    rng = (float(t[0]), float(t[-1])) if t_range is None else t_range
+    flips, last_bad = 0, None
+    for k0 in range(0, n, block):  # blocks of the series, not samples
+        bad = ~np.isfinite(values(slice(k0, k0 + block)))
+        flips += int(np.count_nonzero(bad[1:] != bad[:-1]))
+        flips += int(last_bad is not None and last_bad != bad[0])
+        last_bad = bool(bad[-1])
+        if after_block is not None:
+            after_block()
+    flicker = flips > columns
+    picks, marks = [], []
+    for k0 in range(0, n, block):  # blocks of the series, not samples
+        k = slice(k0, min(n, k0 + block))
+        slots, where = _slots(
+            np.ascontiguousarray(t[k], dtype=np.float64),
+            np.ascontiguousarray(values(k), dtype=np.float64),
+            columns,
+            rng,
+            flicker,
+        )
+        used = slots != _NONE
+        pick = slots[used]
+        picks.append(np.where(pick >= 0, pick + k0, pick))
+        marks.append(where[used] + k0)
+        if after_block is not None:
+            after_block()
+    pick, mark = np.concatenate(picks), np.concatenate(marks)
+    real = pick >= 0
+    at = np.where(real, pick, mark)  # a point's sample: itself, or its break group's first
+    tp = np.asarray(t[at], dtype=np.float64)
+    vp = np.full(pick.size, np.nan)
+    vp[real] = _values_at(values, pick[real], block)
+    slots, _ = _slots(tp, vp, columns, rng, flicker)
+    return _gather(_finish(slots), tp, vp)  # a real point's (t, v) are its sample's
+
+
+def _values_at(values: Callable[[slice], F64], at: I64, block: int) -> F64:
+    """values at the sorted sample indices `at`, read block by block."""
+    out = np.empty(at.size)
+    if at.size == 0:
+        return out
+    edges = np.searchsorted(at, np.arange(0, int(at[-1]) + block + 1, block))
+    for j in range(edges.size - 1):  # blocks of the series, not samples
+        a, b = int(edges[j]), int(edges[j + 1])
+        if b > a:
+            out[a:b] = values(slice(j * block, (j + 1) * block))[at[a:b] - j * block]
+    return out
 
 
 def thin_points(index: I64, x: F64, y: F64, max_points: int = 5000) -> I64:
@@ -161,6 +241,49 @@ def thin_points(index: I64, x: F64, y: F64, max_points: int = 5000) -> I64:
         vals = arr[index]
         keep.append(index[[int(np.argmin(vals)), int(np.argmax(vals))]])
     return np.asarray(np.unique(np.concatenate(keep)), dtype=np.int64)
+
+
+def thin_points_blocks(
+    x: F64,
+    y: F64,
+    max_points: int = 5000,
+    block: int = 1 << 18,
+    after_block: Callable[[], None] | None = None,
+) -> tuple[I64, int]:
+    """`thin_points` of the samples where x and y are both finite, x and y read block by block
+    (no log-long index array): the same indices, and how many samples were finite."""
+    n = int(x.size)
+    counts = []
+    for k0 in range(0, n, block):  # blocks of the series, not samples
+        k = slice(k0, k0 + block)
+        counts.append(int(np.count_nonzero(np.isfinite(x[k]) & np.isfinite(y[k]))))
+        if after_block is not None:
+            after_block()
+    total = sum(counts)
+    stride = 1 if total <= max_points else math.ceil(total / max_points)
+    keep: list[I64] = []
+    best: list[tuple[float, int] | None] = [None] * 4  # min x, max x, min y, max y
+    seen = 0
+    for j, k0 in enumerate(range(0, n, block)):  # blocks of the series, not samples
+        k = slice(k0, k0 + block)
+        xb, yb = np.asarray(x[k], dtype=np.float64), np.asarray(y[k], dtype=np.float64)
+        ok = np.flatnonzero(np.isfinite(xb) & np.isfinite(yb))
+        keep.append(ok[(-seen) % stride :: stride] + k0)  # every stride-th finite sample
+        seen += counts[j]
+        if stride > 1 and ok.size:
+            for slot, (vals, largest) in enumerate(
+                ((xb, False), (xb, True), (yb, False), (yb, True))
+            ):
+                v = vals[ok]
+                i = int(np.argmax(v) if largest else np.argmin(v))
+                cur = best[slot]
+                better = cur is None or (v[i] > cur[0] if largest else v[i] < cur[0])
+                if better:
+                    best[slot] = (float(v[i]), int(ok[i]) + k0)
+        if after_block is not None:
+            after_block()
+    keep.append(np.array([b[1] for b in best if b is not None], dtype=np.int64))
+    return np.asarray(np.unique(np.concatenate(keep)), dtype=np.int64), total
 
 
 def categorical_runs(
