@@ -85,6 +85,7 @@ def _delta(
     psi_norm: tuple[float, float],
     stride: int,
     t: F64,
+    spill: Spill | None = None,
 ) -> BoundInfo:
     """δ by bound.method: fixed, a fraction of the separability limit, or Theorem 1 / Remark 2
     with the terms measured on the log (η1 min, η2 max over the valid windows, ‖Ψ‖2)."""
@@ -103,8 +104,9 @@ def _delta(
             "separable", b.fraction * limit, stride, fraction=b.fraction, separability_limit=limit
         )
     assert b.eps_theta is not None and b.eps_plus is not None
-    k1 = first_extreme(ls.eta1, ls.valid, largest=False)
-    k2 = first_extreme(ls.eta2, ls.valid, largest=True)
+    release = None if spill is None else spill.release
+    k1 = first_extreme(ls.eta1, ls.valid, largest=False, after_block=release)
+    k2 = first_extreme(ls.eta2, ls.valid, largest=True, after_block=release)
     eta1, eta2 = float(ls.eta1[k1]), float(ls.eta2[k2])
     phi_plus = float(b.phi_plus) if b.phi_plus else psi_norm[0]
     terms = TheoremTerms(
@@ -153,10 +155,16 @@ def _observer(
 EXTREME_BLOCK = 1 << 20  # samples per step of `first_extreme`
 
 
-def first_extreme(v: F64, mask: npt.NDArray[np.bool_], largest: bool) -> int:
+def first_extreme(
+    v: F64,
+    mask: npt.NDArray[np.bool_],
+    largest: bool,
+    after_block: Callable[[], None] | None = None,
+) -> int:
     """The first sample of the smallest (largest) v where `mask`, NaN left out: as
     np.nanargmin (nanargmax) over v[mask], block by block instead of through the log-long index
-    and value copies (460 MB on an 8-hour log). ValueError when there is none."""
+    and value copies (460 MB on an 8-hour log); `after_block()` after each block. ValueError
+    when there is none."""
     best, best_v = -1, 0.0
     for k0 in range(0, v.size, EXTREME_BLOCK):  # blocks of the log, not samples
         seg = v[k0 : k0 + EXTREME_BLOCK]
@@ -167,6 +175,8 @@ def first_extreme(v: F64, mask: npt.NDArray[np.bool_], largest: bool) -> int:
         j = int(np.argmax(vals) if largest else np.argmin(vals))
         if best < 0 or (vals[j] > best_v if largest else vals[j] < best_v):
             best, best_v = k0 + int(idx[j]), float(vals[j])
+        if after_block is not None:
+            after_block()
     if best < 0:
         raise ValueError("first_extreme: no sample where the mask holds a number")
     return best
@@ -186,14 +196,25 @@ def _candidates(ls: WindowedLS, lo: F64, hi: F64, tick: Tick | None) -> npt.NDAr
     return cand
 
 
-def _squared_norms(psi: F64, spill: Spill) -> F64:
-    """‖Ψ_k‖2² per sample, block by block (a spilled Ψ's pages released after each block)."""
-    norms = np.empty(psi.shape[0])
-    for k0 in range(0, psi.shape[0], EXTREME_BLOCK):  # blocks of the log, not samples
-        p = psi[k0 : k0 + EXTREME_BLOCK]
-        np.einsum("ij,ij->i", p, p, out=norms[k0 : k0 + EXTREME_BLOCK])
+def _largest_norm(
+    psi: F64, where: npt.NDArray[np.bool_], rows: tuple[int, int], spill: Spill
+) -> tuple[int, float]:
+    """The first sample of the largest ‖Ψ_k‖2² over rows [a, b) (−∞ where not `where`) and
+    that value: np.argmax / np.max over the whole array's norms (NaN first, as they do), block
+    by block — no log-long array of norms (230 MB on an 8-hour log), a spilled Ψ's pages
+    released after each block."""
+    best, best_v = rows[0], -np.inf
+    for k0 in range(rows[0], rows[1], EXTREME_BLOCK):  # blocks of the log, not samples
+        k1 = min(rows[1], k0 + EXTREME_BLOCK)
+        p = psi[k0:k1]
+        norms = np.einsum("ij,ij->i", p, p)
+        norms[~where[k0:k1]] = -np.inf
+        j = int(np.argmax(norms))
+        v = float(norms[j])
+        if k0 == rows[0] or v > best_v or (math.isnan(v) and not math.isnan(best_v)):
+            best, best_v = k0 + j, v
         spill.release()
-    return norms
+    return best, best_v
 
 
 def truth_indices(truth: pl.Series, names: list[str]) -> tuple[npt.NDArray[np.int16], list[str]]:
@@ -301,21 +322,21 @@ def analyze(
         warnings.append(UnbridgedGap(g.start, g.end, g.duration, g.end + cfg.window + fi.xi))
     after = clean
     after[:Xi] = False  # after the first transient, outside gaps
-    norms = _squared_norms(psi, spill)  # ‖Ψ‖2²: one N-length array
-    norms[~after] = -np.inf
-    k_psi = int(np.argmax(norms))
-    psi_norm = (float(np.sqrt(norms[k_psi])), float(sig.t[k_psi]))
-    bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W), sig.t)
+    k_psi, top = _largest_norm(psi, after, (0, N), spill)  # ‖Ψ‖2² where `after`
+    psi_norm = (float(np.sqrt(top)), float(sig.t[k_psi]))
+    bound = _delta(cfg, fi, ls, psi_norm, eta_stride(W), sig.t, spill)
     delta = bound.delta
     if bound.theorem is not None:
         # the largest ‖Ψ‖2 farther than T + ξ from the max: on normal logs the max is 1.13×
         # it (the sample) or 1.02× (two 1-hour bench logs); after a glitch, many times
-        parts = (norms[: max(0, k_psi - W - Xi)], norms[k_psi + W + Xi + 1 :])
-        far = max((float(np.max(p)) for p in parts if p.size), default=-np.inf)
+        parts = ((0, max(0, k_psi - W - Xi)), (k_psi + W + Xi + 1, N))
+        far = max(
+            (_largest_norm(psi, after, p, spill)[1] for p in parts if p[1] > p[0]),
+            default=-np.inf,
+        )
         elsewhere = math.sqrt(far) if math.isfinite(far) else 0.0
         if psi_norm[0] > OUTLIER_FACTOR * elsewhere > 0:
             warnings.append(ThetaBoundOutlier(psi_norm[0], psi_norm[1], elsewhere, delta))
-    del norms  # not held through the offline estimate (29 MB an hour at 1 kHz)
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
     with stage("Algorithm 1") as tick:
         lo = np.stack([b.lo for b in cfg.modes]) - delta

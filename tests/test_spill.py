@@ -117,7 +117,9 @@ def test_timeseries_by_blocks_is_the_whole_table(
     assert timeseries(heap, slice(100, 200)).equals(whole.slice(100, 100), null_equal=True)
 
 
-def test_candidates_and_norms_by_blocks(heap: Analysis, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_candidates_and_largest_norm_by_blocks(
+    heap: Analysis, monkeypatch: pytest.MonkeyPatch
+) -> None:
     lo = np.stack([b.lo for b in heap.config.modes]) - heap.delta
     hi = np.stack([b.hi for b in heap.config.modes]) + heap.delta
     whole = box_candidates(heap.ls.theta, lo, hi, heap.ls.valid)
@@ -127,7 +129,40 @@ def test_candidates_and_norms_by_blocks(heap: Analysis, monkeypatch: pytest.Monk
     np.testing.assert_array_equal(got, whole)
     total = -(-whole.size // 4999)
     assert ticks == [(k, total) for k in range(1, total + 1)]
-    psi = np.random.default_rng(0).normal(size=(12_345, 4))
-    np.testing.assert_array_equal(
-        pipeline._squared_norms(psi, in_memory()), np.einsum("ij,ij->i", psi, psi)
-    )
+    rng = np.random.default_rng(0)
+    psi = rng.normal(size=(12_345, 4))
+    where = rng.random(12_345) < 0.8
+    for case in range(4):  # plain; a NaN; nothing where; a tie between blocks
+        p, w = psi.copy(), where.copy()
+        if case == 1:
+            p[7000, 2] = np.nan
+        if case == 2:
+            w[:] = False
+        if case == 3:
+            p[[100, 9000]] = 10.0
+        norms = np.einsum("ij,ij->i", p, p)
+        norms[~w] = -np.inf
+        for a, b in ((0, p.shape[0]), (0, 4000), (5001, p.shape[0]), (6000, 6001)):
+            k, v = pipeline._largest_norm(p, w, (a, b), in_memory())
+            assert k == a + int(np.argmax(norms[a:b]))
+            np.testing.assert_array_equal(v, np.max(norms[a:b]))
+
+
+@pytest.mark.parametrize("block", [97, 1 << 18])
+def test_summary_eta_statistics_by_blocks(block: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    from slpv_cli.report import summary
+
+    rng = np.random.default_rng(block)
+    eta1, eta2 = rng.lognormal(size=(2, 10_001))
+    valid = rng.random(10_001) < 0.7
+    eta1[[5, 600, 9000]] = np.nan
+    eta2[[7, 601]] = np.nan
+    monkeypatch.setattr(summary, "TIMESERIES_BLOCK", block)
+    before = eta1.copy()
+    got = summary._eta_stats(eta1, eta2, valid)
+    assert got == {
+        "eta1_min": float(np.nanmin(eta1[valid])),
+        "eta1_median": float(np.nanmedian(eta1[valid])),
+        "eta2_max": float(np.nanmax(eta2[valid])),
+    }
+    np.testing.assert_array_equal(eta1, before)  # the median partitions a copy, not eta1

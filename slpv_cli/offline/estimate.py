@@ -158,7 +158,8 @@ def offline_estimate(
     """σ_offline, the located switches and per-segment θ (see the module docstring).
     `tick(done, total)`: progress, when the readings are done (0), after each switch located and
     each segment refitted (total: the brackets and the segments the readings show; the
-    relocation rounds tick nothing). `after_block()`: after each chunk of the future reading."""
+    relocation rounds tick nothing). `after_block()`: after each chunk of the future reading
+    and each switch the relocation rounds refit (e.g. to release a spilled log's pages)."""
     N = y.size
     r = n + m + 1
     p = len(lambdas)
@@ -292,7 +293,7 @@ def offline_estimate(
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
         bounds = _segment_bounds(sigma, missing)
         moved = _relocate_by_segments(
-            switches, todo, bounds, ev, ev_conf, Zc, gc, width, transient, models
+            switches, todo, bounds, ev, ev_conf, Zc, gc, width, transient, models, after_block
         )
         if not moved:
             break
@@ -327,6 +328,7 @@ def _relocate_by_segments(
     width: int,
     transient: int,
     models: dict[tuple[int, ...], SegmentFit | None],
+    after_block: Callable[[], None] | None = None,
 ) -> dict[int, Switch]:
     """Each located switch once more by the likelihood of y, searched within ξ of it, the
     two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
@@ -385,6 +387,8 @@ def _relocate_by_segments(
     for i, sw in enumerate(switches):  # loop over switches, not samples
         if i not in todo or sw.method != "fit" or sw.index not in starts or sw.index not in ends:
             continue
+        if after_block is not None:
+            after_block()  # the samples the switch before read (a spilled log's pages)
         first, last = ends[sw.index], starts[sw.index]  # the two segments' outer ends
         nbrs = switches[max(0, i - 1) : i + 2]
         fit_old, known_old = near(max(first, sw.index - reach), sw.index, True, nbrs)

@@ -29,6 +29,7 @@ import polars as pl
 
 from slpv_cli.analysis import Analysis
 from slpv_cli.io.mcap_writer import BatchWriter
+from slpv_cli.spill import release_all
 from slpv_cli.types import Candidate
 
 F64 = npt.NDArray[np.float64]
@@ -252,4 +253,5 @@ def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0, block: int
                     out.add_packed(cid, stamps, *c.payloads(rows))
                     total += int(rows.size)
             out.flush()
+            release_all()  # a spilled log's pages read for this block (spill.py)
     return total

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import polars as pl
 from polars.io.plugins import register_io_source
 
@@ -17,6 +19,9 @@ from slpv_cli.observer.hybrid import POLICY
 from slpv_cli.report.jsonsafe import json_safe as _clean
 from slpv_cli.report.offline_summary import offline_summary
 from slpv_cli.report.warning_text import warning_texts
+from slpv_cli.spill import Spill, release_all
+
+F64 = npt.NDArray[np.float64]
 
 THEOREM_CAVEATS = [
     "Theorem 1 as printed uses eta2 where its proof needs eta1: it is not a guaranteed "
@@ -129,9 +134,7 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
             "transient_samples": a.transient_samples,
             "first_valid": float(sig.t[np.argmax(valid)]) if valid.any() else None,
             "valid_fraction": float(valid.mean()),
-            "eta1_min": float(np.nanmin(a.ls.eta1[valid])),
-            "eta1_median": float(np.nanmedian(a.ls.eta1[valid])),
-            "eta2_max": float(np.nanmax(a.ls.eta2[valid])),
+            **_eta_stats(a.ls.eta1, a.ls.eta2, valid),
             "untrusted_spans": [list(s) for s in a.untrusted_spans],
         },
         "delta": a.delta,
@@ -161,6 +164,34 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
         }
     out: dict[str, Any] = _clean(summary)
     return out
+
+
+def _eta_stats(eta1: F64, eta2: F64, valid: npt.NDArray[np.bool_]) -> dict[str, float]:
+    """η1's min and median and η2's max over the valid windows (NaN left out), block by block:
+    the values np.nanmin / np.nanmedian / np.nanmax give over eta[valid], without its copies
+    (the median's values gathered into one spilled array, partitioned in place)."""
+    n = int(np.count_nonzero(valid))
+    kept = Spill().empty(n)
+    j, lo, hi, seen2 = 0, np.inf, -np.inf, False
+    for k0 in range(0, valid.size, TIMESERIES_BLOCK):  # blocks of the log, not samples
+        k = slice(k0, k0 + TIMESERIES_BLOCK)
+        e1 = eta1[k][valid[k]]
+        e1 = e1[~np.isnan(e1)]
+        e2 = eta2[k][valid[k]]
+        e2 = e2[~np.isnan(e2)]
+        kept[j : j + e1.size] = e1
+        j += e1.size
+        lo = min(lo, float(e1.min())) if e1.size else lo
+        hi = max(hi, float(e2.max())) if e2.size else hi
+        seen2 = seen2 or e2.size > 0
+        release_all()
+    median = float(np.median(kept[:j], overwrite_input=True)) if j else math.nan
+    release_all()
+    return {
+        "eta1_min": lo if j else math.nan,
+        "eta1_median": median,
+        "eta2_max": hi if seen2 else math.nan,
+    }
 
 
 TIMESERIES_BLOCK = 1 << 18  # rows per block of timeseries.parquet when written by blocks
