@@ -291,12 +291,13 @@ def categorical_runs(
 ) -> tuple[F64, F64, I64]:
     """Runs of equal codes as (start, end, code) arrays in time units: exact when there are at
     most `columns` runs, else the majority code of every pixel column, merged."""
-    c = np.asarray(codes, dtype=np.int64)
+    c = np.asarray(codes)  # its own integer type: an int64 copy is 230 MB on an 8-hour log
     n = c.size
     if n == 0:
         return np.empty(0), np.empty(0), np.empty(0, dtype=np.int64)
     change = np.flatnonzero(c[1:] != c[:-1]) + 1
     if change.size + 1 > columns:
+        c = c.astype(np.int64)
         cols = _column_starts(t, columns, (float(t[0]), t_end))
         lengths = np.diff(np.append(cols, n))
         gid = np.repeat(np.arange(cols.size, dtype=np.int64), lengths)
