@@ -28,6 +28,7 @@ __all__ = ["SPILL_MIN_BYTES", "Spill", "in_memory", "release_all"]
 SPILL_MIN_BYTES = 16 << 20  # arrays smaller than this stay on the heap (2 M float64)
 ENV_DIR = "SLPV_SPILL_DIR"  # where the temporary files go (default: TMPDIR)
 
+_DONTNEED: int | None = getattr(mmap, "MADV_DONTNEED", None)  # not on Windows: pages stay
 _LIVE: list[weakref.ref[np.memmap]] = []  # every spill's file-backed arrays, while alive
 
 
@@ -37,8 +38,8 @@ def release_all() -> None:
     _LIVE[:] = [ref for ref in _LIVE if ref() is not None]
     for ref in _LIVE:
         mm = getattr(ref(), "_mmap", None)
-        if isinstance(mm, mmap.mmap) and not mm.closed:
-            mm.madvise(mmap.MADV_DONTNEED)
+        if isinstance(mm, mmap.mmap) and not mm.closed and _DONTNEED is not None:
+            mm.madvise(_DONTNEED)
     if _LIVE and _TRIM is not None:
         _TRIM(0)
 
