@@ -26,7 +26,7 @@ from slpv_cli.report.progress import Stage, silent
 from slpv_cli.report.summary import build_summary
 from slpv_cli.result import Result, output_names
 from slpv_cli.signal.grid import to_grid
-from slpv_cli.spill import Spill
+from slpv_cli.spill import Spill, release_all
 
 
 @dataclass(frozen=True)
@@ -67,12 +67,14 @@ def analyze_loaded(
         raw = read_log(log, cfg.signals, with_states=gains is not None)
         raw = dataclasses.replace(raw, source=name)
         policy = cfg.signals.u_interpolation or ("linear" if raw.fmt == "csv" else "hold")
+        release_all()  # a chunked CSV read's spilled columns (io/csv_chunks.py)
         sig = to_grid(raw, cfg.signals.sample_time, cfg.signals.max_gap, policy, cfg.r)
         del raw  # the read columns the grid did not take over (its own t, at least) go now
         spill = Spill()
         sig = dataclasses.replace(
             sig, t=spill.copy(sig.t), u=spill.copy(sig.u), y=spill.copy(sig.y)
         )  # a long log's grid in the spill file, its pages released after each block
+        release_all()
     # One BLAS thread: the offline estimate's products and solves have a few columns, where a
     # second OpenBLAS thread only spins (≈ 35 % more CPU, and slower); and the same count in
     # every process (a Dask worker's too) keeps theta_stderr identical to the last digit.

@@ -3,7 +3,9 @@
 
 The dialect is sniffed by :mod:`slpv_cli.io.text_format` (the rules, the names of header-less
 columns and the time-unit heuristics are there); polars then reads the whole file, only the
-columns asked for (whitespace-delimited text turned into comma-separated text in memory first).
+columns asked for (whitespace-delimited text turned into comma-separated text in memory first) —
+or, for a large plain file of numbers, :mod:`slpv_cli.io.csv_chunks` reads it by chunks of
+lines into spilled arrays, with the same result.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import polars as pl
 
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
+from slpv_cli.io import csv_chunks
 from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter, read_head
 from slpv_cli.io.text_format import (
     DELIMITER_NAMES,
@@ -292,12 +295,17 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
             f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])}{more})"
         )
     _duplicates(path, header, wanted)
-    overrides = {signals.truth: pl.Utf8} if signals.truth else None
-    df = _read(path, source, dialect, columns=wanted, overrides=overrides)
     notes = list(dialect.notes)
     drop_last, tail_note = _last_line(tail, path.stat().st_size, dialect, len(header))
     if tail_note:
         notes.append(tail_note)
+    chunked = None
+    if csv_chunks.eligible(path, dialect):
+        chunked = csv_chunks.read_chunked(path, dialect, header, wanted, signals.truth)
+    if chunked is not None:
+        return _from_chunks(path, dialect, signals, chunked, drop_last, with_states, notes)
+    overrides = {signals.truth: pl.Utf8} if signals.truth else None
+    df = _read(path, source, dialect, columns=wanted, overrides=overrides)
     if drop_last and df.height:
         df = df.head(df.height - 1)
     footer = _footer(df, [c for c in (signals.time, signals.u, signals.y) if c], dialect)
@@ -324,6 +332,50 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     states = None
     if with_states and signals.truth_states:
         states = np.column_stack([_numeric(df, c, path, dialect) for c in signals.truth_states])
+    return RawLog(
+        source=str(path),
+        fmt="csv",
+        t=t,
+        u=u,
+        y=y,
+        truth=truth,
+        truth_states=states,
+        notes=tuple(notes),
+    )
+
+
+def _from_chunks(
+    path: Path,
+    dialect: Dialect,
+    signals: SignalsConfig,
+    chunked: csv_chunks.Chunked,
+    drop_last: bool,
+    with_states: bool,
+    notes: list[str],
+) -> RawLog:
+    """`read_csv`'s RawLog from a chunked read (numeric columns, so no footer can be there)."""
+    rows = chunked.rows - int(drop_last)
+    if rows <= 0:
+        raise LogError(f"{path}: the log has no rows")
+
+    def num(name: str) -> F64:  # as `_numeric` for a numeric column
+        return np.asarray(chunked.columns[name][:rows], dtype=np.float64)
+
+    u, y = num(signals.u), num(signals.y)
+    if signals.time:
+        col = pl.Series(signals.time, chunked.columns[signals.time][:rows])
+        tc = _time(pl.DataFrame([col]), signals.time, path, dialect, signals.time_unit)
+        t = tc.seconds
+        notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
+    else:
+        assert signals.sample_time is not None
+        t = np.arange(rows, dtype=np.float64) * float(signals.sample_time)
+    truth = None
+    if signals.truth and chunked.truth is not None:
+        truth = chunked.truth.head(rows).cast(pl.Utf8)
+    states = None
+    if with_states and signals.truth_states:
+        states = np.column_stack([num(c) for c in signals.truth_states])
     return RawLog(
         source=str(path),
         fmt="csv",

@@ -1,0 +1,184 @@
+"""A large plain CSV read by chunks of lines into spilled arrays (spill.py): polars holds ≈ 1.8×
+the columns it parses when it reads a file whole (2 GB for an 8-hour 1 kHz log), a chunk's worth
+this way.
+
+Only for files of at least CHUNKED_MIN_BYTES whose dialect has nothing line-based chunks could
+cut wrong (no whitespace delimiter, comment lines, decimal comma, lone-CR lines, invalid UTF-8,
+quotes), and whose wanted columns the first chunk reads as numbers (the truth column as text).
+Every chunk is read with the first chunk's types (polars' inference reads the first 10,000
+rows, as the whole-file read does); a chunk that does not parse with them (a later "n/a", a
+footer, a float in an integer column) or holds a quote gives up, and the caller reads the file
+whole with its own rules and messages. The result is the whole-file read's, value for value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from slpv_cli.io.text_format import Dialect
+from slpv_cli.spill import Spill, release_all
+
+CHUNKED_MIN_BYTES = 64 << 20  # smaller files are read whole
+CHUNK_BYTES = 32 << 20  # bytes of lines per chunk
+INFER_ROWS = 10_000  # as csv_reader._read's infer_schema_length
+
+
+class _GiveUpError(Exception):
+    """The chunks cannot stand for the whole-file read: read it whole."""
+
+
+@dataclass
+class Chunked:
+    """The wanted columns as arrays (numeric: their dtype as read; truth: a Utf8 Series)."""
+
+    columns: dict[str, np.ndarray]
+    truth: pl.Series | None
+    rows: int
+
+
+def eligible(path: Path, dialect: Dialect) -> bool:
+    return (
+        path.stat().st_size >= CHUNKED_MIN_BYTES
+        and not dialect.whitespace
+        and not dialect.comments
+        and not dialect.decimal_comma
+        and not dialect.cr_only
+        and not dialect.lossy
+    )
+
+
+def read_chunked(
+    path: Path,
+    dialect: Dialect,
+    header: list[str],
+    wanted: list[str],
+    truth: str | None,
+) -> Chunked | None:
+    """The wanted columns of a large plain CSV, or None when the chunks cannot stand for the
+    whole-file read (the caller then reads it whole)."""
+    try:
+        return _read(path, dialect, header, wanted, truth)
+    except _GiveUpError:
+        return None
+
+
+def _read(
+    path: Path, dialect: Dialect, header: list[str], wanted: list[str], truth: str | None
+) -> Chunked:
+    idx = sorted(header.index(c) for c in wanted)
+    auto: dict[str, str] = {}  # polars' own names of the wanted columns → theirs
+    sep = dialect.delimiter
+    spill = Spill()
+    out: dict[str, np.ndarray] = {}
+    texts: list[pl.Series] = []
+    rows = size = 0
+    schema: dict[str, pl.DataType] | None = None
+    with path.open("rb") as fh:
+        for _ in range(dialect.skip_lines + int(dialect.header)):  # lines, not samples
+            fh.readline()
+        rest = b""
+        while True:  # chunks of the file, not samples
+            buf = fh.read(CHUNK_BYTES)
+            data = rest + buf
+            if buf:
+                cut = data.rfind(b"\n") + 1
+                if cut == 0:  # a line longer than a chunk: read on
+                    rest = data
+                    continue
+                data, rest = data[:cut], data[cut:]
+            if not data:
+                break
+            if b'"' in data:
+                raise _GiveUpError
+            if schema is None:
+                data = data.removeprefix(b"\xef\xbb\xbf")
+                auto = _names(data, sep, idx, header)
+            try:
+                df = pl.read_csv(
+                    data,
+                    has_header=False,
+                    separator=sep,
+                    columns=idx,
+                    quote_char=None,
+                    infer_schema_length=INFER_ROWS if schema is None else 0,
+                    schema_overrides=schema if schema is not None else _text(auto, truth),
+                    eol_char="\n",
+                )
+            except (pl.exceptions.PolarsError, OSError) as err:
+                raise _GiveUpError from err
+            df = df.rename(auto)
+            if schema is None:
+                schema = _numeric_schema(df, auto, truth)
+            elif df.schema != pl.Schema(
+                {c: schema[k] for k, c in auto.items()}
+            ):  # pragma: no cover - polars keeps the overrides
+                raise _GiveUpError
+            n = df.height
+            if rows == 0 and n:  # the rows of the whole file, from this chunk's bytes per row
+                size = max(n, int(n * (path.stat().st_size / len(data)) * 1.02) + 1024)
+            for c in wanted:
+                col = df.get_column(c)
+                if c == truth:
+                    texts.append(col)
+                    continue
+                if col.null_count():
+                    raise _GiveUpError  # empty fields, blank or cut lines: the whole read's rules
+                out[c] = _append(spill, out.get(c), rows, col.to_numpy(), size)
+            rows += n
+            release_all()  # the chunk's pages of the spilled columns
+            if not buf:
+                break
+    if schema is None or rows == 0:
+        raise _GiveUpError
+    columns = {c: a[:rows] for c, a in out.items()}
+    series = pl.concat(texts, rechunk=True) if texts else None
+    return Chunked(columns, series, rows)
+
+
+def _names(data: bytes, sep: str, idx: list[int], header: list[str]) -> dict[str, str]:
+    """polars' names of the columns `idx` of a header-less chunk (its first line read alone)."""
+    try:
+        first = pl.read_csv(
+            data[: data.find(b"\n") + 1], has_header=False, separator=sep, infer_schema=False
+        )
+    except pl.exceptions.PolarsError as err:
+        raise _GiveUpError from err
+    if first.width < len(header):
+        raise _GiveUpError
+    return {first.columns[i]: header[i] for i in idx}
+
+
+def _text(auto: dict[str, str], truth: str | None) -> dict[str, pl.DataType]:
+    return {k: pl.Utf8() for k, c in auto.items() if c == truth}
+
+
+def _numeric_schema(
+    df: pl.DataFrame, auto: dict[str, str], truth: str | None
+) -> dict[str, pl.DataType]:
+    """The first chunk's types, for the others; numbers only (the truth column as text)."""
+    schema: dict[str, pl.DataType] = {}
+    for k, c in auto.items():
+        dt = df.schema[c]
+        if c != truth and not (dt.is_integer() or dt.is_float()):
+            raise _GiveUpError  # text, dates, nulls: the whole-file read's rules
+        schema[k] = dt
+    return schema
+
+
+def _append(
+    spill: Spill, arr: np.ndarray | None, at: int, values: np.ndarray, size: int
+) -> np.ndarray:
+    """`values` written at row `at` of `arr` (a spilled array of `size` rows at first, grown
+    ×1.5 when full)."""
+    need = at + values.size
+    if arr is None or arr.size < need:
+        grown = spill.empty(max(need, size if arr is None else arr.size * 3 // 2), values.dtype)
+        if arr is not None:
+            grown[:at] = arr[:at]
+        arr = grown
+    arr[at:need] = values
+    return arr
