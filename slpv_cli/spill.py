@@ -82,11 +82,15 @@ class Spill:
         return arr
 
     def copy(self, a: np.ndarray) -> np.ndarray:
-        """`a` in an array of this spill (a copy, `a` itself when it stays on the heap)."""
+        """`a` in a spilled array: a copy, or `a` itself when it stays on the heap or is a
+        spilled array already (its pages released after the copy)."""
+        if isinstance(a, np.memmap):
+            return a
         out = self.empty(a.shape, a.dtype)
         if not isinstance(out, np.memmap):
             return a
         out[...] = a
+        release_all()
         return out
 
     def release(self) -> None:

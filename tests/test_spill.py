@@ -63,7 +63,7 @@ def test_small_arrays_stay_on_the_heap_and_large_ones_go_to_a_nameless_file() ->
     small, large = sp.empty(1000), sp.empty((1 << 17, 2), np.float64)
     assert not isinstance(small, np.memmap)
     assert isinstance(large, np.memmap) and large.filename is None  # unlinked at creation
-    assert sp.copy(small) is small
+    assert sp.copy(small) is small and sp.copy(large) is large  # spilled already
 
 
 def test_released_pages_keep_their_values() -> None:

@@ -26,6 +26,7 @@ import numpy.typing as npt
 import polars as pl
 
 from slpv_cli.errors import LogError
+from slpv_cli.spill import release_all
 from slpv_cli.types import Gap, RawLog, Signals
 
 F64 = npt.NDArray[np.float64]
@@ -257,6 +258,7 @@ def to_grid(
     notes += unotes
     y = _take(raw.y, yc)
     u = _take(raw.u, uc)
+    release_all()  # the pages of a spilled read (io/csv_chunks.py) that the checks touched
     h = float(sample_time) if sample_time else _snap(min(yc.median_dt, uc.median_dt))
     if not h > 0:
         raise LogError(f"{raw.source}: cannot infer a sample time (median interval {h})")
@@ -283,6 +285,7 @@ def to_grid(
         ug = u[_hold(uc.t, grid, h)]
     else:
         ug = np.interp(grid, uc.t, u)
+    release_all()
     missing = np.zeros(count, dtype=bool)
     limits = {"u": ulim, "y": ylim}
     gaps = _gaps(yc, grid, limits["y"], missing)
