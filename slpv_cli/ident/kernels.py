@@ -37,7 +37,7 @@ def _lti_states(Ad: F64, B0: F64, B1: F64, w: F64) -> F64:  # pragma: no cover -
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _svf_regressor(
     Ad: F64, B0: F64, B1: F64, lam: F64, y: F64, u: F64, n: int, m: int, xy: F64, xu: F64
 ) -> tuple[F64, F64]:  # pragma: no cover - compiled
@@ -496,7 +496,7 @@ def future_ls(
     return theta, eta
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _reverse_correlation(AdT: F64, z: F64) -> F64:  # pragma: no cover - compiled
     M, k = z.shape
     p = AdT.shape[0]

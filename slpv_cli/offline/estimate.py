@@ -37,6 +37,7 @@ from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import SegmentFit, refit_chosen
 from slpv_cli.offline.stacked import Stacked
+from slpv_cli.offline.threads import ordered_map
 from slpv_cli.signal.runs import true_runs
 from slpv_cli.types import Tick
 
@@ -211,18 +212,41 @@ def offline_estimate(
         if tick is not None and units:
             tick(min(count, units), units)
 
+    # each switch is located between the one before it (its located index: `left`) and the
+    # next bracket; `left` only clamps spans that reach at most `free` samples before the
+    # bracket (see `_locate`), so where the switch before surely lies further back (its
+    # bracket's end + ξ, `_upper`) the switch is located without waiting for it, on the pool
+    free = width + 2 * transient + min_len + 2
+
+    def right_of(plan: PiecePlan, j: int) -> int:
+        nxt = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
+        return max(nxt, plan.brackets[j].hi + 1)
+
+    def locate_at(job: tuple[PiecePlan, int, int]) -> Located:
+        plan, j, left = job
+        br = plan.brackets[j]
+        return _locate(
+            Z, g, ev, br.lo, br.hi, left, right_of(plan, j), width, min_len, transient, exact.Ad
+        )
+
+    ahead: dict[tuple[int, int], tuple[PiecePlan, int, int]] = {}  # a left end that will do
+    for pk, plan in enumerate(plans):
+        if not plan.modes:
+            continue
+        bound = plan.start  # ≥ the located index of the switch before (the piece's start)
+        for j, br in enumerate(plan.brackets):  # loop over switches, not samples
+            if j == 0 or bound <= br.lo - free:
+                ahead[pk, j] = (plan, j, bound)
+            bound = _upper(br.hi, transient, bound)
+    early = ordered_map(locate_at, ahead.values())  # in the order of the loop below
     done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
-    for plan in plans:
+    for pk, plan in enumerate(plans):
         if not plan.modes:
             continue
         cuts = [plan.start]
         for j, br in enumerate(plan.brackets):  # loop over switches, not samples
             left = cuts[-1]
-            right = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
-            right = max(right, br.hi + 1)
-            loc = _locate(
-                Z, g, ev, br.lo, br.hi, left, right, width, min_len, transient, Ad=exact.Ad
-            )
+            loc = next(early) if (pk, j) in ahead else locate_at((plan, j, left))
             idx = min(max(loc.index, left + 1), plan.end - 1)
             switches.append(Switch(idx, loc.lo, loc.hi, br.old, br.new, loc.method))
             cuts.append(idx)
@@ -347,19 +371,21 @@ def _relocate_by_segments(
     grams = ev_fit.noises
     reach = 2 * width
 
-    def near(a: int, b: int, at_end: bool, nbrs: list[Switch]) -> tuple[SegmentFit | None, bool]:
-        """θ on [a, b) beside a switch (at b if `at_end`, else at a), the variants judged on
-        the 2ξ next to the switch (where the model is used); and whether it was known. Only
-        the intervals of `nbrs` (the switch and its neighbours) can reach into [a, b)."""
+    def near_key(a: int, b: int, at_end: bool, nbrs: list[Switch]) -> tuple[int, ...]:
+        """The key of θ on [a, b) beside a switch (at b if `at_end`, else at a): only the
+        intervals of `nbrs` (the switch and its neighbours) can reach into [a, b)."""
         cuts = [
             x
             for sw in nbrs
             if sw.method != "gap" and sw.lo < b and sw.hi >= a
             for x in (sw.lo, sw.hi)
         ]
-        key = (a, b, int(at_end), *cuts)
-        if key in models:
-            return models[key], True
+        return (a, b, int(at_end), *cuts)
+
+    def near(key: tuple[int, ...]) -> SegmentFit | None:
+        """θ on [a, b) of the key, the variants judged on the 2ξ next to the switch (where
+        the model is used)."""
+        a, b, at_end = key[0], key[1], bool(key[2])
         spans = spans_without(excluded, a, b)
         orders = [1] if b - a >= reach else [0]
         probe = spans_without(
@@ -370,22 +396,38 @@ def _relocate_by_segments(
         def choose(fits: list[SegmentFit]) -> int:
             return likeliest(fits, probe, ev_fit, 2 * transient)
 
-        fit = refit_chosen(Z, g, spans, transient, orders, grams, choose, stderr=False)
-        models[key] = fit
-        return fit, False
+        return refit_chosen(Z, g, spans, transient, orders, grams, choose, stderr=False)
 
     starts = {a: b for _m, a, b in segments}  # (mode, start, end) → start: end
     ends = {b: a for _m, a, b in segments}
-    out: dict[int, Switch] = {}
+    # the switches to relocate, their two sides' keys and whether each was known (in `models`
+    # from an earlier round, or asked by an earlier switch of this round), in order
+    plan: list[tuple[int, int, int, tuple[int, ...], tuple[int, ...], bool, bool]] = []
+    asked: dict[tuple[int, ...], None] = {}  # the keys to fit this round, in order
     for i, sw in enumerate(switches):  # loop over switches, not samples
         if i not in todo or sw.method != "fit" or sw.index not in starts or sw.index not in ends:
             continue
         first, last = ends[sw.index], starts[sw.index]  # the two segments' outer ends
         nbrs = switches[max(0, i - 1) : i + 2]
-        fit_old, known_old = near(max(first, sw.index - reach), sw.index, True, nbrs)
-        fit_new, known_new = near(sw.index, min(last, sw.index + reach), False, nbrs)
+        k_old = near_key(max(first, sw.index - reach), sw.index, True, nbrs)
+        k_new = near_key(sw.index, min(last, sw.index + reach), False, nbrs)
+        known_old = k_old in models or k_old in asked
+        asked.setdefault(k_old)
+        known_new = k_new in models or k_new in asked
+        asked.setdefault(k_new)
+        plan.append((i, first, last, k_old, k_new, known_old, known_new))
+    fresh = [k for k in asked if k not in models]
+    for k, fit_k in zip(fresh, ordered_map(near, fresh), strict=True):  # independent refits
+        models[k] = fit_k
+
+    def split(
+        item: tuple[int, int, int, tuple[int, ...], tuple[int, ...], bool, bool],
+    ) -> Switch | None:
+        i, first, last, k_old, k_new, known_old, known_new = item
+        sw = switches[i]
+        fit_old, fit_new = models[k_old], models[k_new]
         if fit_old is None or fit_new is None or (known_old and known_new):
-            continue
+            return None
         span = (
             max(first + 1, sw.index - transient),
             min(last - 2, sw.index + transient),
@@ -395,11 +437,21 @@ def _relocate_by_segments(
         )
         fit = split_by_drift(ev, *span, fit_old.at, fit_new.at)
         if fit is None or fit.index == sw.index:
-            continue
-        out[i] = Switch(
-            fit.index, min(sw.lo, fit.lo), max(sw.hi, fit.hi), sw.old, sw.new, sw.method
-        )
+            return None
+        return Switch(fit.index, min(sw.lo, fit.lo), max(sw.hi, fit.hi), sw.old, sw.new, sw.method)
+
+    out: dict[int, Switch] = {}
+    for item, moved in zip(plan, ordered_map(split, plan), strict=True):  # independent splits
+        if moved is not None:
+            out[item[0]] = moved
     return out
+
+
+def _upper(hi: int, transient: int, left: int) -> int:
+    """A bound on the located index of a switch bracketed up to `hi` whose left end is at most
+    `left`: `_locate` returns a sample of the bracket, or (output error) within ξ after the
+    change-point fit's τ ≤ hi; the index is then kept after `left`."""
+    return max(hi + transient, left + 1)
 
 
 def _locate(
@@ -614,8 +666,9 @@ def _segments(
     every segment (progress)."""
     excluded = _excluded(missing, switches)
     grams: list[tuple[F64, F64] | None] = [None] if ev is None else ev.noises
-    out: list[OfflineSegment] = []
-    for mode, s0, s1 in _segment_bounds(sigma, missing):  # segments
+
+    def fit_one(seg: tuple[int, int, int]) -> OfflineSegment:  # one segment (a pure task)
+        mode, s0, s1 = seg
         spans = spans_without(excluded, s0, s1)
         # long segments: θ drifting (LPV) linearly, or quadratically over more than 3T; plain
         # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
@@ -628,17 +681,19 @@ def _segments(
         fit = refit_chosen(Z, g, spans, max_lag, orders, grams, choose)
         if fit is None and orders != [0]:
             fit = refit_chosen(Z, g, spans, max_lag, [0], [None], choose)
-        out.append(
-            OfflineSegment(
-                mode=mode,
-                start=s0,
-                end=s1,
-                theta=None if fit is None else fit.theta,
-                stderr=None if fit is None else fit.stderr,
-                samples=0 if fit is None else fit.samples,
-                slope=None if fit is None else fit.slope,
-            )
+        return OfflineSegment(
+            mode=mode,
+            start=s0,
+            end=s1,
+            theta=None if fit is None else fit.theta,
+            stderr=None if fit is None else fit.stderr,
+            samples=0 if fit is None else fit.samples,
+            slope=None if fit is None else fit.slope,
         )
+
+    out: list[OfflineSegment] = []
+    for seg in ordered_map(fit_one, _segment_bounds(sigma, missing)):  # segments, in order
+        out.append(seg)
         if each is not None:
             each()
     return out

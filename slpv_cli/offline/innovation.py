@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from slpv_cli.offline import lapack
 from slpv_cli.offline.kalman import kernels
 from slpv_cli.offline.locate import CHI2_1_95
 
@@ -62,7 +63,7 @@ def expm_batch(M: F64) -> F64:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _expm_taylor(M: F64, out: F64) -> None:  # pragma: no cover - compiled
     B, k, _ = M.shape
     X = np.empty((k, k))
@@ -89,7 +90,7 @@ def _expm_taylor(M: F64, out: F64) -> None:  # pragma: no cover - compiled
         out[b] = E
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _matmul(A: F64, B: F64, out: F64) -> None:  # pragma: no cover - compiled
     """out = A B for small square matrices, out not aliasing A or B."""
     k = A.shape[0]
@@ -101,7 +102,7 @@ def _matmul(A: F64, B: F64, out: F64) -> None:  # pragma: no cover - compiled
             out[i, j] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _discretize(
     A: F64, beta: F64, h: float, F: F64, gam1: F64, gam2: F64, Qd: F64
 ) -> bool:  # pragma: no cover - compiled
@@ -146,7 +147,7 @@ def _discretize(
     return bool(np.all(np.isfinite(F)) and np.all(np.isfinite(Qd)))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _squarings(M: F64) -> int:  # pragma: no cover - compiled
     """s with ‖M‖₁ / 2^s ≤ 1/2 (the Taylor series' range)."""
     k = M.shape[0]
@@ -180,16 +181,28 @@ def mode_model(
     jittered = np.empty((B, n, n))
     if not _realize(th, n, m, h, A, beta, F, G0, G1, Qd, jittered):
         return None
-    rho = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
-    blk = np.ascontiguousarray(np.clip(blk, 0, B - 1), dtype=np.int64)
+    rho = max(1.0, float(np.max(np.abs(lapack.eigvals(A)))))  # A is finite here
+    if isinstance(blk, np.ndarray) and blk.dtype == np.int64:
+        blk = _clipped(blk, B - 1)  # np.clip's values, without its overhead
+    else:
+        blk = np.ascontiguousarray(np.clip(blk, 0, B - 1), dtype=np.int64)
     try:  # Qd is positive definite but spans h … h^(2n-1): a relative jitter keeps it so
-        LQ: F64 = np.asarray(np.linalg.cholesky(jittered), dtype=np.float64)
+        LQ: F64 = lapack.cholesky(jittered)
     except np.linalg.LinAlgError:
         return None
     return ModeModel(F, G0, G1, Qd, blk, rho ** np.arange(n, dtype=np.float64), beta, LQ)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def _clipped(blk: npt.NDArray[np.int64], top: int) -> npt.NDArray[np.int64]:  # pragma: no cover
+    """A contiguous copy of blk clipped to [0, top] (np.clip's result for integers)."""
+    out = np.empty(blk.size, dtype=np.int64)
+    for i in range(blk.size):
+        out[i] = min(max(blk[i], 0), top)
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _realize(
     th: F64,
     n: int,

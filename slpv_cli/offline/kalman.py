@@ -172,7 +172,7 @@ def _build(NN: int, STEADY: bool) -> Kernels:
     """The three passes with the state dimension NN a compile-time constant (0: generic) and,
     with STEADY, the fixed-point shortcut (see the module docstring)."""
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def forward(
         F3: F64,
         G03: F64,
@@ -264,7 +264,7 @@ def _build(NN: int, STEADY: bool) -> Kernels:
                         same = same and P[i, j] == prior[i, j]
                 steady = same
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def backward(
         F3: F64,
         G03: F64,
@@ -365,7 +365,7 @@ def _build(NN: int, STEADY: bool) -> Kernels:
                 gam_out[k - lo] = gam
         return True
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def join(
         ll: F64, a: F64, A: F64, Lam: F64, eta: F64, gam: F64, out: F64
     ) -> None:  # pragma: no cover - compiled

@@ -20,6 +20,7 @@ import numpy.typing as npt
 from numba import njit
 
 from slpv_cli.ident.kernels import reverse_correlation
+from slpv_cli.offline import lapack
 
 F64 = npt.NDArray[np.float64]
 
@@ -31,7 +32,7 @@ def _projected(e2: F64, c: F64, G: F64) -> F64:
     p = G.shape[-1]
     d = 1.0 / np.sqrt(np.maximum(np.einsum("kii->ki", G), 1e-300))
     Gn = G * d[:, :, None] * d[:, None, :] + 1e-12 * np.eye(p)
-    sol = np.linalg.solve(Gn, (c * d)[..., None])[..., 0] * d
+    sol = lapack.solve(Gn, (c * d)[..., None])[..., 0] * d
     return np.asarray(e2 - np.einsum("ki,ki->k", c, sol), dtype=np.float64)
 
 
@@ -92,7 +93,7 @@ def _fit_rss(S: F64, C: F64, Ggg: F64) -> tuple[F64, F64]:
     rhs = np.concatenate([S[:, :r, r], C[:, :, r]], axis=1)
     d = 1.0 / np.sqrt(np.maximum(np.einsum("kii->ki", G), 1e-300))
     Gn = G * d[:, :, None] * d[:, None, :] + 1e-12 * np.eye(r + p)
-    sol = np.linalg.solve(Gn, (rhs * d)[..., None])[..., 0] * d
+    sol = lapack.solve(Gn, (rhs * d)[..., None])[..., 0] * d
     rss = S[:, r, r] - np.einsum("ki,ki->k", rhs, sol)
     return np.asarray(rss, dtype=np.float64), np.asarray(sol[:, :r], dtype=np.float64)
 
@@ -121,7 +122,7 @@ def free_split_costs(
     return left + right, th_l, th_r, (i + start).astype(np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _grams_upto(A: F64, B: F64, at: npt.NDArray[np.int64]) -> F64:  # pragma: no cover
     """Σ_{j < at[k]} A_j B_jᵀ for every k (`at` non-decreasing): one pass over the rows, no
     per-row outer products kept."""

@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from slpv_cli.offline import lapack
 from slpv_cli.offline.locate import long_run_factor
 
 F64 = npt.NDArray[np.float64]
@@ -95,7 +96,7 @@ def _normal(Z: F64, g: F64, spans: list[tuple[int, int]], deg: int) -> _Normal |
         C = gl.T @ X[:k]  # (p, q+1)
         S = X.T @ X
         try:
-            Ginv_C = np.linalg.solve(Ggg + 1e-12 * np.trace(Ggg) * np.eye(p), C)
+            Ginv_C = lapack.solve(Ggg + 1e-12 * np.trace(Ggg) * np.eye(p), C)
         except np.linalg.LinAlgError:
             return None
         red = S - C.T @ Ginv_C  # the Gram with the free responses projected out
@@ -117,7 +118,7 @@ def _power_sums(tau: F64, top: int) -> F64:
     return sums
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _drift_columns(
     psi: F64, Y: F64, a: int, centre: float, half: float, deg: int, X: F64
 ) -> None:  # pragma: no cover - compiled
@@ -159,10 +160,12 @@ def _solve(
     w = ne.tau_sums  # Σ τ^j
     if noise is not None:  # bias compensation (ident/noise.py): the noise's share of the Gram
         S_pp, s_py = noise
-        N_th -= np.block([[w[i + j] * S_pp for j in range(deg + 1)] for i in range(deg + 1)])
+        for i in range(deg + 1):  # N_th's blocks (i, j) -= Σ τ^(i+j) Σ_ΨΨ (as np.block did)
+            for j in range(deg + 1):
+                N_th[i * r : (i + 1) * r, j * r : (j + 1) * r] -= w[i + j] * S_pp
         rhs -= np.concatenate([w[i] * s_py for i in range(deg + 1)])
     try:
-        coef = np.linalg.solve(N_th, rhs)
+        coef = lapack.solve(N_th, rhs)
     except np.linalg.LinAlgError:
         return None
     if not np.all(np.isfinite(coef)):
