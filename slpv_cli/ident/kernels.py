@@ -342,17 +342,21 @@ def _future_ls(
     for bb in prange(nblocks):
         s0 = bb * block
         s1 = min(N, s0 + block)
-        has = False
+        # the block's first and last solved starts: R is needed down to the first only, and
+        # the slide stops after the last (the same values at the starts solved)
+        first = -1
+        last = -1
         for k in range(s0, s1):
-            if usable[k]:
-                has = True
-                break
-        if not has:
+            if usable[k] and k % every == 0:
+                if first < 0:
+                    first = k
+                last = k
+        if first < 0:
             continue
         e = min(N, s1 + width)
         # R(a) = e0 z(a)ᵀ + Adᵀ R(a + 1), from R(e) = 0 backwards, z = [Ψ, Y]
         R = np.zeros((e - s0 + 1, p, r + 1))
-        for a in range(e - 1, s0 - 1, -1):
+        for a in range(e - 1, first - 1, -1):
             i = a - s0
             for li in range(p):
                 for c in range(r + 1):
@@ -381,7 +385,7 @@ def _future_ls(
         last_eig = -1
         e1 = np.nan
         e2 = np.nan
-        for a in range(s0, s1):
+        for a in range(s0, last + 1):
             if a > s0:  # slide [a-1, a-1+W) → [a, a+W)
                 j_out = a - 1
                 for i in range(r):

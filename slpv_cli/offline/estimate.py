@@ -37,7 +37,7 @@ from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import SegmentFit, refit_chosen
 from slpv_cli.offline.stacked import Stacked
-from slpv_cli.offline.threads import ordered_map
+from slpv_cli.offline.threads import background, ordered_map
 from slpv_cli.signal.runs import true_runs
 from slpv_cli.types import Tick
 
@@ -163,6 +163,8 @@ def offline_estimate(
     p = len(lambdas)
     # the future reading only brackets the switches (they are located on the samples)
     every = eta_stride(width)
+    # the output noise's level (medians over the whole log), beside the future reading
+    noise = background(lambda: (noise_variance(y, missing), noise_kappa(y, missing)))
     future = future_reading(
         Y,
         psi,
@@ -189,9 +191,9 @@ def offline_estimate(
     exact = filt if filt.method == "foh" else discretize(lambdas, h, "foh")
     local = _LocalFilter(y, u, lambdas, n, m, exact, None if exact is not filt else (psi, Y))
     g = free_response_basis(exact, max(width, 10 * transient))
-    var_y = noise_variance(y, missing)  # white output noise, for the location's resolution
+    var_y, kappa = noise()  # white output noise, for the location's resolution, and κ
     rn_exact = regressor_noise(exact, lambdas, n, m, var_y, 0.0)
-    kappa = noise_kappa(y, missing)  # > 1 where the grid's noise is not white (resampling)
+    # κ > 1 where the grid's noise is not white (resampling)
     ev = Evidence(y, u, missing, h, n, m, var_y, (rn_exact.psi_psi, rn_exact.psi_y), kappa)
     rn_conf = regressor_noise(filt, lambdas, n, m, var_y, 0.0)
     ev_conf = Evidence(y, u, missing, h, n, m, var_y, (rn_conf.psi_psi, rn_conf.psi_y), kappa)

@@ -46,13 +46,26 @@ def ordered_map(fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:
     k = thread_count()
     if k <= 1 or len(work) <= 1 or getattr(_inside, "flag", False):
         return (fn(x) for x in work)
+    return _pool(k).map(fn, work)
+
+
+def _mark() -> None:
+    _inside.flag = True
+
+
+def background(fn: Callable[[], R]) -> Callable[[], R]:
+    """fn started on the pool now, its result when the returned function is called (with one
+    thread, or from the pool's own threads: fn runs then, in the caller)."""
+    k = thread_count()
+    if k <= 1 or getattr(_inside, "flag", False):
+        return fn
+    return _pool(k).submit(fn).result
+
+
+def _pool(k: int) -> ThreadPoolExecutor:
     pool = _pools.get(k)
     if pool is None:
         pool = _pools[k] = ThreadPoolExecutor(
             k, thread_name_prefix="slpv-offline", initializer=_mark
         )
-    return pool.map(fn, work)
-
-
-def _mark() -> None:
-    _inside.flag = True
+    return pool
