@@ -56,7 +56,8 @@ def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -
     """σ² of white noise on x from its `order`-th differences (robust: MAD); differences that
     touch a missing sample are left out."""
     d, keep = _differences(x, missing, order)
-    d = d[keep]  # in place from here: an 8-hour log's differences are 230 MB each
+    if not keep.all():  # (all kept: no copy, the same values)
+        d = d[keep]  # in place from here: an 8-hour log's differences are 230 MB each
     if d.size < 16:
         return 0.0
     return _robust_variance(d) / math.comb(2 * order, order)

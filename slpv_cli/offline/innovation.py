@@ -182,8 +182,8 @@ def mode_model(
     if not _realize(th, n, m, h, A, beta, F, G0, G1, Qd, jittered):
         return None
     rho = max(1.0, float(np.max(np.abs(lapack.eigvals(A)))))  # A is finite here
-    if isinstance(blk, np.ndarray) and blk.dtype == np.int64:
-        blk = _clipped(blk, B - 1)  # np.clip's values, without its overhead
+    if isinstance(blk, np.ndarray) and blk.dtype == np.int64:  # np.clip's values, faster
+        blk = np.ascontiguousarray(np.minimum(np.maximum(blk, 0), B - 1))
     else:
         blk = np.ascontiguousarray(np.clip(blk, 0, B - 1), dtype=np.int64)
     try:  # Qd is positive definite but spans h … h^(2n-1): a relative jitter keeps it so
@@ -191,15 +191,6 @@ def mode_model(
     except np.linalg.LinAlgError:
         return None
     return ModeModel(F, G0, G1, Qd, blk, rho ** np.arange(n, dtype=np.float64), beta, LQ)
-
-
-@njit(cache=True, nogil=True)
-def _clipped(blk: npt.NDArray[np.int64], top: int) -> npt.NDArray[np.int64]:  # pragma: no cover
-    """A contiguous copy of blk clipped to [0, top] (np.clip's result for integers)."""
-    out = np.empty(blk.size, dtype=np.int64)
-    for i in range(blk.size):
-        out[i] = min(max(blk[i], 0), top)
-    return out
 
 
 @njit(cache=True, nogil=True)

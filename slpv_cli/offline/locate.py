@@ -149,9 +149,7 @@ def long_run_factor(e: F64, max_lag: int) -> float:
     if n < 4:
         return 1.0
     L = int(min(max_lag, n // 4))
-    import scipy.fft
-
-    size = scipy.fft.next_fast_len(n + L + 1, real=True)
+    size = fast_len(n + L + 1)
     spec = np.fft.rfft(e, size)
     acov = np.fft.irfft(spec * np.conj(spec), size)[: L + 1] / n
     if acov[0] <= 0:
@@ -159,6 +157,25 @@ def long_run_factor(e: F64, max_lag: int) -> float:
     rho = acov[1:] / acov[0]
     w = 1.0 - np.arange(1, L + 1) / (L + 1)
     return float(max(1.0, 1.0 + 2.0 * np.sum(w * rho)))
+
+
+def fast_len(target: int) -> int:
+    """The smallest 2^a 3^b 5^c ≥ target (scipy.fft.next_fast_len(target, real=True), without
+    importing scipy.fft: ≈ 0.35 s of every `slpv analyze` process that estimates offline)."""
+    if target <= 6:
+        return max(target, 0)
+    best = 1 << (target - 1).bit_length()  # the next power of two
+    f5 = 1
+    while f5 < best:  # a few dozen products, not a loop over samples
+        f35 = f5
+        while f35 < best:
+            x = f35
+            while x < target:
+                x *= 2
+            best = min(best, x)
+            f35 *= 3
+        f5 *= 5
+    return best
 
 
 @dataclass(frozen=True)
