@@ -20,6 +20,7 @@ import numpy.typing as npt
 from numba import njit
 
 from slpv_cli.ident.kernels import reverse_correlation
+from slpv_cli.offline import lapack
 
 F64 = npt.NDArray[np.float64]
 
@@ -31,7 +32,7 @@ def _projected(e2: F64, c: F64, G: F64) -> F64:
     p = G.shape[-1]
     d = 1.0 / np.sqrt(np.maximum(np.einsum("kii->ki", G), 1e-300))
     Gn = G * d[:, :, None] * d[:, None, :] + 1e-12 * np.eye(p)
-    sol = np.linalg.solve(Gn, (c * d)[..., None])[..., 0] * d
+    sol = lapack.solve(Gn, (c * d)[..., None])[..., 0] * d
     return np.asarray(e2 - np.einsum("ki,ki->k", c, sol), dtype=np.float64)
 
 
@@ -92,7 +93,7 @@ def _fit_rss(S: F64, C: F64, Ggg: F64) -> tuple[F64, F64]:
     rhs = np.concatenate([S[:, :r, r], C[:, :, r]], axis=1)
     d = 1.0 / np.sqrt(np.maximum(np.einsum("kii->ki", G), 1e-300))
     Gn = G * d[:, :, None] * d[:, None, :] + 1e-12 * np.eye(r + p)
-    sol = np.linalg.solve(Gn, (rhs * d)[..., None])[..., 0] * d
+    sol = lapack.solve(Gn, (rhs * d)[..., None])[..., 0] * d
     rss = S[:, r, r] - np.einsum("ki,ki->k", rhs, sol)
     return np.asarray(rss, dtype=np.float64), np.asarray(sol[:, :r], dtype=np.float64)
 
@@ -121,7 +122,7 @@ def free_split_costs(
     return left + right, th_l, th_r, (i + start).astype(np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _grams_upto(A: F64, B: F64, at: npt.NDArray[np.int64]) -> F64:  # pragma: no cover
     """Σ_{j < at[k]} A_j B_jᵀ for every k (`at` non-decreasing): one pass over the rows, no
     per-row outer products kept."""
@@ -148,9 +149,7 @@ def long_run_factor(e: F64, max_lag: int) -> float:
     if n < 4:
         return 1.0
     L = int(min(max_lag, n // 4))
-    import scipy.fft
-
-    size = scipy.fft.next_fast_len(n + L + 1, real=True)
+    size = fast_len(n + L + 1)
     spec = np.fft.rfft(e, size)
     acov = np.fft.irfft(spec * np.conj(spec), size)[: L + 1] / n
     if acov[0] <= 0:
@@ -158,6 +157,25 @@ def long_run_factor(e: F64, max_lag: int) -> float:
     rho = acov[1:] / acov[0]
     w = 1.0 - np.arange(1, L + 1) / (L + 1)
     return float(max(1.0, 1.0 + 2.0 * np.sum(w * rho)))
+
+
+def fast_len(target: int) -> int:
+    """The smallest 2^a 3^b 5^c ≥ target (scipy.fft.next_fast_len(target, real=True), without
+    importing scipy.fft: ≈ 0.35 s of every `slpv analyze` process that estimates offline)."""
+    if target <= 6:
+        return max(target, 0)
+    best = 1 << (target - 1).bit_length()  # the next power of two
+    f5 = 1
+    while f5 < best:  # a few dozen products, not a loop over samples
+        f35 = f5
+        while f35 < best:
+            x = f35
+            while x < target:
+                x *= 2
+            best = min(best, x)
+            f35 *= 3
+        f5 *= 5
+    return best
 
 
 @dataclass(frozen=True)
