@@ -15,16 +15,18 @@ from __future__ import annotations
 import argparse
 import copy
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from slpv_cli.config import parse_config
+from slpv_cli.analysis import Analysis
+from slpv_cli.config import Config, parse_config
 from slpv_cli.pipeline import analyze
 from slpv_cli.signal.grid import to_grid
 from slpv_cli.sim.simulate import simulate, spec_from_config
-from slpv_cli.types import RawLog
+from slpv_cli.types import RawLog, Signals
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -89,34 +91,62 @@ def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
     return paper, sim
 
 
-def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
+DELTAS = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}  # δ inside the range where causal σ̂ is right
+
+
+@dataclass(frozen=True)
+class Simulated:
+    """One simulated log analyzed as a user would (with its truth column), and what made it."""
+
+    sim: dict[str, Any]  # the [simulation] table
+    cols: dict[str, Any]  # the simulator's columns (t, u, y, sigma, theta_*, x*)
+    sig: Signals
+    cfg: Config
+    a: Analysis
+
+
+def simulated(
+    kind: str, seed: int, disc: str | None = None, delta: float | None = None
+) -> Simulated:
+    """`case(kind, seed)` simulated, put on its grid and analyzed with the offline estimate
+    (δ fixed: `delta`, else DELTAS[kind]; `disc` overrides the discretization)."""
     doc, sim = case(kind, seed)
-    n, m = doc["model"]["n"], doc["model"]["m"]
-    cols = simulate(spec_from_config(sim, n, m))
+    cols = simulate(spec_from_config(sim, doc["model"]["n"], doc["model"]["m"]))
     raw = RawLog("sim", "csv", cols["t"], cols["u"], cols["y"], truth=cols["sigma"])
     sig = to_grid(raw, None, None)
     doc = copy.deepcopy(doc)
     doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
-    doc["bound"] = {"method": "fixed", "delta": delta}
+    doc["bound"] = {"method": "fixed", "delta": DELTAS[kind] if delta is None else delta}
     if disc:
         doc["filter"] = {**doc["filter"], "discretization": disc}
     cfg = parse_config(doc, Path(f"{kind}.toml"))
-    a = analyze(cfg, sig, offline=True)
-    assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
-    sw = a.offline_truth.switches
-    names = cfg.names
-    truth_theta = np.column_stack([cols[f"theta_{p}"] for p in names])
-    truth_theta = np.interp(sig.t, cols["t"], np.arange(cols["t"].size))  # row index on the grid
-    rows = np.clip(np.round(truth_theta).astype(int), 0, cols["t"].size - 1)
+    return Simulated(sim, cols, sig, cfg, analyze(cfg, sig, offline=True))
+
+
+def true_theta(s: Simulated) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The true θ per grid sample (the simulator's row nearest to it), those rows, and the
+    constant a-offset the simulator adds to the true a's (`a_delta`)."""
+    cols, names, n = s.cols, s.cfg.names, s.cfg.n
+    rows_f = np.interp(s.sig.t, cols["t"], np.arange(cols["t"].size))  # row index on the grid
+    rows = np.clip(np.round(rows_f).astype(int), 0, cols["t"].size - 1)
     tt = np.column_stack([cols[f"theta_{p}"] for p in names])[rows]
     a_delta = np.zeros(len(names))
-    a_delta[:n] = sim.get("a_delta", [0.0] * n)
+    a_delta[:n] = s.sim.get("a_delta", [0.0] * n)
+    return tt, rows, a_delta
+
+
+def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
+    s = simulated(kind, seed, disc, delta)
+    a = s.a
+    assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
+    tt, _, a_delta = true_theta(s)
+    sw = a.offline_truth.switches
     seg_err = 0.0
-    for s in a.offline.segments:
-        if s.theta is None:
+    for seg in a.offline.segments:
+        if seg.theta is None:
             continue
-        true = tt[s.start : s.end].mean(axis=0) + a_delta
-        seg_err = max(seg_err, float(np.max(np.abs(s.theta - true))))
+        true = tt[seg.start : seg.end].mean(axis=0) + a_delta
+        seg_err = max(seg_err, float(np.max(np.abs(seg.theta - true))))
     cover = [r.inside_interval for r in sw.matched]
     return {
         "causal_all": a.accuracy.accuracy_all,
@@ -139,10 +169,9 @@ def main() -> None:
     ap.add_argument("--disc", default=None, help="override the discretization (default: config)")
     ap.add_argument("--cases", default="paper,n2m1,jitter")
     args = ap.parse_args()
-    deltas = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}
     for kind in args.cases.split(","):
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            r = run(kind, seed, args.disc, deltas[kind])
+            r = run(kind, seed, args.disc, DELTAS[kind])
             mean_err = r["mean_err"] if r["mean_err"] is not None else float("nan")
             max_err = r["max_err"] if r["max_err"] is not None else float("nan")
             print(

@@ -8,7 +8,6 @@ check that a speed change leaves every offline result bit-identical. Not a test.
 from __future__ import annotations
 
 import argparse
-import copy
 import hashlib
 import json
 import sys
@@ -22,7 +21,7 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 
-from offline_accuracy import case  # noqa: E402
+from offline_accuracy import simulated  # noqa: E402
 
 from slpv_cli.config import parse_config  # noqa: E402
 from slpv_cli.pipeline import analyze  # noqa: E402
@@ -62,18 +61,6 @@ def hour() -> Any:
     return analyze(parse_config(doc, Path("p.toml")), to_grid(raw, None, None), offline=True)
 
 
-def simulated(kind: str, seed: int) -> Any:
-    deltas = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}
-    doc, sim = case(kind, seed)
-    n, m = doc["model"]["n"], doc["model"]["m"]
-    cols = simulate(spec_from_config(sim, n, m))
-    raw = RawLog("sim", "csv", cols["t"], cols["u"], cols["y"], truth=cols["sigma"])
-    doc = copy.deepcopy(doc)
-    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
-    doc["bound"] = {"method": "fixed", "delta": deltas[kind]}
-    return analyze(parse_config(doc, Path(f"{kind}.toml")), to_grid(raw, None, None))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-hour", action="store_true")
@@ -81,7 +68,7 @@ def main() -> None:
     with threadpool_limits(limits=1, user_api="blas"):
         for kind in ("paper", "jitter", "n2m1"):
             for seed in (0, 1):
-                print(f"{kind:<6s} seed {seed}: {digest(simulated(kind, seed))}", flush=True)
+                print(f"{kind:<6s} seed {seed}: {digest(simulated(kind, seed).a)}", flush=True)
         if not args.skip_hour:
             print(f"hour         : {digest(hour())}", flush=True)
 

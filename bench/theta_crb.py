@@ -36,7 +36,6 @@ iterated fit) and only indicative when large (the constant and linear orders').
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,39 +49,21 @@ from scipy.linalg import expm
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 
-from offline_accuracy import case  # noqa: E402
+from offline_accuracy import case, simulated, true_theta  # noqa: E402
 
-from slpv_cli.config import parse_config  # noqa: E402
-from slpv_cli.pipeline import analyze  # noqa: E402
-from slpv_cli.signal.grid import to_grid  # noqa: E402
 from slpv_cli.sim.simulate import SimSpec, simulate, spec_from_config  # noqa: E402
-from slpv_cli.types import RawLog  # noqa: E402
 
 F64 = npt.NDArray[np.float64]
-DELTAS = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}  # as offline_accuracy.main
 
 
 def analysed(kind: str, seed: int) -> dict[str, Any]:
     """slpv's offline segments of one log (as offline_accuracy.run: the same log, config, δ and
     `analyze(..., offline=True)`), with the truth the bound needs (≈ 3 s a log)."""
-    doc, sim = case(kind, seed)
-    n, m = doc["model"]["n"], doc["model"]["m"]
-    cols = simulate(spec_from_config(sim, n, m))
-    raw = RawLog("sim", "csv", cols["t"], cols["u"], cols["y"], truth=cols["sigma"])
-    sig = to_grid(raw, None, None)
-    doc = copy.deepcopy(doc)
-    doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
-    doc["bound"] = {"method": "fixed", "delta": DELTAS[kind]}
-    cfg = parse_config(doc, Path(f"{kind}.toml"))
-    a = analyze(cfg, sig, offline=True)
+    sim_ = simulated(kind, seed)
+    cols, sig, cfg, a = sim_.cols, sim_.sig, sim_.cfg, sim_.a
     assert a.offline is not None
-    names = cfg.names
-    # the truth on the grid, exactly as offline_accuracy.run maps it
-    rows_f = np.interp(sig.t, cols["t"], np.arange(cols["t"].size))
-    rows = np.clip(np.round(rows_f).astype(int), 0, cols["t"].size - 1)
-    tt = np.column_stack([cols[f"theta_{p}"] for p in names])[rows]
-    a_delta = np.zeros(len(names))
-    a_delta[:n] = sim.get("a_delta", [0.0] * n)
+    n, names = cfg.n, cfg.names
+    tt, rows, a_delta = true_theta(sim_)  # the truth on the grid, as offline_accuracy.run
     mode_names = [md.name for md in cfg.modes]
     segs = []
     for s in a.offline.segments:
@@ -459,10 +440,8 @@ def p_within(mean: F64, cov: F64, rng: np.random.Generator, draws: int = 20000) 
 def log_rows(kind: str, seed: int, rng: np.random.Generator) -> list[dict[str, Any]]:
     """Per offline segment of one log: slpv's error, the bounds, the biases, the P(within)."""
     res = analysed(kind, seed)
-    _, sim = case(kind, seed)
-    spec = spec_from_config(
-        sim, case(kind, seed)[0]["model"]["n"], case(kind, seed)[0]["model"]["m"]
-    )
+    doc, sim = case(kind, seed)
+    spec = spec_from_config(sim, doc["model"]["n"], doc["model"]["m"])
     plant = Plant.of(spec, res["t0"])
     missing = np.zeros(res["N"], dtype=bool)
     missing[res["missing"]] = True
