@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -315,23 +316,40 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
         df = df.head(df.height - footer)
     if df.height == 0:
         raise LogError(f"{path}: the log has no rows")
-    u = _numeric(df, signals.u, path, dialect)
-    y = _numeric(df, signals.y, path, dialect)
+    truth = df.get_column(signals.truth).cast(pl.Utf8) if signals.truth else None
+    return _raw_log(
+        path, dialect, signals, df.height, lambda c: _numeric(df, c, path, dialect),
+        lambda c: df, truth, with_states, notes,
+    )  # fmt: skip
+
+
+def _raw_log(
+    path: Path,
+    dialect: Dialect,
+    signals: SignalsConfig,
+    rows: int,
+    number: Callable[[str], F64],
+    frame_of: Callable[[str], pl.DataFrame],
+    truth: pl.Series | None,
+    with_states: bool,
+    notes: list[str],
+) -> RawLog:
+    """The RawLog of `rows` rows: u, y and the true states by `number(column)` (float64), the
+    time from the frame `frame_of(column)` holding it (its unit and notes by `_time`)."""
+    u = number(signals.u)
+    y = number(signals.y)
     if signals.time:
-        tc = _time(df, signals.time, path, dialect, signals.time_unit)
+        tc = _time(frame_of(signals.time), signals.time, path, dialect, signals.time_unit)
         t = tc.seconds
         notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
         if tc.format:
             notes.append(f"time column '{signals.time}': date/time strings ({tc.format}), UTC")
     else:
         assert signals.sample_time is not None
-        t = np.arange(df.height, dtype=np.float64) * float(signals.sample_time)
-    truth = None
-    if signals.truth:
-        truth = df.get_column(signals.truth).cast(pl.Utf8)
+        t = np.arange(rows, dtype=np.float64) * float(signals.sample_time)
     states = None
     if with_states and signals.truth_states:
-        states = np.column_stack([_numeric(df, c, path, dialect) for c in signals.truth_states])
+        states = np.column_stack([number(c) for c in signals.truth_states])
     return RawLog(
         source=str(path),
         fmt="csv",
@@ -357,35 +375,16 @@ def _from_chunks(
     rows = chunked.rows - int(drop_last)
     if rows <= 0:
         raise LogError(f"{path}: the log has no rows")
-
-    def num(name: str) -> F64:  # as `_numeric` for a numeric column
-        return np.asarray(chunked.columns[name][:rows], dtype=np.float64)
-
-    u, y = num(signals.u), num(signals.y)
-    if signals.time:
-        col = pl.Series(signals.time, chunked.columns[signals.time][:rows])
-        tc = _time(pl.DataFrame([col]), signals.time, path, dialect, signals.time_unit)
-        t = tc.seconds
-        notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
-    else:
-        assert signals.sample_time is not None
-        t = np.arange(rows, dtype=np.float64) * float(signals.sample_time)
+    cols = chunked.columns
     truth = None
     if signals.truth and chunked.truth is not None:
         truth = chunked.truth.head(rows).cast(pl.Utf8)
-    states = None
-    if with_states and signals.truth_states:
-        states = np.column_stack([num(c) for c in signals.truth_states])
-    return RawLog(
-        source=str(path),
-        fmt="csv",
-        t=t,
-        u=u,
-        y=y,
-        truth=truth,
-        truth_states=states,
-        notes=tuple(notes),
-    )
+    return _raw_log(
+        path, dialect, signals, rows,
+        lambda c: np.asarray(cols[c][:rows], dtype=np.float64),  # as `_numeric` of numbers
+        lambda c: pl.DataFrame([pl.Series(c, cols[c][:rows])]),
+        truth, with_states, notes,
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------- inspect
