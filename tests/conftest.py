@@ -263,3 +263,13 @@ def settle_mask(t: np.ndarray, switch_times: list[float], settle: float) -> np.n
     for s in [float(t[0]), *switch_times]:
         mask |= (t >= s) & (t < s + settle)
     return mask
+
+
+def excited_uy(N: int, seed: int, h: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+    """A rich input u (two sines and white noise) and an output y that integrates it, N
+    samples of h: a log every window of which excites the regressors (future-window tests)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(N) * h
+    u = np.sin(3 * t) + 0.5 * np.sin(11 * t + 1) + 0.2 * rng.standard_normal(N)
+    y = np.cumsum(u) * h + 0.3 * np.sin(5 * t) + 0.01 * rng.standard_normal(N)
+    return u, y

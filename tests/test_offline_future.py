@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import excited_uy
 
 from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.svf import discretize, filtered_regressor
@@ -24,12 +25,9 @@ def _slow_future(Y: np.ndarray, psi: np.ndarray, g: np.ndarray, a: int, W: int) 
 
 @pytest.mark.parametrize(("disc", "n", "m"), [("zoh", 3, 0), ("foh", 2, 1), ("euler", 3, 1)])
 def test_future_windows_match_slow_reference(disc: str, n: int, m: int) -> None:
-    rng = np.random.default_rng(4)
     N, W = 6000, 900
     h = 1e-3
-    t = np.arange(N) * h
-    u = np.sin(3 * t) + 0.5 * np.sin(11 * t + 1) + 0.2 * rng.standard_normal(N)
-    y = np.cumsum(u) * h + 0.3 * np.sin(5 * t) + 0.01 * rng.standard_normal(N)
+    u, y = excited_uy(N, 4, h)
     p = max(n, m + 1)
     lam = butterworth_lambdas(p, 20.0)
     filt = discretize(lam, h, disc)
@@ -131,11 +129,8 @@ def test_future_windows_by_chunks_are_the_whole_call(
     from slpv_cli.ident.windowed_ls import BLOCK, eta_stride
     from slpv_cli.offline import future
 
-    rng = np.random.default_rng(every)
     N, h = 150_001, 1e-3
-    t = np.arange(N) * h
-    u = np.sin(3 * t) + 0.5 * np.sin(11 * t + 1) + 0.2 * rng.standard_normal(N)
-    y = np.cumsum(u) * h + 0.3 * np.sin(5 * t) + 0.01 * rng.standard_normal(N)
+    u, y = excited_uy(N, every, h)
     lam = butterworth_lambdas(3, 9.0)
     filt = discretize(lam, h, "zoh")
     Y, psi = filtered_regressor(y, u, lam, 3, 0, filt)

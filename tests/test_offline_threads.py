@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import make_config, paper_noise_doc, signals_of, sim_columns
+from conftest import excited_uy, make_config, paper_noise_doc, signals_of, sim_columns
 
 from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.svf import discretize, filtered_regressor
@@ -96,12 +96,9 @@ def test_fast_len_is_scipys() -> None:
 def test_future_windows_solved_sparsely_equal_every_window(every: int) -> None:
     """Solving only some starts (the offline shortcut) gives those starts the bits of solving
     them all: the kernel's sums are anchored at each block's start either way."""
-    rng = np.random.default_rng(5)
     N, W = 40_000, 900
     h = 1e-3
-    t = np.arange(N) * h
-    u = np.sin(3 * t) + 0.5 * np.sin(11 * t + 1) + 0.2 * rng.standard_normal(N)
-    y = np.cumsum(u) * h + 0.3 * np.sin(5 * t) + 0.01 * rng.standard_normal(N)
+    u, y = excited_uy(N, 5, h)
     lam = butterworth_lambdas(3, 20.0)
     filt = discretize(lam, h, "zoh")
     Y, psi = filtered_regressor(y, u, lam, 3, 0, filt)
