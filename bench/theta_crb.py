@@ -103,6 +103,18 @@ def analysed(kind: str, seed: int) -> dict[str, Any]:
 
 
 @njit(cache=True)
+def _theta_at(base: F64, Dp: F64, tau: float, out: F64) -> None:  # pragma: no cover
+    """out[c] = base[c] + Σ_j Dp[j, c] τ^j: θ at one RK4 stage (its drift polynomial at τ)."""
+    for c in range(base.size):
+        acc = base[c]
+        tp = 1.0
+        for j in range(Dp.shape[0]):
+            acc += Dp[j, c] * tp
+            tp *= tau
+        out[c] = acc
+
+
+@njit(cache=True)
 def _deriv(x: F64, th: F64, uu: F64, n: int, m: int, out: F64) -> None:  # pragma: no cover
     for i in range(n - 1):
         out[i] = x[i + 1]
@@ -122,7 +134,7 @@ def _outputs(
     starts at X0[p]. ths, us, taus: (L, 3, ·) at the RK4 stages t_k, t_k + h/2, t_k + h of the
     interval k (with interval k's mode). One classical RK4 step per sample."""
     L = ths.shape[0]
-    P, deg1, r = D.shape
+    P, r = D.shape[0], D.shape[2]
     m = us.shape[2] - 1
     Y = np.empty((L, P))
     th = np.empty(r)
@@ -136,22 +148,10 @@ def _outputs(
         for k in range(L):
             Y[k, p] = x[0]
             # stage 1
-            for c in range(r):
-                acc = ths[k, 0, c]
-                tp = 1.0
-                for j in range(deg1):
-                    acc += D[p, j, c] * tp
-                    tp *= taus[k, 0]
-                th[c] = acc
+            _theta_at(ths[k, 0], D[p], taus[k, 0], th)
             _deriv(x, th, us[k, 0], n, m, k1)
             # stages 2, 3 (midpoint)
-            for c in range(r):
-                acc = ths[k, 1, c]
-                tp = 1.0
-                for j in range(deg1):
-                    acc += D[p, j, c] * tp
-                    tp *= taus[k, 1]
-                th[c] = acc
+            _theta_at(ths[k, 1], D[p], taus[k, 1], th)
             for i in range(n):
                 xs[i] = x[i] + 0.5 * h * k1[i]
             _deriv(xs, th, us[k, 1], n, m, k2)
@@ -159,13 +159,7 @@ def _outputs(
                 xs[i] = x[i] + 0.5 * h * k2[i]
             _deriv(xs, th, us[k, 1], n, m, k3)
             # stage 4
-            for c in range(r):
-                acc = ths[k, 2, c]
-                tp = 1.0
-                for j in range(deg1):
-                    acc += D[p, j, c] * tp
-                    tp *= taus[k, 2]
-                th[c] = acc
+            _theta_at(ths[k, 2], D[p], taus[k, 2], th)
             for i in range(n):
                 xs[i] = x[i] + h * k3[i]
             _deriv(xs, th, us[k, 2], n, m, k4)
