@@ -221,7 +221,7 @@ def truth_indices(truth: pl.Series, names: list[str]) -> tuple[npt.NDArray[np.in
     """The true mode index per sample (-1: null, or a label that is no configured mode) and the
     unknown labels, sorted. Through the labels' codes (an Enum of the distinct labels): a
     string-keyed replace over an hour's 3.6 M labels held ≈ 150 MB for a 7 MB result."""
-    labels = truth.unique().drop_nulls().sort().to_list()
+    labels = truth.unique().drop_nulls().cast(pl.Utf8).sort().to_list()
     codes = truth.cast(pl.Enum(labels)).to_physical().cast(pl.Int64).fill_null(-1).to_numpy()
     lookup = {nm: k for k, nm in enumerate(names)}
     lut = np.array([lookup.get(lb, -1) for lb in labels] + [-1], dtype=np.int16)  # [-1]: null

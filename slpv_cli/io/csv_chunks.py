@@ -122,8 +122,8 @@ def _read(
                 size = max(n, int(n * (path.stat().st_size / len(data)) * 1.02) + 1024)
             for c in wanted:
                 col = df.get_column(c)
-                if c == truth:
-                    texts.append(col)
+                if c == truth:  # 4 bytes a label, not ≈ 16 as text
+                    texts.append(col.cast(pl.Categorical))
                     continue
                 if col.null_count():
                     raise _GiveUpError  # empty fields, blank or cut lines: the whole read's rules

@@ -378,7 +378,7 @@ def _from_chunks(
     cols = chunked.columns
     truth = None
     if signals.truth and chunked.truth is not None:
-        truth = chunked.truth.head(rows).cast(pl.Utf8)
+        truth = chunked.truth.head(rows)  # Categorical (csv_chunks)
     return _raw_log(
         path, dialect, signals, rows,
         lambda c: np.asarray(cols[c][:rows], dtype=np.float64),  # as `_numeric` of numbers

@@ -26,16 +26,21 @@ import numpy.typing as npt
 import polars as pl
 
 from slpv_cli.errors import LogError
-from slpv_cli.spill import release_all
+from slpv_cli.signal import blockwise as bw
+from slpv_cli.spill import Spill, release_all
 from slpv_cli.types import Gap, RawLog, Signals
 
 F64 = npt.NDArray[np.float64]
 
 
 def _labels(values: pl.Series | npt.NDArray[np.object_] | None) -> pl.Series | None:
-    if values is None or isinstance(values, pl.Series):
-        return values
-    return pl.Series("truth", np.asarray(values).astype(str), dtype=pl.Utf8)
+    """The true mode labels as a Categorical (4 bytes a sample; text costs ≈ 16: 460 MB on an
+    8-hour 1 kHz log)."""
+    if values is None:
+        return None
+    if not isinstance(values, pl.Series):
+        values = pl.Series("truth", np.asarray(values).astype(str), dtype=pl.Utf8)
+    return values if values.dtype == pl.Categorical else values.cast(pl.Categorical)
 
 
 HUGE = 1e100  # a value beyond this is corrupted (its square, in the least squares, overflows)
@@ -50,33 +55,40 @@ class _Clean:
 
 
 def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
-    """Drop non-finite rows and repeated stamps (keep the last); refuse time going backwards."""
+    """Drop non-finite rows and repeated stamps (keep the last); refuse time going backwards.
+    The passes over the stamps go by blocks (`blockwise`): a long log's N-length temporaries
+    (masks, steps, the median's copy) are never made."""
     notes: list[str] = []
-    finite = np.isfinite(t) & np.isfinite(v)
-    huge = finite & (np.abs(v) > HUGE)
-    if huge.any():
-        k = int(np.argmax(huge))
+    nhuge = nbad = 0
+    first_huge = -1
+    for a, b in bw.spans(t.size):
+        fin = np.isfinite(t[a:b]) & np.isfinite(v[a:b])
+        huge = fin & (np.abs(v[a:b]) > HUGE)
+        if first_huge < 0 and huge.any():
+            first_huge = a + int(np.argmax(huge))
+        nhuge += int(np.count_nonzero(huge))
+        nbad += int(np.count_nonzero(~fin))
+    release_all()
+    if nhuge:
+        k = first_huge
         notes.append(
-            f"{int(huge.sum())} {what} samples larger than {HUGE:g} in magnitude (e.g. "
+            f"{nhuge} {what} samples larger than {HUGE:g} in magnitude (e.g. "
             f"{float(v[k]):g} at t = {float(t[k]):.6g} s) were skipped as corrupted: their "
             "squares overflow"
         )
-    bad = int((~finite).sum())
-    if bad:
+    if nbad:
         notes.append(
-            f"{bad} {what} samples with a missing or non-finite value or time were skipped"
+            f"{nbad} {what} samples with a missing or non-finite value or time were skipped"
         )
-    finite &= ~huge
     keep: npt.NDArray[np.intp] | None = None
-    if not finite.all():
-        keep = np.flatnonzero(finite)
+    if nhuge or nbad:  # rare: the kept rows' index (N-length) and their stamps
+        keep = np.flatnonzero(np.isfinite(t) & np.isfinite(v) & ~(np.abs(v) > HUGE))
         t = t[keep]
     if t.size < 2:
         raise LogError(f"{source}: fewer than 2 usable {what} samples")
-    dt = np.diff(t)
-    back = np.flatnonzero(dt < 0)
-    if back.size:
-        i = int(back[0])
+    steps = bw.stamp_steps(t)
+    if steps.backs:
+        i = steps.first_back
         k = i + 1 if keep is None else int(keep[i + 1])
         jump = float(t[i] - t[i + 1])
         own = float(np.max(t) - np.min(t)) - jump  # what the clock covers apart from the jump
@@ -89,19 +101,18 @@ def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
             )
         raise LogError(
             f"{source}: time goes backwards at {what} sample {k}: t = {float(t[i + 1])!r} s "
-            f"after {float(t[i])!r} s ({back.size} such places); sort the log or choose another "
-            "time source"
+            f"after {float(t[i])!r} s ({steps.backs} such places); sort the log or choose "
+            "another time source"
         )
-    dup = dt == 0
-    if dup.any():
+    if steps.repeats:  # rare: the last row of each stamp
+        dup = np.diff(t) == 0
         last = np.flatnonzero(np.concatenate([~dup, [True]]))
         keep = last if keep is None else keep[last]
-        notes.append(f"{int(dup.sum())} {what} samples with a repeated time stamp were dropped")
+        notes.append(f"{steps.repeats} {what} samples with a repeated time stamp were dropped")
         t = t[last]
         if t.size < 2:
             raise LogError(f"{source}: fewer than 2 distinct {what} time stamps")
-        dt = np.diff(t)
-    return _Clean(t=t, keep=keep, median_dt=float(np.median(dt)), max_dt=float(dt.max())), notes
+    return _Clean(t=t, keep=keep, median_dt=bw.step_median(t), max_dt=bw.step_max(t)), notes
 
 
 def _take(v: F64, c: _Clean) -> F64:
@@ -117,7 +128,7 @@ def _uniform(t: F64, grid: F64, h: float) -> bool:
     """The stamps already lie on the grid (to 1e-6 h): the grid is the log itself."""
     if t.size != grid.size or t[0] != grid[0]:
         return False
-    return bool(np.max(np.abs(t - grid)) <= 1e-6 * h)
+    return bool(bw.max_abs_diff(t, grid) <= 1e-6 * h)
 
 
 # a gap is bridged point by point while all bridged gaps together hold at most this many grid
@@ -126,8 +137,7 @@ BRIDGE_BUDGET = 100_000
 
 
 def _gap_spans(c: _Clean, limit: float) -> list[tuple[float, float]]:
-    dt = np.diff(c.t)
-    idx = np.flatnonzero(dt > limit * (1 + 1e-9))  # exactly max_gap is no gap
+    idx = bw.steps_over(c.t, limit * (1 + 1e-9))  # exactly max_gap is no gap
     return list(zip(c.t[idx].tolist(), c.t[idx + 1].tolist(), strict=True))
 
 
@@ -169,11 +179,6 @@ def _lattice_ranges(
         origin = b
     ranges.append((origin, 0, int(np.floor((t1 - origin) / h + tol)) + 1))
     return ranges
-
-
-def _lattice(h: float, ranges: list[tuple[float, int, int]]) -> F64:
-    parts = [o + np.arange(a, b, dtype=np.int64) * h for o, a, b in ranges]
-    return np.asarray(np.concatenate(parts), dtype=np.float64)
 
 
 def _check_size(
@@ -237,11 +242,6 @@ def _gaps(c: _Clean, grid: F64, limit: float, missing: npt.NDArray[np.bool_]) ->
     return out
 
 
-def _hold(t: F64, grid: F64, h: float) -> npt.NDArray[np.intp]:
-    """Index of the last sample at or before each grid point (the first before the log starts)."""
-    return np.clip(np.searchsorted(t, grid + 1e-6 * h, side="right") - 1, 0, t.size - 1)
-
-
 def to_grid(
     raw: RawLog,
     sample_time: float | None,
@@ -275,16 +275,17 @@ def to_grid(
     ranges = _lattice_ranges(t0, t1, h, long)
     count = int(sum(b - a for _, a, b in ranges))
     _check_size(raw.source, sample_time, h, count, t1 - t0, ranges, columns)
-    grid = _lattice(h, ranges)
+    spill = Spill()  # the grid's columns in the spill file when long (see slpv_cli.spill)
+    grid = bw.lattice(h, ranges, spill)
     notes += _jump_notes(long, t0, t1)
     y_on = _uniform(yc.t, grid, h)
-    yg = y if y_on else np.interp(grid, yc.t, y)
+    yg = y if y_on else bw.interp(grid, yc.t, y, spill)
     if _uniform(uc.t, grid, h):
         ug = u
     elif u_policy == "hold":
-        ug = u[_hold(uc.t, grid, h)]
+        ug = bw.held(u, uc.t, grid, h, spill)
     else:
-        ug = np.interp(grid, uc.t, u)
+        ug = bw.interp(grid, uc.t, u, spill)
     release_all()
     missing = np.zeros(count, dtype=bool)
     limits = {"u": ulim, "y": ylim}
@@ -295,13 +296,17 @@ def to_grid(
     if truth_g is not None:
         tt = raw.t if raw.truth_t is None else raw.truth_t
         if not (tt.size == count and y_on and raw.truth_t is None and yc.keep is None):
-            truth_g = truth_g.gather(_hold(tt, grid, h))
+            labels = truth_g
+            truth_g = pl.concat(
+                [labels.gather(bw.hold_index(tt, grid, h, a, b)) for a, b in bw.spans(count)],
+                rechunk=True,
+            )
     states_g = raw.truth_states
     if states_g is not None:
         st = raw.t if raw.states_t is None else raw.states_t
         if not (st.size == count and y_on and raw.states_t is None and yc.keep is None):
             states_g = np.column_stack(
-                [np.interp(grid, st, states_g[:, j]) for j in range(states_g.shape[1])]
+                [bw.interp(grid, st, states_g[:, j], spill) for j in range(states_g.shape[1])]
             )
     return Signals(
         source=raw.source,

@@ -1,0 +1,153 @@
+"""The grid's whole-log passes over stamps and values, block by block: the same numbers as the
+one-pass numpy calls (`np.diff`, `np.median`, `np.interp`, `np.searchsorted`), with at most a
+block of temporaries at a time and the pages of spilled inputs released after each block, so
+that putting a long log on its grid costs memory set by `BLOCK` and not by the log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from slpv_cli.spill import Spill, release_all
+
+F64 = npt.NDArray[np.float64]
+BLOCK = 1 << 20  # samples a pass holds at a time (tests set it small)
+
+
+def spans(n: int) -> Iterator[tuple[int, int]]:
+    """[a, b) blocks covering range(n)."""
+    step = BLOCK
+    for a in range(0, n, step):  # blocks, not samples
+        yield a, min(a + step, n)
+
+
+def _diffs(t: F64, a: int, b: int) -> F64:
+    """np.diff(t)[a:b], computed for that block only."""
+    return t[a + 1 : b + 1] - t[a:b]
+
+
+@dataclass(frozen=True)
+class StampSteps:
+    """What the cleaning needs of the steps dt = np.diff(t)."""
+
+    first_back: int  # the first i with dt[i] < 0 (-1: none)
+    backs: int  # how many dt < 0
+    repeats: int  # how many dt == 0
+
+
+def stamp_steps(t: F64) -> StampSteps:
+    """Backward and repeated steps of `t` (as `np.diff(t) < 0`, `== 0`)."""
+    first, backs, repeats = -1, 0, 0
+    for a, b in spans(t.size - 1):
+        dt = _diffs(t, a, b)
+        back = np.flatnonzero(dt < 0)
+        if back.size and first < 0:
+            first = a + int(back[0])
+        backs += int(back.size)
+        repeats += int(np.count_nonzero(dt == 0))
+        release_all()
+    return StampSteps(first, backs, repeats)
+
+
+def step_max(t: F64) -> float:
+    """float(np.diff(t).max())."""
+    best = -np.inf
+    for a, b in spans(t.size - 1):
+        best = max(best, float(_diffs(t, a, b).max()))
+    release_all()
+    return best
+
+
+def _kth_positive(t: F64, ranks: list[int]) -> list[float]:
+    """The values of rank `ranks` (0-based, ascending) among the steps dt = np.diff(t), all > 0:
+    exact, by a radix selection on their bits (positive float64s order as their uint64 bits),
+    16 bits a pass over the blocks."""
+    out = []
+    for k in ranks:
+        prefix, rank = 0, k
+        for shift in (48, 32, 16, 0):
+            counts = np.zeros(1 << 16, dtype=np.int64)
+            for a, b in spans(t.size - 1):
+                bits = _diffs(t, a, b).view(np.uint64)
+                if shift < 48:  # only the steps that share the bits found so far
+                    bits = bits[(bits >> np.uint64(shift + 16)) == np.uint64(prefix)]
+                key = (bits >> np.uint64(shift)) & np.uint64(0xFFFF)
+                counts += np.bincount(key.astype(np.intp), minlength=1 << 16)
+            release_all()
+            below = np.cumsum(counts)
+            digit = int(np.searchsorted(below, rank, side="right"))
+            rank -= int(below[digit - 1]) if digit else 0
+            prefix = (prefix << 16) | digit
+        out.append(float(np.array([prefix], dtype=np.uint64).view(np.float64)[0]))
+    return out
+
+
+def step_median(t: F64) -> float:
+    """float(np.median(np.diff(t))) for strictly increasing `t` (its steps all > 0)."""
+    m = t.size - 1
+    if m <= BLOCK:  # one block: numpy's own
+        return float(np.median(np.diff(t)))
+    if m % 2:
+        return _kth_positive(t, [m // 2])[0]
+    lo, hi = _kth_positive(t, [m // 2 - 1, m // 2])
+    return float(np.mean(np.array([lo, hi])))  # as np.median: the mean of the middle two
+
+
+def steps_over(t: F64, limit: float) -> npt.NDArray[np.intp]:
+    """np.flatnonzero(np.diff(t) > limit)."""
+    parts = [a + np.flatnonzero(_diffs(t, a, b) > limit) for a, b in spans(t.size - 1)]
+    release_all()
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
+
+
+def max_abs_diff(a: F64, b: F64) -> float:
+    """float(np.max(np.abs(a - b))) for arrays of one size."""
+    best = -np.inf
+    for i, j in spans(a.size):
+        best = max(best, float(np.max(np.abs(a[i:j] - b[i:j]))))
+    release_all()
+    return best
+
+
+def interp(x: F64, xp: F64, fp: F64, spill: Spill) -> F64:
+    """np.interp(x, xp, fp) for increasing `x`, a block of `x` at a time on the stretch of
+    `xp` around it (the same interval found, hence the same values)."""
+    out = spill.empty(x.size)
+    for a, b in spans(x.size):
+        xa = x[a:b]
+        lo = max(int(np.searchsorted(xp, xa[0], side="left")) - 2, 0)
+        hi = min(int(np.searchsorted(xp, xa[-1], side="right")) + 2, xp.size)
+        out[a:b] = np.interp(xa, xp[lo:hi], fp[lo:hi])
+        release_all()
+    return out
+
+
+def hold_index(t: F64, grid: F64, h: float, a: int, b: int) -> npt.NDArray[np.intp]:
+    """Index of the last sample of `t` at or before each of grid[a:b] (the first before the log
+    starts)."""
+    return np.clip(np.searchsorted(t, grid[a:b] + 1e-6 * h, side="right") - 1, 0, t.size - 1)
+
+
+def held(values: F64, t: F64, grid: F64, h: float, spill: Spill) -> F64:
+    """values[hold_index(t, grid, h)] (a zero-order hold onto the grid)."""
+    out = spill.empty(grid.size, values.dtype)
+    for a, b in spans(grid.size):
+        out[a:b] = values[hold_index(t, grid, h, a, b)]
+        release_all()
+    return out
+
+
+def lattice(h: float, ranges: list[tuple[float, int, int]], spill: Spill) -> F64:
+    """The grid origin + k h over each range (origin, k_start, k_end), one after the other."""
+    out = spill.empty(int(sum(b - a for _, a, b in ranges)))
+    at = 0
+    for origin, k0, k1 in ranges:
+        for a, b in spans(k1 - k0):
+            out[at + a : at + b] = origin + np.arange(k0 + a, k0 + b, dtype=np.int64) * h
+            release_all()
+        at += k1 - k0
+    return out
