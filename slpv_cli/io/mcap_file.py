@@ -17,7 +17,7 @@ import os
 from collections import deque
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -98,10 +98,11 @@ class _Slices:
 
 
 class McapFile:
-    """One MCAP file: header, summary (when present), channel / schema tables."""
+    """One MCAP file: header, summary (when present), channel / schema tables; a storage of
+    `ros.columns.Container` (`fast=False`: `read` through the library's `StreamReader`)."""
 
-    def __init__(self, path: Path) -> None:
-        self.path, self.where = path, str(path)
+    def __init__(self, path: Path, fast: bool = True) -> None:
+        self.path, self.where, self.fast = path, str(path), fast
         self.head = read_head(path, 256, empty="the file is empty (0 bytes)")  # (or unreadable)
         self.size = path.stat().st_size
         self.fh: BinaryIO = path.open("rb")
@@ -241,6 +242,10 @@ class McapFile:
             return next((bytes(block.raw(0)) for _, block in gen if block.size), None)
         finally:
             gen.close()
+
+    def read(self, groups: Sequence[Sequence[int]] | None) -> Iterator[tuple[int, Block]]:
+        """`blocks` of the channels in `groups` (None: every channel)."""
+        return self.blocks(None if groups is None else [c for g in groups for c in g], self.fast)
 
     def blocks(
         self, channel_ids: Iterable[int] | None, fast: bool = True
@@ -462,37 +467,34 @@ class McapLog(Container):
         super().__init__(paths[0])
         if len(paths) > 1:
             self.display = f"{paths[0]} (+{len(paths) - 1} more files)"
-        self.fast = fast
-        self.files: list[McapFile] = []
-        self._owner: dict[tuple[int, int], str] = {}  # (file no, channel) → topic
+        self.storages: list[McapFile] = []
         self._known: set[tuple[int, int]] = set()
-        self._times: dict[str, I64] | None = None
         try:
             for p in paths:
-                self.files.append(McapFile(p))
+                self.storages.append(McapFile(p, fast))
         except BaseException:
             self.close()
             raise
-        self.complete = all(f.indexed for f in self.files)
-        self.notes = [n for f in self.files for n in f.notes]
+        self.complete = all(f.indexed for f in self.storages)
+        self.notes = [n for f in self.storages for n in f.notes]
         self._collect()
 
     def close(self) -> None:
-        for f in self.files:
+        for f in self.storages:
             f.close()
 
     def _collect(self) -> None:
         """The topics of the channels known so far (a topic's type, once chosen, stays)."""
         chans: dict[str, dict[str, list[tuple[int, int]]]] = {}
-        for i, f in enumerate(self.files):
+        for i, f in enumerate(self.storages):
             for cid, ch in sorted(f.channels.items()):
                 chans.setdefault(ch.topic, {}).setdefault(type_name(f, cid), []).append((i, cid))
                 self._known.add((i, cid))
 
         def count(ids: list[tuple[int, int]]) -> int:  # -1: not in the summary
-            if any(self.files[i].stats is None for i, _ in ids):
+            if any(self.storages[i].stats is None for i, _ in ids):
                 return -1
-            return sum(self.files[i].stats.channel_message_counts.get(c, 0) for i, c in ids)
+            return sum(self.storages[i].stats.channel_message_counts.get(c, 0) for i, c in ids)
 
         for name, by_type in chans.items():
             weights = {t: max(count(ids), 0) for t, ids in by_type.items()}
@@ -500,61 +502,32 @@ class McapLog(Container):
             if name in self.topics:
                 tname = next(t for t, ids in by_type.items() if ids[0] in self._owner)
             ids = by_type[tname]
-            self.topics[name] = _topic(self.files[ids[0][0]], ids[0][1], count(ids), notes)
+            self.topics[name] = _topic(self.storages[ids[0][0]], ids[0][1], count(ids), notes)
             self._owner.update(dict.fromkeys(ids, name))
 
-    def _ids(self, i: int, names: Iterable[str]) -> list[int]:
-        want = set(names)
-        return [cid for (j, cid), name in self._owner.items() if j == i and name in want]
+    def _met(self, s_no: int) -> None:
+        if any((s_no, cid) not in self._known for cid in self.storages[s_no].channels):
+            self._collect()
+
+    def _reading(self, s_no: int) -> AbstractContextManager[None]:
+        return _corrupt(self.storages[s_no])
 
     def all_times(self) -> dict[str, I64]:
-        if self._times is None:
-            parts: dict[str, list[I64]] = {}
-            for i, f in enumerate(self.files):
-                with _corrupt(f):
-                    got = f.times(set(f.channels) if f.indexed else None)
-                self._collect()  # unindexed: the channels the scan met
-                for cid, t in got.items():
-                    if (name := self._owner.get((i, cid))) is not None:
-                        parts.setdefault(name, []).append(t)
-            empty = np.zeros(0, np.int64)
-            self._times = {
-                n: np.concatenate(parts[n]) if n in parts else empty for n in self.topics
-            }
-            self.details = self._details()
-        return self._times
+        times = super().all_times()
+        self.details = self.details or self._details()
+        return times
 
     def _details(self) -> dict[str, object]:
-        comps = {c.compression or "none" for f in self.files for c in f.chunks}
-        comps |= {c for f in self.files for c in f.seen_compressions}
+        files = self.storages
+        comps = {c.compression or "none" for f in files for c in f.chunks}
+        comps |= {c for f in files for c in f.seen_compressions}
         return {
-            "profile": self.files[0].profile,
-            "library": self.files[0].library,
+            "profile": files[0].profile,
+            "library": files[0].library,
             "compression": ", ".join(sorted(comps)) if comps else "none (unchunked)",
-            "chunks": sum(len(f.chunks) if f.indexed else f.seen_chunks for f in self.files),
+            "chunks": sum(len(f.chunks) if f.indexed else f.seen_chunks for f in files),
             "indexed": self.complete,
-            "summary": all(f.has_summary for f in self.files),
+            "summary": all(f.has_summary for f in files),
             "messages": sum(t.size for t in (self._times or {}).values()),
-            "channels": sum(len(f.channels) for f in self.files),
+            "channels": sum(len(f.channels) for f in files),
         }
-
-    def first_raw(self, topic: str) -> bytes | None:
-        for i, f in enumerate(self.files):
-            with _corrupt(f):
-                raw = f.first(ids) if (ids := self._ids(i, [topic])) else None
-            if raw is not None:
-                return raw
-        return None
-
-    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
-        want = set(topics)
-        for i, f in enumerate(self.files):
-            ids = self._ids(i, want) if f.indexed else None
-            if ids == []:
-                continue
-            with _corrupt(f):
-                for cid, block in f.blocks(ids, self.fast):
-                    if (i, cid) not in self._known:
-                        self._collect()
-                    if self._owner.get((i, cid)) in want:
-                        yield self._owner[(i, cid)], block

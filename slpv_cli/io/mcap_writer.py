@@ -18,7 +18,7 @@ import os
 import struct
 import threading
 import zlib
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -145,16 +145,16 @@ class BatchWriter:
             raise ValueError("one length per log time, summing to the packed bytes")
         self.topics.append(_Topic(channel_id, t, flat, lengths))
 
-    def write(self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20) -> None:
+    def write(self, path: Path, chunk_size: int = 1 << 20) -> None:
         """Write the file: records merged by log time, chunks of about `chunk_size` bytes."""
         if not any(tp.log_times.size for tp in self.topics):
             raise ValueError("no messages to write")
-        with self.streaming(path, compression, chunk_size):
+        with self.streaming(path, chunk_size):
             pass
 
     @contextlib.contextmanager
     def streaming(
-        self, path: Path, compression: str = "zstd", chunk_size: int = 1 << 20, level: int = 3
+        self, path: Path, chunk_size: int = 1 << 20, level: int = 3
     ) -> Iterator[BatchWriter]:
         """Write the file block by block: the schemas and channels added so far are written
         first; each `flush()` inside writes the messages added since (later log times than the
@@ -166,7 +166,7 @@ class BatchWriter:
         except OSError as err:
             raise OutputError(f"{path}: cannot write ({err.strerror})") from err
         with fh:
-            self._out = _Out(fh, compression, chunk_size, len(self.channels), level)
+            self._out = _Out(fh, chunk_size, len(self.channels), level)
             try:
                 header = Header(self.profile, self.library)
                 fh.write(MAGIC + _serialized(header, *self.schemas, *self.channels))
@@ -225,15 +225,15 @@ class BatchWriter:
             (int(rec_start[a]), int(rec_start[b - 1] + rec_len[b - 1]))
             for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True)
         ]
-        compression, fh = out.compression, out.fh
-        packed_chunks = _compress_all(compression, [stream[r0:r1] for r0, r1 in spans], out.level)
+        fh = out.fh
+        packed_chunks = _compress_all([stream[r0:r1] for r0, r1 in spans], out.level)
         for a, b, (r0, r1), packed in zip(
             cuts[:-1].tolist(), cuts[1:].tolist(), spans, packed_chunks, strict=True
         ):
             body = stream[r0:r1]
             t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
             chunk = Chunk(
-                compression=compression,
+                compression="zstd",
                 data=packed,
                 message_end_time=t1,
                 message_start_time=t0,
@@ -259,7 +259,7 @@ class BatchWriter:
                 ChunkIndex(
                     chunk_length=chunk_len,
                     chunk_start_offset=chunk_off,
-                    compression=compression,
+                    compression="zstd",
                     compressed_size=len(packed),
                     message_end_time=t1,
                     message_index_length=fh.tell() - mi_start,
@@ -314,7 +314,6 @@ class _Out:
     """What a file being written keeps between blocks."""
 
     fh: Any
-    compression: str
     chunk_size: int
     n_channels: int
     level: int = 3
@@ -336,36 +335,23 @@ def _serialized(*records: McapRecord) -> bytes:
     return cast(bytes, out.end())  # type: ignore[no-untyped-call]
 
 
-def _compress_all(compression: str, bodies: list[U8], level: int = 3) -> list[bytes]:
-    """Every chunk compressed, on up to 4 threads (zstd and lz4 release the GIL); one
-    compressor per thread (a zstd context is not thread-safe)."""
+def _compress_all(bodies: list[U8], level: int = 3) -> list[bytes]:
+    """Every chunk zstd-compressed, on up to 4 threads (zstd releases the GIL); one compressor
+    per thread (a zstd context is not thread-safe)."""
+    import zstandard
+
     local = threading.local()
 
     def one(body: U8) -> bytes:
-        if not hasattr(local, "compress"):
-            local.compress = _compressor(compression, level)
-        return cast(bytes, local.compress(body))
+        if not hasattr(local, "cctx"):
+            local.cctx = zstandard.ZstdCompressor(level=level)
+        return cast(bytes, local.cctx.compress(body))
 
     workers = max(1, min(4, os.cpu_count() or 1, len(bodies)))
     if workers == 1:
         return [one(b) for b in bodies]
     with ThreadPoolExecutor(workers) as pool:
         return list(pool.map(one, bodies))
-
-
-def _compressor(compression: str, level: int = 3) -> Callable[[U8 | bytes], bytes]:
-    if compression == "zstd":
-        import zstandard
-
-        cctx = zstandard.ZstdCompressor(level=level)
-        return cast("Callable[[U8 | bytes], bytes]", cctx.compress)
-    if compression == "lz4":
-        import lz4.frame
-
-        return cast("Callable[[U8 | bytes], bytes]", lz4.frame.compress)
-    if compression == "":
-        return lambda body: bytes(body)
-    raise ValueError(f"compression '{compression}': use 'zstd', 'lz4' or ''")
 
 
 # ----------------------------------------------------------------------------- ROS messages
@@ -439,8 +425,6 @@ def write_mcap(
     sigma: npt.NDArray[np.str_] | npt.NDArray[np.object_] | None,
     states: F64 | None,
     t0_ns: int = DEFAULT_T0_NS,
-    compression: str = "zstd",
-    chunk_size: int = 1 << 20,
 ) -> None:
     """The simulated log as an MCAP (see the module doc); `sigma` / `states` None leave their
     topic out (a log as a robot writes it: u and y only)."""
@@ -451,4 +435,4 @@ def write_mcap(
     sid = {n: w.add_schema(n, "ros2msg", ros2_msgdef(n).encode()) for n in rw.MESSAGE_TYPES}
     for topic, typ, payloads in rw.log_streams(data, True, "state"):
         w.add_messages(w.add_channel(topic, "cdr", sid[typ]), data[0], payloads)
-    w.write(Path(path), compression=compression, chunk_size=chunk_size)
+    w.write(Path(path))

@@ -78,11 +78,14 @@ class _SqliteStorage:
     """A rosbag2 sqlite3 storage file, opened read-only (``immutable=1``): its topics and
     definitions (message counts would need a full scan and are left to the readers)."""
 
+    indexed = True
+
     def __init__(self, path: Path) -> None:
         import apsw
 
         self.path = path
         self.first_from: dict[int, int] = {}  # connection → a rowid at or before its first message
+        self.scanned = False  # `times` ran (and filled `first_from`)
         self.dbconn: Any = apsw.Connection(
             f"file:{path}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI
         )
@@ -179,10 +182,10 @@ class _SqliteStorage:
             blobs.append(blob or b"")
         return Block.of(b"".join(blobs), np.concatenate(lengths), np.concatenate(times))
 
-    def first(self, ids: list[int], scanned: bool) -> bytes | None:
+    def first(self, ids: list[int]) -> bytes | None:
         """The payload of the first message of connections `ids` (none if a scan of the times
         found none)."""
-        if scanned and not any(c in self.first_from for c in ids):
+        if self.scanned and not any(c in self.first_from for c in ids):
             return None
         start = min((self.first_from.get(c, 0) for c in ids), default=0)
         row = self.dbconn.execute(
@@ -191,11 +194,12 @@ class _SqliteStorage:
         ).fetchone()
         return None if row is None else bytes(row[0])
 
-    def blocks(self, groups: dict[str, list[int]]) -> Iterator[tuple[str, Block]]:
-        for name, ids in groups.items():
+    def read(self, groups: list[list[int]]) -> Iterator[tuple[int, Block]]:
+        """Per group of connections (a topic's), their messages as one block."""
+        for ids in groups:
             block = self.fetch([int(c) for c in ids])
             if block.size:
-                yield name, block
+                yield ids[0], block
 
     def times(self, wanted: set[int]) -> dict[int, I64]:
         """Log times of every connection in one pass over the table (rowid order); remembers
@@ -207,6 +211,7 @@ class _SqliteStorage:
         )
         ids: list[I64] = [np.zeros(0, np.int64)]
         times: list[I64] = [np.zeros(0, np.int64)]
+        self.scanned = True
         for a, row in self._ranges(query):
             tid = np.fromstring(row[1], dtype=np.int64, sep=",")
             ts = np.fromstring(row[2], dtype=np.int64, sep=",")
@@ -242,13 +247,11 @@ class Ros2Bag(Container):
 
     def __init__(self, path: Path) -> None:
         super().__init__(path)
-        self.storages: list[Any] = []  # _SqliteStorage / rosbags McapReader
+        self.storages: list[_SqliteStorage | _McapStorage] = []
         self.kinds: list[str] = []
         self.origins: list[Path] = []  # the user's file of each storage
         self.meta_counts: dict[str, int] = {}
         self._tmp = tempfile.TemporaryDirectory(prefix="slpv-ros2bag-")
-        self._conns: dict[str, list[tuple[int, Any]]] = {}  # topic → (storage no, connection)
-        self._times: dict[str, I64] | None = None
         try:
             self._open()
         except BaseException:
@@ -408,16 +411,18 @@ class Ros2Bag(Container):
                 meta_topics[str(tm["name"])] = tm
                 with contextlib.suppress(TypeError, ValueError):
                     self.meta_counts[str(tm["name"])] = int(item.get("message_count"))
+        by_topic: dict[str, list[tuple[int, Any]]] = {}  # topic → (storage no, connection)
         for s_no, storage in enumerate(self.storages):
             for conn in storage.connections:
-                self._conns.setdefault(conn.topic, []).append((s_no, conn))
-        for name, conns in sorted(self._conns.items()):
+                by_topic.setdefault(conn.topic, []).append((s_no, conn))
+        for name, conns in sorted(by_topic.items()):
             types: dict[str, tuple[int, int]] = {}
             for _, c in conns:
                 n, k = types.get(c.msgtype, (0, 0))
                 types[c.msgtype] = (n + max(int(c.msgcount), 0), k + 1)
             msgtype, notes = majority_type(types)
             conns[:] = [(s, c) for s, c in conns if c.msgtype == msgtype]
+            self._owner.update({(s, c.id): name for s, c in conns})
             known = all(int(c.msgcount) >= 0 for _, c in conns)
             count = sum(int(c.msgcount) for _, c in conns) if known else -1
             msgdef = next((c.msgdef for _, c in conns if c.msgdef.data.strip()), None)
@@ -505,58 +510,27 @@ class Ros2Bag(Container):
     def _reading(self, s_no: int) -> contextlib.AbstractContextManager[None]:
         return self._errors(self.origins[s_no], f"cannot read the {self.kinds[s_no]} storage")
 
-    def all_times(self) -> dict[str, I64]:
-        if self._times is None:
-            parts: dict[str, list[I64]] = {name: [] for name in self.topics}
-            for s_no, storage in enumerate(self.storages):
-                by_id = {c.id: n for n, cs in self._conns.items() for s, c in cs if s == s_no}
-                with self._reading(s_no):
-                    per_conn = storage.times(set(by_id))
-                for cid, arr in per_conn.items():
-                    if cid in by_id:
-                        parts[by_id[cid]].append(arr)
-            self._times = {
-                name: np.concatenate(p) if p else np.zeros(0, dtype=np.int64)
-                for name, p in parts.items()
-            }
-        return self._times
-
-    def first_raw(self, topic: str) -> bytes | None:
-        for s_no, storage in enumerate(self.storages):
-            ids = [c.id for s, c in self._conns.get(topic, []) if s == s_no and c.msgcount != 0]
-            with self._reading(s_no):
-                raw = storage.first(ids, scanned=self._times is not None) if ids else None
-            if raw is not None:
-                return self._payload(raw)
-        return None
-
-    def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
-        """Per storage file, the blocks of the requested topics (sqlite3: one per topic;
-        MCAP: per chunk), message-compressed payloads decompressed."""
-        for s_no, storage in enumerate(self.storages):
-            groups = {n: [c.id for s, c in self._conns.get(n, []) if s == s_no] for n in topics}
-            with self._reading(s_no):
-                for name, block in storage.blocks({k: v for k, v in groups.items() if v}):
-                    last = block.size - 1
-                    if block.size and (
-                        bytes(block.raw(0)[:4]) == _ZSTD_MAGIC
-                        or bytes(block.raw(last)[:4]) == _ZSTD_MAGIC
-                    ):
-                        datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
-                        block = block_from_payloads(block.times, datas)
-                    yield name, block
+    def _payloads(self, block: Block) -> Block:
+        """Message-compressed payloads decompressed."""
+        last = block.size - 1
+        if block.size and (
+            bytes(block.raw(0)[:4]) == _ZSTD_MAGIC or bytes(block.raw(last)[:4]) == _ZSTD_MAGIC
+        ):
+            datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
+            block = block_from_payloads(block.times, datas)
+        return block
 
 
-class _McapStorage:
+class _McapStorage(McapFile):
     """A rosbag2 mcap storage file: `McapFile` (the MCAP reader's container) with the
     connections rosbag2 describes in its channels (type, definition, QoS metadata)."""
 
     def __init__(self, path: Path) -> None:
-        self.file = McapFile(path)
-        counts = self.file.stats.channel_message_counts if self.file.stats else None
+        super().__init__(path)
+        counts = self.stats.channel_message_counts if self.stats else None
         self.connections = []
-        for cid, ch in sorted(self.file.channels.items()):
-            schema = self.file.schemas.get(ch.schema_id)
+        for cid, ch in sorted(self.channels.items()):
+            schema = self.schemas.get(ch.schema_id)
             name = schema.name if schema is not None else ""
             definition = ("", "")
             if schema is not None and schema.encoding in _DEFINITION_FORMATS:
@@ -568,17 +542,3 @@ class _McapStorage:
                     self, cid, ch.topic, name, ch.message_encoding, qos, definition, "", count
                 )
             )
-
-    def close(self) -> None:
-        self.file.close()
-
-    def first(self, ids: list[int], scanned: bool) -> bytes | None:
-        return self.file.first(ids)
-
-    def blocks(self, groups: dict[str, list[int]]) -> Iterator[tuple[str, Block]]:
-        owner = {cid: name for name, ids in groups.items() for cid in ids}
-        for cid, block in self.file.blocks(owner) if owner else ():
-            yield owner[cid], block
-
-    def times(self, ids: set[int]) -> dict[int, I64]:
-        return self.file.times(ids)

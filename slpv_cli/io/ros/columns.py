@@ -10,7 +10,8 @@ cross-check failures and backward stamps as the README's table ("Reading message
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -83,7 +84,11 @@ def majority_type(weights: dict[str, Any], what: str = "connections") -> tuple[s
 class Container:
     """A log as the ROS layer sees it (`mcap_file.McapLog`, `ros1_bag.Ros1Bag`,
     `ros2_bag.Ros2Bag`): its topics, notes and details, and per topic the log times and the
-    payload blocks."""
+    payload blocks.
+
+    The containers of several storage files (split MCAP logs, ROS 2 bags) share one reading
+    path: `storages` (each with `indexed`, `times(ids)`, `first(ids)`, `read(groups)` and
+    `close()`), and `_owner` mapping (storage no, channel / connection id) to its topic."""
 
     fmt = ""
     ros1 = False
@@ -98,19 +103,73 @@ class Container:
         self.details: dict[str, object] = {}
         self.topics: dict[str, Topic] = {}
         self.qos_differs: set[str] = set()  # topics whose metadata.yaml QoS is not the storage's
+        self.storages: list[Any] = []
+        self._owner: dict[tuple[int, int], str] = {}  # (storage no, id) → topic
+        self._times: dict[str, I64] | None = None
 
     def close(self) -> None:
         raise NotImplementedError
 
+    def _reading(self, s_no: int) -> AbstractContextManager[None]:
+        """Any error of storage `s_no` as a LogError naming its file."""
+        raise NotImplementedError
+
+    def _met(self, s_no: int) -> None:
+        """Storage `s_no` was read (an unindexed MCAP makes its channels known as it goes)."""
+
+    def _ids(self, s_no: int, names: Iterable[str]) -> list[int]:
+        """The ids (channels, connections) of storage `s_no` that make up topics `names`."""
+        want = set(names)
+        return [cid for (s, cid), name in self._owner.items() if s == s_no and name in want]
+
     def all_times(self) -> dict[str, I64]:
         """The log times of every topic (after this, `topics` is complete)."""
-        raise NotImplementedError
+        if self._times is None:
+            parts: dict[str, list[I64]] = {}
+            for s_no, storage in enumerate(self.storages):
+                with self._reading(s_no):
+                    got = storage.times(
+                        set(self._ids(s_no, self.topics)) if storage.indexed else None
+                    )
+                self._met(s_no)
+                for cid, t in got.items():
+                    if (name := self._owner.get((s_no, cid))) is not None:
+                        parts.setdefault(name, []).append(t)
+            empty = np.zeros(0, np.int64)
+            self._times = {
+                n: np.concatenate(parts[n]) if n in parts else empty for n in self.topics
+            }
+        return self._times
 
     def first_raw(self, topic: str) -> bytes | None:
-        raise NotImplementedError
+        """The payload of the topic's first message (the first storage holding one)."""
+        for s_no, storage in enumerate(self.storages):
+            with self._reading(s_no):
+                raw = storage.first(ids) if (ids := self._ids(s_no, [topic])) else None
+            if raw is not None:
+                return self._payload(raw)
+        return None
 
     def iter_blocks(self, topics: list[str]) -> Iterator[tuple[str, Block]]:
-        raise NotImplementedError
+        """Storage by storage, the blocks of the requested topics (indexed storages: of their
+        ids, a group per topic; the others are read whole)."""
+        want = set(topics)
+        for s_no, storage in enumerate(self.storages):
+            groups = [ids for n in topics if (ids := self._ids(s_no, [n]))]
+            if storage.indexed and not groups:
+                continue
+            with self._reading(s_no):
+                for cid, block in storage.read(groups if storage.indexed else None):
+                    self._met(s_no)
+                    if (name := self._owner.get((s_no, cid))) in want:
+                        yield name, self._payloads(block)
+
+    def _payload(self, raw: bytes) -> bytes:
+        """A payload as the ROS layer decodes it (ROS 2: decompressed, as in `_payloads`)."""
+        return raw
+
+    def _payloads(self, block: Block) -> Block:
+        return block
 
     def count_notes(self, name: str, count: int) -> list[str]:
         """Notes on a topic once its message count is known."""
