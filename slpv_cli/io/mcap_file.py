@@ -17,7 +17,7 @@ import os
 from collections import deque
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import AbstractContextManager, contextmanager
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -446,14 +446,6 @@ def _topic(f: McapFile, cid: int, count: int, notes: list[str]) -> Topic:
     return Topic(name, msgtype, count, msgdef, notes=notes)
 
 
-@contextmanager
-def _corrupt(f: McapFile) -> Iterator[None]:
-    try:
-        yield
-    except CorruptError as err:
-        raise LogError(f"{f.where}: corrupt MCAP: {err}") from err
-
-
 class McapLog(Container):
     """One MCAP file, or the parts of a split log (concatenated), as a container: a topic per
     channel topic; a topic recorded over channels of several types keeps the type of most
@@ -478,10 +470,6 @@ class McapLog(Container):
         self.complete = all(f.indexed for f in self.storages)
         self.notes = [n for f in self.storages for n in f.notes]
         self._collect()
-
-    def close(self) -> None:
-        for f in self.storages:
-            f.close()
 
     def _collect(self) -> None:
         """The topics of the channels known so far (a topic's type, once chosen, stays)."""
@@ -509,8 +497,12 @@ class McapLog(Container):
         if any((s_no, cid) not in self._known for cid in self.storages[s_no].channels):
             self._collect()
 
-    def _reading(self, s_no: int) -> AbstractContextManager[None]:
-        return _corrupt(self.storages[s_no])
+    @contextmanager
+    def _reading(self, s_no: int) -> Iterator[None]:
+        try:
+            yield
+        except CorruptError as err:
+            raise LogError(f"{self.storages[s_no].where}: corrupt MCAP: {err}") from err
 
     def all_times(self) -> dict[str, I64]:
         times = super().all_times()

@@ -21,7 +21,7 @@ import tempfile
 from collections.abc import Iterator
 from functools import cached_property
 from pathlib import Path, PurePath
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -44,34 +44,37 @@ I64 = npt.NDArray[np.int64]
 _DEFINITION_FORMATS = ("ros2msg", "ros2idl")
 
 
+class _Conn(NamedTuple):
+    """A connection of a storage file: its definition (a rosbags MessageDefinition: ros2msg /
+    ros2idl text, else none), serialization format, QoS profiles and message count (-1:
+    unknown)."""
+
+    id: int
+    topic: str
+    msgtype: str
+    msgdef: Any
+    fmt: str
+    qos: Any
+    msgcount: int = -1
+
+
 def _connection(
-    owner: Any,
     cid: Any,
     topic: Any,
     msgtype: Any,
-    serialization: Any,
+    fmt: Any,
     qos: Any,
     definition: tuple[str, str],
-    digest: Any = "",
     count: int = -1,
-) -> Any:
-    """A rosbags Connection of a storage file (fields as stored: converted here): its definition
-    (encoding ros2msg / ros2idl and text, else none) and its QoS profiles (text or list)."""
-    from rosbags.interfaces import (
-        Connection,
-        ConnectionExtRosbag2,
-        MessageDefinition,
-        MessageDefinitionFormat,
-    )
+) -> _Conn:
+    """The `_Conn` of fields as stored (converted here; QoS profiles as text or a list)."""
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
     from rosbags.rosbag2.metadata import parse_qos
 
-    fmt = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
+    formats = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
     encoding, text = definition
-    msgdef = MessageDefinition(fmt.get(encoding, MessageDefinitionFormat.NONE), text)
-    ext = ConnectionExtRosbag2(str(serialization), parse_qos(qos or []))
-    return Connection(
-        int(cid), str(topic), str(msgtype), msgdef, str(digest or ""), count, ext, owner
-    )
+    msgdef = MessageDefinition(formats.get(encoding, MessageDefinitionFormat.NONE), text)
+    return _Conn(int(cid), str(topic), str(msgtype), msgdef, str(fmt), parse_qos(qos or []), count)
 
 
 class _SqliteStorage:
@@ -99,7 +102,6 @@ class _SqliteStorage:
             cols = {r[1] for r in self.dbconn.execute("PRAGMA table_info(topics)")}
             select = ["id", "name", "type", "serialization_format"]
             select.append("offered_qos_profiles" if "offered_qos_profiles" in cols else "''")
-            select.append("type_description_hash" if "type_description_hash" in cols else "''")
             defs: dict[str, tuple[str, str]] = {}
             if "message_definitions" in tables:
                 for name, enc, text, _ in self.dbconn.execute(
@@ -109,8 +111,8 @@ class _SqliteStorage:
                     if enc in _DEFINITION_FORMATS and name not in defs:
                         defs[name] = (enc, text or "")
             self.connections = [
-                _connection(self, cid, name, typ, fmt, qos, defs.get(str(typ), ("", "")), digest)
-                for cid, name, typ, fmt, qos, digest in self.dbconn.execute(
+                _connection(cid, name, typ, fmt, qos, defs.get(str(typ), ("", "")))
+                for cid, name, typ, fmt, qos in self.dbconn.execute(
                     f"SELECT {', '.join(select)} FROM topics ORDER BY id"
                 )
             ]
@@ -419,14 +421,14 @@ class Ros2Bag(Container):
             types: dict[str, tuple[int, int]] = {}
             for _, c in conns:
                 n, k = types.get(c.msgtype, (0, 0))
-                types[c.msgtype] = (n + max(int(c.msgcount), 0), k + 1)
+                types[c.msgtype] = (n + max(c.msgcount, 0), k + 1)
             msgtype, notes = majority_type(types)
             conns[:] = [(s, c) for s, c in conns if c.msgtype == msgtype]
             self._owner.update({(s, c.id): name for s, c in conns})
-            known = all(int(c.msgcount) >= 0 for _, c in conns)
-            count = sum(int(c.msgcount) for _, c in conns) if known else -1
+            known = all(c.msgcount >= 0 for _, c in conns)
+            count = sum(c.msgcount for _, c in conns) if known else -1
             msgdef = next((c.msgdef for _, c in conns if c.msgdef.data.strip()), None)
-            fmts = {c.ext.serialization_format for _, c in conns}
+            fmts = {c.fmt for _, c in conns}
             mt = meta_topics.get(name)
             if mt is not None:
                 fmts.add(str(mt.get("serialization_format", "cdr")))
@@ -434,9 +436,7 @@ class Ros2Bag(Container):
                     meta_qos = parse_qos(mt.get("offered_qos_profiles") or [])
                 except Exception:
                     meta_qos = None
-                if meta_qos is not None and any(
-                    c.ext.offered_qos_profiles != meta_qos for _, c in conns
-                ):
+                if meta_qos is not None and any(c.qos != meta_qos for _, c in conns):
                     self.qos_differs.add(name)
             bad = sorted(f for f in fmts if f != "cdr")
             problem = (
@@ -538,7 +538,5 @@ class _McapStorage(McapFile):
             qos = ch.metadata.get("offered_qos_profiles", "")
             count = -1 if counts is None else counts.get(cid, 0)
             self.connections.append(
-                _connection(
-                    self, cid, ch.topic, name, ch.message_encoding, qos, definition, "", count
-                )
+                _connection(cid, ch.topic, name, ch.message_encoding, qos, definition, count)
             )

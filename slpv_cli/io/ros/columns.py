@@ -108,7 +108,8 @@ class Container:
         self._times: dict[str, I64] | None = None
 
     def close(self) -> None:
-        raise NotImplementedError
+        for storage in self.storages:
+            storage.close()
 
     def _reading(self, s_no: int) -> AbstractContextManager[None]:
         """Any error of storage `s_no` as a LogError naming its file."""
