@@ -213,7 +213,6 @@ class _SqliteStorage:
         )
         ids: list[I64] = [np.zeros(0, np.int64)]
         times: list[I64] = [np.zeros(0, np.int64)]
-        self.scanned = True
         for a, row in self._ranges(query):
             tid = np.fromstring(row[1], dtype=np.int64, sep=",")
             ts = np.fromstring(row[2], dtype=np.int64, sep=",")
@@ -225,6 +224,7 @@ class _SqliteStorage:
             ids.append(tid)
             times.append(ts)
         all_ids, all_ts = np.concatenate(ids), np.concatenate(times)
+        self.scanned = True
         if len(self.first_from) <= 16:
             return {cid: all_ts[all_ids == cid] for cid in self.first_from}
         order = np.argsort(all_ids, kind="stable")
