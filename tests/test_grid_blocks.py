@@ -6,6 +6,7 @@ with blocks of a few samples against one block, also with every column in the sp
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 
 import numpy as np
 import polars as pl
@@ -35,6 +36,28 @@ def test_step_median_is_numpys(block: int, n: int, monkeypatch: pytest.MonkeyPat
         assert bw.step_median(t) == float(np.median(dt))
         assert bw.step_max(t) == float(dt.max())
         assert bw.steps_over(t, 1.5e-3).tolist() == np.flatnonzero(dt > 1.5e-3).tolist()
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 101, 1000])
+def test_median_of_signed_values_by_blocks_is_numpys(n: int) -> None:
+    """The radix selection on order-keeping keys: negative, zero (±0), tied, nearly equal,
+    tiny and huge values, even and odd counts, blocks of uneven size."""
+    rng = np.random.default_rng(n)
+    for v in (
+        rng.normal(size=n),
+        rng.choice([-1e300, -2.0, -2.0 + 4e-16, -0.0, 0.0, 5e-324, 3.0, 1e300], n),
+        np.full(n, -7.5),
+        -rng.exponential(size=n),
+    ):
+        cuts = np.sort(rng.integers(0, n + 1, 3))
+
+        def blocks(v: np.ndarray = v, cuts: np.ndarray = cuts) -> Iterator[np.ndarray]:
+            return iter(np.split(v, cuts))
+
+        want = float(np.median(v))
+        assert bw.median(blocks, n) == want
+        ranks = [0, n // 2, n - 1]
+        assert bw.order_statistics(blocks, ranks) == np.sort(v)[ranks].tolist()
 
 
 @pytest.mark.parametrize("block", [1, 5, 64])

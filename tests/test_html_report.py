@@ -544,7 +544,12 @@ def test_minmax_decimate_by_blocks_is_the_whole_series(seed: int) -> None:
     )
     for a, b in zip(whole, blocks, strict=True):
         np.testing.assert_array_equal(a, b)
-    assert len(calls) == (0 if n <= block else 2 * -(-n // block))
+    # two passes over every block, then one release per block that holds a block's extreme
+    blocks_n = -(-n // block)
+    if n <= block:
+        assert not calls
+    else:
+        assert 2 * blocks_n < len(calls) <= 3 * blocks_n
 
 
 @pytest.mark.parametrize("seed", range(12))

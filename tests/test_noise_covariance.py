@@ -123,3 +123,27 @@ def test_noise_variance_by_blocks_is_the_whole_logs(
         np.testing.assert_array_equal(noise._kept_differences(x, miss, 3), d[keep])
         expected = noise._robust_variance(d[keep].copy()) / 20.0
         assert noise.noise_variance(x, miss) == expected
+
+
+@pytest.mark.parametrize("block", [5, 97])
+def test_noise_variance_selected_by_blocks_is_numpys(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A long log's medians, selected over blocks of differences: the in-memory np.median's
+    value to the bit, with gaps, NaN and ties (a quantized signal)."""
+    rng = np.random.default_rng(block + 1)
+    for x in (
+        np.cumsum(rng.normal(size=4000)) * 1e-3 + rng.normal(scale=0.05, size=4000),
+        np.round(rng.normal(size=4001) * 20) / 20,  # quantized: many equal differences
+    ):
+        x[[96, 97, 1500]] = np.nan
+        missing = np.zeros(x.size, dtype=bool)
+        missing[[0, 4, 5, 194, 2000, 2001]] = True
+        for miss in (None, missing):
+            for order in (1, 3):
+                whole = noise.noise_variance(x, miss, order)
+                with monkeypatch.context() as mp:
+                    mp.setattr(noise, "SELECT_SAMPLES", 100)
+                    mp.setattr(noise, "DIFF_BLOCK", block)
+                    assert noise.noise_variance(x, miss, order) == whole
+    assert noise.noise_variance(x[:10], None) == 0.0

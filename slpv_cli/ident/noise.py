@@ -18,6 +18,7 @@ inflate it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,7 @@ import scipy.linalg
 
 from slpv_cli.ident.svf import DiscreteFilter
 from slpv_cli.ident.windowed_ls import sliding_clean
+from slpv_cli.signal import blockwise as bw
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -34,6 +36,7 @@ DIFF_ORDER = 3  # Δ³ of white noise has variance 20 σ²
 KAPPA_SAMPLES = 1 << 20  # noise_kappa reads at most this many samples,
 KAPPA_BLOCK = 1 << 12  # in blocks of this many, spread over the log
 DIFF_BLOCK = 1 << 18  # noise_variance's differences are made this many at a time
+SELECT_SAMPLES = 1 << 22  # longer: its medians selected by blocks (bounded memory)
 MAD_TO_STD = 1.482602218505602  # 1 / Φ⁻¹(3/4)
 
 
@@ -46,20 +49,19 @@ def _differences(x: F64, missing: B8 | None, order: int) -> tuple[F64, B8]:
     return d, keep
 
 
-def _kept_differences(x: F64, missing: B8 | None, order: int) -> F64:
-    """`_differences` of x where kept, made block by block into one array (in place from
-    here: an 8-hour log's differences are 230 MB, `np.diff`'s steps and the mask's copy three
-    times that)."""
+def _kept_blocks(x: F64, missing: B8 | None, order: int) -> Iterator[F64]:
+    """`_differences` of x where kept, block by block (DIFF_BLOCK differences at a time)."""
     n = max(0, x.size - order)
-    out = np.empty(n)
-    j = 0
     for k0 in range(0, n, DIFF_BLOCK):  # blocks of the log, not samples
         k1 = min(n, k0 + DIFF_BLOCK) + order  # d[i] reads x[i … i + order]
         d, keep = _differences(x[k0:k1], None if missing is None else missing[k0:k1], order)
-        kept = d[keep]
-        out[j : j + kept.size] = kept
-        j += kept.size
-    return out[:j]
+        yield d[keep]
+
+
+def _kept_differences(x: F64, missing: B8 | None, order: int) -> F64:
+    """`_differences` of x where kept, made block by block into one array."""
+    parts = list(_kept_blocks(x, missing, order))
+    return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def _robust_variance(d: F64) -> float:
@@ -69,10 +71,26 @@ def _robust_variance(d: F64) -> float:
     return (MAD_TO_STD * float(np.median(d, overwrite_input=True))) ** 2
 
 
+def _robust_variance_by_blocks(blocks: Callable[[], Iterator[F64]], n: int) -> float:
+    """`_robust_variance` of the n values `blocks()` yields, by exact selections over them (a
+    block in memory, not the values' array and np.median's copy of it: 460 MB on 8 hours)."""
+    centre = bw.median(blocks, n)
+    mad = bw.median(lambda: (np.abs(d - centre) for d in blocks()), n)
+    return (MAD_TO_STD * mad) ** 2
+
+
 def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -> float:
     """σ² of white noise on x from its `order`-th differences (robust: MAD); differences that
-    touch a missing sample are left out."""
-    d = _kept_differences(np.asarray(x, dtype=np.float64), missing, order)
+    touch a missing sample are left out. Beyond SELECT_SAMPLES the medians are selected over
+    blocks of differences made afresh on each pass (the same value)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.size > SELECT_SAMPLES:
+        n = sum(int(d.size) for d in _kept_blocks(x, missing, order))
+        if n < 16:
+            return 0.0
+        blocks = lambda: _kept_blocks(x, missing, order)  # noqa: E731
+        return _robust_variance_by_blocks(blocks, n) / math.comb(2 * order, order)
+    d = _kept_differences(x, missing, order)
     if d.size < 16:
         return 0.0
     return _robust_variance(d) / math.comb(2 * order, order)

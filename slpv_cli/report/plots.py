@@ -212,13 +212,19 @@ def minmax_decimate_blocks(
     at = np.where(real, pick, mark)  # a point's sample: itself, or its break group's first
     tp = np.asarray(t[at], dtype=np.float64)
     vp = np.full(pick.size, np.nan)
-    vp[real] = _values_at(values, pick[real], block)
+    vp[real] = _values_at(values, pick[real], block, after_block)
     slots, _ = _slots(tp, vp, columns, rng, flicker)
     return _gather(_finish(slots), tp, vp)  # a real point's (t, v) are its sample's
 
 
-def _values_at(values: Callable[[slice], F64], at: I64, block: int) -> F64:
-    """values at the sorted sample indices `at`, read block by block."""
+def _values_at(
+    values: Callable[[slice], F64],
+    at: I64,
+    block: int,
+    after_block: Callable[[], None] | None = None,
+) -> F64:
+    """values at the sorted sample indices `at`, read block by block (`after_block()` after
+    each)."""
     out = np.empty(at.size)
     if at.size == 0:
         return out
@@ -227,6 +233,8 @@ def _values_at(values: Callable[[slice], F64], at: I64, block: int) -> F64:
         a, b = int(edges[j]), int(edges[j + 1])
         if b > a:
             out[a:b] = values(slice(j * block, (j + 1) * block))[at[a:b] - j * block]
+            if after_block is not None:
+                after_block()
     return out
 
 

@@ -6,7 +6,7 @@ that putting a long log on its grid costs memory set by `BLOCK` and not by the l
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,39 +62,60 @@ def step_max(t: F64) -> float:
     return best
 
 
-def _kth_positive(t: F64, ranks: list[int]) -> list[float]:
-    """The values of rank `ranks` (0-based, ascending) among the steps dt = np.diff(t), all > 0:
-    exact, by a radix selection on their bits (positive float64s order as their uint64 bits),
-    16 bits a pass over the blocks."""
+_SIGN = np.uint64(1 << 63)
+
+
+def _keys(v: F64) -> npt.NDArray[np.uint64]:
+    """uint64 keys that order as the float64 values `v` (none NaN): the sign bit flipped on
+    non-negative values, all bits on negative ones."""
+    bits = v.view(np.uint64)
+    return np.where(bits & _SIGN, ~bits, bits | _SIGN)
+
+
+def _value(key: int) -> float:
+    """The float64 whose `_keys` key is `key`."""
+    bits = key & ~(1 << 63) if key >> 63 else ~key & ((1 << 64) - 1)
+    return float(np.array([bits], dtype=np.uint64).view(np.float64)[0])
+
+
+def order_statistics(blocks: Callable[[], Iterator[F64]], ranks: list[int]) -> list[float]:
+    """The values of rank `ranks` (0-based, ascending) among all the values that `blocks()`
+    yields (none NaN, the same on every call): exact, by a radix selection on order-keeping
+    bits, 16 bits a pass over the blocks — a block of memory, whatever their number."""
     out = []
     for k in ranks:
         prefix, rank = 0, k
         for shift in (48, 32, 16, 0):
             counts = np.zeros(1 << 16, dtype=np.int64)
-            for a, b in spans(t.size - 1):
-                bits = _diffs(t, a, b).view(np.uint64)
-                if shift < 48:  # only the steps that share the bits found so far
-                    bits = bits[(bits >> np.uint64(shift + 16)) == np.uint64(prefix)]
-                key = (bits >> np.uint64(shift)) & np.uint64(0xFFFF)
-                counts += np.bincount(key.astype(np.intp), minlength=1 << 16)
+            for v in blocks():
+                keys = _keys(np.ascontiguousarray(v, dtype=np.float64))
+                if shift < 48:  # only the values that share the bits found so far
+                    keys = keys[(keys >> np.uint64(shift + 16)) == np.uint64(prefix)]
+                digit = (keys >> np.uint64(shift)) & np.uint64(0xFFFF)
+                counts += np.bincount(digit.astype(np.intp), minlength=1 << 16)
             release_all()
             below = np.cumsum(counts)
-            digit = int(np.searchsorted(below, rank, side="right"))
-            rank -= int(below[digit - 1]) if digit else 0
-            prefix = (prefix << 16) | digit
-        out.append(float(np.array([prefix], dtype=np.uint64).view(np.float64)[0]))
+            digit_k = int(np.searchsorted(below, rank, side="right"))
+            rank -= int(below[digit_k - 1]) if digit_k else 0
+            prefix = (prefix << 16) | digit_k
+        out.append(_value(prefix))
     return out
 
 
+def median(blocks: Callable[[], Iterator[F64]], n: int) -> float:
+    """float(np.median(v)) of the n values (none NaN) that `blocks()` yields."""
+    if n % 2:
+        return order_statistics(blocks, [n // 2])[0]
+    lo, hi = order_statistics(blocks, [n // 2 - 1, n // 2])
+    return float(np.mean(np.array([lo, hi])))  # as np.median: the mean of the middle two
+
+
 def step_median(t: F64) -> float:
-    """float(np.median(np.diff(t))) for strictly increasing `t` (its steps all > 0)."""
+    """float(np.median(np.diff(t)))."""
     m = t.size - 1
     if m <= BLOCK:  # one block: numpy's own
         return float(np.median(np.diff(t)))
-    if m % 2:
-        return _kth_positive(t, [m // 2])[0]
-    lo, hi = _kth_positive(t, [m // 2 - 1, m // 2])
-    return float(np.mean(np.array([lo, hi])))  # as np.median: the mean of the middle two
+    return median(lambda: (_diffs(t, a, b) for a, b in spans(m)), m)
 
 
 def steps_over(t: F64, limit: float) -> npt.NDArray[np.intp]:
