@@ -5,6 +5,7 @@ Pure computation on a `Signals` value; reading and writing live in `io/` and `re
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager, nullcontext
@@ -418,6 +419,18 @@ def analyze(
             x_hat, observer = _observer(cfg, sig, ls, sigma, gains)
     if observer is not None and observer.start is None:
         warnings.append(ObserverNeverRan())
+    # the per-sample labels and flags the result keeps (≈ 400 MB of them on an 8-hour log) go
+    # to the spill as well: the writers read them block by block
+    keep = spill.copy
+    sig = dataclasses.replace(sig, missing=keep(sig.missing))
+    ls = dataclasses.replace(ls, valid=keep(ls.valid), complete=keep(ls.complete))
+    if off is not None:
+        off = dataclasses.replace(
+            off,
+            sigma=keep(off.sigma),
+            sigma_future=keep(off.sigma_future),
+            undecided=keep(off.undecided),
+        )
     return Analysis(
         config=cfg,
         signals=sig,
@@ -427,8 +440,8 @@ def analyze(
         ls=ls,
         delta=delta,
         bound=bound,
-        sigma=sigma,
-        candidate=cand,
+        sigma=keep(sigma),
+        candidate=keep(cand),
         segments=segs,
         fractions=fractions,
         unfit_spans=unfit_spans,
@@ -439,5 +452,5 @@ def analyze(
         observer=observer,
         offline=off,
         offline_truth=off_truth,
-        truth_index=truth_idx,
+        truth_index=None if truth_idx is None else keep(truth_idx),
     )

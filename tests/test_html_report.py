@@ -544,12 +544,13 @@ def test_minmax_decimate_by_blocks_is_the_whole_series(seed: int) -> None:
     )
     for a, b in zip(whole, blocks, strict=True):
         np.testing.assert_array_equal(a, b)
-    # two passes over every block, then one release per block that holds a block's extreme
+    # two passes over every block, then a release per block that holds a block's extreme, for
+    # its time and for its value
     blocks_n = -(-n // block)
     if n <= block:
         assert not calls
     else:
-        assert 2 * blocks_n < len(calls) <= 3 * blocks_n
+        assert 2 * blocks_n < len(calls) <= 4 * blocks_n
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -566,3 +567,22 @@ def test_thin_points_by_blocks_is_thin_points(seed: int) -> None:
     got, finite = thin_points_blocks(x, y, max_points, int(rng.choice([3, 97, 4096])))
     np.testing.assert_array_equal(got, thin_points(ok, x, y, max_points))
     assert finite == ok.size
+
+
+def test_take_sorted_is_fancy_indexing_block_by_block() -> None:
+    from slpv_cli.report.plots import take_sorted
+
+    rng = np.random.default_rng(3)
+    for dtype in (np.float64, np.int16, np.bool_):
+        arr = rng.integers(-5, 5, 10_000).astype(dtype)
+        for size in (0, 1, 7, 3000):
+            at = np.sort(rng.integers(0, arr.size, size))
+            calls = [0]
+
+            def count(calls: list[int] = calls) -> None:
+                calls[0] += 1
+
+            got = take_sorted(arr, at, block=333, after_block=count)
+            assert got.dtype == arr.dtype
+            np.testing.assert_array_equal(got, arr[at])
+            assert calls[0] == np.unique(at // 333).size

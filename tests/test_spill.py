@@ -85,6 +85,13 @@ def test_the_spilled_analysis_is_the_heap_one(
 ) -> None:
     s, sp = spilled
     assert sp.spilled_bytes > 0 and isinstance(s.ls.theta, np.memmap)
+    assert s.offline is not None
+    kept = (s.sigma, s.candidate, s.ls.valid, s.signals.missing, s.offline.sigma)
+    assert all(isinstance(v, np.memmap) for v in kept)  # the labels and flags too
+    assert not isinstance(heap.sigma, np.memmap)
+    np.testing.assert_array_equal(s.signals.missing, heap.signals.missing)
+    np.testing.assert_array_equal(s.offline.sigma_future, heap.offline.sigma_future)
+    np.testing.assert_array_equal(s.offline.undecided, heap.offline.undecided)
     for name in ("theta", "eta1", "eta2", "valid", "complete"):
         np.testing.assert_array_equal(getattr(s.ls, name), getattr(heap.ls, name), err_msg=name)
     np.testing.assert_array_equal(s.sigma, heap.sigma)

@@ -274,7 +274,8 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
     items.append(LegendItem("Ωσ", "#666666", "rect", 0.35))
     items.append(LegendItem("Ωσδ", "#666666", "hatch"))
     top = plots.legend(svg, items, 84, 18, W - 20) + 6
-    xs, ys = x[idx], y[idx]
+    xs = plots.take_sorted(x, idx, after_block=release_all)
+    ys = plots.take_sorted(y, idx, after_block=release_all)
     mx = [float(c.lo[:, i].min() - c.delta), float(c.hi[:, i].max() + c.delta)]
     my = [float(c.lo[:, j].min() - c.delta), float(c.hi[:, j].max() + c.delta)]
     x0, x1, cx = axis_range([xs], mx, 0.001)
@@ -295,7 +296,7 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
                 f'fill="{col}" fill-opacity="{fill:g}" stroke="{col}" stroke-width="{width:g}"'
                 f'{dash} clip-path="url(#{clip})"/>'
             )
-    sig = a.sigma[idx]
+    sig = plots.take_sorted(a.sigma, idx, after_block=release_all)
     for k in [-1, *range(len(c.names))]:
         sel = (sig < 0) if k < 0 else (sig == k)
         svg.add(plots.dots_path(fr, xs[sel], ys[sel], plots.mode_colour(k), 3.2, clip))

@@ -210,7 +210,9 @@ def minmax_decimate_blocks(
     pick, mark = np.concatenate(picks), np.concatenate(marks)
     real = pick >= 0
     at = np.where(real, pick, mark)  # a point's sample: itself, or its break group's first
-    tp = np.asarray(t[at], dtype=np.float64)
+    order = np.argsort(at, kind="stable")
+    tp = np.empty(at.size, dtype=np.float64)
+    tp[order] = take_sorted(t, at[order], block, after_block)  # not t[at]: see take_sorted
     vp = np.full(pick.size, np.nan)
     vp[real] = _values_at(values, pick[real], block, after_block)
     slots, _ = _slots(tp, vp, columns, rng, flicker)
@@ -222,10 +224,11 @@ def _values_at(
     at: I64,
     block: int,
     after_block: Callable[[], None] | None = None,
-) -> F64:
+    dtype: npt.DTypeLike = np.float64,
+) -> np.ndarray:
     """values at the sorted sample indices `at`, read block by block (`after_block()` after
     each)."""
-    out = np.empty(at.size)
+    out = np.empty(at.size, dtype=dtype)
     if at.size == 0:
         return out
     edges = np.searchsorted(at, np.arange(0, int(at[-1]) + block + 1, block))
@@ -236,6 +239,15 @@ def _values_at(
             if after_block is not None:
                 after_block()
     return out
+
+
+def take_sorted(
+    arr: np.ndarray, at: I64, block: int = 1 << 18, after_block: Callable[[], None] | None = None
+) -> np.ndarray:
+    """arr[at] for sorted indices `at`, gathered block by block (`after_block()` after each):
+    each scattered read of a spilled array maps ≈ 64 kB of its pages (the kernel's
+    fault-around), so 5,000 points of an 8-hour θ̂ read at once held 540 MB."""
+    return _values_at(lambda k: arr[k], at, block, after_block, arr.dtype)
 
 
 def thin_points(index: I64, x: F64, y: F64, max_points: int = 5000) -> I64:
