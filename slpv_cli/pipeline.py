@@ -218,15 +218,32 @@ def _largest_norm(
     return best, best_v
 
 
+def _agreement(
+    a: npt.NDArray[np.int16], b: npt.NDArray[np.int16], missing: npt.NDArray[np.bool_]
+) -> float:
+    """np.mean((a == b)[~missing]), block by block (no log-long masks)."""
+    same, outside = 0, 0
+    for k0 in range(0, a.size, EXTREME_BLOCK):  # blocks of the log, not samples
+        k = slice(k0, k0 + EXTREME_BLOCK)
+        out = ~missing[k]
+        same += int(np.count_nonzero((a[k] == b[k]) & out))
+        outside += int(np.count_nonzero(out))
+    return same / outside if outside else float("nan")
+
+
 def truth_indices(truth: pl.Series, names: list[str]) -> tuple[npt.NDArray[np.int16], list[str]]:
     """The true mode index per sample (-1: null, or a label that is no configured mode) and the
-    unknown labels, sorted. Through the labels' codes (an Enum of the distinct labels): a
-    string-keyed replace over an hour's 3.6 M labels held ≈ 150 MB for a 7 MB result."""
+    unknown labels, sorted. Through the labels' codes (an Enum of the distinct labels), block
+    by block: a string-keyed replace over an hour's 3.6 M labels held ≈ 150 MB for a 7 MB
+    result, the whole log's int64 codes 230 MB on 8 hours."""
     labels = truth.unique().drop_nulls().cast(pl.Utf8).sort().to_list()
-    codes = truth.cast(pl.Enum(labels)).to_physical().cast(pl.Int64).fill_null(-1).to_numpy()
     lookup = {nm: k for k, nm in enumerate(names)}
     lut = np.array([lookup.get(lb, -1) for lb in labels] + [-1], dtype=np.int16)  # [-1]: null
-    return lut[codes], [lb for lb in labels if lb not in lookup]
+    out = np.empty(truth.len(), dtype=np.int16)
+    for k0 in range(0, out.size, EXTREME_BLOCK):  # blocks of the log, not samples
+        part = truth.slice(k0, EXTREME_BLOCK).cast(pl.Enum(labels)).to_physical()
+        out[k0 : k0 + part.len()] = lut[part.fill_null(len(labels)).to_numpy()]
+    return out, [lb for lb in labels if lb not in lookup]
 
 
 def _no_stage(_name: str) -> AbstractContextManager[Tick | None]:
@@ -293,9 +310,10 @@ def analyze(
         Y, psi, usable, ls = causal_reading(
             sig.y, sig.u, sig.missing, blocks, tick=tick, empty=spill.empty
         )
-    clean = sliding_clean(sig.missing, W + Xi)
+    keep = spill.copy  # a log-long result into the spill (its pages released by stage)
+    clean = keep(sliding_clean(sig.missing, W + Xi))
     warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
-    untrusted = usable & ~ls.valid
+    untrusted = keep(usable & ~ls.valid)
     untrusted_spans = spans(untrusted, sig.t, h)
     if not ls.valid.any():
         where = f"{sig.t[0]:.4g}–{sig.t[-1]:.4g} s"
@@ -342,11 +360,11 @@ def analyze(
     with stage("Algorithm 1") as tick:
         lo = np.stack([b.lo for b in cfg.modes]) - delta
         hi = np.stack([b.hi for b in cfg.modes]) + delta
-        cand = _candidates(ls, lo, hi, tick)
-        sigma = classify(cand, cfg.confirm_samples)
+        cand = keep(_candidates(ls, lo, hi, tick))
+        sigma = keep(classify(cand, cfg.confirm_samples))
     names = [b.name for b in cfg.modes]
     segs = segments(sigma, sig.t, h, names)
-    unfit = cand == Candidate.NO_BOX
+    unfit = keep(cand == Candidate.NO_BOX)
     unfit_spans = spans(unfit, sig.t, h)
     valid_n = int(ls.valid.sum())
     # windows that end within T + ξ after a detected switch began mix two modes: a θ̂ outside
@@ -355,7 +373,9 @@ def analyze(
     moved = np.flatnonzero((sigma[1:] != sigma[:-1]) & (sigma[1:] >= 0) & (sigma[:-1] >= 0)) + 1
     for k in moved.tolist():  # loop over detected switches, not samples
         transition[max(0, k - W - Xi) : k] = True
+    transition = keep(transition)
     unfit_steady = float(np.sum(unfit & ~transition) / valid_n)
+    spill.release()
     fractions = TimeFractions(
         modes={nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
         undecided=float(np.mean(sigma < 0)),
@@ -396,6 +416,7 @@ def analyze(
                 cfg.max_condition,
                 tick=tick,
                 after_block=spill.release,
+                keep=keep,
             )
     acc = None
     off_truth = None
@@ -407,11 +428,9 @@ def analyze(
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names)
         if off is not None:
-            outside = ~sig.missing
             found = switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi)
             off_truth = OfflineTruth(
-                accuracy=float(np.mean((off.sigma == truth_idx)[outside])),
-                switches=found,
+                accuracy=_agreement(off.sigma, truth_idx, sig.missing), switches=found
             )
     x_hat, observer = None, None
     if gains is not None:
@@ -421,7 +440,6 @@ def analyze(
         warnings.append(ObserverNeverRan())
     # the per-sample labels and flags the result keeps (≈ 400 MB of them on an 8-hour log) go
     # to the spill as well: the writers read them block by block
-    keep = spill.copy
     sig = dataclasses.replace(sig, missing=keep(sig.missing))
     ls = dataclasses.replace(ls, valid=keep(ls.valid), complete=keep(ls.complete))
     if off is not None:

@@ -4,6 +4,7 @@ candidate states as the `Candidate` enum."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from slpv_cli.modes.algorithm1 import candidates, classify
 from slpv_cli.modes.boxes import membership
@@ -44,3 +45,43 @@ def test_classify_confirms_holds_and_drops() -> None:
     np.testing.assert_array_equal(sigma, want)
     # with confirm = 1 a single sample decides
     assert classify(cand, confirm=1).tolist()[:3] == [u, 0, 0]
+
+
+def _accuracy_whole(sigma, truth, t, settle):  # type: ignore[no-untyped-def]
+    """The whole-log masks, as `accuracy` was computed before it went by blocks."""
+    n = sigma.size
+    change = np.flatnonzero(truth[1:] != truth[:-1]) + 1
+    excluded = np.zeros(n, dtype=bool)
+    width = int(np.ceil(settle / (t[1] - t[0])))
+    for s in np.concatenate([[0], change]):
+        excluded[s : s + width] = True
+    ok = sigma == truth
+    delays = []
+    for k, s in enumerate(change):
+        e = np.concatenate([change, [n]])[k + 1]
+        hit = np.flatnonzero(ok[s:e])
+        delays.append(float(t[s + hit[0]] - t[s]) if hit.size else None)
+    return float(ok[~excluded].mean()), float(ok.mean()), float(excluded.mean()), delays
+
+
+@pytest.mark.parametrize("block", [5, 64, 1 << 20])
+def test_accuracy_by_blocks_is_the_whole_log_count(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from slpv_cli.modes import algorithm1
+
+    monkeypatch.setattr(algorithm1, "ACCURACY_BLOCK", block)
+    rng = np.random.default_rng(block)
+    for _ in range(20):
+        n = int(rng.integers(50, 3000))
+        truth = np.repeat(rng.integers(-1, 3, 40), rng.integers(1, 200, 40))[:n]
+        truth = np.pad(truth, (0, n - truth.size), mode="edge").astype(np.int16)
+        sigma = np.where(rng.random(n) < 0.8, truth, rng.integers(-1, 3, n)).astype(np.int16)
+        sigma[rng.integers(0, n, 5)] = -1
+        t = 0.5 + 0.01 * np.arange(n)
+        settle = float(rng.uniform(0.0, 0.9))
+        got = algorithm1.accuracy(sigma, truth, t, settle, ["a", "b", "c"])
+        acc, acc_all, excl, delays = _accuracy_whole(sigma, truth, t, settle)
+        assert (got.accuracy, got.accuracy_all, got.excluded_fraction) == (acc, acc_all, excl)
+        assert [s.delay for s in got.switches] == delays
+        assert [s.detected for s in got.switches] == [d is not None for d in delays]

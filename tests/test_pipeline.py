@@ -483,15 +483,23 @@ def test_grid_longer_interval_is_gap() -> None:
     assert sig.t.size == 20_000
 
 
-def test_truth_indices_match_a_plain_lookup_with_nulls_and_unknown_labels() -> None:
+@pytest.mark.parametrize("block", [333, 1 << 20])
+def test_truth_indices_match_a_plain_lookup_with_nulls_and_unknown_labels(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import polars as pl
 
+    from slpv_cli import pipeline
     from slpv_cli.pipeline import truth_indices
+
+    monkeypatch.setattr(pipeline, "EXTREME_BLOCK", block)  # blocks of the labels
 
     rng = np.random.default_rng(5)
     labels = np.array(["2", "1", "X", "slow", None], dtype=object)
     values = labels[rng.integers(0, labels.size, 10_000)].tolist()
-    idx, unknown = truth_indices(pl.Series("truth", values, dtype=pl.Utf8), ["1", "2", "slow"])
+    series = pl.Series("truth", values, dtype=pl.Utf8)
+    idx, unknown = truth_indices(series.cast(pl.Categorical), ["1", "2", "slow"])
+    assert np.array_equal(idx, truth_indices(series, ["1", "2", "slow"])[0])
     lookup = {"1": 0, "2": 1, "slow": 2}
     np.testing.assert_array_equal(idx, [lookup.get(v, -1) if v else -1 for v in values])
     assert idx.dtype == np.int16 and unknown == ["X"]

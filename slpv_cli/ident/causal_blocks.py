@@ -150,7 +150,7 @@ def causal_reading(
     total = -(-N // block)
     r = blocks.n + blocks.m + 1
     Y, psi = empty(N, np.float64), empty((N, r), np.float64)
-    usable, valid = np.empty(N, dtype=bool), np.empty(N, dtype=bool)
+    usable, valid, complete = empty(N, np.bool_), empty(N, np.bool_), empty(N, np.bool_)
     theta, eta1, eta2 = empty((N, r), np.float64), empty(N, np.float64), empty(N, np.float64)
     for k0 in range(0, N, block):  # blocks of the log, not samples
         k1 = min(N, k0 + block)
@@ -160,7 +160,8 @@ def causal_reading(
         valid[k0:k1] = b.ls.valid
         if tick is not None:
             tick(k0 // block + 1, total)
-    ls = WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable.copy())
+    complete[...] = usable
+    ls = WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=complete)
     return Y, psi, usable, ls
 
 

@@ -90,39 +90,62 @@ class Accuracy:
     switches: list[TruthSwitch]
 
 
+ACCURACY_BLOCK = 1 << 20  # samples per step of `accuracy`
+
+
 def accuracy(sigma: Ints, truth_idx: Ints, t: F64, settle: float, names: list[str]) -> Accuracy:
     """Mode accuracy against the truth and each true switch's detection delay.
 
     `truth_idx` is the true mode index per sample (-1: a label that is no configured mode).
+    Counted block by block: no log-long mask (four of them were 115 MB on an 8-hour log).
     """
     n = sigma.size
     change = np.flatnonzero(truth_idx[1:] != truth_idx[:-1]) + 1
-    excluded = np.zeros(n, dtype=bool)
     h = float(t[1] - t[0]) if n > 1 else 0.0
     width = int(np.ceil(settle / h)) if h > 0 else 0
-    for s in np.concatenate([[0], change]):  # loop over switches, not samples
-        excluded[s : s + width] = True
-    ok = sigma == truth_idx
-    keep = ~excluded
-    acc = float(ok[keep].mean()) if keep.any() else float("nan")
+    starts = np.concatenate([[0], change]).astype(np.int64)
+    right, kept, excluded_n = 0, 0, 0
+    for k0 in range(0, n, ACCURACY_BLOCK):  # blocks of the log, not samples
+        k1 = min(n, k0 + ACCURACY_BLOCK)
+        ok = np.asarray(sigma[k0:k1]) == np.asarray(truth_idx[k0:k1])
+        right += int(np.count_nonzero(ok))
+        excluded = np.zeros(k1 - k0, dtype=bool)
+        near = starts[(starts < k1) & (starts + width > k0)]
+        for s in near.tolist():  # the switches whose settling reaches this block
+            excluded[max(0, s - k0) : max(0, s + width - k0)] = True
+        excluded_n += int(np.count_nonzero(excluded))
+        kept += int(np.count_nonzero(ok & ~excluded))
+    acc = kept / (n - excluded_n) if n > excluded_n else float("nan")
     switches: list[TruthSwitch] = []
     bounds = np.concatenate([change, [n]])
-    for k, s in enumerate(change):
-        e = bounds[k + 1]
-        hit = np.flatnonzero(ok[s:e])
+    for k, s in enumerate(change.tolist()):  # loop over switches, not samples
+        e = int(bounds[k + 1])
+        first = _first_equal(sigma, truth_idx, s, e)
         to = int(truth_idx[s])
         switches.append(
             TruthSwitch(
                 time=float(t[s]),
                 old=names[int(truth_idx[s - 1])] if truth_idx[s - 1] >= 0 else None,
                 new=names[to] if to >= 0 else None,
-                detected=bool(hit.size),
-                delay=float(t[s + hit[0]] - t[s]) if hit.size else None,
+                detected=first >= 0,
+                delay=float(t[first] - t[s]) if first >= 0 else None,
             )
         )
     return Accuracy(
         accuracy=acc,
-        accuracy_all=float(ok.mean()),
-        excluded_fraction=float(excluded.mean()),
+        accuracy_all=right / n if n else float("nan"),
+        excluded_fraction=excluded_n / n if n else float("nan"),
         switches=switches,
     )
+
+
+def _first_equal(sigma: Ints, truth_idx: Ints, a: int, b: int) -> int:
+    """The first k in [a, b) with sigma[k] == truth_idx[k] (-1: none), read in growing steps."""
+    step = 1 << 12
+    while a < b:
+        c = min(b, a + step)
+        hit = np.flatnonzero(np.asarray(sigma[a:c]) == np.asarray(truth_idx[a:c]))
+        if hit.size:
+            return a + int(hit[0])
+        a, step = c, min(step * 2, ACCURACY_BLOCK)
+    return -1

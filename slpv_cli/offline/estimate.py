@@ -155,8 +155,10 @@ def offline_estimate(
     max_condition: float,
     tick: Tick | None = None,
     after_block: Callable[[], None] | None = None,
+    keep: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Offline:
     """σ_offline, the located switches and per-segment θ (see the module docstring).
+    `keep(a)`: where the log-long labels go (e.g. `Spill.copy`; default: stay as made).
     `tick(done, total)`: progress, when the readings are done (0), after each switch located and
     each segment refitted (total: the brackets and the segments the readings show; the
     relocation rounds tick nothing). `after_block()`: after each chunk of the future reading
@@ -185,9 +187,11 @@ def offline_estimate(
         every,
         after_block=after_block,
     )
-    sigma_b, typical = future.sigma, future.typical
-    f = np.where(missing, -1, sigma_past).astype(np.int16)
-    b = np.where(missing, -1, sigma_b).astype(np.int16)
+    keep = keep if keep is not None else np.asarray
+    sigma_b, typical = keep(future.sigma), future.typical
+    del future  # its σ is in sigma_b
+    f = keep(np.where(missing, -1, sigma_past).astype(np.int16))
+    b = keep(np.where(missing, -1, sigma_b).astype(np.int16))
     reach = width + transient
     # locating uses the exact first-order hold, whatever the classification used: its
     # regression is exact on noise-free data (ZOH's half-sample lag moves a located switch by
@@ -207,7 +211,7 @@ def offline_estimate(
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
     Z = local
     min_len = max(4 * (r + p), width // 5)
-    sigma = np.full(N, -1, dtype=np.int16)
+    sigma = keep(np.full(N, -1, dtype=np.int16))
     switches: list[Switch] = []
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
     units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
@@ -313,7 +317,7 @@ def offline_estimate(
             old_m, new_m = (other, known) if side == "head" else (known, other)
             switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
     switches.sort(key=lambda sw: sw.index)
-    undecided = (f < 0) & (b < 0) & ~missing
+    undecided = keep((f < 0) & (b < 0) & ~missing)
     sigma[undecided | missing] = -1
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
@@ -337,7 +341,7 @@ def offline_estimate(
         tick(units, units)
     return Offline(
         sigma=sigma,
-        sigma_future=sigma_b.astype(np.int16),
+        sigma_future=np.asarray(sigma_b, dtype=np.int16),
         switches=switches,
         segments=segments,
         undecided=undecided,
