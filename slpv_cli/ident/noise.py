@@ -36,7 +36,7 @@ DIFF_ORDER = 3  # Δ³ of white noise has variance 20 σ²
 KAPPA_SAMPLES = 1 << 20  # noise_kappa reads at most this many samples,
 KAPPA_BLOCK = 1 << 12  # in blocks of this many, spread over the log
 DIFF_BLOCK = 1 << 18  # noise_variance's differences are made this many at a time
-SELECT_SAMPLES = 1 << 22  # longer: its medians selected by blocks (bounded memory)
+SELECT_SAMPLES = 1 << 20  # longer: its medians selected by blocks (bounded memory)
 MAD_TO_STD = 1.482602218505602  # 1 / Φ⁻¹(3/4)
 
 

@@ -194,7 +194,8 @@ def _eta_stats(eta1: F64, eta2: F64, valid: npt.NDArray[np.bool_]) -> dict[str, 
     }
 
 
-TIMESERIES_BLOCK = 1 << 18  # rows per block of timeseries.parquet when written by blocks
+TIMESERIES_BLOCK = 1 << 16  # rows per block (and row group) of timeseries.parquet: polars' sink
+# holds a few of them (≈ 85 MB at 1 << 18 rows, 55 MB at 1 << 16: 3.6 M rows of 8 columns)
 
 
 def timeseries(a: Analysis, rows: slice | None = None) -> pl.DataFrame:

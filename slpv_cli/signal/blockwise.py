@@ -58,7 +58,7 @@ def step_max(t: F64) -> float:
     best = -np.inf
     for a, b in spans(t.size - 1):
         best = max(best, float(_diffs(t, a, b).max()))
-    release_all()
+        release_all()
     return best
 
 
@@ -93,7 +93,7 @@ def order_statistics(blocks: Callable[[], Iterator[F64]], ranks: list[int]) -> l
                     keys = keys[(keys >> np.uint64(shift + 16)) == np.uint64(prefix)]
                 digit = (keys >> np.uint64(shift)) & np.uint64(0xFFFF)
                 counts += np.bincount(digit.astype(np.intp), minlength=1 << 16)
-            release_all()
+                release_all()  # a block's pages of a spilled source at a time
             below = np.cumsum(counts)
             digit_k = int(np.searchsorted(below, rank, side="right"))
             rank -= int(below[digit_k - 1]) if digit_k else 0
@@ -120,8 +120,10 @@ def step_median(t: F64) -> float:
 
 def steps_over(t: F64, limit: float) -> npt.NDArray[np.intp]:
     """np.flatnonzero(np.diff(t) > limit)."""
-    parts = [a + np.flatnonzero(_diffs(t, a, b) > limit) for a, b in spans(t.size - 1)]
-    release_all()
+    parts = []
+    for a, b in spans(t.size - 1):
+        parts.append(a + np.flatnonzero(_diffs(t, a, b) > limit))
+        release_all()
     return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
 
 
@@ -130,7 +132,7 @@ def max_abs_diff(a: F64, b: F64) -> float:
     best = -np.inf
     for i, j in spans(a.size):
         best = max(best, float(np.max(np.abs(a[i:j] - b[i:j]))))
-    release_all()
+        release_all()
     return best
 
 

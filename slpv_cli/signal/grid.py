@@ -68,7 +68,7 @@ def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
             first_huge = a + int(np.argmax(huge))
         nhuge += int(np.count_nonzero(huge))
         nbad += int(np.count_nonzero(~fin))
-    release_all()
+        release_all()  # a spilled t, v: a block's pages at a time
     if nhuge:
         k = first_huge
         notes.append(
