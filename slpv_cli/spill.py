@@ -17,6 +17,7 @@ import ctypes.util
 import mmap
 import os
 import tempfile
+import threading
 import weakref
 from collections.abc import Callable
 
@@ -26,21 +27,25 @@ import numpy.typing as npt
 __all__ = ["SPILL_MIN_BYTES", "Spill", "in_memory", "release_all"]
 
 SPILL_MIN_BYTES = 16 << 20  # arrays smaller than this stay on the heap (2 M float64)
+COPY_BYTES = 8 << 20  # `Spill.copy` writes this much between releases
 ENV_DIR = "SLPV_SPILL_DIR"  # where the temporary files go (default: TMPDIR)
 
 _DONTNEED: int | None = getattr(mmap, "MADV_DONTNEED", None)  # not on Windows: pages stay
 _LIVE: list[weakref.ref[np.memmap]] = []  # every spill's file-backed arrays, while alive
+_LOCK = threading.Lock()
 
 
 def release_all() -> None:
     """Drop the resident pages of every live file-backed array of any spill (values kept),
     and hand the heap's free pages back to the system (glibc keeps ≈ 60 MB of an hour's read)."""
-    _LIVE[:] = [ref for ref in _LIVE if ref() is not None]
-    for ref in _LIVE:
+    with _LOCK:  # also called from worker threads (the offline estimate's noise, its pool)
+        _LIVE[:] = [ref for ref in _LIVE if ref() is not None]
+        live = list(_LIVE)
+    for ref in live:
         mm = getattr(ref(), "_mmap", None)
         if isinstance(mm, mmap.mmap) and not mm.closed and _DONTNEED is not None:
             mm.madvise(_DONTNEED)
-    if _LIVE and _TRIM is not None:
+    if live and _TRIM is not None:
         _TRIM(0)
 
 
@@ -77,7 +82,8 @@ class Spill:
                 arr = np.memmap(fh, dtype=dtype, mode="w+", shape=shp)  # the map keeps the file
         except OSError:  # no room or no such folder: the heap, as without a spill
             return np.empty(shp, dtype=dtype)
-        _LIVE.append(weakref.ref(arr))
+        with _LOCK:
+            _LIVE.append(weakref.ref(arr))
         self.spilled_bytes += nbytes
         return arr
 
@@ -89,8 +95,10 @@ class Spill:
         out = self.empty(a.shape, a.dtype)
         if not isinstance(out, np.memmap):
             return a
-        out[...] = a
-        release_all()
+        rows = max(1, COPY_BYTES // max(1, out[:1].nbytes))
+        for k0 in range(0, out.shape[0], rows):  # blocks of rows: a block's pages resident
+            out[k0 : k0 + rows] = a[k0 : k0 + rows]
+            release_all()
         return out
 
     def release(self) -> None:

@@ -173,3 +173,18 @@ def test_summary_eta_statistics_by_blocks(block: int, monkeypatch: pytest.Monkey
         "eta2_max": float(np.nanmax(eta2[valid])),
     }
     np.testing.assert_array_equal(eta1, before)  # the median partitions a copy, not eta1
+
+
+@pytest.mark.parametrize("shape", [(100_003,), (30_001, 3), (0, 4)])
+def test_copy_by_blocks_is_the_array(
+    shape: tuple[int, ...], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import slpv_cli.spill as spill_module
+
+    monkeypatch.setattr(spill_module, "COPY_BYTES", 4096)  # many blocks, a ragged last one
+    a = np.random.default_rng(1).normal(size=shape)
+    out = Spill(min_bytes=1).copy(a)
+    assert out.shape == a.shape and out.dtype == a.dtype
+    np.testing.assert_array_equal(out, a)
+    if a.size:
+        assert isinstance(out, np.memmap)

@@ -28,6 +28,7 @@ import scipy.linalg
 from slpv_cli.ident.svf import DiscreteFilter
 from slpv_cli.ident.windowed_ls import sliding_clean
 from slpv_cli.signal import blockwise as bw
+from slpv_cli.spill import release_all
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -85,7 +86,10 @@ def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -
     blocks of differences made afresh on each pass (the same value)."""
     x = np.asarray(x, dtype=np.float64)
     if x.size > SELECT_SAMPLES:
-        n = sum(int(d.size) for d in _kept_blocks(x, missing, order))
+        n = 0
+        for d in _kept_blocks(x, missing, order):
+            n += int(d.size)
+            release_all()  # a spilled x: a block's pages at a time
         if n < 16:
             return 0.0
         blocks = lambda: _kept_blocks(x, missing, order)  # noqa: E731

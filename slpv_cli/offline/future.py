@@ -161,6 +161,8 @@ def future_reading(
         proxy = f[np.minimum(rows + width - 1, N - 1)]
         needed[rows[proxy < 0]] = True  # the past side undecided there: solve
         solve = needed
+        if after_block is not None:
+            after_block()  # the pages of a spilled `missing` and `past` read whole here
     future = future_windows(
         Y, psi, missing, filt, width, min_excitation, max_condition, every, solve, after_block
     )

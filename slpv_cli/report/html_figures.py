@@ -5,7 +5,7 @@ excitation and the log, as inline SVG drawn from the Analysis arrays decimated t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -366,6 +366,7 @@ def fig_modes(c: FigureContext) -> tuple[str, str]:
     def category_lane(codes: npt.NDArray[np.integer], key: str) -> None:
         ly, lh = rows[key]
         s0, s1, cc = plots.categorical_runs(c.t, codes, c.t1, COLUMNS)
+        release_all()  # the spilled codes' pages the runs read
         for k in np.unique(cc):
             sel = cc == k
             svg.add(
@@ -402,14 +403,15 @@ def fig_modes(c: FigureContext) -> tuple[str, str]:
         )
         if ticks:
             svg.add(f'<path d="{ticks}" stroke="{plots.INK}" stroke-width="1.6" fill="none"/>')
-    masks = {
-        "ambiguous": a.candidate == Candidate.AMBIGUOUS,
-        "unfit": a.candidate == Candidate.NO_BOX,
-        "nowin": ~a.ls.complete,
+    masks: dict[str, Callable[[], npt.NDArray[np.bool_]]] = {  # made one at a time
+        "ambiguous": lambda: a.candidate == Candidate.AMBIGUOUS,
+        "unfit": lambda: a.candidate == Candidate.NO_BOX,
+        "nowin": lambda: ~a.ls.complete,
     }
     for key, mask in masks.items():
         ly, lh = rows[key]
-        svg.add(plots.span_rects(fr, *plots.mask_spans(c.t, mask, c.t1), ly, lh, STATUS_COLOUR))
+        svg.add(plots.span_rects(fr, *plots.mask_spans(c.t, mask(), c.t1), ly, lh, STATUS_COLOUR))
+        release_all()  # the spilled labels' pages the mask read
     for key, (s0, s1) in (("untrusted", c.untrusted), ("gap", c.gaps)):
         ly, lh = rows[key]
         svg.add(plots.span_rects(fr, s0, s1, ly, lh, STATUS_COLOUR))
