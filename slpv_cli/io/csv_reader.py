@@ -22,10 +22,9 @@ import polars as pl
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
 from slpv_cli.io import csv_chunks
-from slpv_cli.io.messages import LogInfo, TopicInfo, rate_and_jitter, read_head
+from slpv_cli.io.messages import F64, LogInfo, TopicInfo, rate_and_jitter, read_head
 from slpv_cli.io.text_format import (
     DELIMITER_NAMES,
-    F64,
     Dialect,
     TimeColumn,
     numeric_strings,

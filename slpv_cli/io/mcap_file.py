@@ -22,16 +22,12 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
-import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
-from slpv_cli.io.messages import read_head
+from slpv_cli.io.messages import I32, I64, MCAP_MAGIC, read_head
 from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, majority_type
 from slpv_cli.io.ros.typesys import Topic
 
-I64 = npt.NDArray[np.int64]
-I32 = npt.NDArray[np.int32]
 OP_SCHEMA, OP_CHANNEL, OP_MESSAGE_INDEX = 3, 4, 7
 BATCH = 1 << 16  # unchunked messages per block
 
@@ -62,7 +58,7 @@ def _magic_message(path: Path, head: bytes) -> str:
     for prefix, hint in hints.items():
         if head.startswith(prefix):
             return f"{path}: not an MCAP file: {hint}"
-    return f"{path}: not an MCAP file (its first bytes are {head[:8]!r}, not {MAGIC!r})"
+    return f"{path}: not an MCAP file (its first bytes are {head[:8]!r}, not {MCAP_MAGIC!r})"
 
 
 def decompress(chunk: Any, where: str) -> bytes:
@@ -124,7 +120,7 @@ class McapFile:
         from mcap.reader import SeekingReader
 
         head = self.head
-        if not head.startswith(MAGIC):
+        if not head.startswith(MCAP_MAGIC):
             if not head.strip(b" \t\r\n\x00"):
                 raise LogError(f"{self.path}: the file is empty (only blanks / zero bytes)")
             raise LogError(_magic_message(self.path, head))
@@ -134,7 +130,7 @@ class McapFile:
         self.stats: Any = None
         self.chunks: list[Any] = []  # mcap ChunkIndex records, in file order
         self.fh.seek(max(0, self.size - 8))
-        if self.size < 8 + 9 + 8 or self.fh.read(8) != MAGIC:
+        if self.size < 8 + 9 + 8 or self.fh.read(8) != MCAP_MAGIC:
             raise LogError(
                 f"{self.path}: truncated or incomplete MCAP ({self.size} bytes, no footer and "
                 "end magic): the recording was interrupted or the file was cut short (e.g. a "

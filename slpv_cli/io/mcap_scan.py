@@ -12,12 +12,9 @@ Summary, chunk indexes, decompression and CRC checks are the `mcap` library's
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 from numba import njit
 
-U8 = npt.NDArray[np.uint8]
-I64 = npt.NDArray[np.int64]
-I32 = npt.NDArray[np.int32]
+from slpv_cli.io.messages import I32, I64, U8
 
 
 @njit(cache=True, inline="always")

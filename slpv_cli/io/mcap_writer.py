@@ -43,11 +43,7 @@ from mcap.records import (
 from numba import njit
 
 from slpv_cli.errors import OutputError
-from slpv_cli.io.messages import MCAP_MAGIC as MAGIC
-
-U8 = npt.NDArray[np.uint8]
-I64 = npt.NDArray[np.int64]
-F64 = npt.NDArray[np.float64]
+from slpv_cli.io.messages import F64, I64, MCAP_MAGIC, U8
 
 DEFAULT_T0_NS = 1_700_000_000 * 1_000_000_000
 LIBRARY = "slpv mcap_writer (numpy CDR)"
@@ -169,7 +165,7 @@ class BatchWriter:
             self._out = _Out(fh, chunk_size, len(self.channels), level)
             try:
                 header = Header(self.profile, self.library)
-                fh.write(MAGIC + _serialized(header, *self.schemas, *self.channels))
+                fh.write(MCAP_MAGIC + _serialized(header, *self.schemas, *self.channels))
                 yield self
                 self.flush()
                 self._summary()
@@ -306,7 +302,7 @@ class BatchWriter:
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offsets_start)
         crc = zlib.crc32(summary + footer_head)
         fh.write(summary)
-        fh.write(_serialized(Footer(summary_start, offsets_start, crc)) + MAGIC)
+        fh.write(_serialized(Footer(summary_start, offsets_start, crc)) + MCAP_MAGIC)
 
 
 @dataclass

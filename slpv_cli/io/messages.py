@@ -16,8 +16,12 @@ import numpy.typing as npt
 
 from slpv_cli.errors import ConfigError, LogError
 
-I64 = npt.NDArray[np.int64]
+# the array types of every reader and writer
 F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+I32 = npt.NDArray[np.int32]
+U8 = npt.NDArray[np.uint8]
+B8 = npt.NDArray[np.bool_]
 
 NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")  # a field name (ROS, or a JSON key usable in a path)
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")

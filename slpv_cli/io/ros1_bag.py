@@ -20,14 +20,13 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
+from slpv_cli.io.messages import I64, U8
 from slpv_cli.io.ros.columns import Block, Container, majority_type, plural
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.locate import gather
 from slpv_cli.io.ros.typesys import Topic
 
-I64 = npt.NDArray[np.int64]
-U8 = npt.NDArray[np.uint8]
 # ROS 1 record ops
 _OP_MSGDATA, _OP_BAGHEADER, _OP_IDXDATA = 2, 3, 4
 _OP_CHUNK, _OP_CHUNK_INFO, _OP_CONNECTION = 5, 6, 7

@@ -24,22 +24,14 @@ from pathlib import Path, PurePath
 from typing import Any, NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
 from slpv_cli.errors import LogError
 from slpv_cli.io.mcap_file import CorruptError, McapFile
-from slpv_cli.io.messages import LFS_PREFIX as _LFS
-from slpv_cli.io.messages import MCAP_MAGIC as _MCAP_MAGIC
-from slpv_cli.io.messages import SQLITE_MAGIC as _SQLITE_MAGIC
-from slpv_cli.io.messages import ZSTD_MAGIC as _ZSTD_MAGIC
-from slpv_cli.io.messages import read_head
+from slpv_cli.io.messages import I64, LFS_PREFIX, MCAP_MAGIC, SQLITE_MAGIC, ZSTD_MAGIC, read_head
 from slpv_cli.io.ros.columns import Block, Container, block_from_payloads, majority_type, plural
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic
-
-I64 = npt.NDArray[np.int64]
-
 
 _DEFINITION_FORMATS = ("ros2msg", "ros2idl")
 
@@ -281,7 +273,7 @@ class Ros2Bag(Container):
             text = meta.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as err:
             raise _err(meta, f"cannot read metadata.yaml ({err})") from err
-        if text.startswith(_LFS.decode()):
+        if text.startswith(LFS_PREFIX.decode()):
             raise _err(meta, "is a Git LFS pointer, not the metadata (run `git lfs pull`)")
         try:
             doc = YAML(typ="safe").load(text)
@@ -360,14 +352,14 @@ class Ros2Bag(Container):
         work = Path(self._tmp.name) / f"{i:03d}"
         work.mkdir()
         src = file
-        if head.startswith(_ZSTD_MAGIC) or file_compressed or file.suffix == ".zstd":
+        if head.startswith(ZSTD_MAGIC) or file_compressed or file.suffix == ".zstd":
             src = work / "storage"
             self._decompress_file(file, src)
             with src.open("rb") as fh:
                 head = fh.read(64)
         reader: Any
         with self._errors(file, "cannot open the storage file"):
-            if head.startswith(_SQLITE_MAGIC):
+            if head.startswith(SQLITE_MAGIC):
                 kind = "sqlite3"
                 if src == file:  # never open the user's .db3 itself: -shm/-wal would appear
                     src = work / "storage"
@@ -380,7 +372,7 @@ class Ros2Bag(Container):
                             f"{wal.name}: its write-ahead log was applied to a temporary copy"
                         )
                 reader = _SqliteStorage(src)
-            elif head.startswith(_MCAP_MAGIC):
+            elif head.startswith(MCAP_MAGIC):
                 kind = "mcap"
                 reader = _McapStorage(src)
             else:
@@ -478,7 +470,7 @@ class Ros2Bag(Container):
     def _payload(self, data: bytes) -> bytes:
         """A message blob, zstd-decompressed when it is a zstd frame (message compression;
         a CDR payload always starts with 0x00)."""
-        if data[:4] != _ZSTD_MAGIC:
+        if data[:4] != ZSTD_MAGIC:
             return bytes(data)
         import zstandard
 
@@ -514,7 +506,7 @@ class Ros2Bag(Container):
         """Message-compressed payloads decompressed."""
         last = block.size - 1
         if block.size and (
-            bytes(block.raw(0)[:4]) == _ZSTD_MAGIC or bytes(block.raw(last)[:4]) == _ZSTD_MAGIC
+            bytes(block.raw(0)[:4]) == ZSTD_MAGIC or bytes(block.raw(last)[:4]) == ZSTD_MAGIC
         ):
             datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
             block = block_from_payloads(block.times, datas)

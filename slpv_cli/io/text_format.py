@@ -60,13 +60,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 import polars as pl
 
 from slpv_cli.errors import LogError
-
-F64 = npt.NDArray[np.float64]
-I64 = npt.NDArray[np.int64]
+from slpv_cli.io.messages import F64, I64
 
 SNIFF_BYTES = 16 * 1024
 SNIFF_MAX_BYTES = 1024 * 1024

@@ -20,13 +20,11 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import Series, SignalRequest
+from slpv_cli.io.messages import B8, I64, Series, SignalRequest
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.locate import Locator, extract, unread
 from slpv_cli.io.ros.typesys import Decoder, Topic
 
-I64 = npt.NDArray[np.int64]
-B8 = npt.NDArray[np.bool_]
 EPOCH_NEAR_NS = 365 * 86400 * 10**9  # stamps before 1971: relative or simulated time
 
 

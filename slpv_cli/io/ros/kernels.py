@@ -9,8 +9,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
-U8 = npt.NDArray[np.uint8]
-I64 = npt.NDArray[np.int64]
+from slpv_cli.io.messages import I64, U8
 
 
 @njit(cache=True, nogil=True)

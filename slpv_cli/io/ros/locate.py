@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from rosbags.interfaces import Nodetype
 
+from slpv_cli.io.messages import B8, I64
 from slpv_cli.io.ros.fields import (
     _MAX_DEPTH,
     DTYPES,
@@ -30,8 +31,6 @@ from slpv_cli.io.ros.fields import (
     kind_of,
 )
 
-I64 = npt.NDArray[np.int64]
-B8 = npt.NDArray[np.bool_]
 Hit = tuple[int, str, int]  # (absolute offset, base type, byte count: strings only)
 
 
