@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.io.messages import NAME, SignalRequest
+from slpv_cli.io.messages import NAME, SignalRequest, fields_text
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import Block, Read, Want
 
@@ -62,10 +62,6 @@ def _get(msg: Any, fields: tuple[str | int, ...]) -> Any:
     return v
 
 
-def _fmt(fields: tuple[str | int, ...]) -> str:
-    return "".join(f"[{f}]" if isinstance(f, int) else f".{f}" for f in fields).lstrip(".")
-
-
 class JsonRead(Read):
     """The `ros.columns.Read` of one JSON topic (planned on its first message)."""
 
@@ -92,7 +88,7 @@ class JsonRead(Read):
         numeric, _, _ = json_fields(first)
         listing = rf.short_list([f"{self.name}.{p}" for p in numeric], 40) or "(none)"
         for req in self.requests:
-            label = _fmt(req.path.fields)
+            label = fields_text(req.path.fields)
             v = held(req.path.fields)
             if v is _MISSING:
                 raise self._err(
@@ -132,8 +128,8 @@ class JsonRead(Read):
                 self.wants.append(Want(req, value, [self._leaf(tf, False)], False))
                 continue
             raise self._err(
-                f"time field {self.name}.{_fmt(tf)} is not a time ({{sec, nanosec}} or a number "
-                "of seconds)"
+                f"time field {self.name}.{fields_text(tf)} is not a time ({{sec, nanosec}} or a "
+                "number of seconds)"
             )
 
     def _loads(self, block: Block) -> list[Any]:
@@ -173,7 +169,7 @@ class JsonRead(Read):
                 for k, (v, good) in enumerate(zip(vals, ok, strict=True)):
                     if good and not isinstance(v, bool | int | float):
                         raise self._err(
-                            f"field {_fmt(fields)} of {self.name} is {type(v).__name__} in "
+                            f"field {fields_text(fields)} of {self.name} is {type(v).__name__} in "
                             f"message {k}, not numeric"
                         )
                     nums.append(float(v) if good and v is not None else np.nan)

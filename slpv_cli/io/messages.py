@@ -35,10 +35,7 @@ class SignalPath:
     fields: tuple[str | int, ...]
 
     def __str__(self) -> str:
-        out = self.topic
-        for f in self.fields:
-            out += f"[{f}]" if isinstance(f, int) else f".{f}"
-        return out
+        return f"{self.topic}.{fields_text(self.fields)}"
 
 
 def parse_fields(text: str) -> tuple[str | int, ...] | None:
@@ -51,6 +48,11 @@ def parse_fields(text: str) -> tuple[str | int, ...] | None:
         out.append(m.group(1))
         out += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
     return tuple(out)
+
+
+def fields_text(fields: tuple[str | int, ...]) -> str:
+    """The inverse of `parse_fields`: ("a", "b", 2, "c") → ``a.b[2].c``."""
+    return "".join(f"[{f}]" if isinstance(f, int) else f".{f}" for f in fields).lstrip(".")
 
 
 def parse_signal_path(text: str, key: str = "signals") -> SignalPath:

@@ -98,11 +98,6 @@ def _locked(folder: Path) -> Iterator[None]:
         os.close(fd)  # releases the lock
 
 
-def _commit(stage: Path, out: Path) -> None:
-    with _locked(out.parent):
-        _move_in(stage, out)
-
-
 def _move_in(stage: Path, out: Path) -> None:
     old = earlier_result(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -123,4 +118,5 @@ def staged_folder(out: Path) -> Iterator[Path]:
     (plus what `out` held that no slpv run writes). OS errors → OutputError naming the path."""
     with folder_beside(out, f".{out.name}.staging-") as stage:
         yield stage
-        _commit(stage, out)
+        with _locked(out.parent):
+            _move_in(stage, out)
