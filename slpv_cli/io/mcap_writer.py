@@ -162,7 +162,7 @@ class BatchWriter:
         except OSError as err:
             raise OutputError(f"{path}: cannot write ({err.strerror})") from err
         with fh:
-            self._out = _Out(fh, chunk_size, len(self.channels), level)
+            self._out = _Out(fh, chunk_size, np.zeros(len(self.channels) + 1, np.int64), level)
             try:
                 header = Header(self.profile, self.library)
                 fh.write(MCAP_MAGIC + _serialized(header, *self.schemas, *self.channels))
@@ -311,16 +311,12 @@ class _Out:
 
     fh: Any
     chunk_size: int
-    n_channels: int
+    counts: I64  # messages written per channel id
     level: int = 3
     chunk_indexes: list[ChunkIndex] = field(default_factory=list)
     total: int = 0
     t_min: int | None = None
     t_max: int | None = None
-    counts: I64 = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.counts = np.zeros(self.n_channels + 1, dtype=np.int64)
 
 
 def _serialized(*records: McapRecord) -> bytes:
