@@ -145,3 +145,19 @@ def test_future_windows_by_chunks_are_the_whole_call(
         np.testing.assert_array_equal(a, b)
     unit = math.lcm(max(W, BLOCK), every)
     assert len(calls) == -(-N // unit) >= 2
+
+
+@pytest.mark.parametrize("block", [1, 7, 64, 1 << 20])
+def test_label_changes_by_blocks_are_the_whole_diff(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from slpv_cli.offline import future
+
+    monkeypatch.setattr(future, "CHANGE_BLOCK", block)
+    rng = np.random.default_rng(block)
+    for n in (1, 2, 63, 64, 65, 1000):
+        past = np.repeat(rng.integers(-1, 3, n), rng.integers(1, 9, n))[:n].astype(np.int16)
+        missing = rng.random(past.size) < 0.05
+        f = np.where(missing, -1, past)
+        want = np.flatnonzero(f[1:] != f[:-1]) + 1
+        np.testing.assert_array_equal(future._label_changes(missing, past), want)

@@ -62,18 +62,24 @@ def future_windows(
     over the samples) of the starts it marks only (the others not valid). Solved by chunks of
     starts (`after_block()` after each: a spilled Y, Ψ are read a chunk at a time)."""
     N = Y.size
-    ends_clean = sliding_clean(missing, width)  # window ending at k is clean
-    usable = np.zeros(N, dtype=bool)
+    # one mask, shifted in place: the window ending at k is clean → the one starting at k is
+    usable = sliding_clean(missing, width)
     if width <= N:
-        usable[: N - width + 1] = ends_clean[width - 1 :]
-    wanted = usable if solve is None else usable & solve
+        usable[: N - width + 1] = usable[width - 1 :]
+        usable[N - width + 1 :] = False
+    else:
+        usable[:] = False
+    complete = usable[::every].copy()
+    wanted = usable
+    if solve is not None:
+        wanted &= solve  # `usable` itself: only its rows (`complete`) are needed beyond here
     theta, eta = _future_ls_chunks(Y, psi, width, wanted, filt, every, after_block)
     eta1, eta2 = eta[:, 0], eta[:, 1]
     with np.errstate(invalid="ignore"):
         trusted = (eta1 > min_excitation) & (eta1 > 0) & (eta2 <= max_condition * eta1)
     valid = wanted[::every] & trusted & np.all(np.isfinite(theta), axis=1)
     theta[~valid] = np.nan
-    return WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=usable[::every])
+    return WindowedLS(theta=theta, eta1=eta1, eta2=eta2, valid=valid, complete=complete)
 
 
 FUTURE_CHUNK = 1 << 20  # window starts per call of the kernel (rounded to its blocks)
@@ -153,12 +159,12 @@ def future_reading(
     solve: B8 | None = None
     proxy = np.full(rows.size, -1, dtype=np.int16)
     if shortcut and N > 0:
-        f = np.where(missing, -1, past).astype(np.int16)
-        change = np.flatnonzero(f[1:] != f[:-1]) + 1
+        change = _label_changes(missing, past)
         edges = np.concatenate([[0], change, [N]])
         lo_span = np.clip(edges - 2 * width - 2 * transient, 0, N)
         needed = _union_of_spans(lo_span, np.clip(edges + 2 * transient, 0, N), N)
-        proxy = f[np.minimum(rows + width - 1, N - 1)]
+        at = np.minimum(rows + width - 1, N - 1)
+        proxy = np.where(missing[at], -1, past[at]).astype(np.int16)
         needed[rows[proxy < 0]] = True  # the past side undecided there: solve
         solve = needed
         if after_block is not None:
@@ -177,6 +183,23 @@ def future_reading(
     return FutureReading(next_row_reading(sigma_rows, every, N), typical, solved)
 
 
+CHANGE_BLOCK = 1 << 20  # samples per step of `_label_changes`
+
+
+def _label_changes(missing: B8, past: I16) -> npt.NDArray[np.intp]:
+    """The k ≥ 1 where f = where(missing, −1, past) changes (f[k] != f[k − 1]), block by
+    block: no log-long f."""
+    parts, last = [], None
+    for k0 in range(0, past.size, CHANGE_BLOCK):  # blocks of the log, not samples
+        k = slice(k0, k0 + CHANGE_BLOCK)
+        f = np.where(missing[k], -1, past[k]).astype(np.int16)
+        if last is not None and f[0] != last:
+            parts.append(np.array([k0], dtype=np.intp))
+        parts.append(np.flatnonzero(f[1:] != f[:-1]) + 1 + k0)
+        last = f[-1]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
+
+
 def next_row_reading(rows: I16, every: int, N: int) -> I16:
     """Per sample k < N, the value of row ⌈k / every⌉ (the last row beyond it): a sample takes
     the reading of the next solved start (the future side looks forward). Without the index
@@ -185,7 +208,8 @@ def next_row_reading(rows: I16, every: int, N: int) -> I16:
     if N == 0:
         return out
     out[0] = rows[0]
-    tail = np.repeat(rows[1:], every)[: N - 1]  # samples (j − 1)·every + 1 … j·every: row j
-    out[1 : 1 + tail.size] = tail
-    out[1 + tail.size :] = rows[-1]
+    # samples (j − 1)·every + 1 … j·every take row j, written through a (rows, every) view
+    full = min(rows.size - 1, (N - 1) // every)
+    out[1 : 1 + full * every].reshape(full, every)[:] = rows[1 : 1 + full, None]
+    out[1 + full * every :] = rows[min(1 + full, rows.size - 1)]
     return out
