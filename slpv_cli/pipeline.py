@@ -427,6 +427,7 @@ def analyze(
             warnings.append(UnknownTruthLabels(tuple(unknown[:5])))
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names)
+        spill.release()  # what the counts read of the spilled labels
         if off is not None:
             found = switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi)
             off_truth = OfflineTruth(

@@ -148,6 +148,7 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
         "warnings": warning_texts(a),
     }
     offline = offline_summary(a)
+    release_all()  # the spilled labels' pages the fractions read
     if offline is not None:
         summary["offline"] = offline
     if a.observer is not None:
