@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["SPILL_MIN_BYTES", "Spill", "in_memory", "release_all"]
+__all__ = ["SPILL_MIN_BYTES", "Spill", "in_memory", "release", "release_all"]
 
 SPILL_MIN_BYTES = 16 << 20  # arrays smaller than this stay on the heap (2 M float64)
 COPY_BYTES = 8 << 20  # `Spill.copy` writes this much between releases
@@ -47,6 +47,21 @@ def release_all() -> None:
             mm.madvise(_DONTNEED)
     if live and _TRIM is not None:
         _TRIM(0)
+
+
+def release(*arrays: np.ndarray) -> None:
+    """Drop the resident pages of the spilled arrays these are (or are views of), and only
+    theirs: a block loop's cheap release (`release_all` walks every live mapping, ≈ 2 ms on
+    an 8-hour log's — 2.4 s over the grid's median passes when called per block)."""
+    if _DONTNEED is None:
+        return
+    for a in arrays:
+        base: object = a
+        while base is not None and not isinstance(getattr(base, "_mmap", None), mmap.mmap):
+            base = getattr(base, "base", None)
+        mm = getattr(base, "_mmap", None)
+        if isinstance(mm, mmap.mmap) and not mm.closed:
+            mm.madvise(_DONTNEED)
 
 
 def _malloc_trim() -> Callable[[int], int] | None:
@@ -98,7 +113,8 @@ class Spill:
         rows = max(1, COPY_BYTES // max(1, out[:1].nbytes))
         for k0 in range(0, out.shape[0], rows):  # blocks of rows: a block's pages resident
             out[k0 : k0 + rows] = a[k0 : k0 + rows]
-            release_all()
+            release(out, a)
+        release_all()
         return out
 
     def release(self) -> None:

@@ -110,9 +110,16 @@ def test_the_spilled_analysis_is_the_heap_one(
 
 @pytest.mark.parametrize("block", [7919, 27_000, 19_300, 1 << 18])
 def test_timeseries_by_blocks_is_the_whole_table(
-    heap: Analysis, spilled: tuple[Analysis, Spill], tmp_path: Path, block: int
+    heap: Analysis,
+    spilled: tuple[Analysis, Spill],
+    tmp_path: Path,
+    block: int,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Block edges: a prime size, at the gap (27.0 s) and at the switch (19.3 s), one block."""
+    from slpv_cli.report import summary
+
+    monkeypatch.setattr(summary, "RELEASE_ROWS", 3 * block)  # a release every third block
     whole = timeseries(heap)
     path = tmp_path / "ts.parquet"
     calls: list[int] = []
@@ -120,7 +127,7 @@ def test_timeseries_by_blocks_is_the_whole_table(
     got = pl.read_parquet(path)
     assert got.schema == whole.schema
     assert got.equals(whole, null_equal=True)
-    assert len(calls) == -(-whole.height // block)
+    assert len(calls) == -(-whole.height // block) // 3
     assert timeseries(heap, slice(100, 200)).equals(whole.slice(100, 100), null_equal=True)
 
 

@@ -28,7 +28,7 @@ import scipy.linalg
 from slpv_cli.ident.svf import DiscreteFilter
 from slpv_cli.ident.windowed_ls import sliding_clean
 from slpv_cli.signal import blockwise as bw
-from slpv_cli.spill import release_all
+from slpv_cli.spill import release
 
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
@@ -72,11 +72,13 @@ def _robust_variance(d: F64) -> float:
     return (MAD_TO_STD * float(np.median(d, overwrite_input=True))) ** 2
 
 
-def _robust_variance_by_blocks(blocks: Callable[[], Iterator[F64]], n: int) -> float:
+def _robust_variance_by_blocks(
+    blocks: Callable[[], Iterator[F64]], n: int, after_block: Callable[[], None] | None = None
+) -> float:
     """`_robust_variance` of the n values `blocks()` yields, by exact selections over them (a
     block in memory, not the values' array and np.median's copy of it: 460 MB on 8 hours)."""
-    centre = bw.median(blocks, n)
-    mad = bw.median(lambda: (np.abs(d - centre) for d in blocks()), n)
+    centre = bw.median(blocks, n, after_block)
+    mad = bw.median(lambda: (np.abs(d - centre) for d in blocks()), n, after_block)
     return (MAD_TO_STD * mad) ** 2
 
 
@@ -87,13 +89,15 @@ def noise_variance(x: F64, missing: B8 | None = None, order: int = DIFF_ORDER) -
     x = np.asarray(x, dtype=np.float64)
     if x.size > SELECT_SAMPLES:
         n = 0
+        sources = (x,) if missing is None else (x, missing)
         for d in _kept_blocks(x, missing, order):
             n += int(d.size)
-            release_all()  # a spilled x: a block's pages at a time
+            release(*sources)  # a spilled x: a block's pages at a time
         if n < 16:
             return 0.0
         blocks = lambda: _kept_blocks(x, missing, order)  # noqa: E731
-        return _robust_variance_by_blocks(blocks, n) / math.comb(2 * order, order)
+        variance = _robust_variance_by_blocks(blocks, n, lambda: release(*sources))
+        return variance / math.comb(2 * order, order)
     d = _kept_differences(x, missing, order)
     if d.size < 16:
         return 0.0

@@ -230,6 +230,9 @@ def timeseries(a: Analysis, rows: slice | None = None) -> pl.DataFrame:
     return pl.DataFrame(cols)
 
 
+RELEASE_ROWS = 1 << 18  # rows between two `after_block()` calls of `write_timeseries`
+
+
 def write_timeseries(
     path: str,
     a: Analysis,
@@ -238,7 +241,8 @@ def write_timeseries(
 ) -> None:
     """timeseries.parquet (lz4), the rows made and written `block` at a time (polars'
     streaming sink over a generator of blocks): its content is `timeseries(a)`'s, the memory
-    one block's. `after_block`: called after each block is made (e.g. `Spill.release`)."""
+    one block's. `after_block`: called after every RELEASE_ROWS rows made (e.g.
+    `Spill.release`)."""
     N = int(a.signals.t.size)
     schema = timeseries(a, slice(0, 0)).schema
 
@@ -249,9 +253,10 @@ def write_timeseries(
         _batch_size: int | None,
     ) -> Iterator[pl.DataFrame]:
         end = N if n_rows is None else min(N, n_rows)
-        for k0 in range(0, end, block):  # blocks of rows, not samples
+        every = max(1, RELEASE_ROWS // block)  # a release walks every spilled mapping
+        for j, k0 in enumerate(range(0, end, block)):  # blocks of rows, not samples
             df = timeseries(a, slice(k0, min(end, k0 + block)))
-            if after_block is not None:
+            if after_block is not None and (j + 1) % every == 0:
                 after_block()
             if with_columns is not None:
                 df = df.select(with_columns)

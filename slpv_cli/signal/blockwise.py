@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.spill import Spill, release_all
+from slpv_cli.spill import Spill, release, release_all
 
 F64 = npt.NDArray[np.float64]
 BLOCK = 1 << 20  # samples a pass holds at a time (tests set it small)
@@ -58,7 +58,8 @@ def step_max(t: F64) -> float:
     best = -np.inf
     for a, b in spans(t.size - 1):
         best = max(best, float(_diffs(t, a, b).max()))
-        release_all()
+        release(t)
+    release_all()
     return best
 
 
@@ -67,9 +68,13 @@ _SIGN = np.uint64(1 << 63)
 
 def _keys(v: F64) -> npt.NDArray[np.uint64]:
     """uint64 keys that order as the float64 values `v` (none NaN): the sign bit flipped on
-    non-negative values, all bits on negative ones."""
+    non-negative values, all bits on negative ones (bits ^ mask, the mask from the sign)."""
     bits = v.view(np.uint64)
-    return np.where(bits & _SIGN, ~bits, bits | _SIGN)
+    key = bits >> np.uint64(63)
+    key *= np.uint64(0x7FFF_FFFF_FFFF_FFFF)
+    key |= _SIGN
+    key ^= bits
+    return key
 
 
 def _value(key: int) -> float:
@@ -78,35 +83,49 @@ def _value(key: int) -> float:
     return float(np.array([bits], dtype=np.uint64).view(np.float64)[0])
 
 
-def order_statistics(blocks: Callable[[], Iterator[F64]], ranks: list[int]) -> list[float]:
+def order_statistics(
+    blocks: Callable[[], Iterator[F64]],
+    ranks: list[int],
+    after_block: Callable[[], None] | None = None,
+) -> list[float]:
     """The values of rank `ranks` (0-based, ascending) among all the values that `blocks()`
     yields (none NaN, the same on every call): exact, by a radix selection on order-keeping
-    bits, 16 bits a pass over the blocks — a block of memory, whatever their number."""
-    out = []
-    for k in ranks:
-        prefix, rank = 0, k
-        for shift in (48, 32, 16, 0):
-            counts = np.zeros(1 << 16, dtype=np.int64)
-            for v in blocks():
-                keys = _keys(np.ascontiguousarray(v, dtype=np.float64))
+    bits, 16 bits a pass over the blocks — a block of memory, whatever their number. The
+    ranks are selected together: one histogram per distinct prefix (the two middle ranks of
+    a median share theirs on nearly every pass). `after_block()` after each block (e.g. the
+    release of a spilled source's pages)."""
+    state = [(0, k) for k in ranks]  # per rank: the bits found so far, the rank among them
+    for shift in (48, 32, 16, 0):
+        prefixes = sorted({p for p, _ in state})
+        counts = {p: np.zeros(1 << 16, dtype=np.int64) for p in prefixes}
+        for v in blocks():
+            keys = _keys(np.ascontiguousarray(v, dtype=np.float64))
+            for p in prefixes:
+                sel = keys
                 if shift < 48:  # only the values that share the bits found so far
-                    keys = keys[(keys >> np.uint64(shift + 16)) == np.uint64(prefix)]
-                digit = (keys >> np.uint64(shift)) & np.uint64(0xFFFF)
-                counts += np.bincount(digit.astype(np.intp), minlength=1 << 16)
-                release_all()  # a block's pages of a spilled source at a time
-            below = np.cumsum(counts)
+                    sel = keys[(keys >> np.uint64(shift + 16)) == np.uint64(p)]
+                digit = (sel >> np.uint64(shift)) & np.uint64(0xFFFF)
+                counts[p] += np.bincount(digit.astype(np.intp), minlength=1 << 16)
+            if after_block is not None:
+                after_block()
+        release_all()
+        found = []
+        for p, rank in state:
+            below = np.cumsum(counts[p])
             digit_k = int(np.searchsorted(below, rank, side="right"))
             rank -= int(below[digit_k - 1]) if digit_k else 0
-            prefix = (prefix << 16) | digit_k
-        out.append(_value(prefix))
-    return out
+            found.append(((p << 16) | digit_k, rank))
+        state = found
+    return [_value(p) for p, _ in state]
 
 
-def median(blocks: Callable[[], Iterator[F64]], n: int) -> float:
+def median(
+    blocks: Callable[[], Iterator[F64]], n: int, after_block: Callable[[], None] | None = None
+) -> float:
     """float(np.median(v)) of the n values (none NaN) that `blocks()` yields."""
     if n % 2:
-        return order_statistics(blocks, [n // 2])[0]
-    lo, hi = order_statistics(blocks, [n // 2 - 1, n // 2])
+        return order_statistics(blocks, [n // 2], after_block)[0]
+    lo, hi = order_statistics(blocks, [n // 2 - 1, n // 2], after_block)
     return float(np.mean(np.array([lo, hi])))  # as np.median: the mean of the middle two
 
 
@@ -115,7 +134,7 @@ def step_median(t: F64) -> float:
     m = t.size - 1
     if m <= BLOCK:  # one block: numpy's own
         return float(np.median(np.diff(t)))
-    return median(lambda: (_diffs(t, a, b) for a, b in spans(m)), m)
+    return median(lambda: (_diffs(t, a, b) for a, b in spans(m)), m, lambda: release(t))
 
 
 def steps_over(t: F64, limit: float) -> npt.NDArray[np.intp]:
@@ -123,7 +142,8 @@ def steps_over(t: F64, limit: float) -> npt.NDArray[np.intp]:
     parts = []
     for a, b in spans(t.size - 1):
         parts.append(a + np.flatnonzero(_diffs(t, a, b) > limit))
-        release_all()
+        release(t)
+    release_all()
     return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
 
 
@@ -132,7 +152,8 @@ def max_abs_diff(a: F64, b: F64) -> float:
     best = -np.inf
     for i, j in spans(a.size):
         best = max(best, float(np.max(np.abs(a[i:j] - b[i:j]))))
-        release_all()
+        release(a, b)
+    release_all()
     return best
 
 

@@ -27,7 +27,7 @@ import polars as pl
 
 from slpv_cli.errors import LogError
 from slpv_cli.signal import blockwise as bw
-from slpv_cli.spill import Spill, release_all
+from slpv_cli.spill import Spill, release, release_all
 from slpv_cli.types import Gap, RawLog, Signals
 
 F64 = npt.NDArray[np.float64]
@@ -68,7 +68,8 @@ def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
             first_huge = a + int(np.argmax(huge))
         nhuge += int(np.count_nonzero(huge))
         nbad += int(np.count_nonzero(~fin))
-        release_all()  # a spilled t, v: a block's pages at a time
+        release(t, v)  # a spilled t, v: a block's pages at a time
+    release_all()
     if nhuge:
         k = first_huge
         notes.append(
