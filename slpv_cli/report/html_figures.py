@@ -36,7 +36,7 @@ from slpv_cli.report.html_format import (
     vec,
 )
 from slpv_cli.report.plots import F64, Frame, LegendItem, Svg, esc
-from slpv_cli.spill import release_all
+from slpv_cli.spill import release, release_all
 from slpv_cli.types import Candidate
 
 # --------------------------------------------------------------------------- shared context
@@ -88,7 +88,11 @@ class FigureContext:
             return vb
 
         return plots.minmax_decimate_blocks(
-            self.t, values, COLUMNS, (self.t0, self.t1), after_block=release_all
+            self.t,
+            values,
+            COLUMNS,
+            (self.t0, self.t1),
+            after_block=lambda: release(self.t, v) if hide is None else release(self.t, v, hide),
         )
 
     def legend_y(self, svg: Svg, items: Sequence[LegendItem], y: float = 18.0) -> float:
@@ -266,7 +270,8 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
     i, j, score, disjoint = best_pair(c.lo, c.hi, c.delta)
     pi, pj = c.params[i], c.params[j]
     x, y = a.ls.theta[:, i], a.ls.theta[:, j]
-    idx, finite = plots.thin_points_blocks(x, y, MAX_POINTS, after_block=release_all)
+    done = lambda: release(x, y)  # noqa: E731  (a block's pages of the spilled θ̂)
+    idx, finite = plots.thin_points_blocks(x, y, MAX_POINTS, after_block=done)
     W, H = 760.0, 600.0
     svg = Svg(W, H, "f-plane", f"theta-hat in the ({pi}, {pj}) plane with the mode boxes")
     items = [LegendItem(f"σ̂ = {nm}", plots.mode_colour(k), "dot") for k, nm in enumerate(c.names)]
@@ -274,8 +279,8 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
     items.append(LegendItem("Ωσ", "#666666", "rect", 0.35))
     items.append(LegendItem("Ωσδ", "#666666", "hatch"))
     top = plots.legend(svg, items, 84, 18, W - 20) + 6
-    xs = plots.take_sorted(x, idx, after_block=release_all)
-    ys = plots.take_sorted(y, idx, after_block=release_all)
+    xs = plots.take_sorted(x, idx, after_block=done)
+    ys = plots.take_sorted(y, idx, after_block=done)
     mx = [float(c.lo[:, i].min() - c.delta), float(c.hi[:, i].max() + c.delta)]
     my = [float(c.lo[:, j].min() - c.delta), float(c.hi[:, j].max() + c.delta)]
     x0, x1, cx = axis_range([xs], mx, 0.001)
@@ -296,7 +301,7 @@ def fig_plane(c: FigureContext) -> tuple[str, str]:
                 f'fill="{col}" fill-opacity="{fill:g}" stroke="{col}" stroke-width="{width:g}"'
                 f'{dash} clip-path="url(#{clip})"/>'
             )
-    sig = plots.take_sorted(a.sigma, idx, after_block=release_all)
+    sig = plots.take_sorted(a.sigma, idx, after_block=lambda: release(a.sigma))
     for k in [-1, *range(len(c.names))]:
         sel = (sig < 0) if k < 0 else (sig == k)
         svg.add(plots.dots_path(fr, xs[sel], ys[sel], plots.mode_colour(k), 3.2, clip))

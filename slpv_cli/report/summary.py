@@ -19,7 +19,7 @@ from slpv_cli.observer.hybrid import POLICY
 from slpv_cli.report.jsonsafe import json_safe as _clean
 from slpv_cli.report.offline_summary import offline_summary
 from slpv_cli.report.warning_text import warning_texts
-from slpv_cli.spill import Spill, release_all
+from slpv_cli.spill import Spill, release, release_all
 
 F64 = npt.NDArray[np.float64]
 
@@ -185,7 +185,7 @@ def _eta_stats(eta1: F64, eta2: F64, valid: npt.NDArray[np.bool_]) -> dict[str, 
         lo = min(lo, float(e1.min())) if e1.size else lo
         hi = max(hi, float(e2.max())) if e2.size else hi
         seen2 = seen2 or e2.size > 0
-        release_all()
+        release(eta1, eta2, valid, kept)
     median = float(np.median(kept[:j], overwrite_input=True)) if j else math.nan
     release_all()
     return {
