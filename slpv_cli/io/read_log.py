@@ -94,7 +94,9 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
     t0 = int(min(u.stamps_ns[0], y.stamps_ns[0]))
 
     def sec(stamps: np.ndarray) -> np.ndarray:
-        return np.asarray((stamps - t0).astype(np.float64) * 1e-9, dtype=np.float64)
+        out: np.ndarray = (stamps - t0).astype(np.float64)
+        out *= 1e-9  # in place: no third array of N
+        return out
 
     truth = truth_t = None
     if "truth" in series:

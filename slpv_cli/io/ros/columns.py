@@ -219,11 +219,12 @@ class Read:
 
     def finish(self) -> dict[str, Series]:
         """The series of the topic's wants, with the policy of the module doc (a read is made on
-        a topic's first block, and the containers yield no empty blocks)."""
+        a topic's first block, and the containers yield no empty blocks). It consumes the
+        blocks (each list is emptied once joined: no second copy of an hour's columns)."""
         where, name, source = self.where, self.name, self.source
-        times, decoded = np.concatenate(self.times), np.concatenate(self.decoded)
-        values = [np.concatenate(v) for v in self.values]
-        valid = [np.concatenate(v) for v in self.valid]
+        times, decoded = _joined(self.times), _joined(self.decoded)
+        values = [_joined(v) for v in self.values]
+        valid = [_joined(v) for v in self.valid]
         base_notes = list(self.notes)
         if bad := self.undecodable:
             base_notes.append(
@@ -232,6 +233,7 @@ class Read:
             if not decoded.any():
                 raise LogError(f"{where}: topic {name}: no message could be decoded ({source})")
         out: dict[str, Series] = {}
+        handed: set[int] = set()  # leaves whose own array a series holds already
         for want in self.wants:
             req = want.request
             notes = list(base_notes)
@@ -249,8 +251,9 @@ class Read:
                     f"{where}: {req.path}: no message of {name} holds this field (its arrays are "
                     "too short, or the field is missing)"
                 )
+            every = bool(mask.all())  # the usual case: no copies of the whole columns
             if not want.time:
-                stamps = times[mask]
+                stamps = times if every else times[mask]
             elif want.time_is_struct:
                 sec = values[want.time[0]][mask].astype(np.int64)
                 nsec = values[want.time[1]][mask].astype(np.int64)
@@ -268,8 +271,8 @@ class Read:
                     f"stamps start {fmt_ns(int(stamps.min()))} after the epoch: relative or "
                     "simulated time"
                 )
-            back = int(np.count_nonzero(np.diff(stamps) < 0)) if stamps.size > 1 else 0
-            raw_vals = values[want.value][mask]
+            back = int(np.count_nonzero(stamps[1:] < stamps[:-1]))
+            raw_vals = values[want.value] if every else values[want.value][mask]
             if back:
                 order = np.argsort(stamps, kind="stable")
                 stamps, raw_vals = stamps[order], raw_vals[order]
@@ -277,17 +280,28 @@ class Read:
                     f"{name}: the time goes backwards {back} times in log order (concatenated runs "
                     "or restarts?): the samples were sorted by time"
                 )
-            dup = int(np.count_nonzero(np.diff(stamps) == 0)) if stamps.size > 1 else 0
+            dup = int(np.count_nonzero(stamps[1:] == stamps[:-1]))
             if dup:
                 notes.append(f"{name}: {dup} messages repeat an earlier time stamp (kept)")
             if req.kind == "label":
                 labels = np.asarray([str(v) for v in raw_vals], dtype=np.str_)
                 out[req.name] = Series(name, str(req.path), stamps, np.zeros(0), labels, notes)
             else:
-                out[req.name] = Series(
-                    name, str(req.path), stamps, raw_vals.astype(np.float64), None, notes
-                )
+                # raw_vals is the leaf's own array (all kept, in order) or a fresh one; a leaf's
+                # own array goes to one series only (two wants of one leaf: the second copies)
+                leaf = every and not back
+                vals = raw_vals.astype(np.float64, copy=leaf and want.value in handed)
+                if leaf:
+                    handed.add(want.value)
+                out[req.name] = Series(name, str(req.path), stamps, vals, None, notes)
         return out
+
+
+def _joined(parts: list[npt.NDArray[Any]]) -> npt.NDArray[Any]:
+    """np.concatenate(parts), emptying `parts` (its blocks go as soon as they are joined)."""
+    out = np.concatenate(parts) if len(parts) != 1 else parts[0]
+    parts.clear()
+    return out
 
 
 class TopicRead(Read):
