@@ -46,7 +46,7 @@ from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
 from slpv_cli.offline.estimate import offline_estimate, switch_errors
 from slpv_cli.signal.grid import max_gap_text
-from slpv_cli.spill import Spill, in_memory
+from slpv_cli.spill import Spill, in_memory, release
 from slpv_cli.types import Candidate, Signals, Tick
 
 __all__ = ["ZETA_SAMPLES", "Analysis", "FilterInfo", "analyze", "filter_info"]
@@ -228,6 +228,7 @@ def _agreement(
         out = ~missing[k]
         same += int(np.count_nonzero((a[k] == b[k]) & out))
         outside += int(np.count_nonzero(out))
+        release(a, b, missing)
     return same / outside if outside else float("nan")
 
 
@@ -426,7 +427,7 @@ def analyze(
         if unknown:
             warnings.append(UnknownTruthLabels(tuple(unknown[:5])))
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
-        acc = accuracy(sigma, truth_idx, sig.t, settle, names)
+        acc = accuracy(sigma, truth_idx, sig.t, settle, names, lambda: release(sigma, truth_idx))
         spill.release()  # what the counts read of the spilled labels
         if off is not None:
             found = switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi)

@@ -158,3 +158,20 @@ def test_backward_time_is_named_the_same_by_blocks(
         grid.to_grid(raw, None, None)
     assert "time goes backwards at y sample 1500" in str(whole.value)
     assert str(blocks.value) == str(whole.value)
+
+
+@pytest.mark.parametrize("block", [3, 64, 1 << 20])
+def test_code_counts_by_blocks_are_the_masks_counts(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from slpv_cli.signal import blockwise
+
+    monkeypatch.setattr(blockwise, "BLOCK", block)
+    rng = np.random.default_rng(block)
+    for n in (0, 1, 5, 1000):
+        codes = rng.integers(-3, 5, n).astype(np.int16)  # 4 is no mode of q = 4
+        got = blockwise.code_counts(codes, 4)
+        want = [int(np.count_nonzero(codes == k)) for k in range(4)]
+        assert got.tolist() == [*want, int(np.count_nonzero(codes < 0))]
+        if n:  # as np.mean(codes == k), the summary's fractions
+            assert [int(c) / n for c in got[:4]] == [float(np.mean(codes == k)) for k in range(4)]

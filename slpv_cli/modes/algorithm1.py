@@ -9,6 +9,7 @@ carried across a span the tool could not see.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -93,11 +94,19 @@ class Accuracy:
 ACCURACY_BLOCK = 1 << 20  # samples per step of `accuracy`
 
 
-def accuracy(sigma: Ints, truth_idx: Ints, t: F64, settle: float, names: list[str]) -> Accuracy:
+def accuracy(
+    sigma: Ints,
+    truth_idx: Ints,
+    t: F64,
+    settle: float,
+    names: list[str],
+    after_block: Callable[[], None] | None = None,
+) -> Accuracy:
     """Mode accuracy against the truth and each true switch's detection delay.
 
     `truth_idx` is the true mode index per sample (-1: a label that is no configured mode).
-    Counted block by block: no log-long mask (four of them were 115 MB on an 8-hour log).
+    Counted block by block: no log-long mask (four of them were 115 MB on an 8-hour log);
+    `after_block()` after each block (e.g. the release of a spilled σ̂'s pages).
     """
     n = sigma.size
     change = np.flatnonzero(truth_idx[1:] != truth_idx[:-1]) + 1
@@ -115,6 +124,8 @@ def accuracy(sigma: Ints, truth_idx: Ints, t: F64, settle: float, names: list[st
             excluded[max(0, s - k0) : max(0, s + width - k0)] = True
         excluded_n += int(np.count_nonzero(excluded))
         kept += int(np.count_nonzero(ok & ~excluded))
+        if after_block is not None:
+            after_block()
     acc = kept / (n - excluded_n) if n > excluded_n else float("nan")
     switches: list[TruthSwitch] = []
     bounds = np.concatenate([change, [n]])

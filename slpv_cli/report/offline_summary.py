@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from slpv_cli.analysis import Analysis
+from slpv_cli.signal.blockwise import code_counts
 from slpv_cli.signal.runs import true_runs
 
 OFFLINE_ACCURACY_OVER = "every sample outside gaps"
@@ -53,7 +54,8 @@ def offline_summary(a: Analysis) -> dict[str, Any] | None:
                 }
         segments.append(row)
     N = t.size
-    frac = {nm: float(np.mean(off.sigma == k)) for k, nm in enumerate(names)}
+    counts = code_counts(off.sigma, len(names))  # np.mean(off.sigma == k), by blocks
+    frac = {nm: int(counts[k]) / N if N else float("nan") for k, nm in enumerate(names)}
     undecided = off.undecided
     spans = [
         [_time(t, int(s), h), _time(t, int(e), h)]

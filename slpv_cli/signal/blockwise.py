@@ -195,3 +195,15 @@ def lattice(h: float, ranges: list[tuple[float, int, int]], spill: Spill) -> F64
             release_all()
         at += k1 - k0
     return out
+
+
+def code_counts(codes: npt.NDArray[np.integer], q: int) -> npt.NDArray[np.int64]:
+    """How many of `codes` equal 0 … q − 1 (and, last, how many are negative), block by block
+    (a spilled array's pages released after each): no mask of N per code."""
+    out = np.zeros(q + 1, dtype=np.int64)
+    for a, b in spans(codes.size):
+        c = np.asarray(codes[a:b])
+        out[:q] += np.bincount(c[(c >= 0) & (c < q)], minlength=q)[:q]
+        out[q] += int(np.count_nonzero(c < 0))
+        release(codes)
+    return out
