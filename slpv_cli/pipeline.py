@@ -311,7 +311,10 @@ def analyze(
         Y, psi, usable, ls = causal_reading(
             sig.y, sig.u, sig.missing, blocks, tick=tick, empty=spill.empty
         )
-    keep = spill.copy  # a log-long result into the spill (its pages released by stage)
+    # every log-long label and flag goes to the spill as it is made (≈ 400 MB of them on an
+    # 8-hour log; the writers read them block by block), its pages released by block and stage
+    keep = spill.copy
+    sig = dataclasses.replace(sig, missing=keep(sig.missing))
     clean = keep(sliding_clean(sig.missing, W + Xi))
     warnings: list[AnalysisWarning] = [LogNote(n) for n in sig.notes]
     untrusted = keep(usable & ~ls.valid)
@@ -424,11 +427,11 @@ def analyze(
     truth_idx = None
     if sig.truth is not None:
         truth_idx, unknown = truth_indices(sig.truth, names)
+        truth_idx = keep(truth_idx)
         if unknown:
             warnings.append(UnknownTruthLabels(tuple(unknown[:5])))
         settle = cfg.window + fi.xi + ZETA_SAMPLES * h
         acc = accuracy(sigma, truth_idx, sig.t, settle, names, lambda: release(sigma, truth_idx))
-        spill.release()  # what the counts read of the spilled labels
         if off is not None:
             found = switch_errors(off.switches, truth_idx, sig.t, cfg.window + fi.xi)
             off_truth = OfflineTruth(
@@ -440,17 +443,6 @@ def analyze(
             x_hat, observer = _observer(cfg, sig, ls, sigma, gains)
     if observer is not None and observer.start is None:
         warnings.append(ObserverNeverRan())
-    # the per-sample labels and flags the result keeps (≈ 400 MB of them on an 8-hour log) go
-    # to the spill as well: the writers read them block by block
-    sig = dataclasses.replace(sig, missing=keep(sig.missing))
-    ls = dataclasses.replace(ls, valid=keep(ls.valid), complete=keep(ls.complete))
-    if off is not None:
-        off = dataclasses.replace(
-            off,
-            sigma=keep(off.sigma),
-            sigma_future=keep(off.sigma_future),
-            undecided=keep(off.undecided),
-        )
     return Analysis(
         config=cfg,
         signals=sig,
@@ -460,8 +452,8 @@ def analyze(
         ls=ls,
         delta=delta,
         bound=bound,
-        sigma=keep(sigma),
-        candidate=keep(cand),
+        sigma=sigma,
+        candidate=cand,
         segments=segs,
         fractions=fractions,
         unfit_spans=unfit_spans,
@@ -472,5 +464,5 @@ def analyze(
         observer=observer,
         offline=off,
         offline_truth=off_truth,
-        truth_index=None if truth_idx is None else keep(truth_idx),
+        truth_index=truth_idx,
     )

@@ -341,7 +341,7 @@ def offline_estimate(
         tick(units, units)
     return Offline(
         sigma=sigma,
-        sigma_future=np.asarray(sigma_b, dtype=np.int16),
+        sigma_future=sigma_b,  # int16 already (next_row_reading keeps the rows' dtype)
         switches=switches,
         segments=segments,
         undecided=undecided,

@@ -1,7 +1,8 @@
 """The grid's whole-log passes over stamps and values, block by block: the same numbers as the
 one-pass numpy calls (`np.diff`, `np.median`, `np.interp`, `np.searchsorted`), with at most a
-block of temporaries at a time and the pages of spilled inputs released after each block, so
-that putting a long log on its grid costs memory set by `BLOCK` and not by the log.
+block of temporaries at a time and the pages of spilled inputs released after each block
+(`spill.release` of the pass's own arrays: `release_all` walks every live mapping, once at the
+end), so that putting a long log on its grid costs memory set by `BLOCK` and not by the log.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ def stamp_steps(t: F64) -> StampSteps:
             first = a + int(back[0])
         backs += int(back.size)
         repeats += int(np.count_nonzero(dt == 0))
-        release_all()
+        release(t)
+    release_all()
     return StampSteps(first, backs, repeats)
 
 
@@ -166,7 +168,8 @@ def interp(x: F64, xp: F64, fp: F64, spill: Spill) -> F64:
         lo = max(int(np.searchsorted(xp, xa[0], side="left")) - 2, 0)
         hi = min(int(np.searchsorted(xp, xa[-1], side="right")) + 2, xp.size)
         out[a:b] = np.interp(xa, xp[lo:hi], fp[lo:hi])
-        release_all()
+        release(x, xp, fp, out)
+    release_all()
     return out
 
 
@@ -181,7 +184,8 @@ def held(values: F64, t: F64, grid: F64, h: float, spill: Spill) -> F64:
     out = spill.empty(grid.size, values.dtype)
     for a, b in spans(grid.size):
         out[a:b] = values[hold_index(t, grid, h, a, b)]
-        release_all()
+        release(values, t, grid, out)
+    release_all()
     return out
 
 
@@ -192,8 +196,9 @@ def lattice(h: float, ranges: list[tuple[float, int, int]], spill: Spill) -> F64
     for origin, k0, k1 in ranges:
         for a, b in spans(k1 - k0):
             out[at + a : at + b] = origin + np.arange(k0 + a, k0 + b, dtype=np.int64) * h
-            release_all()
+            release(out)
         at += k1 - k0
+    release_all()
     return out
 
 
