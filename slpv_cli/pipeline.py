@@ -419,7 +419,7 @@ def analyze(
                 cfg.min_excitation,
                 cfg.max_condition,
                 tick=tick,
-                after_block=spill.release,
+                after_block=spill.release_block,
                 keep=keep,
             )
     acc = None

@@ -23,7 +23,7 @@ from slpv_cli.io.atomic import write_text, write_with
 from slpv_cli.io.read_log import MESSAGE_FORMATS
 from slpv_cli.io.result_folder import check_result_folder, staged_folder
 from slpv_cli.report.summary import timeseries, write_timeseries
-from slpv_cli.spill import release_all
+from slpv_cli.spill import TRIM_EVERY_S, release_all
 
 
 def output_names(fmt: str, report: bool, annotate: bool | None) -> list[str]:
@@ -127,7 +127,9 @@ class Result:
             # pages released after each block)
             write_with(
                 by_name["timeseries.parquet"],
-                lambda p: write_timeseries(str(p), a, after_block=release_all),
+                lambda p: write_timeseries(
+                    str(p), a, after_block=lambda: release_all(TRIM_EVERY_S)
+                ),
             )
             write_text(by_name["segments.csv"], segments_csv(self.summary))
             if "report.html" in by_name:

@@ -14,38 +14,49 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import math
 import mmap
 import os
 import tempfile
 import threading
+import time
 import weakref
 from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["SPILL_MIN_BYTES", "Spill", "in_memory", "release", "release_all"]
+__all__ = ["SPILL_MIN_BYTES", "TRIM_EVERY_S", "Spill", "in_memory", "release", "release_all"]
 
 SPILL_MIN_BYTES = 16 << 20  # arrays smaller than this stay on the heap (2 M float64)
 COPY_BYTES = 8 << 20  # `Spill.copy` writes this much between releases
 ENV_DIR = "SLPV_SPILL_DIR"  # where the temporary files go (default: TMPDIR)
+TRIM_EVERY_S = 0.2  # a block loop's `release_all` trims the heap at most this often
 
 _DONTNEED: int | None = getattr(mmap, "MADV_DONTNEED", None)  # not on Windows: pages stay
 _LIVE: list[weakref.ref[np.memmap]] = []  # every spill's file-backed arrays, while alive
 _LOCK = threading.Lock()
+_LAST_TRIM = [-math.inf]  # _clock() of the last trim
+_clock = time.monotonic
 
 
-def release_all() -> None:
+def release_all(trim_every: float = 0.0) -> None:
     """Drop the resident pages of every live file-backed array of any spill (values kept),
-    and hand the heap's free pages back to the system (glibc keeps ≈ 60 MB of an hour's read)."""
+    and hand the heap's free pages back to the system (glibc keeps ≈ 60 MB of an hour's read)
+    unless that was done less than `trim_every` seconds ago (block loops: a trim costs
+    0.6–3 ms, 0.3–1.6 s of an hour's run when made per block)."""
     with _LOCK:  # also called from worker threads (the offline estimate's noise, its pool)
         _LIVE[:] = [ref for ref in _LIVE if ref() is not None]
         live = list(_LIVE)
+        now = _clock()
+        trim = bool(live) and _TRIM is not None and now - _LAST_TRIM[0] >= trim_every
+        if trim:
+            _LAST_TRIM[0] = now
     for ref in live:
         mm = getattr(ref(), "_mmap", None)
         if isinstance(mm, mmap.mmap) and not mm.closed and _DONTNEED is not None:
             mm.madvise(_DONTNEED)
-    if live and _TRIM is not None:
+    if trim and _TRIM is not None:
         _TRIM(0)
 
 
@@ -121,11 +132,15 @@ class Spill:
         """Drop the resident pages of the file-backed arrays (`release_all`)."""
         release_all()
 
+    def release_block(self) -> None:
+        """`release` after a block: the heap trimmed at most every TRIM_EVERY_S."""
+        release_all(TRIM_EVERY_S)
+
     def releasing(self, tick: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
         """`tick` (if any) that also releases this spill's pages, for block-by-block stages."""
 
         def tick_and_release(done: int, total: int) -> None:
-            self.release()
+            self.release_block()
             if tick is not None:
                 tick(done, total)
 

@@ -19,6 +19,7 @@ import pytest
 from conftest import make_config, signals_of, sim_columns
 
 import slpv_cli.pipeline as pipeline
+import slpv_cli.spill as spill_module
 from slpv_cli.analysis import Analysis
 from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.pipeline import analyze
@@ -78,6 +79,31 @@ def test_released_pages_keep_their_values() -> None:
     a[7, 2] = -1  # written after a release, kept after the next
     release_all()
     assert a[7, 2] == -1
+
+
+def test_a_block_loop_trims_the_heap_at_most_every_trim_every(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    trims: list[int] = []
+    clock = [100.0]
+    monkeypatch.setattr(spill_module, "_TRIM", lambda pad: trims.append(pad) or 1)
+    monkeypatch.setattr(spill_module, "_clock", lambda: clock[0])
+    monkeypatch.setattr(spill_module, "_LAST_TRIM", [-np.inf])
+    sp = Spill(min_bytes=1)
+    a = sp.empty(1000)
+    for _ in range(5):  # blocks within TRIM_EVERY_S of the first: one trim
+        sp.release_block()
+        clock[0] += spill_module.TRIM_EVERY_S / 10
+    assert len(trims) == 1
+    clock[0] += spill_module.TRIM_EVERY_S
+    sp.release_block()
+    assert len(trims) == 2
+    sp.release()  # a stage's end: always
+    release_all()
+    assert len(trims) == 4
+    a[:] = 1.0  # the pages still released and kept every time
+    sp.release_block()
+    assert float(a.sum()) == 1000.0
 
 
 def test_the_spilled_analysis_is_the_heap_one(
@@ -186,8 +212,6 @@ def test_summary_eta_statistics_by_blocks(block: int, monkeypatch: pytest.Monkey
 def test_copy_by_blocks_is_the_array(
     shape: tuple[int, ...], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import slpv_cli.spill as spill_module
-
     monkeypatch.setattr(spill_module, "COPY_BYTES", 4096)  # many blocks, a ragged last one
     a = np.random.default_rng(1).normal(size=shape)
     out = Spill(min_bytes=1).copy(a)

@@ -29,7 +29,7 @@ import polars as pl
 
 from slpv_cli.analysis import Analysis
 from slpv_cli.io.mcap_writer import BatchWriter
-from slpv_cli.spill import release_all
+from slpv_cli.spill import TRIM_EVERY_S, release_all
 from slpv_cli.types import Candidate
 
 F64 = npt.NDArray[np.float64]
@@ -253,5 +253,5 @@ def write_annotated(path: Path, a: Analysis, max_rate: float = 100.0, block: int
                     out.add_packed(cid, stamps, *c.payloads(rows))
                     total += int(rows.size)
             out.flush()
-            release_all()  # a spilled log's pages read for this block (spill.py)
+            release_all(TRIM_EVERY_S)  # a spilled log's pages read for this block (spill.py)
     return total
