@@ -1,7 +1,6 @@
 """Dialect sniffing and time-column interpretation for CSV and whitespace-delimited text logs.
 
-Only the first 16 KiB of a file are sniffed (up to 1 MiB when the first lines are very long), so
-the plain-CSV path costs the same as before; polars then reads the whole file.
+Only the first 16 KiB of a file are sniffed (up to 1 MiB when the first lines are very long).
 
 Dialect rules
 -------------
@@ -43,11 +42,11 @@ Time columns
   parsed with polars ``str.to_datetime``; the first format that parses every value wins, a
   non-decreasing result preferred (``m/d`` before ``d/m`` when both do). Times without a zone
   are taken as UTC; the result is seconds since the Unix epoch (time of day: since midnight).
-* Numeric time columns: a unit in the name (``t_ns``,
-  ``time[ms]``, ``stamp_us``, ``nsec``); then the magnitude: values in the epoch range of
-  1980–2100 in s, ms, µs or ns (3.2e8–4.2e9 s) take that unit (1.7e18 → ns); integer values
-  that are no epoch and step by ≥ 1000 are counts of ms, µs or ns: the unit that puts the median
-  rate closest to 100 Hz is taken (a guess, reported by ``inspect``); anything else is seconds.
+* Numeric time columns: a unit in the name (``t_ns``, ``time[ms]``, ``stamp_us``, ``nsec``); then
+  the magnitude: values in the epoch range of 1980–2100 in s, ms, µs or ns (3.2e8–4.2e9 s) take
+  that unit (1.7e18 → ns); integer values that are no epoch and step by ≥ 1000 are counts of ms,
+  µs or ns: the unit that puts the median rate closest to 100 Hz is taken (a guess, reported by
+  ``inspect``); anything else is seconds.
 """
 
 from __future__ import annotations
@@ -153,13 +152,8 @@ def _decode(path: Path, sample: bytes, complete: bool) -> tuple[str, bool]:
 
 
 def _is_number(text: str, decimal_comma: bool = False) -> bool:
-    s = text.strip()
-    if decimal_comma:
-        s = s.replace(",", ".")
-    if not s:
-        return False
-    try:
-        float(s)
+    try:  # (float strips blanks; "" is no number)
+        float(text.replace(",", ".") if decimal_comma else text)
     except ValueError:
         return False
     return True
@@ -259,11 +253,9 @@ def sniff(path: Path) -> Dialect:
         sep = re.fullmatch(r" *sep=(.)\s*", line) if i == 0 else None
         if sep:
             hint = sep.group(1)
-        elif not stripped:
-            pass
         elif stripped.startswith("#"):
             last_comment = stripped.lstrip("#").strip()
-        else:
+        elif stripped:
             break
         skip += 1
     body = [raw.rstrip("\r") for raw in all_lines[skip:] if raw.strip()]
@@ -307,28 +299,9 @@ def sniff(path: Path) -> Dialect:
 
 # ------------------------------------------------------------------------------ time columns
 
-_TIME_NAMES = (
-    "t",
-    "time",
-    "times",
-    "timestamp",
-    "timestamps",
-    "stamp",
-    "datetime",
-    "date_time",
-    "date",
-    "time_s",
-    "t_s",
-    "time_sec",
-    "sec",
-    "secs",
-    "seconds",
-    "elapsed",
-    "elapsed_time",
-    "zeit",
-    "temps",
-    "tiempo",
-    "tempo",
+_TIME_NAMES = re.compile(
+    r"t|time|times|timestamp|timestamps|stamp|datetime|date_time|date|time_s|t_s|time_sec|sec|secs"
+    r"|seconds|elapsed|elapsed_time|zeit|temps|tiempo|tempo"
 )
 _UNIT_IN_NAME = re.compile(
     r"(?<![a-z])(ns|nsec|nanosec\w*|us|usec|µs|microsec\w*|ms|msec|millis\w*)(?![a-z])"
@@ -340,7 +313,7 @@ def time_name_rank(name: str) -> int | None:
     key = name.strip().lower().lstrip("%_#@. ")
     base = re.sub(r"[\s\[\(].*$", "", key)  # "time [s]", "t (ms)"
     base = re.sub(r"_(ns|us|ms|s|sec|nsec|usec|msec)$", "", base)
-    if base in _TIME_NAMES or key in _TIME_NAMES:
+    if _TIME_NAMES.fullmatch(base) or _TIME_NAMES.fullmatch(key):
         return 0
     if re.search(r"(time|stamp)$", base):
         return 1
@@ -378,23 +351,18 @@ def guess_time_unit(values: F64, integral: bool) -> tuple[str, str | None]:
         if _EPOCH_S[0] * scale <= lo and hi <= _EPOCH_S[1] * scale:
             note = None if unit == "s" else f"epoch time stamps in {unit} (from their magnitude)"
             return unit, note
-    if integral and finite.size >= 2:
-        steps = np.diff(finite)
-        steps = steps[steps > 0]
-        if steps.size:
-            step = float(np.median(steps))
-            if step >= 1000:
-                unit = min(
-                    ("ms", "us", "ns"),
-                    key=lambda u: abs(math.log10(1.0 / (step * TIME_UNITS[u])) - 2.0),
-                )
-                rate = 1.0 / (step * TIME_UNITS[unit])
-                note = (
-                    f"integer time stamps stepping by {step:g}: taken as {unit} "
-                    f"({rate:.4g} Hz); a guess from the step: if it is wrong, set "
-                    "signals.time_unit"
-                )
-                return unit, note
+    steps = np.diff(finite) if integral else finite[:0]
+    steps = steps[steps > 0]
+    step = float(np.median(steps)) if steps.size else 0.0
+    if step >= 1000:
+        unit = min(
+            ("ms", "us", "ns"), key=lambda u: abs(math.log10(1.0 / (step * TIME_UNITS[u])) - 2.0)
+        )
+        rate = 1.0 / (step * TIME_UNITS[unit])
+        return unit, (
+            f"integer time stamps stepping by {step:g}: taken as {unit} ({rate:.4g} Hz); a guess "
+            "from the step: if it is wrong, set signals.time_unit"
+        )
     return "s", None
 
 
@@ -492,14 +460,10 @@ def to_time(
     """Interpret one column as time stamps; None when it is neither numbers nor date strings.
     `unit` (signals.time_unit) is the unit of a numeric column, instead of the guess."""
     notes: list[str] = []
+    ns = fmt = None
     if col.dtype in (pl.Datetime, pl.Date):
         ns = col.cast(pl.Datetime("ns")).dt.timestamp("ns")
-        return TimeColumn(
-            seconds=ns.cast(pl.Float64).to_numpy() * 1e-9,
-            unit="datetime",
-            exact_ns=ns.drop_nulls().to_numpy().astype(np.int64),
-        )
-    if col.dtype == pl.Utf8:
+    elif col.dtype == pl.Utf8:
         num, bad = numeric_strings(col, decimal_comma)
         if bad.any():
             parsed = parse_datetimes(col)
@@ -508,14 +472,10 @@ def to_time(
             ns, fmt = parsed
             if fmt == _TIME_OF_DAY:
                 notes.append("times of day (seconds since midnight; a midnight wrap is not undone)")
-            return TimeColumn(
-                seconds=ns.cast(pl.Float64).to_numpy() * 1e-9,
-                unit="datetime",
-                format=fmt,
-                exact_ns=ns.drop_nulls().to_numpy().astype(np.int64),
-                notes=notes,
-            )
         col = num
+    if ns is not None:
+        stamps = ns.drop_nulls().to_numpy().astype(np.int64)
+        return TimeColumn(ns.cast(pl.Float64).to_numpy() * 1e-9, "datetime", fmt, stamps, notes)
     if not (col.dtype.is_numeric() or col.dtype in (pl.Boolean, pl.Null)):
         return None
     values = col.cast(pl.Float64).to_numpy()
