@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import re
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -252,10 +253,8 @@ def _numeric(df: pl.DataFrame, name: str, path: Path, dialect: Dialect) -> F64:
     return num.to_numpy()
 
 
-def _time(
-    df: pl.DataFrame, name: str, path: Path, dialect: Dialect, unit: str | None
-) -> TimeColumn:
-    col = df.get_column(name)
+def _time(col: pl.Series, path: Path, dialect: Dialect, unit: str | None) -> TimeColumn:
+    name = col.name
     tc = to_time(col, dialect.decimal_comma, unit)
     if unit is not None and tc is not None and tc.unit == "datetime":
         raise LogError(
@@ -284,9 +283,7 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     dialect = sniff(path)
     source = _source(path, dialect)
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
-    if with_states:
-        wanted += list(signals.truth_states)
-    wanted = list(dict.fromkeys(wanted))
+    wanted = list(dict.fromkeys(wanted + list(signals.truth_states if with_states else ())))
     header = _header(path, source, dialect)
     missing = [c for c in wanted if c not in header]
     if missing:
@@ -302,8 +299,17 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     chunked = None
     if csv_chunks.eligible(path, dialect):
         chunked = csv_chunks.read_chunked(path, dialect, header, wanted, signals.truth)
-    if chunked is not None:
-        return _from_chunks(path, dialect, signals, chunked, drop_last, with_states, notes)
+    if chunked is not None:  # numeric columns, so no footer can be there
+        rows = chunked.rows - int(drop_last)
+        cols = chunked.columns
+        truth = None
+        if signals.truth and chunked.truth is not None:
+            truth = chunked.truth.head(rows)  # Categorical (csv_chunks)
+        return _raw_log(
+            path, dialect, signals, rows,
+            lambda c: np.asarray(cols[c][:rows], dtype=np.float64),  # as `_numeric` of numbers
+            lambda c: pl.Series(c, cols[c][:rows]), truth, with_states, notes,
+        )  # fmt: skip
     overrides = {signals.truth: pl.Utf8} if signals.truth else None
     df = _read(path, source, dialect, columns=wanted, overrides=overrides)
     if drop_last and df.height:
@@ -313,12 +319,10 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
         first = next(v for v in df.row(df.height - footer) if v is not None)
         notes.append(f"the last {footer} row(s) are not data ({first!r} …): skipped")
         df = df.head(df.height - footer)
-    if df.height == 0:
-        raise LogError(f"{path}: the log has no rows")
-    truth = df.get_column(signals.truth).cast(pl.Utf8) if signals.truth else None
+    truth = df.get_column(signals.truth).cast(pl.Utf8) if signals.truth and df.height else None
     return _raw_log(
         path, dialect, signals, df.height, lambda c: _numeric(df, c, path, dialect),
-        lambda c: df, truth, with_states, notes,
+        df.get_column, truth, with_states, notes,
     )  # fmt: skip
 
 
@@ -328,17 +332,19 @@ def _raw_log(
     signals: SignalsConfig,
     rows: int,
     number: Callable[[str], F64],
-    frame_of: Callable[[str], pl.DataFrame],
+    column: Callable[[str], pl.Series],
     truth: pl.Series | None,
     with_states: bool,
     notes: list[str],
 ) -> RawLog:
-    """The RawLog of `rows` rows: u, y and the true states by `number(column)` (float64), the
-    time from the frame `frame_of(column)` holding it (its unit and notes by `_time`)."""
+    """The RawLog of `rows` rows: u, y and the true states by `number(name)` (float64), the
+    time from `column(name)` (its unit and notes by `_time`)."""
+    if rows <= 0:
+        raise LogError(f"{path}: the log has no rows")
     u = number(signals.u)
     y = number(signals.y)
     if signals.time:
-        tc = _time(frame_of(signals.time), signals.time, path, dialect, signals.time_unit)
+        tc = _time(column(signals.time), path, dialect, signals.time_unit)
         t = tc.seconds
         notes += [f"time column '{signals.time}': {n}" for n in tc.notes]
         if tc.format:
@@ -349,41 +355,7 @@ def _raw_log(
     states = None
     if with_states and signals.truth_states:
         states = np.column_stack([number(c) for c in signals.truth_states])
-    return RawLog(
-        source=str(path),
-        fmt="csv",
-        t=t,
-        u=u,
-        y=y,
-        truth=truth,
-        truth_states=states,
-        notes=tuple(notes),
-    )
-
-
-def _from_chunks(
-    path: Path,
-    dialect: Dialect,
-    signals: SignalsConfig,
-    chunked: csv_chunks.Chunked,
-    drop_last: bool,
-    with_states: bool,
-    notes: list[str],
-) -> RawLog:
-    """`read_csv`'s RawLog from a chunked read (numeric columns, so no footer can be there)."""
-    rows = chunked.rows - int(drop_last)
-    if rows <= 0:
-        raise LogError(f"{path}: the log has no rows")
-    cols = chunked.columns
-    truth = None
-    if signals.truth and chunked.truth is not None:
-        truth = chunked.truth.head(rows)  # Categorical (csv_chunks)
-    return _raw_log(
-        path, dialect, signals, rows,
-        lambda c: np.asarray(cols[c][:rows], dtype=np.float64),  # as `_numeric` of numbers
-        lambda c: pl.DataFrame([pl.Series(c, cols[c][:rows])]),
-        truth, with_states, notes,
-    )  # fmt: skip
+    return RawLog(str(path), "csv", t, u, y, truth=truth, truth_states=states, notes=tuple(notes))
 
 
 # --------------------------------------------------------------------------------- inspect
@@ -400,12 +372,8 @@ def _find_time(
 ) -> tuple[str, TimeColumn] | None:
     """A column named like time, else the first date-string column, else the first
     non-decreasing numeric one."""
-    ranked = sorted(
-        (rank, i, name)
-        for i, name in enumerate(df.columns)
-        if (rank := time_name_rank(name)) is not None
-    )
-    for name in [n for _, _, n in ranked] + dates:
+    named = [n for n in df.columns if time_name_rank(n) is not None]
+    for name in sorted(named, key=lambda n: time_name_rank(n) or 0) + dates:  # (stable)
         col = df.get_column(name)
         if col.null_count() == col.len():
             continue
@@ -467,13 +435,10 @@ def inspect_csv(path: Path) -> LogInfo:
 
     numeric: dict[str, F64] = {}
     dates: list[str] = []
-    col_notes: dict[str, str | None] = {}
-    types: dict[str, str] = {}
-    counts: dict[str, int] = {}
+    topics: list[TopicInfo] = []
     for name in df.columns:
         col = df.get_column(name)
-        types[name] = str(col.dtype)
-        counts[name] = col.len() - col.null_count()
+        dtype, count = str(col.dtype), col.len() - col.null_count()
         note: str | None = None
         if col.dtype.is_numeric() or col.dtype == pl.Boolean:
             numeric[name] = col.cast(pl.Float64).to_numpy()
@@ -483,8 +448,7 @@ def inspect_csv(path: Path) -> LogInfo:
             num, bad = numeric_strings(col, dialect.decimal_comma)
             if not bad.any():
                 numeric[name] = num.to_numpy()
-                types[name] = str(pl.Float64)
-                counts[name] = num.len() - num.null_count()
+                dtype, count = str(pl.Float64), num.len() - num.null_count()
                 note = _text_number_note(col)
             elif (parsed := parse_datetimes(col)) is not None:
                 note = f"date/time strings ({parsed[1]}): usable as signals.time, not as u or y"
@@ -493,64 +457,38 @@ def inspect_csv(path: Path) -> LogInfo:
                 note = f"text ({_examples(col)}): not usable as u or y"
         else:
             note = f"{col.dtype}: not usable as u or y"
-        if name in numeric:
-            vals = numeric[name]
-            if vals.size and not np.isfinite(vals).any():
-                note = "all values are NaN"
-        col_notes[name] = note
+        fields = [name] if name in numeric else []
+        if fields and numeric[name].size and not np.isfinite(numeric[name]).any():
+            note = "all values are NaN"
+        # (start, end, rate and jitter: the time column's, below)
+        topics.append(TopicInfo(name, dtype, count, None, None, None, None, fields, note))
 
     found = _find_time(df, numeric, dates, dialect) if df.height else None
-    time_name, tc = found if found else (None, None)
-    topics: list[TopicInfo] = []
     start_ns = end_ns = None
-    for name in df.columns:
-        start = end = None
-        rate = jitter = None
-        note = col_notes[name]
-        if name == time_name and tc is not None:
-            stamps = tc.stamps_ns()
-            if stamps.size:
-                start, end = int(stamps.min()), int(stamps.max())
-                start_ns, end_ns = start, end
-            rate, jitter = rate_and_jitter(stamps)
-            what = f"date/time strings ({tc.format})" if tc.format else f"time stamps in {tc.unit}"
-            note = "; ".join([f"the time column: {what}", *tc.notes])
-            if tc.format:
-                note += "; give it as signals.time"
-        topics.append(
-            TopicInfo(
-                name=name,
-                type=types[name],
-                count=counts[name],
-                start_ns=start,
-                end_ns=end,
-                rate_hz=rate,
-                jitter=jitter,
-                numeric_fields=[name] if name in numeric else [],
-                note=note,
-            )
-        )
-    if time_name is None and df.height:
-        notes.append("no time column: give signals.sample_time (rows are equally spaced)")
     details: dict[str, object] = {
         "delimiter": DELIMITER_NAMES[dialect.delimiter],
         "header": "yes" if dialect.header else "no",
     }
-    if tc is not None:
-        details["time_column"] = time_name
-        details["time_unit"] = tc.format or tc.unit
-    details["rows"] = df.height
-    details["columns"] = df.width
+    if found is not None:
+        time_name, tc = found
+        stamps = tc.stamps_ns()
+        if stamps.size:
+            start_ns, end_ns = int(stamps.min()), int(stamps.max())
+        rate, jitter = rate_and_jitter(stamps)
+        what = f"date/time strings ({tc.format})" if tc.format else f"time stamps in {tc.unit}"
+        note = "; ".join([f"the time column: {what}", *tc.notes])
+        if tc.format:
+            note += "; give it as signals.time"
+        at = df.columns.index(time_name)
+        topics[at] = replace(
+            topics[at], start_ns=start_ns, end_ns=end_ns, rate_hz=rate, jitter=jitter, note=note
+        )
+        details.update(time_column=time_name, time_unit=tc.format or tc.unit)
+    elif df.height:
+        notes.append("no time column: give signals.sample_time (rows are equally spaced)")
+    details.update(rows=df.height, columns=df.width)
     if dialect.decimal_comma:
         details["decimal_comma"] = True
     if dialect.lossy:
         details["encoding"] = "not UTF-8 (undecodable bytes replaced)"
-    return LogInfo(
-        path=str(path),
-        format="csv",
-        start_ns=start_ns,
-        end_ns=end_ns,
-        topics=topics,
-        notes=notes,
-        details=details,
-    )
+    return LogInfo(str(path), "csv", start_ns, end_ns, topics, notes=notes, details=details)
