@@ -61,8 +61,7 @@ def os_error(path: Path, err: OSError) -> OutputError:
 
 
 def write_text(target: Path, text: str) -> None:
-    with atomic_path(target) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    write_with(target, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def write_with(target: Path, writer: Callable[[Path], object]) -> None:

@@ -77,6 +77,7 @@ def _read(
     texts: list[pl.Series] = []
     rows = size = 0
     schema: dict[str, pl.DataType] | None = None
+    overrides: dict[str, pl.DataType] = {}  # the truth column as text, then the first chunk's
     with path.open("rb") as fh:
         for _ in range(dialect.skip_lines + int(dialect.header)):  # lines, not samples
             fh.readline()
@@ -97,6 +98,7 @@ def _read(
             if schema is None:
                 data = data.removeprefix(b"\xef\xbb\xbf")
                 auto = _names(data, sep, idx, header)
+                overrides = {k: pl.Utf8() for k, c in auto.items() if c == truth}
             try:
                 df = pl.read_csv(
                     data,
@@ -105,14 +107,17 @@ def _read(
                     columns=idx,
                     quote_char=None,
                     infer_schema_length=INFER_ROWS if schema is None else 0,
-                    schema_overrides=schema if schema is not None else _text(auto, truth),
+                    schema_overrides=overrides,
                     eol_char="\n",
                 )
             except (pl.exceptions.PolarsError, OSError) as err:
                 raise _GiveUpError from err
             df = df.rename(auto)
-            if schema is None:
-                schema = _numeric_schema(df, auto, truth)
+            if schema is None:  # the first chunk's types, for the others; numbers only
+                schema = overrides = {k: df.schema[c] for k, c in auto.items()}
+                numbers = [schema[k] for k, c in auto.items() if c != truth]
+                if not all(t.is_integer() or t.is_float() for t in numbers):
+                    raise _GiveUpError  # text, dates, nulls: the whole-file read's rules
             elif df.schema != pl.Schema(
                 {c: schema[k] for k, c in auto.items()}
             ):  # pragma: no cover - polars keeps the overrides
@@ -150,23 +155,6 @@ def _names(data: bytes, sep: str, idx: list[int], header: list[str]) -> dict[str
     if first.width < len(header):
         raise _GiveUpError
     return {first.columns[i]: header[i] for i in idx}
-
-
-def _text(auto: dict[str, str], truth: str | None) -> dict[str, pl.DataType]:
-    return {k: pl.Utf8() for k, c in auto.items() if c == truth}
-
-
-def _numeric_schema(
-    df: pl.DataFrame, auto: dict[str, str], truth: str | None
-) -> dict[str, pl.DataType]:
-    """The first chunk's types, for the others; numbers only (the truth column as text)."""
-    schema: dict[str, pl.DataType] = {}
-    for k, c in auto.items():
-        dt = df.schema[c]
-        if c != truth and not (dt.is_integer() or dt.is_float()):
-            raise _GiveUpError  # text, dates, nulls: the whole-file read's rules
-        schema[k] = dt
-    return schema
 
 
 def _append(

@@ -34,9 +34,8 @@ def detect_format(path: Path) -> str:
     """'csv', 'mcap', 'ros1bag' or 'ros2bag' from the path and the file's first bytes."""
     if not path.exists():
         raise LogError(f"{path}: no such file or folder")
-    if path.is_dir():  # a ROS 2 bag, or `ros2_bag` says why not
-        return "ros2bag"
-    if path.name == "metadata.yaml":  # the metadata of a ROS 2 bag: the bag is its folder
+    # a folder is a ROS 2 bag, or `ros2_bag` says why not; metadata.yaml: the bag is its folder
+    if path.is_dir() or path.name == "metadata.yaml":
         return "ros2bag"
     suffix = path.suffix.lower()
     if suffix == ".mcap":  # the MCAP container says best what is wrong with it
@@ -46,12 +45,10 @@ def detect_format(path: Path) -> str:
         return "mcap"
     if head.startswith(BAG_MAGIC):
         return "ros1bag"
-    if head.startswith(SQLITE_MAGIC):
+    if head.startswith(SQLITE_MAGIC) or suffix in {".db3", ".zstd"}:
         return "ros2bag"
     if suffix == ".bag":
         raise LogError(f"{path}: not a ROS 1 bag (bad magic bytes {head[:9]!r})")
-    if suffix in {".db3", ".zstd"}:
-        return "ros2bag"
     return "csv"
 
 
@@ -66,21 +63,18 @@ def inspect_log(path: Path) -> LogInfo:
 
 
 def _requests(signals: SignalsConfig, with_states: bool) -> list[SignalRequest]:
-    time = signals.time or "log"
-    reqs = [
-        SignalRequest("u", parse_signal_path(signals.u, "signals.u"), time),
-        SignalRequest("y", parse_signal_path(signals.y, "signals.y"), time),
-    ]
+    named = [("u", signals.u, "signals.u"), ("y", signals.y, "signals.y")]
     if signals.truth:
-        reqs.append(
-            SignalRequest("truth", parse_signal_path(signals.truth, "signals.truth"), time, "label")
-        )
+        named.append(("truth", signals.truth, "signals.truth"))
     if with_states:
-        for i, p in enumerate(signals.truth_states):
-            reqs.append(
-                SignalRequest(f"x{i}", parse_signal_path(p, f"signals.truth_states[{i}]"), time)
-            )
-    return reqs
+        named += [
+            (f"x{i}", p, f"signals.truth_states[{i}]") for i, p in enumerate(signals.truth_states)
+        ]
+    time = signals.time or "log"
+    return [
+        SignalRequest(k, parse_signal_path(p, where), time, "label" if k == "truth" else "numeric")
+        for k, p, where in named
+    ]
 
 
 def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
@@ -113,9 +107,7 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
         cols = []
         for k in keys:
             s = series[k]
-            same = s.stamps_ns.size == ref.stamps_ns.size and np.array_equal(
-                s.stamps_ns, ref.stamps_ns
-            )
+            same = np.array_equal(s.stamps_ns, ref.stamps_ns)  # (False for another size)
             cols.append(s.values if same else np.interp(states_t, sec(s.stamps_ns), s.values))
         states = np.column_stack(cols)
     notes = tuple(n for s in series.values() for n in s.notes)

@@ -104,8 +104,7 @@ def _move_in(stage: Path, out: Path) -> None:
     old.sort(key=lambda p: p.name not in MARKERS)  # the markers go first
     for p in old:
         _remove(p)
-    new = sorted(stage.iterdir(), key=lambda p: p.name in MARKERS)  # ... and come last
-    for p in new:
+    for p in sorted(stage.iterdir(), key=lambda p: p.name in MARKERS):  # ... and come last
         target = out / p.name
         if target.exists():
             _remove(target)  # a foreign file or folder of the same name as an output
