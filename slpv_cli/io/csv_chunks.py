@@ -41,22 +41,13 @@ class Chunked:
 
 
 def eligible(path: Path, dialect: Dialect) -> bool:
-    return (
-        path.stat().st_size >= CHUNKED_MIN_BYTES
-        and not dialect.whitespace
-        and not dialect.comments
-        and not dialect.decimal_comma
-        and not dialect.cr_only
-        and not dialect.lossy
-    )
+    d = dialect
+    unsafe = d.whitespace or d.comments or d.decimal_comma or d.cr_only or d.lossy
+    return path.stat().st_size >= CHUNKED_MIN_BYTES and not unsafe
 
 
 def read_chunked(
-    path: Path,
-    dialect: Dialect,
-    header: list[str],
-    wanted: list[str],
-    truth: str | None,
+    path: Path, dialect: Dialect, header: list[str], wanted: list[str], truth: str | None
 ) -> Chunked | None:
     """The wanted columns of a large plain CSV, or None when the chunks cannot stand for the
     whole-file read (the caller then reads it whole)."""
@@ -118,10 +109,6 @@ def _read(
                 numbers = [schema[k] for k, c in auto.items() if c != truth]
                 if not all(t.is_integer() or t.is_float() for t in numbers):
                     raise _GiveUpError  # text, dates, nulls: the whole-file read's rules
-            elif df.schema != pl.Schema(
-                {c: schema[k] for k, c in auto.items()}
-            ):  # pragma: no cover - polars keeps the overrides
-                raise _GiveUpError
             n = df.height
             if rows == 0 and n:  # the rows of the whole file, from this chunk's bytes per row
                 size = max(n, int(n * (path.stat().st_size / len(data)) * 1.02) + 1024)

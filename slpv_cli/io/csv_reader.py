@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import polars as pl
+from polars.exceptions import ComputeError, NoDataError, SchemaError, ShapeError
 
 from slpv_cli.config import SignalsConfig
 from slpv_cli.errors import LogError
@@ -39,8 +40,6 @@ from slpv_cli.types import RawLog
 
 _WS_EDGES = re.compile(rb"(?m)^[ \t]+|[ \t\r]+$")
 _WS_RUNS = re.compile(rb"[ \t]+")
-
-
 TAIL_BYTES = 1 << 20
 
 
@@ -68,7 +67,6 @@ def _source(path: Path, dialect: Dialect) -> str | bytes:
     line file this way takes about 2.5 s in all, a Python regex alone takes 25 s)."""
     if not dialect.whitespace:
         return str(path)
-    encoding = "utf8-lossy" if dialect.lossy else "utf8"
     try:
         lines = pl.read_csv(
             str(path),
@@ -76,7 +74,7 @@ def _source(path: Path, dialect: Dialect) -> str | bytes:
             separator="\x1f",
             quote_char=None,
             schema={"line": pl.Utf8},
-            encoding=encoding,
+            encoding="utf8-lossy" if dialect.lossy else "utf8",
             eol_char="\r" if dialect.cr_only else "\n",
             glob=False,
         )
@@ -149,9 +147,7 @@ def _footer(df: pl.DataFrame, names: list[str], dialect: Dialect) -> int:
         if bad.size > 3:
             return 0  # not a footer: the column is not numeric (reported as such)
         rows += bad.tolist()
-    if not rows or min(rows) < df.height - 3:
-        return 0
-    return df.height - min(rows)
+    return 0 if not rows or min(rows) < df.height - 3 else df.height - min(rows)
 
 
 def _duplicates(path: Path, header: list[str], wanted: list[str]) -> None:
@@ -169,19 +165,13 @@ def _duplicates(path: Path, header: list[str], wanted: list[str]) -> None:
             )
 
 
-_READ_ERRORS = (
-    pl.exceptions.ComputeError,
-    pl.exceptions.NoDataError,
-    pl.exceptions.ShapeError,
-    pl.exceptions.SchemaError,
-    OSError,
-)
+_READ_ERRORS = (ComputeError, NoDataError, ShapeError, SchemaError, OSError)
 
 
 def _header(path: Path, source: str | bytes, dialect: Dialect) -> list[str]:
     try:
         return pl.read_csv(source, n_rows=0, **_options(dialect)).columns
-    except pl.exceptions.NoDataError:
+    except NoDataError:
         return []
     except _READ_ERRORS as err:
         raise _cannot_read(path, err) from err
@@ -191,8 +181,7 @@ def _drop_trailing_blank(df: pl.DataFrame) -> pl.DataFrame:
     """Blank last lines come out as all-null rows: drop them."""
     if df.height == 0 or df.width == 0 or any(v is not None for v in df.row(df.height - 1)):
         return df
-    filled = df.select(~pl.all_horizontal(pl.all().is_null())).to_series().to_numpy()
-    rows = np.flatnonzero(filled)
+    rows = np.flatnonzero(df.select(~pl.all_horizontal(pl.all().is_null())).to_series().to_numpy())
     return df.head(int(rows[-1]) + 1 if rows.size else 0)
 
 
@@ -200,31 +189,22 @@ def _read(
     path: Path,
     source: str | bytes,
     dialect: Dialect,
-    columns: list[str] | None = None,
+    cols: list[str] | list[int] | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> pl.DataFrame:
     opts = _options(dialect)
-    select: list[str] | list[int] | None = columns
-    if columns is not None and not dialect.header:
-        # polars wants indices for header-less files (its own names are column_0, …)
-        names = _header(path, source, dialect)
-        select = [names.index(c) for c in columns]
     try:
         try:
             df = pl.read_csv(
-                source,
-                columns=select,
-                schema_overrides=overrides,
-                infer_schema_length=10000,
-                **opts,
+                source, columns=cols, schema_overrides=overrides, infer_schema_length=10000, **opts
             )
-        except pl.exceptions.ComputeError:
+        except ComputeError:
             # a type inferred from the first rows broke later (1 → 1.5, 3 → "n/a"): read all as
             # text; the columns used are converted (and checked) one by one
             # (and skip "#" lines even when the sniffed part had none)
             opts["comment_prefix"] = "#"
-            df = pl.read_csv(source, columns=select, infer_schema=False, **opts)
-    except pl.exceptions.NoDataError:
+            df = pl.read_csv(source, columns=cols, infer_schema=False, **opts)
+    except NoDataError:
         return pl.DataFrame()
     except _READ_ERRORS as err:
         raise _cannot_read(path, err) from err
@@ -277,8 +257,7 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     columns only `with_states` (they cost memory on long logs and only the observer uses them).
 
     The unit of a numeric time column is `signals.time_unit`, else guessed (see
-    :mod:`slpv_cli.io.text_format`).
-    Date/time strings become seconds since the epoch."""
+    :mod:`slpv_cli.io.text_format`); date/time strings become seconds since the epoch."""
     tail = _check_file(path)
     dialect = sniff(path)
     source = _source(path, dialect)
@@ -301,17 +280,17 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
         chunked = csv_chunks.read_chunked(path, dialect, header, wanted, signals.truth)
     if chunked is not None:  # numeric columns, so no footer can be there
         rows = chunked.rows - int(drop_last)
-        cols = chunked.columns
-        truth = None
-        if signals.truth and chunked.truth is not None:
-            truth = chunked.truth.head(rows)  # Categorical (csv_chunks)
+        cols = chunked.columns  # (and the truth as a Categorical)
+        truth = chunked.truth.head(rows) if signals.truth and chunked.truth is not None else None
         return _raw_log(
             path, dialect, signals, rows,
             lambda c: np.asarray(cols[c][:rows], dtype=np.float64),  # as `_numeric` of numbers
             lambda c: pl.Series(c, cols[c][:rows]), truth, with_states, notes,
         )  # fmt: skip
     overrides = {signals.truth: pl.Utf8} if signals.truth else None
-    df = _read(path, source, dialect, columns=wanted, overrides=overrides)
+    # polars wants indices for header-less files (its own names are column_0, …)
+    select = wanted if dialect.header else [header.index(c) for c in wanted]
+    df = _read(path, source, dialect, select, overrides)
     if drop_last and df.height:
         df = df.head(df.height - 1)
     footer = _footer(df, [c for c in (signals.time, signals.u, signals.y) if c], dialect)
@@ -341,8 +320,7 @@ def _raw_log(
     time from `column(name)` (its unit and notes by `_time`)."""
     if rows <= 0:
         raise LogError(f"{path}: the log has no rows")
-    u = number(signals.u)
-    y = number(signals.y)
+    u, y = number(signals.u), number(signals.y)
     if signals.time:
         tc = _time(column(signals.time), path, dialect, signals.time_unit)
         t = tc.seconds
@@ -414,8 +392,7 @@ def inspect_csv(path: Path) -> LogInfo:
     dialect of a CSV / text log, for ``slpv inspect``."""
     _check_file(path)
     dialect = sniff(path)
-    source = _source(path, dialect)
-    df = _read(path, source, dialect)
+    df = _read(path, _source(path, dialect), dialect)
     notes = list(dialect.notes)
     if not dialect.header and not dialect.comment_header:
         notes.append(

@@ -66,10 +66,8 @@ def _requests(signals: SignalsConfig, with_states: bool) -> list[SignalRequest]:
     named = [("u", signals.u, "signals.u"), ("y", signals.y, "signals.y")]
     if signals.truth:
         named.append(("truth", signals.truth, "signals.truth"))
-    if with_states:
-        named += [
-            (f"x{i}", p, f"signals.truth_states[{i}]") for i, p in enumerate(signals.truth_states)
-        ]
+    states = signals.truth_states if with_states else ()
+    named += [(f"x{i}", p, f"signals.truth_states[{i}]") for i, p in enumerate(states)]
     time = signals.time or "log"
     return [
         SignalRequest(k, parse_signal_path(p, where), time, "label" if k == "truth" else "numeric")

@@ -105,10 +105,8 @@ def _move_in(stage: Path, out: Path) -> None:
     for p in old:
         _remove(p)
     for p in sorted(stage.iterdir(), key=lambda p: p.name in MARKERS):  # ... and come last
-        target = out / p.name
-        if target.exists():
-            _remove(target)  # a foreign file or folder of the same name as an output
-        p.replace(target)
+        _remove(out / p.name)  # a foreign file or folder of the same name as an output
+        p.replace(out / p.name)
 
 
 @contextlib.contextmanager

@@ -102,8 +102,7 @@ class Dialect:
 
 
 def clean_names(names: list[str]) -> list[str]:
-    out: list[str] = []
-    seen: set[str] = set()
+    seen: dict[str, None] = {}  # (in order)
     for i, raw in enumerate(names):
         name = raw.replace("\ufeff", "").strip()
         if len(name) >= 2 and name[0] == name[-1] == '"':
@@ -113,9 +112,8 @@ def clean_names(names: list[str]) -> list[str]:
         while name in seen:
             name = f"{base}_{k}"
             k += 1
-        seen.add(name)
-        out.append(name)
-    return out
+        seen[name] = None
+    return list(seen)
 
 
 def _read_sample(path: Path) -> tuple[bytes, bool]:
@@ -322,14 +320,12 @@ def time_name_rank(name: str) -> int | None:
 
 def unit_from_name(name: str) -> str | None:
     m = _UNIT_IN_NAME.search(name.lower())
-    if not m:
-        return None
-    word = m.group(1)
-    if word.startswith(("n", "nano")):
+    word = m.group(1) if m else ""
+    if word.startswith("n"):
         return "ns"
     if word.startswith(("u", "µ", "micro")):
         return "us"
-    return "ms"
+    return "ms" if word else None
 
 
 _EPOCH_S = (3.15e8, 4.2e9)  # 1980 … 2100
@@ -411,8 +407,7 @@ def _normalize_dt(s: pl.Series) -> pl.Series:
 
 def _dt_ns(s: pl.Series, fmt: str, aware: bool) -> pl.Series:
     if fmt == _TIME_OF_DAY:
-        t = s.str.to_time(fmt, strict=False)
-        return t.cast(pl.Int64)  # ns since midnight
+        return s.str.to_time(fmt, strict=False).cast(pl.Int64)  # ns since midnight
     d = s.str.to_datetime(fmt, strict=False, time_unit="ns", time_zone="UTC" if aware else None)
     return d.dt.timestamp("ns")
 
@@ -433,8 +428,7 @@ def parse_datetimes(col: pl.Series) -> tuple[pl.Series, str] | None:
         except (pl.exceptions.ComputeError, pl.exceptions.InvalidOperationError):
             continue
         if ns.null_count() == 0:
-            arr = ns.to_numpy()
-            fits.append((fmt, aware, bool(np.all(np.diff(arr) >= 0))))
+            fits.append((fmt, aware, bool(np.all(np.diff(ns.to_numpy()) >= 0))))
     fits.sort(key=lambda f: not f[2])  # stable: the listed order among equals
     for fmt, aware, _ in fits:
         ns = _dt_ns(s, fmt, aware)
