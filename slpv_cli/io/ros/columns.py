@@ -22,7 +22,7 @@ import numpy.typing as npt
 from slpv_cli.errors import LogError
 from slpv_cli.io.messages import B8, I64, Series, SignalRequest
 from slpv_cli.io.ros import fields as rf
-from slpv_cli.io.ros.locate import Locator, extract, unread
+from slpv_cli.io.ros.locate import Extracted, Locator, extract, unread
 from slpv_cli.io.ros.typesys import Decoder, Topic
 
 EPOCH_NEAR_NS = 365 * 86400 * 10**9  # stamps before 1971: relative or simulated time
@@ -183,6 +183,9 @@ class Leaf:
     resolved: rf.Resolved
     label: bool = False  # a string (or number) read as text
 
+    def of(self, v: Any) -> Any:
+        return str(v) if self.label else float(v)
+
 
 @dataclass
 class Want:
@@ -252,20 +255,17 @@ class Read:
                     "too short, or the field is missing)"
                 )
             every = bool(mask.all())  # the usual case: no copies of the whole columns
-            if not want.time:
+            t = [values[j][mask] for j in want.time]  # the time leaves
+            if not t:
                 stamps = times if every else times[mask]
             elif want.time_is_struct:
-                sec = values[want.time[0]][mask].astype(np.int64)
-                nsec = values[want.time[1]][mask].astype(np.int64)
-                stamps = sec * 10**9 + nsec
+                stamps = t[0].astype(np.int64) * 10**9 + t[1].astype(np.int64)
             else:
-                stamps = _seconds_to_ns(where, req, values[want.time[0]][mask].astype(np.float64))
-            if want.time:
-                offset = np.median((stamps - times[mask]).astype(np.float64))
-                if abs(offset) > 1e8:  # 0.1 s
-                    notes.append(
-                        f"time '{req.time}' runs {offset * 1e-9:+.3f} s (median) from the log times"
-                    )
+                stamps = _seconds_to_ns(where, req, t[0].astype(np.float64))
+            if t and abs(offset := np.median((stamps - times[mask]).astype(np.float64))) > 1e8:
+                notes.append(  # more than 0.1 s
+                    f"time '{req.time}' runs {offset * 1e-9:+.3f} s (median) from the log times"
+                )
             if stamps.size and int(stamps.min()) < EPOCH_NEAR_NS:
                 notes.append(
                     f"stamps start {fmt_ns(int(stamps.min()))} after the epoch: relative or "
@@ -314,7 +314,7 @@ class TopicRead(Read):
         self.topic, self.decoder = topic, decoder
         self.leaves: list[Leaf] = []
         self.wants = [self._want(req) for req in requests]
-        self.fast = fast
+        # None: the deserializer decodes (asked for, or the byte offsets failed the cross-check)
         self.locator = Locator(decoder.fielddefs, cdr=not decoder.ros1) if fast else None
 
     # ------------------------------------------------------------------ planning
@@ -381,48 +381,36 @@ class TopicRead(Read):
     # ------------------------------------------------------------------ decoding
 
     def add(self, block: Block) -> None:
-        n, k = block.size, len(self.leaves)
-        got = None
-        if self.fast and self.locator is not None and n:
-            locator, msgtype = self.locator, self.topic.msgtype
-            leaves = [leaf.resolved for leaf in self.leaves]
+        labels = [leaf.label for leaf in self.leaves]
+        ext = None
+        if (locator := self.locator) is not None and block.size:
+            msgtype, leaves = self.topic.msgtype, [leaf.resolved for leaf in self.leaves]
             ext = extract(
                 np.frombuffer(block.data, dtype=np.uint8),
                 block.starts,
                 block.lengths,
                 lambda raw: locator.locate(msgtype, leaves, raw),
-                [leaf.label for leaf in self.leaves],
+                labels,
             )
-            if ext.classes:
-                try:
-                    self._verify(block, ext.samples, ext.values, ext.valid)
-                except _MismatchError as err:
-                    self.fast = False
-                    self.notes.append(
-                        f"{self.topic.name}: the byte-offset reader disagreed with the "
-                        f"deserializer ({err}); the deserializer decoded the topic from there on"
-                    )
-                else:
-                    got = ext
-        if got is not None:
-            vals, valid, decoded = got.values, got.valid, got.done
-            todo = np.flatnonzero(~decoded)
+            try:
+                self._verify(block, ext)
+            except _MismatchError as err:
+                ext = self.locator = None
+                self.notes.append(
+                    f"{self.topic.name}: the byte-offset reader disagreed with the "
+                    f"deserializer ({err}); the deserializer decoded the topic from there on"
+                )
+        if ext is None:
+            vals, valid, decoded = unread(labels, block.size)
         else:
-            vals, valid, decoded = unread([leaf.label for leaf in self.leaves], n)
-            todo = np.arange(n, dtype=np.int64)
-        if todo.size:
+            vals, valid, decoded = ext.values, ext.valid, ext.done
+        if (todo := np.flatnonzero(~decoded)).size:
             self._library(block, todo, vals, valid, decoded)
         self.times.append(block.times)
-        for j in range(k):
+        for j in range(len(self.leaves)):
             self.values[j].append(vals[j])
             self.valid[j].append(valid[j])
         self.decoded.append(decoded)
-
-    def _pluck(self, msg: Any, leaf: Leaf) -> Any:
-        v = rf.walk(msg, leaf.resolved.steps)
-        if leaf.label:
-            return str(v)
-        return float(v)
 
     def _library(
         self, block: Block, idx: I64, vals: list[Any], valid: list[B8], decoded: B8
@@ -438,40 +426,31 @@ class TopicRead(Read):
             decoded[i] = True
             for j, leaf in enumerate(self.leaves):
                 try:
-                    vals[j][i] = self._pluck(msg, leaf)
+                    vals[j][i] = leaf.of(rf.walk(msg, leaf.resolved.steps))
                 except rf.MissingIndexError:
                     continue
                 valid[j][i] = True
 
-    def _verify(self, block: Block, samples: list[int], values: list[Any], valid: list[B8]) -> None:
-        for i in samples:
+    def _verify(self, block: Block, ext: Extracted) -> None:
+        for i in ext.samples:
             try:
                 msg = self.decoder.decode(block.raw(i))
             except Exception:
                 continue  # the deserializer rejects it; the offsets stand on their own proof
             for j, leaf in enumerate(self.leaves):
                 try:
-                    ref: Any = self._pluck(msg, leaf)
+                    ref: Any = leaf.of(rf.walk(msg, leaf.resolved.steps))
                 except rf.MissingIndexError:
                     ref = None
-                got = (
-                    (str(values[j][i]) if leaf.label else float(values[j][i]))
-                    if valid[j][i]
-                    else None
-                )
-                same = ref == got or (
-                    isinstance(ref, float)
-                    and isinstance(got, float)
-                    and np.isnan(ref)
-                    and np.isnan(got)
-                )
-                if not same:
+                got = leaf.of(ext.values[j][i]) if ext.valid[j][i] else None
+                if ref != got and not (ref != ref and got != got):  # x != x: NaN, equal here
                     raise _MismatchError(f"message {i}, field {leaf.resolved.text}: {got} vs {ref}")
 
 
 def _seconds_to_ns(where: str, req: SignalRequest, secs: npt.NDArray[np.float64]) -> I64:
-    if not np.all(np.isfinite(secs)) or np.any(np.abs(secs) >= 9.2e9):
-        bad = secs[~(np.isfinite(secs) & (np.abs(secs) < 9.2e9))][0]
+    ok = np.isfinite(secs) & (np.abs(secs) < 9.2e9)
+    if not ok.all():
+        bad = secs[~ok][0]
         raise LogError(
             f"{where}: {req.path}: time field {req.path.topic}.{req.time} holds {bad:.6g}, not a "
             "number of seconds (nanoseconds or microseconds?): use a Time field (sec, "

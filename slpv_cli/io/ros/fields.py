@@ -27,20 +27,10 @@ Fielddefs = dict[str, tuple[Any, list[tuple[str, Any]]]]
 
 # numpy dtypes of the base types (rosbags: byte is signed, char unsigned)
 DTYPES: dict[str, str] = {
-    "bool": "u1",
-    "byte": "i1",
-    "char": "u1",
-    "int8": "i1",
-    "uint8": "u1",
-    "int16": "i2",
-    "uint16": "u2",
-    "int32": "i4",
-    "uint32": "u4",
-    "int64": "i8",
-    "uint64": "u8",
-    "float32": "f4",
-    "float64": "f8",
-}
+    "bool": "u1", "byte": "i1", "char": "u1", "float32": "f4", "float64": "f8",
+    "int8": "i1", "int16": "i2", "int32": "i4", "int64": "i8",
+    "uint8": "u1", "uint16": "u2", "uint32": "u4", "uint64": "u8",
+}  # fmt: skip
 SIZES: dict[str, int] = {name: int(dt[1]) for name, dt in DTYPES.items()}  # bytes
 NUMERIC = frozenset(SIZES)
 STRINGS = frozenset({"string", "wstring"})
@@ -51,7 +41,7 @@ TIME_ALIASES = {"secs": "sec", "nsecs": "nanosec"}
 EMPTY_MEMBER = "structure_needs_at_least_one_member"  # rosbags' filler of empty ROS 2 structs
 MAX_FIXED_EXPANDED = 64
 FIELD_CAP = 200  # numeric fields listed per topic by inspect
-_MAX_DEPTH = 24
+MAX_DEPTH = 24
 
 
 class PathError(ValueError):
@@ -65,7 +55,6 @@ class Step:
     name: str | None = None
     attr: str | None = None
     index: int | None = None
-    dynamic: bool = False
 
 
 @dataclass(frozen=True)
@@ -112,7 +101,7 @@ def numeric_fields(
     strings: list[str] = []
 
     def visit(tname: str, prefix: str, depth: int) -> None:
-        if depth > _MAX_DEPTH or len(paths) > 4 * FIELD_CAP:
+        if depth > MAX_DEPTH or len(paths) > 4 * FIELD_CAP:
             return
         for name, desc in fields_of(fielddefs, tname):
             if name == EMPTY_MEMBER:
@@ -202,7 +191,7 @@ def resolve(fielddefs: Fielddefs, typename: str, fields: Sequence[str | int]) ->
             sub, n = desc[1]
             if kind == Nodetype.ARRAY and item >= n:
                 raise PathError(f"index [{item}] is out of range: '{text}' has {n} elements")
-            steps.append(Step(index=item, dynamic=kind == Nodetype.SEQUENCE))
+            steps.append(Step(index=item))
             desc = sub
             continue
         where = text or "the message"

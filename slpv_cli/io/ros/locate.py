@@ -19,17 +19,7 @@ import numpy.typing as npt
 from rosbags.interfaces import Nodetype
 
 from slpv_cli.io.messages import B8, I64
-from slpv_cli.io.ros.fields import (
-    _MAX_DEPTH,
-    DTYPES,
-    EMPTY_MEMBER,
-    NUMERIC,
-    SIZES,
-    Fielddefs,
-    Resolved,
-    Step,
-    kind_of,
-)
+from slpv_cli.io.ros import fields as rf
 
 Hit = tuple[int, str, int]  # (absolute offset, base type, byte count: strings only)
 
@@ -46,7 +36,6 @@ class UnlocatableError(ValueError):
 class _Cursor:
     raw: bytes
     base: int  # payload start (CDR: after the 4-byte encapsulation)
-    cdr: bool
     u32: struct.Struct
     pos: int = 0  # relative to base
     lens: list[int] = field(default_factory=list)  # absolute positions of the u32 prefixes
@@ -55,30 +44,28 @@ class _Cursor:
 class Locator:
     """Byte offsets of fields in ROS 1 or CDR serialized messages (see the module doc)."""
 
-    def __init__(self, fielddefs: Fielddefs, cdr: bool) -> None:
+    def __init__(self, fielddefs: rf.Fielddefs, cdr: bool) -> None:
         self.fielddefs = fielddefs
         self.cdr = cdr
 
     def locate(
-        self, typename: str, leaves: Sequence[Resolved], raw: bytes
+        self, typename: str, leaves: Sequence[rf.Resolved], raw: bytes
     ) -> tuple[list[Hit | None], list[int], str]:
         """Per leaf (absolute offset, base type, string length), or None where the message is
         too short for the leaf's index; the positions of the length prefixes they depend on;
         the byte order."""
+        order, base = "<", 0
         if self.cdr:
             if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
                 raise UnlocatableError("not a CDR payload")
-            order = "<" if raw[1] == 1 else ">"
-            base = 4
-        else:
-            order, base = "<", 0
+            order, base = ("<" if raw[1] == 1 else ">"), 4
         u32 = struct.Struct(order + "I")
         out: list[Hit | None] = []
         lens: set[int] = set()
         for leaf in leaves:
-            if leaf.base not in NUMERIC and leaf.base != "string":
+            if leaf.base not in rf.NUMERIC and leaf.base != "string":
                 raise UnlocatableError("not a numeric or string leaf")
-            cur = _Cursor(raw, base, self.cdr, u32)
+            cur = _Cursor(raw, base, u32)
             try:
                 pos, bname, nbytes = self._locate(cur, typename, list(leaf.steps), 0)
             except ShortArrayError:
@@ -88,7 +75,7 @@ class Locator:
             except Exception as err:  # struct.error, KeyError, … : bytes that do not fit
                 raise UnlocatableError(str(err)) from err
             else:
-                if pos + SIZES.get(bname, nbytes) > len(raw):
+                if pos + rf.SIZES.get(bname, nbytes) > len(raw):
                     raise UnlocatableError("field beyond the end of the message")
                 out.append((pos, bname, nbytes))
             lens.update(cur.lens)
@@ -111,31 +98,30 @@ class Locator:
             raise UnlocatableError("past the end")
         return int(n)
 
-    def _locate(self, cur: _Cursor, typename: str, steps: list[Step], depth: int) -> Hit:
-        if depth > _MAX_DEPTH:
+    def _locate(self, cur: _Cursor, typename: str, steps: list[rf.Step], depth: int) -> Hit:
+        if depth > rf.MAX_DEPTH:
             raise UnlocatableError("too deep")
         target = steps[0].name
         for name, desc in self.fielddefs[typename][1]:
             if name == target:
                 return self._into(cur, desc, steps[1:], depth)
-            if name == EMPTY_MEMBER and not self.cdr:
+            if name == rf.EMPTY_MEMBER and not self.cdr:
                 continue
             self._skip(cur, desc, depth)
         raise UnlocatableError(f"no field {target}")
 
-    def _into(self, cur: _Cursor, desc: Any, steps: list[Step], depth: int) -> Hit:
-        kind = kind_of(desc)
+    def _into(self, cur: _Cursor, desc: Any, steps: list[rf.Step], depth: int) -> Hit:
+        kind = rf.kind_of(desc)
         if kind == Nodetype.BASE:
             bname = str(desc[1][0])
             if bname == "string" and not steps:
-                n = self._count(cur)
-                n -= 1 if self.cdr else 0  # CDR strings end in a NUL
+                n = self._count(cur) - (1 if self.cdr else 0)  # CDR strings end in a NUL
                 if n < 0:
                     raise UnlocatableError("CDR string without its NUL")
                 return cur.base + cur.pos, bname, n
-            if steps or bname not in SIZES:
+            if steps or bname not in rf.SIZES:
                 raise UnlocatableError("not a numeric leaf")
-            self._align(cur, SIZES[bname])
+            self._align(cur, rf.SIZES[bname])
             return cur.base + cur.pos, bname, 0
         if kind == Nodetype.NAME:
             return self._locate(cur, desc[1], steps, depth + 1)
@@ -153,8 +139,8 @@ class Locator:
     def _skip_n(self, cur: _Cursor, sub: Any, k: int, depth: int) -> None:
         if not k:
             return
-        if kind_of(sub) == Nodetype.BASE and sub[1][0] in SIZES:
-            size = SIZES[sub[1][0]]
+        if rf.kind_of(sub) == Nodetype.BASE and sub[1][0] in rf.SIZES:
+            size = rf.SIZES[sub[1][0]]
             self._align(cur, size)
             cur.pos += k * size
         else:
@@ -165,9 +151,9 @@ class Locator:
                     raise UnlocatableError("past the end")
 
     def _skip(self, cur: _Cursor, desc: Any, depth: int) -> None:
-        if depth > _MAX_DEPTH:
+        if depth > rf.MAX_DEPTH:
             raise UnlocatableError("too deep")
-        kind = kind_of(desc)
+        kind = rf.kind_of(desc)
         if kind == Nodetype.BASE:
             bname = desc[1][0]
             if bname == "string":
@@ -175,14 +161,14 @@ class Locator:
                 cur.pos += n
                 if cur.base + cur.pos > len(cur.raw):
                     raise UnlocatableError("string past the end")
-            elif bname in SIZES:
-                self._align(cur, SIZES[bname])
-                cur.pos += SIZES[bname]
+            elif bname in rf.SIZES:
+                self._align(cur, rf.SIZES[bname])
+                cur.pos += rf.SIZES[bname]
             else:
                 raise UnlocatableError(f"cannot skip {bname}")
         elif kind == Nodetype.NAME:
             for name, sub in self.fielddefs[desc[1]][1]:
-                if name == EMPTY_MEMBER and not self.cdr:
+                if name == rf.EMPTY_MEMBER and not self.cdr:
                     continue
                 self._skip(cur, sub, depth + 1)
         elif kind == Nodetype.ARRAY:
@@ -204,7 +190,6 @@ class Extracted:
     valid: list[B8]
     done: B8
     samples: list[int]
-    classes: int
 
 
 def gather(buf: npt.NDArray[np.uint8], at: I64, size: int) -> npt.NDArray[np.uint8]:
@@ -258,7 +243,7 @@ def extract(
         checks = [(p, 4) for p in lens] + (
             [(0, 2)] if order == ">" or raw[:2] == b"\x00\x01" else []
         )
-        fields = [(h[0], SIZES.get(h[1], h[2])) for h in found if h is not None]
+        fields = [(h[0], rf.SIZES.get(h[1], h[2])) for h in found if h is not None]
         mask, mat = match_gather(
             buf,
             starts,
@@ -287,7 +272,7 @@ def extract(
         classes += 1
     if not values:  # nothing located: the deserializer decodes the block
         values, valid, done = unread(labels, n)
-    return Extracted(values, valid, done, samples, classes)
+    return Extracted(values, valid, done, samples)
 
 
 def _columns(
@@ -302,7 +287,7 @@ def _columns(
         if hit is None:
             continue
         _, bname, nbytes = hit
-        size = SIZES.get(bname, nbytes)
+        size = rf.SIZES.get(bname, nbytes)
         part = mat if size == mat.shape[1] else np.ascontiguousarray(mat[:, col : col + size])
         col += size
         if bname == "string":
@@ -314,7 +299,7 @@ def _columns(
             except UnicodeDecodeError:
                 return None
             continue
-        data = part.view(order + DTYPES[bname]).ravel()
+        data = part.view(order + rf.DTYPES[bname]).ravel()
         out[i] = (data != 0) if bname == "bool" else data
     return out
 
@@ -326,7 +311,7 @@ def _whole(cols: dict[int, npt.NDArray[Any]], labels: Sequence[bool], n: int) ->
     for i, col in cols.items():
         values[i] = col.astype(object if labels[i] else np.float64, copy=False)
         valid[i] = np.ones(n, dtype=np.bool_)
-    return Extracted(values, valid, np.ones(n, dtype=np.bool_), sorted({0, n // 2, n - 1}), 1)
+    return Extracted(values, valid, np.ones(n, dtype=np.bool_), sorted({0, n // 2, n - 1}))
 
 
 def unread(labels: Sequence[bool], n: int) -> tuple[list[npt.NDArray[Any]], list[B8], B8]:

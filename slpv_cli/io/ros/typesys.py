@@ -116,22 +116,19 @@ class Types:
             return f"cannot parse the bag's definition ({type(err).__name__}: {first})"
         if msgtype not in typs:
             return f"the bag's definition does not define {msgtype}"
-        for store in (self._shared, None):
-            target = store if store is not None else self._get(self._stores.EMPTY)
+        target = self._shared  # one store for every topic, unless their definitions conflict
+        while True:
             try:
                 target.register(typs)
                 target.get_msgdef(msgtype)
+                return target
             except Exception as err:  # conflicting or incomplete definitions
-                if store is None:
+                if target is not self._shared:
                     return f"the bag's definition is incomplete ({type(err).__name__}: {err})"
-                continue
-            return target
-        return "unreachable"  # pragma: no cover
+                target = self._get(self._stores.EMPTY)
 
     def _usable(self, store: Any, msgtype: str) -> bool:
-        if msgtype not in store.fielddefs:
-            return False
-        try:
+        try:  # (KeyError: not in store.fielddefs)
             store.get_msgdef(msgtype)
         except Exception:
             return False
@@ -143,41 +140,34 @@ class Types:
         """Decoders to try in order, why the bag's own definition is not usable (or suspect),
         and whether the bag has a definition at all. Without `fallback` the default typestore
         (slow to build) is left out when the bag's own definition is usable."""
+        msgtype, ros1 = topic.msgtype, self.ros1
         out: list[Decoder] = []
         why: list[str] = []
-        msgtype = topic.msgtype
-        emb: Any = None
         has_def = topic.msgdef is not None and bool(topic.msgdef.data.strip())
         if has_def:
             emb = self.embedded(msgtype, topic.msgdef)
-            if isinstance(emb, str):
-                if "\n---" in topic.msgdef.data:
-                    emb += " (a service or action definition with '---' sections)"
+            if not isinstance(emb, str):
+                out.append(Decoder(emb, msgtype, "the bag's definition", ros1))
+            elif "\n---" in topic.msgdef.data:
+                why.append(emb + " (a service or action definition with '---' sections)")
+            else:
                 why.append(emb)
-                emb = None
-        elif topic.msgdef is not None and self.ros1:
+        elif topic.msgdef is not None and ros1:
             why.append("the bag's message definition is empty")
-        default: Any = None
-        dname = self.default_name
-        if fallback or emb is None or (self.ros1 and topic.digest):
-            default = self.default if self._usable(self.default, msgtype) else None
-            if default is None and not self.ros1 and self._usable(self.latest, msgtype):
-                default, dname = self.latest, "ROS2 LATEST"
-        emb_dec = Decoder(emb, msgtype, "the bag's definition", self.ros1) if emb else None
-        def_dec = (
-            Decoder(default, msgtype, f"the default {dname} definition", self.ros1)
-            if default is not None
-            else None
-        )
-        if emb_dec and self.ros1 and topic.digest and ros1_md5(emb, msgtype) != topic.digest:
+        default = None
+        if fallback or not out or (ros1 and topic.digest):
+            if self._usable(self.default, msgtype):
+                source = f"the default {self.default_name} definition"
+                default = Decoder(self.default, msgtype, source, ros1)
+            elif not ros1 and self._usable(self.latest, msgtype):
+                default = Decoder(self.latest, msgtype, "the default ROS2 LATEST definition", ros1)
+        if out and ros1 and topic.digest and ros1_md5(out[0].store, msgtype) != topic.digest:
             why.append(f"the bag's definition does not match its md5 {topic.digest}")
-            if def_dec is not None and ros1_md5(default, msgtype) == topic.digest:
-                emb_dec, def_dec = def_dec, emb_dec
-        if emb_dec is not None:
-            out.append(emb_dec)
-        if def_dec is not None:
-            out.append(def_dec)
-        elif emb_dec is None:
+            if default is not None and ros1_md5(default.store, msgtype) == topic.digest:
+                out, default = [default], out[0]
+        if default is not None:
+            out.append(default)
+        elif not out:
             why.append(f"the default {self.default_name} typestore does not know {msgtype}")
         return out, why, has_def
 
