@@ -57,8 +57,7 @@ class Block:
     def of(cls, data: bytes, lengths: I64, times: Sequence[int] | I64) -> Block:
         """The block of payloads laid end to end in `data`."""
         starts = np.zeros(lengths.size, dtype=np.int64)
-        if lengths.size > 1:
-            np.cumsum(lengths[:-1], out=starts[1:])
+        np.cumsum(lengths[:-1], out=starts[1:])
         return cls(data, starts, lengths, np.asarray(times, dtype=np.int64))
 
 
@@ -123,21 +122,18 @@ class Container:
 
     def all_times(self) -> dict[str, I64]:
         """The log times of every topic (after this, `topics` is complete)."""
-        if self._times is None:
-            parts: dict[str, list[I64]] = {}
-            for s_no, storage in enumerate(self.storages):
-                with self._reading(s_no):
-                    got = storage.times(
-                        set(self._ids(s_no, self.topics)) if storage.indexed else None
-                    )
-                self._met(s_no)
-                for cid, t in got.items():
-                    if (name := self._owner.get((s_no, cid))) is not None:
-                        parts.setdefault(name, []).append(t)
-            empty = np.zeros(0, np.int64)
-            self._times = {
-                n: np.concatenate(parts[n]) if n in parts else empty for n in self.topics
-            }
+        if self._times is not None:
+            return self._times
+        parts: dict[str, list[I64]] = {}
+        for s_no, storage in enumerate(self.storages):
+            with self._reading(s_no):
+                got = storage.times(set(self._ids(s_no, self.topics)) if storage.indexed else None)
+            self._met(s_no)
+            for cid, t in got.items():
+                if (name := self._owner.get((s_no, cid))) is not None:
+                    parts.setdefault(name, []).append(t)
+        empty = np.zeros(0, np.int64)
+        self._times = {n: np.concatenate(parts[n]) if n in parts else empty for n in self.topics}
         return self._times
 
     def first_raw(self, topic: str) -> bytes | None:
@@ -243,8 +239,7 @@ class Read:
             mask = decoded & valid[want.value]
             for j in want.time:
                 mask &= valid[j]
-            missing = int((decoded & ~mask).sum())
-            if missing:
+            if missing := int((decoded & ~mask).sum()):
                 notes.append(
                     f"{plural(missing, 'message')} without {req.path} (array too short, or the "
                     "field missing): skipped"
@@ -280,8 +275,7 @@ class Read:
                     f"{name}: the time goes backwards {back} times in log order (concatenated runs "
                     "or restarts?): the samples were sorted by time"
                 )
-            dup = int(np.count_nonzero(stamps[1:] == stamps[:-1]))
-            if dup:
+            if dup := int(np.count_nonzero(stamps[1:] == stamps[:-1])):
                 notes.append(f"{name}: {dup} messages repeat an earlier time stamp (kept)")
             if req.kind == "label":
                 labels = np.asarray([str(v) for v in raw_vals], dtype=np.str_)
@@ -316,8 +310,6 @@ class TopicRead(Read):
         self.wants = [self._want(req) for req in requests]
         # None: the deserializer decodes (asked for, or the byte offsets failed the cross-check)
         self.locator = Locator(decoder.fielddefs, cdr=not decoder.ros1) if fast else None
-
-    # ------------------------------------------------------------------ planning
 
     def _listing(self) -> str:
         rel, _, _ = rf.numeric_fields(self.decoder.fielddefs, self.topic.msgtype, self.decoder.ros1)
@@ -378,8 +370,6 @@ class TopicRead(Read):
             ) from err
         return Want(req, value, [self._add(t, False) for t in tl], len(tl) == 2)
 
-    # ------------------------------------------------------------------ decoding
-
     def add(self, block: Block) -> None:
         labels = [leaf.label for leaf in self.leaves]
         ext = None
@@ -412,9 +402,7 @@ class TopicRead(Read):
             self.valid[j].append(valid[j])
         self.decoded.append(decoded)
 
-    def _library(
-        self, block: Block, idx: I64, vals: list[Any], valid: list[B8], decoded: B8
-    ) -> None:
+    def _library(self, block: Block, idx: I64, vals: list[Any], valid: list[B8], done: B8) -> None:
         """Decode messages `idx` of `block` with the library and walk the leaves."""
         decode = self.decoder.decode
         for i in idx.tolist():
@@ -423,7 +411,7 @@ class TopicRead(Read):
             except Exception:  # rosbags' SerdeError and whatever malformed data provokes
                 self.undecodable += 1
                 continue
-            decoded[i] = True
+            done[i] = True
             for j, leaf in enumerate(self.leaves):
                 try:
                     vals[j][i] = leaf.of(rf.walk(msg, leaf.resolved.steps))

@@ -3,7 +3,7 @@
 Works on rosbags' type descriptors (``Typestore.fielddefs``: per type a list of
 ``(name, (Nodetype, …))``) and on the objects its deserializers return, for every reader:
 
-- `topic_fields`: the numeric leaves of a type as config paths (``/t.linear.x``,
+- `numeric_fields` / `listed`: the numeric leaves of a type as config paths (``/t.linear.x``,
   ``/t.position[0]``), one rule for arrays (fixed ones up to MAX_FIXED_EXPANDED elements
   expanded, longer and dynamic ones shown by their ``[0]``), at most FIELD_CAP listed;
 - `resolve`: a signal path (names and indices) checked against a type, once per topic;
@@ -88,9 +88,6 @@ def fields_of(fielddefs: Fielddefs, typename: str) -> list[tuple[str, Any]]:
         raise PathError(f"no definition of type {typename}") from None
 
 
-# ------------------------------------------------------------------------------- listing
-
-
 def numeric_fields(
     fielddefs: Fielddefs, typename: str, ros1: bool = False
 ) -> tuple[list[str], list[str], list[str]]:
@@ -167,8 +164,7 @@ def time_fields(time: str, topic: str) -> tuple[str | int, ...] | None:
         return ("header", "stamp")
     if text.startswith(topic + "."):
         text = text[len(topic) + 1 :]
-    got = parse_fields(text)
-    if got is None:
+    if (got := parse_fields(text)) is None:
         raise PathError(
             f"time source '{time}' is not 'log', 'header' or a field path such as "
             "'header.stamp' or 't'"
@@ -202,9 +198,7 @@ def resolve(fielddefs: Fielddefs, typename: str, fields: Sequence[str | int]) ->
             raise PathError(f"'{where}' is a {type_label(desc)}, it has no field '{item}'")
         tname = desc[1]
         defs = dict(fields_of(fielddefs, tname))
-        name = item
-        if name not in defs and tname in TIME_TYPES and name in TIME_ALIASES:
-            name = TIME_ALIASES[name]
+        name = TIME_ALIASES.get(item, item) if tname in TIME_TYPES and item not in defs else item
         if name not in defs or name == EMPTY_MEMBER:
             raise PathError(f"{tname} has no field '{item}' (at '{text}')")
         steps.append(Step(name=name, attr=normalize_fieldname(name)))
@@ -233,9 +227,6 @@ def time_leaves(fielddefs: Fielddefs, typename: str, fields: Sequence[str | int]
     if res.base not in NUMERIC:
         raise PathError(f"'{res.text}' is a {res.base}, not a time or a number of seconds")
     return [res]
-
-
-# ------------------------------------------------------------------------------- decoded messages
 
 
 class MissingIndexError(LookupError):

@@ -22,6 +22,7 @@ from slpv_cli.io.messages import B8, I64
 from slpv_cli.io.ros import fields as rf
 
 Hit = tuple[int, str, int]  # (absolute offset, base type, byte count: strings only)
+Located = tuple[list[Hit | None], list[int], str]  # `Locator.locate`
 
 
 class ShortArrayError(LookupError):
@@ -45,12 +46,9 @@ class Locator:
     """Byte offsets of fields in ROS 1 or CDR serialized messages (see the module doc)."""
 
     def __init__(self, fielddefs: rf.Fielddefs, cdr: bool) -> None:
-        self.fielddefs = fielddefs
-        self.cdr = cdr
+        self.fielddefs, self.cdr = fielddefs, cdr
 
-    def locate(
-        self, typename: str, leaves: Sequence[rf.Resolved], raw: bytes
-    ) -> tuple[list[Hit | None], list[int], str]:
+    def locate(self, typename: str, leaves: Sequence[rf.Resolved], raw: bytes) -> Located:
         """Per leaf (absolute offset, base type, string length), or None where the message is
         too short for the leaf's index; the positions of the length prefixes they depend on;
         the byte order."""
@@ -81,8 +79,6 @@ class Locator:
             lens.update(cur.lens)
         return out, sorted(lens), order
 
-    # -- walking
-
     def _align(self, cur: _Cursor, size: int) -> None:
         if self.cdr and size > 1:
             a = min(size, 8)
@@ -94,8 +90,6 @@ class Locator:
         (n,) = cur.u32.unpack_from(cur.raw, at)
         cur.lens.append(at)
         cur.pos += 4
-        if cur.base + cur.pos > len(cur.raw) + 1:
-            raise UnlocatableError("past the end")
         return int(n)
 
     def _locate(self, cur: _Cursor, typename: str, steps: list[rf.Step], depth: int) -> Hit:
@@ -157,7 +151,7 @@ class Locator:
         if kind == Nodetype.BASE:
             bname = desc[1][0]
             if bname == "string":
-                n = self._count(cur)
+                n = self._count(cur)  # (first: it moves cur.pos)
                 cur.pos += n
                 if cur.base + cur.pos > len(cur.raw):
                     raise UnlocatableError("string past the end")
@@ -171,13 +165,9 @@ class Locator:
                 if name == rf.EMPTY_MEMBER and not self.cdr:
                     continue
                 self._skip(cur, sub, depth + 1)
-        elif kind == Nodetype.ARRAY:
-            sub, n = desc[1]
-            self._skip_n(cur, sub, n, depth)
         else:
-            sub, _ = desc[1]
-            n = self._count(cur)
-            self._skip_n(cur, sub, n, depth)
+            sub, n = desc[1]
+            self._skip_n(cur, sub, n if kind == Nodetype.ARRAY else self._count(cur), depth)
 
 
 @dataclass
@@ -213,7 +203,7 @@ def extract(
     buf: npt.NDArray[np.uint8],
     starts: I64,
     lengths: I64,
-    locate: Callable[[bytes], tuple[list[Hit | None], list[int], str]],
+    locate: Callable[[bytes], Located],
     labels: Sequence[bool],
     max_classes: int = 16,
 ) -> Extracted:
@@ -224,9 +214,7 @@ def extract(
     from slpv_cli.io.ros.kernels import match_gather
 
     n = starts.size
-    values: list[npt.NDArray[Any]] = []
-    valid: list[B8] = []
-    done = np.zeros(0, dtype=np.bool_)
+    values, valid, done = unread(labels, n)
     samples: list[int] = []
     remaining = np.arange(n, dtype=np.int64)
     classes = tries = 0
@@ -244,24 +232,21 @@ def extract(
             [(0, 2)] if order == ">" or raw[:2] == b"\x00\x01" else []
         )
         fields = [(h[0], rf.SIZES.get(h[1], h[2])) for h in found if h is not None]
+        c_off = np.array([p for p, _ in checks], dtype=np.int64)  # the bytes that must match
+        c_len = np.array([w for _, w in checks], dtype=np.int64)
+        expect = np.frombuffer(b"".join(raw[p : p + w] for p, w in checks), dtype=np.uint8)
+        f_off = np.array([o for o, _ in fields], dtype=np.int64)  # the bytes to copy
+        f_size = np.array([w for _, w in fields], dtype=np.int64)
         mask, mat = match_gather(
-            buf,
-            starts,
-            lengths,
-            remaining,
-            length,
-            np.array([p for p, _ in checks], dtype=np.int64),
-            np.array([w for _, w in checks], dtype=np.int64),
-            np.frombuffer(b"".join(raw[p : p + w] for p, w in checks), dtype=np.uint8),
-            np.array([o for o, _ in fields], dtype=np.int64),
-            np.array([w for _, w in fields], dtype=np.int64),
+            buf, starts, lengths, remaining, length, c_off, c_len, expect, f_off, f_size
         )
         members = remaining[mask] if not mask.all() else remaining
         cols = _columns(mat if members is remaining else mat[mask], found, order)
-        if cols is not None and members.size == n:  # one layout for the whole block
-            return _whole(cols, labels, n)
-        if not values:
-            values, valid, done = unread(labels, n)
+        if cols is not None and members.size == n:  # one layout for the whole block: no scatter
+            for i, col in cols.items():  # (the leaves not in `cols` are too short everywhere)
+                values[i] = col.astype(object if labels[i] else np.float64, copy=False)
+                valid[i] = np.ones(n, dtype=np.bool_)
+            return Extracted(values, valid, np.ones(n, dtype=np.bool_), sorted({0, n // 2, n - 1}))
         if cols is not None:
             for i, col in cols.items():
                 values[i][members] = col
@@ -270,9 +255,7 @@ def extract(
             samples += sorted({int(members[0]), int(members[members.size // 2]), int(members[-1])})
         remaining = remaining[~mask]
         classes += 1
-    if not values:  # nothing located: the deserializer decodes the block
-        values, valid, done = unread(labels, n)
-    return Extracted(values, valid, done, samples)
+    return Extracted(values, valid, done, samples)  # the deserializer decodes the rest
 
 
 def _columns(
@@ -281,8 +264,7 @@ def _columns(
     """The located leaves of one class of messages from their gathered bytes (one row a
     message); None: a string is not UTF-8, so the deserializer decides about these messages."""
     out: dict[int, npt.NDArray[Any]] = {}
-    col = 0
-    k = mat.shape[0]
+    col, k = 0, mat.shape[0]
     for i, hit in enumerate(found):
         if hit is None:
             continue
@@ -290,28 +272,17 @@ def _columns(
         size = rf.SIZES.get(bname, nbytes)
         part = mat if size == mat.shape[1] else np.ascontiguousarray(mat[:, col : col + size])
         col += size
-        if bname == "string":
-            if not size:
-                out[i] = np.full(k, "", dtype=object)
-                continue
+        if bname != "string":
+            data = part.view(order + rf.DTYPES[bname]).ravel()
+            out[i] = (data != 0) if bname == "bool" else data
+        elif not size:
+            out[i] = np.full(k, "", dtype=object)
+        else:
             try:
                 out[i] = np.char.decode(part.view(f"S{size}").ravel(), "utf-8")
             except UnicodeDecodeError:
                 return None
-            continue
-        data = part.view(order + rf.DTYPES[bname]).ravel()
-        out[i] = (data != 0) if bname == "bool" else data
     return out
-
-
-def _whole(cols: dict[int, npt.NDArray[Any]], labels: Sequence[bool], n: int) -> Extracted:
-    """`Extracted` of a block whose messages all share one layout (no scatter needed); the
-    leaves not in `cols` are too short in every message."""
-    values, valid, _ = unread(labels, n)
-    for i, col in cols.items():
-        values[i] = col.astype(object if labels[i] else np.float64, copy=False)
-        valid[i] = np.ones(n, dtype=np.bool_)
-    return Extracted(values, valid, np.ones(n, dtype=np.bool_), sorted({0, n // 2, n - 1}))
 
 
 def unread(labels: Sequence[bool], n: int) -> tuple[list[npt.NDArray[Any]], list[B8], B8]:

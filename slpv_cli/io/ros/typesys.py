@@ -18,21 +18,6 @@ from slpv_cli.io.ros.fields import Fielddefs, short_list
 IDL_SEPARATOR = "=" * 80 + "\n"
 
 
-def parse_definition(msg: bool, text: str, msgtype: str) -> dict[str, Any]:
-    """rosbags types of one definition: ``.msg`` text (with its dependencies, as rosbag2 and
-    ROS 1 write them) or IDL (one file, or rosbag2's bundle of ``IDL: name`` sections)."""
-    from rosbags.typesys import get_types_from_idl, get_types_from_msg
-
-    if msg:
-        return dict(get_types_from_msg(text, msgtype))
-    if not text.startswith(f"{IDL_SEPARATOR}IDL: "):
-        return dict(get_types_from_idl(text))
-    typs: dict[str, Any] = {}
-    for part in text.split(IDL_SEPARATOR)[1:]:
-        typs.update(get_types_from_idl(part.split("\n", 1)[1]))
-    return typs
-
-
 @dataclass
 class Decoder:
     """One topic's message type in one typestore."""
@@ -105,12 +90,21 @@ class Types:
         return self._embedded[key]
 
     def _build(self, msgtype: str, msgdef: Any) -> Any:
+        """`embedded`, from ``.msg`` text (with its dependencies, as rosbag2 and ROS 1 write them)
+        or IDL (one file, or rosbag2's bundle of ``IDL: name`` sections)."""
         from rosbags.interfaces import MessageDefinitionFormat
+        from rosbags.typesys import get_types_from_idl, get_types_from_msg
 
+        text = msgdef.data
+        typs: dict[str, Any] = {}
         try:
-            typs = parse_definition(
-                msgdef.format == MessageDefinitionFormat.MSG, msgdef.data, msgtype
-            )
+            if msgdef.format == MessageDefinitionFormat.MSG:
+                typs.update(get_types_from_msg(text, msgtype))
+            elif not text.startswith(f"{IDL_SEPARATOR}IDL: "):
+                typs.update(get_types_from_idl(text))
+            else:
+                for part in text.split(IDL_SEPARATOR)[1:]:
+                    typs.update(get_types_from_idl(part.split("\n", 1)[1]))
         except Exception as err:  # rosbags parse errors of all kinds
             first = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
             return f"cannot parse the bag's definition ({type(err).__name__}: {first})"
