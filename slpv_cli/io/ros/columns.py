@@ -391,16 +391,14 @@ class TopicRead(Read):
                     f"deserializer ({err}); the deserializer decoded the topic from there on"
                 )
         if ext is None:
-            vals, valid, decoded = unread(labels, block.size)
-        else:
-            vals, valid, decoded = ext.values, ext.valid, ext.done
-        if (todo := np.flatnonzero(~decoded)).size:
-            self._library(block, todo, vals, valid, decoded)
+            ext = Extracted(*unread(labels, block.size), samples=[])
+        if (todo := np.flatnonzero(~ext.done)).size:
+            self._library(block, todo, ext.values, ext.valid, ext.done)
         self.times.append(block.times)
         for j in range(len(self.leaves)):
-            self.values[j].append(vals[j])
-            self.valid[j].append(valid[j])
-        self.decoded.append(decoded)
+            self.values[j].append(ext.values[j])
+            self.valid[j].append(ext.valid[j])
+        self.decoded.append(ext.done)
 
     def _library(self, block: Block, idx: I64, vals: list[Any], valid: list[B8], done: B8) -> None:
         """Decode messages `idx` of `block` with the library and walk the leaves."""

@@ -59,8 +59,7 @@ class Types:
         from rosbags.typesys import Stores, get_typestore
 
         self.ros1 = ros1
-        self._get = get_typestore
-        self._stores = Stores
+        self._get, self._stores = get_typestore, Stores  # (rosbags.typesys: imported on use)
         self.default_name = "ROS1_NOETIC" if ros1 else "ROS2_FOXY"
         self._shared: Any = get_typestore(Stores.EMPTY)
         self._embedded: dict[tuple[str, str], Any] = {}
