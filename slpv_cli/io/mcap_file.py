@@ -16,7 +16,7 @@ import io
 import os
 from collections import deque
 from collections.abc import Generator, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -298,18 +298,13 @@ class McapFile:
             for i in chunks:
                 yield from work(i)
             return
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            pending: deque[Future[list[tuple[int, Block]]]] = deque()
-            todo = iter(chunks)
+        with ThreadPoolExecutor(max_workers=workers) as pool:  # 2 chunks ahead per worker
+            pending = deque(pool.submit(work, i) for i in chunks[: 2 * workers])
+            todo = iter(chunks[2 * workers :])
             try:
-                for i in todo:
-                    pending.append(pool.submit(work, i))
-                    if len(pending) >= 2 * workers:
-                        break
                 while pending:
                     got = pending.popleft().result()
-                    nxt = next(todo, None)
-                    if nxt is not None:
+                    if (nxt := next(todo, None)) is not None:
                         pending.append(pool.submit(work, nxt))
                     yield from got
             finally:
@@ -371,12 +366,9 @@ class McapFile:
         for o in others.tolist():
             ln = int.from_bytes(data[o + 1 : o + 9], "little")
             body = ReadDataStream(io.BytesIO(data[o + 9 : o + 9 + ln]))
-            if data[o] == OP_SCHEMA:
-                s = Schema.read(body)
-                self.schemas.setdefault(s.id, s)
-            elif data[o] == OP_CHANNEL:
-                c = Channel.read(body)
-                self.channels.setdefault(c.id, c)
+            if data[o] in (OP_SCHEMA, OP_CHANNEL):
+                rec = (Schema if data[o] == OP_SCHEMA else Channel).read(body)
+                (self.schemas if data[o] == OP_SCHEMA else self.channels).setdefault(rec.id, rec)
         if blocks and blocks[-1][0] < 0:  # channels this chunk defines, or never defined
             blocks, _ = self._scan_select(data)
             if blocks and blocks[-1][0] < 0:

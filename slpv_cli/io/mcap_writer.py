@@ -21,6 +21,7 @@ import zlib
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import Any, cast
 
@@ -49,6 +50,13 @@ DEFAULT_T0_NS = 1_700_000_000 * 1_000_000_000
 LIBRARY = "slpv mcap_writer (numpy CDR)"
 
 
+@njit(cache=True, inline="always")
+def _put(out: U8, pos: int, value: int, size: int) -> None:  # pragma: no cover - compiled
+    """`value` as `size` little-endian bytes at out[pos:]."""
+    for j in range(size):
+        out[pos + j] = (value >> (8 * j)) & 0xFF
+
+
 @njit(cache=True)
 def _pack(
     out: U8,
@@ -63,26 +71,14 @@ def _pack(
 ) -> None:  # pragma: no cover - compiled
     """Message records (opcode, length, channel, sequence, log / publish time, payload)."""
     for i in range(rec_start.size):
-        p = rec_start[i]
-        n = pay_len[i]
+        p, n, q = rec_start[i], pay_len[i], pay_start[i]
         out[p] = 5
-        ln = n + 22
-        for j in range(8):
-            out[p + 1 + j] = (ln >> (8 * j)) & 0xFF
-        c = chan[i]
-        out[p + 9] = c & 0xFF
-        out[p + 10] = (c >> 8) & 0xFF
-        s = seq[i]
-        for j in range(4):
-            out[p + 11 + j] = (s >> (8 * j)) & 0xFF
-        t = logt[i]
-        u = pubt[i]
-        for j in range(8):
-            out[p + 15 + j] = (t >> (8 * j)) & 0xFF
-            out[p + 23 + j] = (u >> (8 * j)) & 0xFF
-        q = pay_start[i]
-        for j in range(n):
-            out[p + 31 + j] = pay[q + j]
+        _put(out, p + 1, n + 22, 8)
+        _put(out, p + 9, chan[i], 2)
+        _put(out, p + 11, seq[i], 4)
+        _put(out, p + 15, logt[i], 8)
+        _put(out, p + 23, pubt[i], 8)
+        out[p + 31 : p + 31 + n] = pay[q : q + n]
 
 
 @dataclass
@@ -180,22 +176,13 @@ class BatchWriter:
         if not self.topics:
             return
         # ---- the block's messages, merged by log time (stable: equal times keep topic order)
-        chan_l, seq_l, time_l, plen_l, pstart_l, pays = [], [], [], [], [], []
-        base = 0
-        for tp in self.topics:
-            n, lengths, flat = tp.log_times.size, tp.lengths, tp.payloads
-            starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) + base
-            chan_l.append(np.full(n, tp.channel_id, np.int32))
+        tps, self.topics = self.topics, []
+        seqs = []
+        for tp in tps:  # sequence numbers count on per channel, block after block
             first = int(out.counts[tp.channel_id])
-            seq_l.append(np.arange(first, first + n, dtype=np.int64))
-            out.counts[tp.channel_id] += n
-            time_l.append(tp.log_times)
-            plen_l.append(lengths)
-            pstart_l.append(starts)
-            pays.append(flat)
-            base += int(flat.size)
-        self.topics = []
-        logt = np.concatenate(time_l)
+            seqs.append(np.arange(first, first + tp.log_times.size, dtype=np.int64))
+            out.counts[tp.channel_id] += tp.log_times.size
+        logt = np.concatenate([tp.log_times for tp in tps])
         if logt.size == 0:
             return
         if out.t_max is not None and int(logt.min()) < out.t_max:
@@ -205,29 +192,24 @@ class BatchWriter:
         out.total += int(logt.size)
         out.t_min = int(logt[0]) if out.t_min is None else out.t_min
         out.t_max = int(logt[-1])
-        chan = np.concatenate(chan_l)[order]
-        seq = np.concatenate(seq_l)[order]
-        plen = np.concatenate(plen_l)[order]
-        pstart = np.concatenate(pstart_l)[order]
-        pay = np.concatenate(pays) if len(pays) > 1 else pays[0]
+        chan = np.concatenate([np.full(tp.log_times.size, tp.channel_id, np.int32) for tp in tps])
+        chan, seq = chan[order], np.concatenate(seqs)[order]
+        lengths = np.concatenate([tp.lengths for tp in tps])  # each topic's sum to its payloads
+        pstart, plen = (np.cumsum(lengths) - lengths)[order], lengths[order]
+        pay = np.concatenate([tp.payloads for tp in tps]) if len(tps) > 1 else tps[0].payloads
         rec_len = plen + 31
-        rec_start = np.concatenate([[0], np.cumsum(rec_len)[:-1]]).astype(np.int64)
+        rec_start = np.cumsum(rec_len) - rec_len
         stream = np.empty(int(rec_len.sum()), np.uint8)
         _pack(stream, rec_start, chan, seq, logt, logt, pay, pstart, plen)
         # chunk k holds the records starting in [k·chunk_size, (k+1)·chunk_size)
         bounds = np.flatnonzero(np.diff(rec_start // out.chunk_size)) + 1
-        cuts = np.concatenate([[0], bounds, [rec_start.size]]).astype(np.int64)
-        spans = [
-            (int(rec_start[a]), int(rec_start[b - 1] + rec_len[b - 1]))
-            for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True)
-        ]
+        cuts = list(pairwise([0, *bounds.tolist(), rec_start.size]))
+        spans = [(int(rec_start[a]), int(rec_start[b - 1] + rec_len[b - 1])) for a, b in cuts]
         fh = out.fh
         packed_chunks = _compress_all([stream[r0:r1] for r0, r1 in spans], out.level)
-        for a, b, (r0, r1), packed in zip(
-            cuts[:-1].tolist(), cuts[1:].tolist(), spans, packed_chunks, strict=True
-        ):
+        for (a, b), (r0, r1), packed in zip(cuts, spans, packed_chunks, strict=True):
             body = stream[r0:r1]
-            t0, t1 = int(logt[a:b].min()), int(logt[a:b].max())
+            t0, t1 = int(logt[a]), int(logt[b - 1])  # (sorted)
             chunk = Chunk(
                 compression="zstd",
                 data=packed,
@@ -238,7 +220,6 @@ class BatchWriter:
             )
             chunk_off = fh.tell()
             fh.write(_serialized(chunk))
-            chunk_len = fh.tell() - chunk_off
             mi_start = fh.tell()
             index_offsets: dict[int, int] = {}
             c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
@@ -253,7 +234,7 @@ class BatchWriter:
                 fh.write(raw)
             out.chunk_indexes.append(
                 ChunkIndex(
-                    chunk_length=chunk_len,
+                    chunk_length=mi_start - chunk_off,
                     chunk_start_offset=chunk_off,
                     compression="zstd",
                     compressed_size=len(packed),

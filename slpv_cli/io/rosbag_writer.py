@@ -21,11 +21,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from slpv_cli.errors import OutputError
+from slpv_cli.io import mcap_writer as mw
 from slpv_cli.io.atomic import atomic_path
 from slpv_cli.io.mcap_writer import DEFAULT_T0_NS
+from slpv_cli.io.messages import F64, I64, U8
 
 TOPIC_U = "/u"
 TOPIC_Y = "/y"
@@ -36,26 +37,17 @@ FLOAT64 = "std_msgs/msg/Float64"
 STRING = "std_msgs/msg/String"
 MULTI = "std_msgs/msg/Float64MultiArray"
 MESSAGE_TYPES = (FLOAT64, STRING, MULTI)
+Prepared = tuple[I64, F64, F64, list[str] | None, F64 | None]  # stamps, u, y, labels, states
+Payloads = U8 | list[bytes]  # an (N, L) array or N bytes objects
+Stream = tuple[str, str, Payloads]  # (topic, message type, payloads)
 
 
-def _split(payloads: npt.NDArray[np.uint8] | list[bytes]) -> list[bytes]:
+def _split(payloads: Payloads) -> list[bytes]:
     """The rows of an (N, L) payload array as N bytes objects (rosbags' writers want bytes)."""
     if isinstance(payloads, list):
         return payloads
     raw, size = payloads.tobytes(), payloads.shape[1]
     return [raw[i * size : (i + 1) * size] for i in range(payloads.shape[0])]
-
-
-# ------------------------------------------------------------------------------- inputs
-
-
-Prepared = tuple[
-    npt.NDArray[np.int64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    list[str] | None,
-    npt.NDArray[np.float64] | None,
-]
 
 
 def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prepared:
@@ -75,7 +67,7 @@ def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prep
         labels = [str(s) for s in np.asarray(sigma).ravel()]
         if len(labels) != n:
             raise ValueError(f"sigma has {len(labels)} entries for {n} samples")
-    xs: npt.NDArray[np.float64] | None = None
+    xs: F64 | None = None
     if states is not None:
         xs = np.asarray(states, dtype=np.float64)
         if xs.ndim != 2 or xs.shape[0] != n:
@@ -83,26 +75,19 @@ def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prep
     return stamps, uu, yy, labels, xs
 
 
-def log_streams(
-    data: Prepared, cdr: bool, state_label: str | None
-) -> list[tuple[str, str, npt.NDArray[np.uint8] | list[bytes]]]:
+def log_streams(data: Prepared, cdr: bool, state_label: str | None) -> list[Stream]:
     """The topics of a simulated log: (topic, message type, payloads), CDR or ROS 1; the
     Float64MultiArray of the states has one dimension named `state_label`, or none."""
-    from slpv_cli.io.mcap_writer import float64_array_payloads, float64_payloads, string_payloads
-
     _, uu, yy, labels, xs = data
-    streams: list[tuple[str, str, npt.NDArray[np.uint8] | list[bytes]]] = [
-        (TOPIC_U, FLOAT64, float64_payloads(uu, cdr)),
-        (TOPIC_Y, FLOAT64, float64_payloads(yy, cdr)),
+    streams: list[Stream] = [
+        (TOPIC_U, FLOAT64, mw.float64_payloads(uu, cdr)),
+        (TOPIC_Y, FLOAT64, mw.float64_payloads(yy, cdr)),
     ]
     if labels is not None:
-        streams.append((TOPIC_MODE, STRING, string_payloads(labels, cdr)))
+        streams.append((TOPIC_MODE, STRING, mw.string_payloads(labels, cdr)))
     if xs is not None:
-        streams.append((TOPIC_STATE, MULTI, float64_array_payloads(xs, state_label, cdr)))
+        streams.append((TOPIC_STATE, MULTI, mw.float64_array_payloads(xs, state_label, cdr)))
     return streams
-
-
-# ------------------------------------------------------------------------------- ROS 2
 
 
 def write_ros2_bag(
@@ -123,26 +108,20 @@ def write_ros2_bag(
     or /truth/state. `compression`: None, "message" or "file" (zstd, as `ros2 bag record
     --compression-mode`; sqlite3 storage only; "message" costs ~20 µs a message in rosbags'
     writer, e.g. 5 s for 60,000 samples × 4 topics)."""
-    from rosbags.rosbag2 import (
-        CompressionFormat,
-        CompressionMode,
-        StoragePlugin,
-        Writer,
-        WriterError,
-    )
+    from rosbags import rosbag2 as r2
 
-    plugins = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+    plugins = {"sqlite3": r2.StoragePlugin.SQLITE3, "mcap": r2.StoragePlugin.MCAP}
     if storage not in plugins:
         raise ValueError(f"storage must be 'sqlite3' or 'mcap', not {storage!r}")
-    modes = {None: None, "message": CompressionMode.MESSAGE, "file": CompressionMode.FILE}
+    modes = {None: None, "message": r2.CompressionMode.MESSAGE, "file": r2.CompressionMode.FILE}
     if compression not in modes:
         raise ValueError(f"compression must be None, 'message' or 'file', not {compression!r}")
     data = prepare(t, u, y, sigma, states, t0_ns)
 
     def writer(tmp: Path) -> Any:
-        w = Writer(tmp, version=8, storage_plugin=plugins[storage])
+        w = r2.Writer(tmp, version=8, storage_plugin=plugins[storage])
         if (mode := modes[compression]) is not None:
-            w.set_compression(mode, CompressionFormat.ZSTD)
+            w.set_compression(mode, r2.CompressionFormat.ZSTD)
         return w
 
     def rewrite(tmp: Path) -> None:
@@ -150,15 +129,10 @@ def write_ros2_bag(
         if storage == "mcap" and labels is not None and xs is not None:
             # rosbag2's mcap plugin writes zstd chunks; rosbags' writer does not compress:
             # rewrite the same messages zstd-chunked (metadata.yaml stays true: same messages)
-            from slpv_cli.io.mcap_writer import write_mcap
-
             (file,) = tmp.glob("*.mcap")
-            write_mcap(file, np.asarray(t), uu, yy, np.asarray(labels), xs, t0_ns=t0_ns)
+            mw.write_mcap(file, np.asarray(t), uu, yy, np.asarray(labels), xs, t0_ns=t0_ns)
 
-    _write(Path(path), writer, WriterError, data, ros1=False, then=rewrite)
-
-
-# ------------------------------------------------------------------------------- ROS 1
+    _write(Path(path), writer, r2.WriterError, data, ros1=False, then=rewrite)
 
 
 def write_ros1_bag(
