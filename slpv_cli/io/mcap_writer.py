@@ -44,7 +44,7 @@ from mcap.records import (
 from numba import njit
 
 from slpv_cli.errors import OutputError
-from slpv_cli.io.messages import F64, I64, MCAP_MAGIC, U8
+from slpv_cli.io.messages import F64, I32, I64, MCAP_MAGIC, U8
 
 DEFAULT_T0_NS = 1_700_000_000 * 1_000_000_000
 LIBRARY = "slpv mcap_writer (numpy CDR)"
@@ -59,17 +59,9 @@ def _put(out: U8, pos: int, value: int, size: int) -> None:  # pragma: no cover 
 
 @njit(cache=True)
 def _pack(
-    out: U8,
-    rec_start: I64,
-    chan: npt.NDArray[np.int32],
-    seq: I64,
-    logt: I64,
-    pubt: I64,
-    pay: U8,
-    pay_start: I64,
-    pay_len: I64,
+    out: U8, rec_start: I64, chan: I32, seq: I64, logt: I64, pay: U8, pay_start: I64, pay_len: I64
 ) -> None:  # pragma: no cover - compiled
-    """Message records (opcode, length, channel, sequence, log / publish time, payload)."""
+    """Message records (opcode, length, channel, sequence, log time = publish time, payload)."""
     for i in range(rec_start.size):
         p, n, q = rec_start[i], pay_len[i], pay_start[i]
         out[p] = 5
@@ -77,7 +69,7 @@ def _pack(
         _put(out, p + 9, chan[i], 2)
         _put(out, p + 11, seq[i], 4)
         _put(out, p + 15, logt[i], 8)
-        _put(out, p + 23, pubt[i], 8)
+        _put(out, p + 23, logt[i], 8)
         out[p + 31 : p + 31 + n] = pay[q : q + n]
 
 
@@ -200,7 +192,7 @@ class BatchWriter:
         rec_len = plen + 31
         rec_start = np.cumsum(rec_len) - rec_len
         stream = np.empty(int(rec_len.sum()), np.uint8)
-        _pack(stream, rec_start, chan, seq, logt, logt, pay, pstart, plen)
+        _pack(stream, rec_start, chan, seq, logt, pay, pstart, plen)
         # chunk k holds the records starting in [k·chunk_size, (k+1)·chunk_size)
         bounds = np.flatnonzero(np.diff(rec_start // out.chunk_size)) + 1
         cuts = list(pairwise([0, *bounds.tolist(), rec_start.size]))
@@ -224,11 +216,8 @@ class BatchWriter:
             index_offsets: dict[int, int] = {}
             c_chan, c_off, c_t = chan[a:b], rec_start[a:b] - r0, logt[a:b]
             for cid in np.flatnonzero(np.bincount(c_chan)).tolist():
-                sel = c_chan == cid
-                pairs = np.empty((int(sel.sum()), 2), "<u8")
-                pairs[:, 0] = c_t[sel]
-                pairs[:, 1] = c_off[sel]
-                raw = pairs.tobytes()  # a Message Index record (the library packs pair by pair)
+                sel = c_chan == cid  # a Message Index record (the library packs pair by pair):
+                raw = np.column_stack([c_t[sel], c_off[sel]]).astype("<u8").tobytes()
                 index_offsets[cid] = fh.tell()
                 fh.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(raw), cid, len(raw)))
                 fh.write(raw)
