@@ -17,7 +17,7 @@ import os
 from collections import deque
 from collections.abc import Generator, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -233,11 +233,8 @@ class McapFile:
                 if data[pos] != 0x05 or pos + 31 > end or end > len(data):
                     raise CorruptError(f"no message record at offset {pos} of a chunk")
                 return data[pos + 31 : end]
-        gen = self.blocks(ids)
-        try:
+        with closing(self.blocks(ids)) as gen:
             return next((bytes(block.raw(0)) for _, block in gen if block.size), None)
-        finally:
-            gen.close()
 
     def read(self, groups: Sequence[Sequence[int]] | None) -> Iterator[tuple[int, Block]]:
         """`blocks` of the channels in `groups` (None: every channel)."""
@@ -438,8 +435,7 @@ class McapLog(Container):
     """One MCAP file, or the parts of a split log (concatenated), as a container: a topic per
     channel topic; a topic recorded over channels of several types keeps the type of most
     messages (unindexed files: the first met), the others are skipped with a note. Unindexed
-    files make their channels known as they are read. `fast=False` reads the records through
-    the library's `StreamReader` alone (the reference path of the tests)."""
+    files make their channels known as they are read. `fast`: as `McapFile`'s."""
 
     fmt = "mcap"
 

@@ -1,12 +1,8 @@
-"""The compiled MCAP record scan (numba): where the speed of reading MCAP comes from.
-
-`select_messages` walks the records of an MCAP byte range (a decompressed chunk) in one compiled
-pass and returns the Message records of the wanted channels grouped by channel (payload starts /
-lengths / log times of each, ready for `ros.columns`' numpy extraction), and where the other
-records (schemas, channels) are.
-
-Summary, chunk indexes, decompression and CRC checks are the `mcap` library's
-(`mcap_file.McapFile`).
+"""The compiled MCAP record scan (numba), where the speed of reading MCAP comes from:
+`select_messages` finds, in one compiled call over a decompressed chunk, the Message records
+of the wanted channels grouped by channel (payload starts / lengths / log times, for
+`ros.columns`' numpy extraction) and where the other records (schemas, channels) are.
+Summary, chunk indexes, decompression and CRC checks are the `mcap` library's (`mcap_file`).
 """
 
 from __future__ import annotations

@@ -358,10 +358,8 @@ def float64_array_payloads(rows: F64, label: str | None = "state", cdr: bool = T
     msg = Arr(layout=Layout(dim=dims, data_offset=0), data=np.zeros(n, np.float64))
     serialize = ts.serialize_cdr if cdr else ts.serialize_ros1
     template = np.frombuffer(bytes(serialize(msg, "std_msgs/msg/Float64MultiArray")), np.uint8)
-    L = template.size
-    out = np.empty((N, L), np.uint8)
-    out[:] = template
-    out[:, L - 8 * n :] = rows.view(np.uint8).reshape(N, 8 * n)
+    out = np.tile(template, (N, 1))
+    out[:, template.size - 8 * n :] = rows.view(np.uint8).reshape(N, 8 * n)
     return out
 
 
@@ -370,12 +368,8 @@ def string_payloads(labels: Sequence[str], cdr: bool = True) -> list[bytes]:
     ROS 1 = u32 length + bytes (each distinct label serialized once)."""
     cache: dict[str, bytes] = {}
     for text in set(labels):
-        data = text.encode()
-        cache[text] = (
-            _CDR_LE + struct.pack("<I", len(data) + 1) + data + b"\x00"
-            if cdr
-            else struct.pack("<I", len(data)) + data
-        )
+        data = text.encode() + b"\x00" * cdr  # (a CDR string ends in NUL, counted)
+        cache[text] = _CDR_LE[: 4 * cdr] + struct.pack("<I", len(data)) + data
     return [cache[s] for s in labels]
 
 

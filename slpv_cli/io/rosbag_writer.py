@@ -51,9 +51,7 @@ def _split(payloads: Payloads) -> list[bytes]:
 
 
 def prepare(t: Any, u: Any, y: Any, sigma: Any, states: Any, t0_ns: int) -> Prepared:
-    tt = np.asarray(t, dtype=np.float64).ravel()
-    uu = np.asarray(u, dtype=np.float64).ravel()
-    yy = np.asarray(y, dtype=np.float64).ravel()
+    tt, uu, yy = (np.asarray(v, dtype=np.float64).ravel() for v in (t, u, y))
     n = tt.size
     if uu.size != n or yy.size != n:
         raise ValueError(f"t, u, y must have the same length (got {n}, {uu.size}, {yy.size})")
