@@ -27,20 +27,9 @@ from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
+from mcap import records as mr
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (
-    Channel,
-    Chunk,
-    ChunkIndex,
-    DataEnd,
-    Footer,
-    Header,
-    McapRecord,
-    Schema,
-    Statistics,
-    SummaryOffset,
-)
 from numba import njit
 
 from slpv_cli.errors import OutputError
@@ -86,8 +75,8 @@ class BatchWriter:
 
     def __init__(self, profile: str = "ros2", library: str = LIBRARY) -> None:
         self.profile, self.library = profile, library
-        self.schemas: list[Schema] = []
-        self.channels: list[Channel] = []
+        self.schemas: list[mr.Schema] = []
+        self.channels: list[mr.Channel] = []
         self.topics: list[_Topic] = []
         self._out: _Out | None = None
 
@@ -95,14 +84,14 @@ class BatchWriter:
         if self._out is not None:
             raise ValueError("schemas and channels are added before streaming()")
         sid = len(self.schemas) + 1
-        self.schemas.append(Schema(id=sid, data=data, encoding=encoding, name=name))
+        self.schemas.append(mr.Schema(id=sid, data=data, encoding=encoding, name=name))
         return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
         if self._out is not None:
             raise ValueError("schemas and channels are added before streaming()")
         cid = len(self.channels) + 1
-        self.channels.append(Channel(cid, topic, message_encoding, {}, schema_id))
+        self.channels.append(mr.Channel(cid, topic, message_encoding, {}, schema_id))
         return cid
 
     def add_messages(self, channel_id: int, log_times: I64, payloads: U8 | Sequence[bytes]) -> None:
@@ -117,8 +106,7 @@ class BatchWriter:
         if len(payloads) != t.size:
             raise ValueError("one payload per log time")
         lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=t.size)
-        flat = np.frombuffer(b"".join(payloads), dtype=np.uint8)
-        self.add_packed(channel_id, t, flat, lengths)
+        self.add_packed(channel_id, t, np.frombuffer(b"".join(payloads), np.uint8), lengths)
 
     def add_packed(self, channel_id: int, log_times: I64, flat: U8, lengths: I64) -> None:
         """Payloads of different lengths already packed: `flat` holds them one after the other,
@@ -152,7 +140,7 @@ class BatchWriter:
         with fh:
             self._out = _Out(fh, chunk_size, np.zeros(len(self.channels) + 1, np.int64), level)
             try:
-                header = Header(self.profile, self.library)
+                header = mr.Header(self.profile, self.library)
                 fh.write(MCAP_MAGIC + _serialized(header, *self.schemas, *self.channels))
                 yield self
                 self.flush()
@@ -202,7 +190,7 @@ class BatchWriter:
         for (a, b), (r0, r1), packed in zip(cuts, spans, packed_chunks, strict=True):
             body = stream[r0:r1]
             t0, t1 = int(logt[a]), int(logt[b - 1])  # (sorted)
-            chunk = Chunk(
+            chunk = mr.Chunk(
                 compression="zstd",
                 data=packed,
                 message_end_time=t1,
@@ -222,7 +210,7 @@ class BatchWriter:
                 fh.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(raw), cid, len(raw)))
                 fh.write(raw)
             out.chunk_indexes.append(
-                ChunkIndex(
+                mr.ChunkIndex(
                     chunk_length=mi_start - chunk_off,
                     chunk_start_offset=chunk_off,
                     compression="zstd",
@@ -243,8 +231,8 @@ class BatchWriter:
         if out.t_min is None or out.t_max is None:
             raise ValueError("no messages to write")
         fh = out.fh
-        fh.write(_serialized(DataEnd(0)))  # (no data section CRC)
-        stats = Statistics(
+        fh.write(_serialized(mr.DataEnd(0)))  # (no data section CRC)
+        stats = mr.Statistics(
             attachment_count=0,
             channel_count=len(self.channels),
             channel_message_counts={c.id: int(out.counts[c.id]) for c in self.channels},
@@ -255,7 +243,7 @@ class BatchWriter:
             metadata_count=0,
             schema_count=len(self.schemas),
         )
-        groups: list[tuple[int, Sequence[McapRecord]]] = [
+        groups: list[tuple[int, Sequence[mr.McapRecord]]] = [
             (Opcode.SCHEMA, self.schemas),
             (Opcode.CHANNEL, self.channels),
             (Opcode.STATISTICS, [stats]),
@@ -265,14 +253,14 @@ class BatchWriter:
         summary, offsets = b"", []
         for opcode, records in groups:
             data = _serialized(*records)
-            offsets.append(SummaryOffset(opcode, summary_start + len(summary), len(data)))
+            offsets.append(mr.SummaryOffset(opcode, summary_start + len(summary), len(data)))
             summary += data
         offsets_start = summary_start + len(summary)
         summary += _serialized(*offsets)
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offsets_start)
         crc = zlib.crc32(summary + footer_head)
         fh.write(summary)
-        fh.write(_serialized(Footer(summary_start, offsets_start, crc)) + MCAP_MAGIC)
+        fh.write(_serialized(mr.Footer(summary_start, offsets_start, crc)) + MCAP_MAGIC)
 
 
 @dataclass
@@ -283,13 +271,13 @@ class _Out:
     chunk_size: int
     counts: I64  # messages written per channel id
     level: int = 3
-    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
+    chunk_indexes: list[mr.ChunkIndex] = field(default_factory=list)
     total: int = 0
     t_min: int | None = None
     t_max: int | None = None
 
 
-def _serialized(*records: McapRecord) -> bytes:
+def _serialized(*records: mr.McapRecord) -> bytes:
     """MCAP records as the `mcap` library serializes them."""
     out = RecordBuilder()
     for rec in records:
