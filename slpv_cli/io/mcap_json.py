@@ -80,12 +80,11 @@ class JsonRead(Read):
     def _plan(self, msgs: list[Any]) -> None:
         """Leaves and wants from the first block: a field no message of it holds is taken
         for a typo (an error listing the fields); types are checked on the first holder."""
-        first = msgs[0]
 
         def held(fields: tuple[str | int, ...]) -> Any:
             return next((v for m in msgs if (v := _get(m, fields)) is not _MISSING), _MISSING)
 
-        numeric, _, _ = json_fields(first)
+        numeric, _, _ = json_fields(msgs[0])
         listing = rf.short_list([f"{self.name}.{p}" for p in numeric], 40) or "(none)"
         for req in self.requests:
             label = fields_text(req.path.fields)
