@@ -37,6 +37,8 @@ class CorruptError(Exception):
 
 
 def _magic_message(path: Path, head: bytes) -> str:
+    if not head.strip(b" \t\r\n\x00"):
+        return f"{path}: the file is empty (only blanks / zero bytes)"
     if head.startswith(b"\x89MCAP0\n"):
         return (
             f"{path}: corrupt MCAP: the magic bytes end in 0A instead of 0D 0A, so the file was "
@@ -119,11 +121,8 @@ class McapFile:
     def _open(self) -> None:
         from mcap.reader import SeekingReader
 
-        head = self.head
-        if not head.startswith(MCAP_MAGIC):
-            if not head.strip(b" \t\r\n\x00"):
-                raise LogError(f"{self.path}: the file is empty (only blanks / zero bytes)")
-            raise LogError(_magic_message(self.path, head))
+        if not self.head.startswith(MCAP_MAGIC):
+            raise LogError(_magic_message(self.path, self.head))
         self.notes: list[str] = []
         self.schemas: dict[int, Any] = {}
         self.channels: dict[int, Any] = {}
