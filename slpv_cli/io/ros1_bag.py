@@ -153,9 +153,7 @@ class Ros1Bag(Container):
         for _ in range(chunk_count):
             rec, dlen = self._record(_OP_CHUNK_INFO)
             (chunk_pos,) = struct.unpack("<Q", rec["chunk_pos"])
-            body = self._read(dlen)
-            counts = dict(struct.iter_unpack("<II", body))
-            infos.append((chunk_pos, counts))
+            infos.append((chunk_pos, dict(struct.iter_unpack("<II", self._read(dlen)))))
         # chunks, each followed by its index data records
         self.chunks: list[tuple[str, int, int, int]] = []  # compression, data pos, len, size
         per_conn: dict[int, list[tuple[np.ndarray, int]]] = {cid: [] for cid in conns}
@@ -186,11 +184,9 @@ class Ros1Bag(Container):
         if unknown:
             raise _err(self.path, f"chunk compression {sorted(unknown)} is not supported")
         self.details.update(
-            {
-                "compression": ",".join(sorted(compressions)) if compressions else "none",
-                "chunks": len(self.chunks),
-                "connections": len(conns),
-            }
+            compression=",".join(sorted(compressions)) or "none",
+            chunks=len(self.chunks),
+            connections=len(conns),
         )
         # per topic: index entries of all its connections
         self._entries: dict[str, tuple[I64, npt.NDArray[np.int32], I64, I64]] = {}
@@ -203,12 +199,8 @@ class Ros1Bag(Container):
                 n = sum(e.size for e, _ in per_conn.get(cid, []))
                 types[conns[cid]["type"]] = types.get(conns[cid]["type"], 0) + n
             msgtype, notes = majority_type(types)
-            parts = [
-                (e, k, cid)
-                for cid in cids
-                if conns[cid]["type"] == msgtype
-                for e, k in per_conn.get(cid, [])
-            ]
+            same = [cid for cid in cids if conns[cid]["type"] == msgtype]
+            parts = [(e, k, cid) for cid in same for e, k in per_conn.get(cid, [])]
             sizes = np.array([e.size for e, _, _ in parts], dtype=np.int64)
             entries = np.concatenate([e for e, _, _ in parts]) if parts else np.zeros(0, dtype)
             times = entries["sec"].astype(np.int64) * 10**9 + entries["nsec"].astype(np.int64)
@@ -219,17 +211,9 @@ class Ros1Bag(Container):
                 entries["off"].astype(np.int64)[order],
                 np.repeat(np.array([c for _, _, c in parts], dtype=np.int64), sizes)[order],
             )
-            first = next(c for c in cids if conns[c]["type"] == msgtype)
-            with_def = [c for c in cids if conns[c]["type"] == msgtype and conns[c]["msgdef"]]
-            src = conns[with_def[0]] if with_def else conns[first]
-            self.topics[topic] = Topic(
-                topic,
-                msgtype,
-                int(order.size),
-                MessageDefinition(MessageDefinitionFormat.MSG, src["msgdef"]),
-                src["md5"],
-                notes=notes,
-            )
+            src = next((conns[c] for c in same if conns[c]["msgdef"]), conns[same[0]])
+            msgdef = MessageDefinition(MessageDefinitionFormat.MSG, src["msgdef"])
+            self.topics[topic] = Topic(topic, msgtype, order.size, msgdef, src["md5"], notes=notes)
         multi = [t for t, c in by_topic.items() if len(c) > 1]
         for t in multi:
             self.topics[t].notes.append(f"{len(by_topic[t])} connections, merged")

@@ -85,15 +85,12 @@ class _SqliteStorage:
             f"file:{path}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI
         )
         try:
-            tables = {
-                r[0]
-                for r in self.dbconn.execute("SELECT name FROM sqlite_master WHERE type='table'")
-            }
+            query = "SELECT name FROM sqlite_master WHERE type='table'"
+            tables = {r[0] for r in self.dbconn.execute(query)}
             if not {"messages", "topics"} <= tables:
                 raise ValueError("the database has no 'messages' and 'topics' tables")
             cols = {r[1] for r in self.dbconn.execute("PRAGMA table_info(topics)")}
-            select = ["id", "name", "type", "serialization_format"]
-            select.append("offered_qos_profiles" if "offered_qos_profiles" in cols else "''")
+            qcol = "offered_qos_profiles" if "offered_qos_profiles" in cols else "''"
             defs: dict[str, tuple[str, str]] = {}
             if "message_definitions" in tables:
                 for name, enc, text, _ in self.dbconn.execute(
@@ -105,7 +102,7 @@ class _SqliteStorage:
             self.connections = [
                 _connection(cid, name, typ, fmt, qos, defs.get(str(typ), ("", "")))
                 for cid, name, typ, fmt, qos in self.dbconn.execute(
-                    f"SELECT {', '.join(select)} FROM topics ORDER BY id"
+                    f"SELECT id, name, type, serialization_format, {qcol} FROM topics ORDER BY id"
                 )
             ]
         except BaseException:
@@ -191,8 +188,7 @@ class _SqliteStorage:
     def read(self, groups: list[list[int]]) -> Iterator[tuple[int, Block]]:
         """Per group of connections (a topic's), their messages as one block."""
         for ids in groups:
-            block = self.fetch([int(c) for c in ids])
-            if block.size:
+            if (block := self.fetch(ids)).size:
                 yield ids[0], block
 
     def times(self, wanted: set[int]) -> dict[int, I64]:
@@ -221,11 +217,8 @@ class _SqliteStorage:
             return {cid: all_ts[all_ids == cid] for cid in self.first_from}
         order = np.argsort(all_ids, kind="stable")
         ids_sorted = all_ids[order]
-        out: dict[int, I64] = {}
-        for cid in self.first_from:
-            a0, b0 = np.searchsorted(ids_sorted, [cid, cid + 1])
-            out[cid] = all_ts[order[a0:b0]]
-        return out
+        cuts = {cid: np.searchsorted(ids_sorted, [cid, cid + 1]) for cid in self.first_from}
+        return {cid: all_ts[order[a:b]] for cid, (a, b) in cuts.items()}
 
     def _fetch_rows(self, where: str) -> Block:
         rows = self.dbconn.execute(
@@ -297,18 +290,12 @@ class Ros2Bag(Container):
                 rel = info.get("relative_file_paths") or []
                 if not isinstance(rel, list) or not rel:
                     raise _err(meta, "metadata.yaml lists no storage files (relative_file_paths)")
-                files = []
-                missing = []
-                for item in rel:
-                    # old metadata prefixes the folder name ("bag/bag_0.db3")
-                    cands = [path / PurePath(str(item)).name, path / str(item)]
-                    hit = next((c for c in cands if c.is_file()), None)
-                    if hit is None:
-                        missing.append(str(item))
-                    else:
-                        files.append(hit)
-                if missing:
+                # old metadata prefixes the folder name ("bag/bag_0.db3")
+                cands = [(path / PurePath(str(r)).name, path / str(r)) for r in rel]
+                hits = [next((c for c in pair if c.is_file()), None) for pair in cands]
+                if missing := [str(r) for r, hit in zip(rel, hits, strict=True) if hit is None]:
                     raise _err(path, f"storage files of metadata.yaml are missing: {missing}")
+                files = [hit for hit in hits if hit is not None]
             else:
                 files = sorted(
                     p
@@ -353,8 +340,14 @@ class Ros2Bag(Container):
         work.mkdir()
         src = file
         if head.startswith(ZSTD_MAGIC) or file_compressed or file.suffix == ".zstd":
+            import zstandard
+
             src = work / "storage"
-            self._decompress_file(file, src)
+            try:
+                with file.open("rb") as fin, src.open("wb") as fout:
+                    zstandard.ZstdDecompressor().copy_stream(fin, fout)
+            except zstandard.ZstdError as err:
+                raise _err(file, f"is not a valid zstd-compressed file ({err})") from err
             with src.open("rb") as fh:
                 head = fh.read(64)
         reader: Any
@@ -380,15 +373,6 @@ class Ros2Bag(Container):
         self.storages.append(reader)
         self.kinds.append(kind)
         self.origins.append(file)
-
-    def _decompress_file(self, file: Path, out: Path) -> None:
-        import zstandard
-
-        try:
-            with file.open("rb") as fin, out.open("wb") as fout:
-                zstandard.ZstdDecompressor().copy_stream(fin, fout)
-        except zstandard.ZstdError as err:
-            raise _err(file, f"is not a valid zstd-compressed file ({err})") from err
 
     @staticmethod
     def _checkpoint(db: Path) -> None:
@@ -424,30 +408,21 @@ class Ros2Bag(Container):
             mt = meta_topics.get(name)
             if mt is not None:
                 fmts.add(str(mt.get("serialization_format", "cdr")))
-                try:
+                with contextlib.suppress(Exception):  # unreadable QoS: nothing to compare
                     meta_qos = parse_qos(mt.get("offered_qos_profiles") or [])
-                except Exception:
-                    meta_qos = None
-                if meta_qos is not None and any(c.qos != meta_qos for _, c in conns):
-                    self.qos_differs.add(name)
-            bad = sorted(f for f in fmts if f != "cdr")
-            problem = (
-                f"serialization format {', '.join(repr(b) for b in bad)} is not supported "
-                "(only 'cdr')"
-                if bad
-                else None
-            )
+                    if any(c.qos != meta_qos for _, c in conns):
+                        self.qos_differs.add(name)
+            bad = ", ".join(repr(f) for f in sorted(fmts) if f != "cdr")
+            problem = f"serialization format {bad} is not supported (only 'cdr')" if bad else None
             self.topics[name] = Topic(name, msgtype, count, msgdef, "", problem, notes)
         for name, mt in meta_topics.items():
             if name not in self.topics:
                 self.topics[name] = Topic(name, str(mt.get("type", "?")), 0, None)
 
     def count_notes(self, name: str, count: int) -> list[str]:
-        notes = []
-        meta = self.meta_counts.get(name)
-        if meta is not None and meta != count:
-            notes.append(f"metadata.yaml counts {meta} messages, the storage files hold {count}")
-        return notes
+        if (meta := self.meta_counts.get(name)) is None or meta == count:
+            return []
+        return [f"metadata.yaml counts {meta} messages, the storage files hold {count}"]
 
     def qos_note(self, counts: dict[str, int]) -> str | None:
         hit = sorted(t for t in self.qos_differs if counts.get(t, 0) > 0)
@@ -504,13 +479,10 @@ class Ros2Bag(Container):
 
     def _payloads(self, block: Block) -> Block:
         """Message-compressed payloads decompressed."""
-        last = block.size - 1
-        if block.size and (
-            bytes(block.raw(0)[:4]) == ZSTD_MAGIC or bytes(block.raw(last)[:4]) == ZSTD_MAGIC
-        ):
-            datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
-            block = block_from_payloads(block.times, datas)
-        return block
+        if not block.size or ZSTD_MAGIC not in (block.raw(0)[:4], block.raw(block.size - 1)[:4]):
+            return block
+        datas = [self._payload(bytes(block.raw(i))) for i in range(block.size)]
+        return block_from_payloads(block.times, datas)
 
 
 class _McapStorage(McapFile):
