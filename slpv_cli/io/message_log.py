@@ -92,12 +92,11 @@ def inspect_messages(path: Path) -> LogInfo:
                 need_test = not bag.ros1 or _ros1_suspect(types, tp)
                 first = bag.first_raw(name) if count and need_test else None
                 decoder, note = types.choose(tp, first)
-                if note:
-                    notes.append(note)
+                notes += [note] if note else []
                 if decoder is None and count:
                     problems.append(f"{name}: {note}")
-                elif count:
-                    decodable += 1
+                else:
+                    decodable += count > 0
                 # the fields of the definition a reader would use, decodable or not
                 listed_by = decoder or next(iter(types.candidates(tp)[0]), None)
                 if listed_by is not None:
@@ -110,8 +109,7 @@ def inspect_messages(path: Path) -> LogInfo:
                     notes += more
             if not count:
                 notes.append("no messages")
-            back = int((times[1:] < times[:-1]).sum())
-            if back:
+            if back := int((times[1:] < times[:-1]).sum()):
                 notes.append(
                     f"log time goes backwards {back} times (concatenated runs?); rate from the "
                     "sorted times"
@@ -136,10 +134,7 @@ def inspect_messages(path: Path) -> LogInfo:
         notes = list(bag.notes)
         if decodable == 0:  # listed all the same: what the log holds, and why it is no use
             notes.append("no topic of the log can be decoded: " + "; ".join(problems))
-        if (qnote := bag.qos_note(counts)) is not None:
-            notes.append(qnote)
-        if (dnote := types.defaulted_note()) is not None:
-            notes.append(dnote)
+        notes += [n for n in (bag.qos_note(counts), types.defaulted_note()) if n is not None]
         start = min(t.start_ns for t in infos if t.start_ns is not None)
         end = max(t.end_ns for t in infos if t.end_ns is not None)
         if start < EPOCH_NEAR_NS:

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slpv_cli.errors import LogError
-from slpv_cli.io.messages import I64, U8
+from slpv_cli.io.messages import BAG_MAGIC, I64, U8
 from slpv_cli.io.ros.columns import Block, Container, majority_type, plural
 from slpv_cli.io.ros.columns import path_error as _err
 from slpv_cli.io.ros.fields import short_list
@@ -93,7 +93,7 @@ class Ros1Bag(Container):
             raise _TruncatedError(f"{n} bytes expected at byte {at}, {len(data)} left")
         return data
 
-    def _record(self, expect: int | None) -> tuple[dict[str, bytes], int]:
+    def _record(self, expect: int) -> tuple[dict[str, bytes], int]:
         """Read a record header; return its fields and the data length (data not read)."""
         (hlen,) = struct.unpack("<I", self._read(4))
         if hlen > self.size:
@@ -102,7 +102,7 @@ class Ros1Bag(Container):
         fields = {k: hb[a:b] for k, (a, b) in _parse_fields(hb).items()}
         (dlen,) = struct.unpack("<I", self._read(4))
         op = fields.get("op", b"\xff")[:1]
-        if expect is not None and op != bytes([expect]):
+        if op != bytes([expect]):
             raise ValueError(f"record op {op!r} where {expect} was expected")
         return fields, dlen
 
@@ -113,7 +113,7 @@ class Ros1Bag(Container):
 
         magic = self.f.readline(64)
         if not magic.startswith(b"#ROSBAG V2.0"):
-            if magic.startswith(b"#ROSBAG V"):
+            if magic.startswith(BAG_MAGIC):
                 version = magic.decode("latin-1").strip().removeprefix("#ROSBAG ")
                 raise _err(self.path, f"ROS bag format {version} is not supported (only V2.0)")
             raise _err(self.path, "not a ROS 1 bag (no '#ROSBAG V2.0' header)")
@@ -180,8 +180,7 @@ class Ros1Bag(Container):
                     raise ValueError(f"index data of connection {cid} has a wrong size")
                 entries = np.frombuffer(self._read(dlen), dtype=dtype)
                 per_conn.setdefault(cid, []).append((entries, chunk_no))
-        unknown = compressions - {"none", "bz2", "lz4"}
-        if unknown:
+        if unknown := compressions - {"none", "bz2", "lz4"}:
             raise _err(self.path, f"chunk compression {sorted(unknown)} is not supported")
         self.details.update(
             compression=",".join(sorted(compressions)) or "none",
@@ -279,14 +278,10 @@ class Ros1Bag(Container):
             (c0, c1), (t0, t1) = pos["conn"], pos["time"]
             if c1 - c0 != 4 or t1 - t0 != 8:
                 continue
-            const = np.ones(h, dtype=np.bool_)
-            const[c0:c1] = False
-            const[t0:t1] = False
-            cpos = np.flatnonzero(const)
             good = np.ones(idx.size, dtype=np.bool_)
             ref = np.frombuffer(hb, dtype=np.uint8)
-            for j in cpos.tolist():
-                good &= buf[o + 4 + j] == ref[j]
+            for j in sorted(set(range(h)) - set(range(c0, c1)) - set(range(t0, t1))):
+                good &= buf[o + 4 + j] == ref[j]  # the header bytes other than conn and time
             good &= _u32(buf, o + 4 + c0) == conn_ids[idx].astype(np.uint32)
             t = times[idx]
             good &= _u32(buf, o + 4 + t0) == (t // 10**9).astype(np.uint32)

@@ -34,12 +34,12 @@ from slpv_cli.io.ros.fields import short_list
 from slpv_cli.io.ros.typesys import Topic
 
 _DEFINITION_FORMATS = ("ros2msg", "ros2idl")
+_ENDS = (".db3", ".mcap", ".db3.zstd", ".mcap.zstd")  # storage files (of a folder without metadata)
 
 
 class _Conn(NamedTuple):
-    """A connection of a storage file: its definition (a rosbags MessageDefinition: ros2msg /
-    ros2idl text, else none), serialization format, QoS profiles and message count (-1:
-    unknown)."""
+    """A storage file's connection: its definition (a rosbags MessageDefinition: ros2msg /
+    ros2idl text, else none), serialization format, QoS profiles, message count (-1: unknown)."""
 
     id: int
     topic: str
@@ -297,11 +297,7 @@ class Ros2Bag(Container):
                     raise _err(path, f"storage files of metadata.yaml are missing: {missing}")
                 files = [hit for hit in hits if hit is not None]
             else:
-                files = sorted(
-                    p
-                    for p in path.iterdir()
-                    if p.is_file() and p.name.endswith((".db3", ".mcap", ".db3.zstd", ".mcap.zstd"))
-                )
+                files = sorted(p for p in path.iterdir() if p.is_file() and p.name.endswith(_ENDS))
                 if not files:
                     raise _err(
                         path,
