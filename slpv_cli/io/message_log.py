@@ -115,19 +115,9 @@ def inspect_messages(path: Path) -> LogInfo:
                     "sorted times"
                 )
             rate, jitter = rate_and_jitter(times)
-            infos.append(
-                TopicInfo(
-                    name=name,
-                    type=tp.msgtype,
-                    count=count,
-                    start_ns=int(times.min()) if count else None,
-                    end_ns=int(times.max()) if count else None,
-                    rate_hz=rate,
-                    jitter=jitter,
-                    numeric_fields=fields,
-                    note="; ".join(dict.fromkeys(notes)) if notes else None,
-                )
-            )
+            t0, t1 = (int(times.min()), int(times.max())) if count else (None, None)
+            joined = "; ".join(dict.fromkeys(notes)) if notes else None
+            infos.append(TopicInfo(name, tp.msgtype, count, t0, t1, rate, jitter, fields, joined))
         if not any(counts.values()):
             names_ = short_list(names) if names else "none"
             raise _err(path, f"the log holds no messages (topics: {names_})")

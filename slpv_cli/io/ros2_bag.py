@@ -144,13 +144,11 @@ class _SqliteStorage:
                 a = self._next_id(b)
 
     def fetch(self, ids: list[int]) -> Block:
-        """Log times and payloads of the messages of connections `ids`, in rowid order.
-
-        The rows are aggregated inside SQLite (group_concat over an ordered subquery; the
-        columns of one aggregate step come from the same row, so they stay aligned) in rowid
-        ranges that keep every aggregate below SQLite's length limit: ~3x faster than
-        fetching millions of rows into Python. Checked against the lengths; on any doubt the
-        rows are fetched one by one."""
+        """Log times and payloads of the messages of connections `ids`, in rowid order,
+        aggregated inside SQLite (group_concat over an ordered subquery: the columns of one
+        aggregate step come from the same row, so they stay aligned) in rowid ranges that keep
+        every aggregate below SQLite's length limit: ~3x faster than fetching millions of rows
+        into Python. Checked against the lengths; on any doubt the rows are fetched one by one."""
         where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
         (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
         if encoding != "UTF-8":
@@ -411,9 +409,8 @@ class Ros2Bag(Container):
             bad = ", ".join(repr(f) for f in sorted(fmts) if f != "cdr")
             problem = f"serialization format {bad} is not supported (only 'cdr')" if bad else None
             self.topics[name] = Topic(name, msgtype, count, msgdef, "", problem, notes)
-        for name, mt in meta_topics.items():
-            if name not in self.topics:
-                self.topics[name] = Topic(name, str(mt.get("type", "?")), 0, None)
+        for name, mt in meta_topics.items():  # in metadata.yaml only
+            self.topics.setdefault(name, Topic(name, str(mt.get("type", "?")), 0, None))
 
     def count_notes(self, name: str, count: int) -> list[str]:
         if (meta := self.meta_counts.get(name)) is None or meta == count:
@@ -421,8 +418,7 @@ class Ros2Bag(Container):
         return [f"metadata.yaml counts {meta} messages, the storage files hold {count}"]
 
     def qos_note(self, counts: dict[str, int]) -> str | None:
-        hit = sorted(t for t in self.qos_differs if counts.get(t, 0) > 0)
-        if not hit:
+        if not (hit := sorted(t for t in self.qos_differs if counts.get(t, 0) > 0)):
             return None
         return (
             f"metadata.yaml's QoS profiles differ from the storage files' for {short_list(hit)}: "
