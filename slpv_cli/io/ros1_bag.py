@@ -335,13 +335,12 @@ class Ros1Bag(Container):
             chunk_nos = self._entries[topic][1]
             order = np.argsort(chunk_nos, kind="stable")
             bounds = np.flatnonzero(np.diff(chunk_nos[order])) + 1
-            for part in np.split(order, bounds):
+            for part in np.split(order, bounds):  # each in index order (the sort is stable)
                 if part.size:
                     per_chunk.setdefault(int(chunk_nos[part[0]]), []).append((topic, part))
         for chunk_no in sorted(per_chunk):
             data = self._chunk(chunk_no)
             for topic, sel in per_chunk[chunk_no]:
-                sel = np.sort(sel)
                 times, _, offsets, ids = self._entries[topic]
                 starts, lengths = self._records(data, offsets[sel], ids[sel], times[sel], chunk_no)
                 yield topic, Block(data, starts, lengths, times[sel])
