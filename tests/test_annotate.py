@@ -183,3 +183,24 @@ def test_streaming_writer_refuses_late_channels_and_older_blocks(tmp_path: Path)
     with pytest.raises(ValueError, match="no messages"):
         BatchWriter().write(tmp_path / "empty.mcap")
     assert not (tmp_path / "empty.mcap").exists()
+
+
+def test_a_flush_with_an_empty_topic_before_others_keeps_every_payload(tmp_path: Path) -> None:
+    """A topic with no rows in a block (annotate skips those; a library user need not) takes no
+    payload start: the later topics' payloads are not shifted onto their neighbours'."""
+    from slpv_cli.io.mcap_writer import BatchWriter
+
+    w = BatchWriter(profile="")
+    sid = w.add_schema("X", "jsonschema", b"{}")
+    empty, a, b = (w.add_channel(t, "json", sid) for t in ("/empty", "/a", "/b"))
+    with w.streaming(tmp_path / "x.mcap") as out:
+        out.add_packed(empty, np.array([], np.int64), np.array([], np.uint8), np.array([]))
+        out.add_packed(a, np.array([1, 3]), np.frombuffer(b'{"v":1}{"v":3}', np.uint8), [7, 7])
+        out.add_packed(b, np.array([2]), np.frombuffer(b'{"v":22}', np.uint8), np.array([8]))
+        out.flush()
+    with (tmp_path / "x.mcap").open("rb") as fh:
+        got = [
+            (channel.topic, message.log_time, json.loads(message.data)["v"])
+            for _s, channel, message in make_reader(fh, validate_crcs=True).iter_messages()
+        ]
+    assert got == [("/a", 1, 1), ("/b", 2, 22), ("/a", 3, 3)]
