@@ -27,10 +27,6 @@ CHUNK_BYTES = 32 << 20  # bytes of lines per chunk
 INFER_ROWS = 10_000  # as csv_reader._read's infer_schema_length
 
 
-class _GiveUpError(Exception):
-    """The chunks cannot stand for the whole-file read: read it whole."""
-
-
 @dataclass
 class Chunked:
     """The wanted columns as arrays (numeric: their dtype as read; truth: a Utf8 Series)."""
@@ -51,15 +47,6 @@ def read_chunked(
 ) -> Chunked | None:
     """The wanted columns of a large plain CSV, or None when the chunks cannot stand for the
     whole-file read (the caller then reads it whole)."""
-    try:
-        return _read(path, dialect, header, wanted, truth)
-    except _GiveUpError:
-        return None
-
-
-def _read(
-    path: Path, dialect: Dialect, header: list[str], wanted: list[str], truth: str | None
-) -> Chunked:
     idx = sorted(header.index(c) for c in wanted)
     auto: dict[str, str] = {}  # polars' own names of the wanted columns → theirs
     sep = dialect.delimiter
@@ -85,10 +72,17 @@ def _read(
             if not data:
                 break
             if b'"' in data:
-                raise _GiveUpError
-            if schema is None:
+                return None
+            if schema is None:  # polars' names of the wanted columns (the first line read alone)
                 data = data.removeprefix(b"\xef\xbb\xbf")
-                auto = _names(data, sep, idx, header)
+                line = data[: data.find(b"\n") + 1]
+                try:
+                    first = pl.read_csv(line, has_header=False, separator=sep, infer_schema=False)
+                except pl.exceptions.PolarsError:
+                    return None
+                if first.width < len(header):
+                    return None
+                auto = {first.columns[i]: header[i] for i in idx}
                 overrides = {k: pl.Utf8() for k, c in auto.items() if c == truth}
             try:
                 df = pl.read_csv(
@@ -101,14 +95,14 @@ def _read(
                     schema_overrides=overrides,
                     eol_char="\n",
                 )
-            except (pl.exceptions.PolarsError, OSError) as err:
-                raise _GiveUpError from err
+            except (pl.exceptions.PolarsError, OSError):
+                return None
             df = df.rename(auto)
             if schema is None:  # the first chunk's types, for the others; numbers only
                 schema = overrides = {k: df.schema[c] for k, c in auto.items()}
                 numbers = [schema[k] for k, c in auto.items() if c != truth]
                 if not all(t.is_integer() or t.is_float() for t in numbers):
-                    raise _GiveUpError  # text, dates, nulls: the whole-file read's rules
+                    return None  # text, dates, nulls: the whole-file read's rules
             n = df.height
             if rows == 0 and n:  # the rows of the whole file, from this chunk's bytes per row
                 size = max(n, int(n * (path.stat().st_size / len(data)) * 1.02) + 1024)
@@ -118,30 +112,17 @@ def _read(
                     texts.append(col.cast(pl.Categorical))
                     continue
                 if col.null_count():
-                    raise _GiveUpError  # empty fields, blank or cut lines: the whole read's rules
+                    return None  # empty fields, blank or cut lines: the whole read's rules
                 out[c] = _append(spill, out.get(c), rows, col.to_numpy(), size)
             rows += n
             release_all()  # the chunk's pages of the spilled columns
             if not buf:
                 break
     if schema is None or rows == 0:
-        raise _GiveUpError
+        return None
     columns = {c: a[:rows] for c, a in out.items()}
     series = pl.concat(texts, rechunk=True) if texts else None
     return Chunked(columns, series, rows)
-
-
-def _names(data: bytes, sep: str, idx: list[int], header: list[str]) -> dict[str, str]:
-    """polars' names of the columns `idx` of a header-less chunk (its first line read alone)."""
-    try:
-        first = pl.read_csv(
-            data[: data.find(b"\n") + 1], has_header=False, separator=sep, infer_schema=False
-        )
-    except pl.exceptions.PolarsError as err:
-        raise _GiveUpError from err
-    if first.width < len(header):
-        raise _GiveUpError
-    return {first.columns[i]: header[i] for i in idx}
 
 
 def _append(

@@ -14,6 +14,7 @@ import io
 import re
 from collections.abc import Callable
 from dataclasses import replace
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
@@ -264,8 +265,7 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
     wanted = [c for c in (signals.time, signals.u, signals.y, signals.truth) if c]
     wanted = list(dict.fromkeys(wanted + list(signals.truth_states if with_states else ())))
     header = _header(path, source, dialect)
-    missing = [c for c in wanted if c not in header]
-    if missing:
+    if missing := [c for c in wanted if c not in header]:
         more = f", … ({len(header)} in all)" if len(header) > 20 else ""
         raise LogError(
             f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])}{more})"
@@ -351,18 +351,11 @@ def _find_time(
     """A column named like time, else the first date-string column, else the first
     non-decreasing numeric one."""
     named = [n for n in df.columns if time_name_rank(n) is not None]
-    for name in sorted(named, key=lambda n: time_name_rank(n) or 0) + dates:  # (stable)
-        col = df.get_column(name)
-        if col.null_count() == col.len():
-            continue
-        tc = to_time(col, dialect.decimal_comma)
-        if tc is not None:
+    named = sorted(named, key=lambda n: time_name_rank(n) or 0) + dates  # (stable)
+    for name in chain(named, (n for n, values in numeric.items() if _monotonic(values))):
+        col = df.get_column(name)  # (the non-decreasing ones, tried last, hold no nulls)
+        if col.null_count() < col.len() and (tc := to_time(col, dialect.decimal_comma)) is not None:
             return name, tc
-    for name, values in numeric.items():
-        if _monotonic(values):
-            tc = to_time(df.get_column(name), dialect.decimal_comma)
-            if tc is not None:
-                return name, tc
     return None
 
 

@@ -92,12 +92,10 @@ class Dialect:
 
     def column_names(self, names: list[str]) -> list[str]:
         """polars' raw names → the names a user puts in the config."""
-        if not self.header:
-            ch = self.comment_header
-            if ch and len(names) - 1 <= len(ch) <= len(names):
-                names = [*ch, *([""] * (len(names) - len(ch)))]
-            else:
-                names = [""] * len(names)  # → column_1, column_2, …
+        if not self.header:  # the comment line's names if they fit, else column_1, column_2, …
+            ch = self.comment_header or ()
+            ch = ch if len(names) - 1 <= len(ch) <= len(names) else ()
+            names = [*ch, *([""] * (len(names) - len(ch)))]
         return clean_names(names)
 
 
@@ -142,8 +140,7 @@ def _decode(path: Path, sample: bytes, complete: bool) -> tuple[str, bool]:
     try:
         return sample.decode("utf-8-sig"), False
     except UnicodeDecodeError:
-        pass
-    text = sample.decode("utf-8-sig", errors="replace")
+        text = sample.decode("utf-8-sig", errors="replace")
     if text.count("\ufffd") > 0.05 * max(len(text), 1):
         raise LogError(f"{path}: unreadable encoding (neither UTF-8 nor mostly text)")
     return text, True
@@ -170,18 +167,16 @@ def split_fields(line: str, delimiter: str) -> list[str]:
         return line.split(delimiter)
 
 
-def _consistency(counts: list[int]) -> tuple[int, float]:
-    mode, hits = Counter(counts).most_common(1)[0]
-    return mode, hits / len(counts)
-
-
 _DECIMAL_COMMA = re.compile(r"^\s*[-+]?\d+,\d+(?:[eE][-+]?\d+)?\s*$")
 
 
 def _choose_delimiter(path: Path, lines: list[str], hint: str | None) -> tuple[str, bool]:
     """(delimiter, decimal_comma)."""
     splits = {d: [split_fields(line, d) for line in lines] for d in (";", ",", "\t", " ")}
-    stats = {d: _consistency([len(f) for f in fs]) for d, fs in splits.items()}
+    stats: dict[str, tuple[int, float]] = {}  # the most common field count, its share of lines
+    for d, fs in splits.items():
+        mode, hits = Counter(len(f) for f in fs).most_common(1)[0]
+        stats[d] = mode, hits / len(fs)
 
     def consistent(d: str) -> bool:
         mode, frac = stats[d]
@@ -246,10 +241,8 @@ def sniff(path: Path) -> Dialect:
     hint: str | None = None
     last_comment: str | None = None
     for i, raw in enumerate(all_lines):
-        line = raw.rstrip("\r")
-        stripped = line.strip()
-        sep = re.fullmatch(r" *sep=(.)\s*", line) if i == 0 else None
-        if sep:
+        stripped = raw.strip()
+        if i == 0 and (sep := re.fullmatch(r" *sep=(.)\s*", raw.rstrip("\r"))):
             hint = sep.group(1)
         elif stripped.startswith("#"):
             last_comment = stripped.lstrip("#").strip()
