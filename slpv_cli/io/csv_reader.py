@@ -1,11 +1,8 @@
 """CSV and whitespace-delimited text logs → RawLog (columns by name, time in seconds), and what
-``slpv inspect`` shows of them.
-
-The dialect is sniffed by :mod:`slpv_cli.io.text_format` (the rules, the names of header-less
-columns and the time-unit heuristics are there); polars then reads the whole file, only the
-columns asked for (whitespace-delimited text turned into comma-separated text in memory first) —
-or, for a large plain file of numbers, :mod:`slpv_cli.io.csv_chunks` reads it by chunks of
-lines into spilled arrays, with the same result.
+``slpv inspect`` shows of them. :mod:`slpv_cli.io.text_format` sniffs the dialect (its rules, the
+names of header-less columns, the time-unit heuristics); polars then reads the columns asked for
+from the whole file (whitespace-delimited text rewritten with commas in memory first), or
+:mod:`slpv_cli.io.csv_chunks` reads a large plain file of numbers by chunks, with the same result.
 """
 
 from __future__ import annotations
@@ -109,30 +106,29 @@ def _options(dialect: Dialect) -> dict[str, Any]:
 def _cannot_read(path: Path, err: Exception) -> LogError:
     text = (str(err).strip().splitlines() or [type(err).__name__])[0]
     if "os error 12" in text or "allocate" in text.lower():
-        size = path.stat().st_size
         return LogError(
-            f"{path}: not enough memory to read this CSV ({size / 1e9:.3g} GB) ({text}); read "
-            "a part of it, or free memory"
+            f"{path}: not enough memory to read this CSV ({path.stat().st_size / 1e9:.3g} GB) "
+            f"({text}); read a part of it, or free memory"
         )
     return LogError(f"{path}: cannot be read as CSV: {text}")
 
 
-def _last_line(tail: bytes, size: int, dialect: Dialect, width: int) -> tuple[bool, str | None]:
-    """(drop the last row, a note) from the `tail` of a file of `size` bytes: a last line
+def _last_line(tail: bytes, size: int, dialect: Dialect, width: int) -> tuple[bool, list[str]]:
+    """(drop the last row, the notes) from the `tail` of a file of `size` bytes: a last line
     without a line break, and with fewer fields than the header, is a file cut short."""
     eol = b"\r" if dialect.cr_only else b"\n"
     if tail.endswith(eol) or not tail.strip() or (eol not in tail and size > len(tail)):
-        return False, None
+        return False, []
     last = tail.rsplit(eol, 1)[-1].decode("utf-8", errors="replace").strip("\r\ufeff")
     if not last.strip() or last.lstrip().startswith("#"):
-        return False, None
+        return False, []
     fields = split_fields(last, dialect.delimiter)
     if len(fields) < width:
-        return True, (
+        return True, [
             f"the last line has {len(fields)} of {width} fields and no line break: the file "
             "looks cut short; that row is skipped"
-        )
-    return False, "the file does not end with a line break: it may have been cut short"
+        ]
+    return False, ["the file does not end with a line break: it may have been cut short"]
 
 
 def _footer(df: pl.DataFrame, names: list[str], dialect: Dialect) -> int:
@@ -200,9 +196,8 @@ def _read(
                 source, columns=cols, schema_overrides=overrides, infer_schema_length=10000, **opts
             )
         except ComputeError:
-            # a type inferred from the first rows broke later (1 → 1.5, 3 → "n/a"): read all as
-            # text; the columns used are converted (and checked) one by one
-            # (and skip "#" lines even when the sniffed part had none)
+            # a type inferred from the first rows broke later (1 → 1.5, 3 → "n/a"): all as text
+            # (used columns converted and checked one by one), "#" lines skipped (sniffed or not)
             opts["comment_prefix"] = "#"
             df = pl.read_csv(source, columns=cols, infer_schema=False, **opts)
     except NoDataError:
@@ -271,14 +266,11 @@ def read_csv(path: Path, signals: SignalsConfig, with_states: bool = True) -> Ra
             f"{path}: no column '{missing[0]}' (columns: {', '.join(header[:20])}{more})"
         )
     _duplicates(path, header, wanted)
-    notes = list(dialect.notes)
-    drop_last, tail_note = _last_line(tail, path.stat().st_size, dialect, len(header))
-    if tail_note:
-        notes.append(tail_note)
-    chunked = None
-    if csv_chunks.eligible(path, dialect):
-        chunked = csv_chunks.read_chunked(path, dialect, header, wanted, signals.truth)
-    if chunked is not None:  # numeric columns, so no footer can be there
+    drop_last, tail_notes = _last_line(tail, path.stat().st_size, dialect, len(header))
+    notes = [*dialect.notes, *tail_notes]
+    if csv_chunks.eligible(path, dialect) and (
+        chunked := csv_chunks.read_chunked(path, dialect, header, wanted, signals.truth)
+    ):  # numeric columns, so no footer can be there
         rows = chunked.rows - int(drop_last)
         cols = chunked.columns  # (and the truth as a Categorical)
         truth = chunked.truth.head(rows) if signals.truth and chunked.truth is not None else None

@@ -6,6 +6,7 @@ A time field is ``{sec, nanosec}`` (or ``secs`` / ``nsec`` / ``nsecs``) or a num
 
 from __future__ import annotations
 
+import contextlib
 import json
 from typing import Any
 
@@ -133,12 +134,10 @@ class JsonRead(Read):
 
     def _loads(self, block: Block) -> list[Any]:
         payloads = [bytes(block.raw(i)) for i in range(block.size)]
-        try:
+        with contextlib.suppress(ValueError, UnicodeDecodeError):  # one call for the block
             msgs = json.loads(b"[" + b",".join(payloads) + b"]")
             if isinstance(msgs, list) and len(msgs) == len(payloads):
                 return msgs
-        except (ValueError, UnicodeDecodeError):
-            pass
         out: list[Any] = []
         for p in payloads:
             try:

@@ -21,10 +21,9 @@ Dialect rules
   data too). A first line without numbers is a header when some column below it is numeric;
   when nothing below is numeric either (an all-text table) it is a header unless all its fields
   look like dates/times, like the lines below.
-* Header-less files name their columns ``column_1``, ``column_2``, … (1-based, as dataset
-  descriptions count: "Column 1: time-steps"; polars' own default would be ``column_0``…). If the
-  last comment line before the data holds one name per column (numpy ``savetxt(header=...)``
-  writes ``# t u y``), those names are used instead. ``inspect`` lists the names to configure.
+* Header-less columns are ``column_1``, ``column_2``, … (1-based, as dataset descriptions count:
+  "Column 1: time-steps"; not polars' ``column_0``…), or the names on the last comment line before
+  the data when it holds one per column (numpy ``savetxt(header=...)`` writes ``# t u y``).
 * Column names are stripped of surrounding spaces (``" u"`` → ``"u"``); an empty name (a
   trailing delimiter gives one) becomes ``column_<i>``; duplicates get ``_2``, ``_3``, ….
 * Numbers padded with spaces (``" 0.000"``) and cells holding only spaces are accepted: such
@@ -306,9 +305,7 @@ def time_name_rank(name: str) -> int | None:
     base = re.sub(r"_(ns|us|ms|s|sec|nsec|usec|msec)$", "", base)
     if _TIME_NAMES.fullmatch(base) or _TIME_NAMES.fullmatch(key):
         return 0
-    if re.search(r"(time|stamp)$", base):
-        return 1
-    return None
+    return 1 if re.search(r"(time|stamp)$", base) else None
 
 
 def unit_from_name(name: str) -> str | None:
