@@ -48,14 +48,13 @@ def _magic_message(path: Path, head: bytes) -> str:
         )
     if head.startswith(b"\x89MCAP"):
         return f"{path}: unsupported MCAP version or corrupt magic bytes {head[:8]!r}"
-    hints = {
+    hints: dict[bytes | tuple[bytes, ...], str] = {
         b"#ROSBAG V": "it is a ROS 1 bag",
         b"SQLite format 3": "it is an SQLite database (a ROS 2 .db3 bag?)",
         b"\x28\xb5\x2f\xfd": "it is zstd-compressed as a whole: decompress it first",
         b"PK\x03\x04": "it is a zip archive",
         b"\x1f\x8b": "it is gzip-compressed: decompress it first",
-        b"<!DOCTYPE": "it is an HTML page (a failed download?)",
-        b"<html": "it is an HTML page (a failed download?)",
+        (b"<!DOCTYPE", b"<html"): "it is an HTML page (a failed download?)",
     }
     for prefix, hint in hints.items():
         if head.startswith(prefix):
@@ -108,11 +107,10 @@ class McapFile:
         self.seen_compressions: set[str] = set()
         try:
             self._open()
-        except CorruptError as err:
+        except BaseException as err:
             self.close()
-            raise LogError(f"{path}: corrupt MCAP: {err}") from err
-        except BaseException:
-            self.close()
+            if isinstance(err, CorruptError):
+                raise LogError(f"{path}: corrupt MCAP: {err}") from err
             raise
 
     def close(self) -> None:
@@ -489,20 +487,18 @@ class McapLog(Container):
 
     def all_times(self) -> dict[str, I64]:
         times = super().all_times()
-        self.details = self.details or self._details()
+        if not self.details:
+            files = self.storages
+            comps = {c.compression or "none" for f in files for c in f.chunks}
+            comps |= {c for f in files for c in f.seen_compressions}
+            self.details = {
+                "profile": files[0].profile,
+                "library": files[0].library,
+                "compression": ", ".join(sorted(comps)) if comps else "none (unchunked)",
+                "chunks": sum(len(f.chunks) if f.indexed else f.seen_chunks for f in files),
+                "indexed": self.complete,
+                "summary": all(f.has_summary for f in files),
+                "messages": sum(t.size for t in (self._times or {}).values()),
+                "channels": sum(len(f.channels) for f in files),
+            }
         return times
-
-    def _details(self) -> dict[str, object]:
-        files = self.storages
-        comps = {c.compression or "none" for f in files for c in f.chunks}
-        comps |= {c for f in files for c in f.seen_compressions}
-        return {
-            "profile": files[0].profile,
-            "library": files[0].library,
-            "compression": ", ".join(sorted(comps)) if comps else "none (unchunked)",
-            "chunks": sum(len(f.chunks) if f.indexed else f.seen_chunks for f in files),
-            "indexed": self.complete,
-            "summary": all(f.has_summary for f in files),
-            "messages": sum(t.size for t in (self._times or {}).values()),
-            "channels": sum(len(f.channels) for f in files),
-        }

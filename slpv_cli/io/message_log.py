@@ -17,13 +17,7 @@ from typing import Any
 from slpv_cli.errors import LogError
 from slpv_cli.io.mcap_file import McapLog
 from slpv_cli.io.mcap_json import JsonRead, json_fields
-from slpv_cli.io.messages import (
-    LogInfo,
-    Series,
-    SignalRequest,
-    TopicInfo,
-    rate_and_jitter,
-)
+from slpv_cli.io.messages import LogInfo, Series, SignalRequest, TopicInfo, rate_and_jitter
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.columns import EPOCH_NEAR_NS, Container, Read, TopicRead, fmt_ns
 from slpv_cli.io.ros.columns import path_error as _err
@@ -192,9 +186,7 @@ def read_messages(
                 reads[name] = _plan(bag, types, bag.topics[name], by_topic[name], fast, block)
             reads[name].add(block)
         _check_topics(bag, by_topic, reads)
-        out: dict[str, Series] = {}
-        for rd in reads.values():
-            out.update(rd.finish())
+        out = {key: series for rd in reads.values() for key, series in rd.finish().items()}
         for series in out.values():
             series.notes.extend(bag.common_notes)
         return {req.name: out[req.name] for req in requests}

@@ -37,13 +37,10 @@ def _old_folders(out: Path) -> list[Path]:
         names = [str(e["folder"]) for e in doc["logs"]]
     except (OSError, ValueError, KeyError, TypeError):
         return []
-    found = []
-    for name in names:
-        p = out / name
-        plain = "/" not in name and name not in ("", ".", "..")
-        if plain and p.is_dir() and not p.is_symlink() and (p / "summary.json").is_file():
-            found.append(p)
-    return found
+    plain = [out / n for n in names if "/" not in n and n not in ("", ".", "..")]
+    return [
+        p for p in plain if p.is_dir() and not p.is_symlink() and (p / "summary.json").is_file()
+    ]
 
 
 def earlier_result(out: Path) -> list[Path]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import bz2
 import struct
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -158,7 +159,6 @@ class Ros1Bag(Container):
         self.chunks: list[tuple[str, int, int, int]] = []  # compression, data pos, len, size
         per_conn: dict[int, list[tuple[np.ndarray, int]]] = {cid: [] for cid in conns}
         dtype = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("off", "<u4")])
-        compressions: set[str] = set()
         for chunk_no, (chunk_pos, counts) in enumerate(infos):
             if chunk_pos >= self.size:
                 raise _TruncatedError(f"chunk {chunk_no} at byte {chunk_pos} is past the end")
@@ -170,7 +170,6 @@ class Ros1Bag(Container):
             if data_pos + dlen > self.size:
                 raise _TruncatedError(f"chunk {chunk_no} ends past the end of the file")
             self.chunks.append((compression, data_pos, dlen, usize))
-            compressions.add(compression)
             self.f.seek(data_pos + dlen)
             for _ in range(len(counts)):
                 rec, dlen = self._record(_OP_IDXDATA)
@@ -180,6 +179,7 @@ class Ros1Bag(Container):
                     raise ValueError(f"index data of connection {cid} has a wrong size")
                 entries = np.frombuffer(self._read(dlen), dtype=dtype)
                 per_conn.setdefault(cid, []).append((entries, chunk_no))
+        compressions = {c for c, *_ in self.chunks}
         if unknown := compressions - {"none", "bz2", "lz4"}:
             raise _err(self.path, f"chunk compression {sorted(unknown)} is not supported")
         self.details.update(
@@ -193,10 +193,9 @@ class Ros1Bag(Container):
         for cid, c in conns.items():
             by_topic.setdefault(c["topic"], []).append(cid)
         for topic, cids in sorted(by_topic.items()):
-            types: dict[str, int] = {}
+            types: Counter[str] = Counter()
             for cid in cids:
-                n = sum(e.size for e, _ in per_conn.get(cid, []))
-                types[conns[cid]["type"]] = types.get(conns[cid]["type"], 0) + n
+                types[conns[cid]["type"]] += sum(e.size for e, _ in per_conn[cid])
             msgtype, notes = majority_type(types)
             same = [cid for cid in cids if conns[cid]["type"] == msgtype]
             parts = [(e, k, cid) for cid in same for e, k in per_conn.get(cid, [])]
@@ -251,14 +250,11 @@ class Ros1Bag(Container):
     ) -> tuple[I64, I64]:
         """Payload starts and lengths of the message records at `offsets` (vectorized, with
         every header checked against the index; odd records one by one)."""
-        n = offsets.size
-        starts = np.zeros(n, dtype=np.int64)
-        lengths = np.zeros(n, dtype=np.int64)
-        todo = np.ones(n, dtype=np.bool_)
+        starts, lengths, hlen = np.zeros((3, offsets.size), dtype=np.int64)
+        todo = np.ones(offsets.size, dtype=np.bool_)
         buf = np.frombuffer(data, dtype=np.uint8)
         size = len(data)
         inside = offsets + 4 <= size
-        hlen = np.zeros(n, dtype=np.int64)
         hlen[inside] = _u32(buf, offsets[inside]).astype(np.int64)
         for h in np.unique(hlen[inside]).tolist():
             idx = np.flatnonzero(inside & (hlen == h))
