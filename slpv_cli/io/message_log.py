@@ -46,10 +46,8 @@ def _open(paths: Sequence[Path], fast: bool) -> Iterator[Container]:
         bag = Ros2Bag(path.parent if path.name == "metadata.yaml" else path)
     else:
         raise _err(path, "not a message log (neither MCAP nor a ROS 1 or ROS 2 bag)")
-    try:
+    with contextlib.closing(bag):
         yield bag
-    finally:
-        bag.close()
 
 
 # =============================================================================== inspect
@@ -183,7 +181,7 @@ def read_messages(
         reads: dict[str, Read] = {}
         for name, block in bag.iter_blocks(list(by_topic)):
             if name not in reads:
-                reads[name] = _plan(bag, types, bag.topics[name], by_topic[name], fast, block)
+                reads[name] = _plan(bag, types, name, by_topic[name], fast, block)
             reads[name].add(block)
         _check_topics(bag, by_topic, reads)
         out = {key: series for rd in reads.values() for key, series in rd.finish().items()}
@@ -207,15 +205,10 @@ def _check_topics(bag: Container, wanted: dict[str, Any], read: dict[str, Any] |
 
 
 def _plan(
-    bag: Container,
-    types: Types,
-    topic: Topic,
-    requests: list[SignalRequest],
-    fast: bool,
-    block: Any,
+    bag: Container, types: Types, name: str, requests: list[SignalRequest], fast: bool, block: Any
 ) -> Read:
-    """The read of one topic, planned on its first block."""
-    name = topic.name
+    """The read of topic `name`, planned on its first block."""
+    topic = bag.topics[name]
     if topic.problem:
         raise _err(bag.display, f"topic {name} ({topic.msgtype}) cannot be read: {topic.problem}")
     rd: Read

@@ -45,8 +45,7 @@ def parse_fields(text: str) -> tuple[str | int, ...] | None:
         m = _PART.match(part)
         if not m:
             return None
-        out.append(m.group(1))
-        out += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+        out += [m.group(1), *(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))]
     return tuple(out)
 
 

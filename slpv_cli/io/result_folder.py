@@ -96,10 +96,8 @@ def _locked(folder: Path) -> Iterator[None]:
 
 
 def _move_in(stage: Path, out: Path) -> None:
-    old = earlier_result(out)
     out.mkdir(parents=True, exist_ok=True)
-    old.sort(key=lambda p: p.name not in MARKERS)  # the markers go first
-    for p in old:
+    for p in sorted(earlier_result(out), key=lambda p: p.name not in MARKERS):  # markers first
         _remove(p)
     for p in sorted(stage.iterdir(), key=lambda p: p.name in MARKERS):  # ... and come last
         _remove(out / p.name)  # a foreign file or folder of the same name as an output
