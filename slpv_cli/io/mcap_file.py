@@ -241,8 +241,7 @@ class McapFile:
         self, channel_ids: Iterable[int] | None, fast: bool = True
     ) -> Generator[tuple[int, Block], None, None]:
         """(channel id, block of its messages), in file order; within a block, record order.
-        `channel_ids` None: every channel (what an unindexed file holds is known only after
-        reading it)."""
+        `channel_ids` None: every channel (an unindexed file's are known only once read)."""
         ids = None if channel_ids is None else sorted(set(channel_ids))
         if fast and self.indexed and ids is not None:
             if ids:
@@ -253,8 +252,7 @@ class McapFile:
     def _select(
         self, data: bytes, slot_of: I32, ids: Sequence[int], where: str
     ) -> tuple[list[tuple[int, Block]], I64]:
-        """The blocks of channels `ids` (slot k: ids[k]) in a chunk, and the offsets of its
-        records that are not messages."""
+        """Blocks of channels `ids` (slot k: ids[k]) in a chunk; offsets of its other records."""
         buf = np.frombuffer(data, np.uint8)
         from slpv_cli.io import mcap_scan  # numba: loaded when a chunk is first scanned
 
@@ -372,8 +370,7 @@ class McapFile:
         yield from ((cid, b) for cid, b in blocks if want is None or cid in want)
 
     def _scan_select(self, data: bytes) -> tuple[list[tuple[int, Block]], I64]:
-        """`_select` of every channel defined so far; the messages of channels not (yet)
-        defined come last, as channel -1."""
+        """`_select` of the channels defined so far; the others' messages come last, as -1."""
         ids = sorted(self.channels)
         slot_of = np.full(1 << 16, len(ids), np.int32)
         slot_of[ids] = np.arange(len(ids), dtype=np.int32)
@@ -441,7 +438,6 @@ class McapLog(Container):
         if len(paths) > 1:
             self.display = f"{paths[0]} (+{len(paths) - 1} more files)"
         self.storages: list[McapFile] = []
-        self._known: set[tuple[int, int]] = set()
         try:
             for p in paths:
                 self.storages.append(McapFile(p, fast))
@@ -458,7 +454,7 @@ class McapLog(Container):
         for i, f in enumerate(self.storages):
             for cid, ch in sorted(f.channels.items()):
                 chans.setdefault(ch.topic, {}).setdefault(type_name(f, cid), []).append((i, cid))
-                self._known.add((i, cid))
+        self._seen = [len(f.channels) for f in self.storages]  # channels are only ever added
 
         def count(ids: list[tuple[int, int]]) -> int:  # -1: not in the summary
             if any(self.storages[i].stats is None for i, _ in ids):
@@ -475,7 +471,7 @@ class McapLog(Container):
             self._owner.update(dict.fromkeys(ids, name))
 
     def _met(self, s_no: int) -> None:
-        if any((s_no, cid) not in self._known for cid in self.storages[s_no].channels):
+        if len(self.storages[s_no].channels) != self._seen[s_no]:
             self._collect()
 
     @contextmanager
