@@ -21,7 +21,7 @@ import tempfile
 from collections.abc import Iterator
 from functools import cached_property
 from pathlib import Path, PurePath
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -145,10 +145,9 @@ class _SqliteStorage:
 
     def fetch(self, ids: list[int]) -> Block:
         """Log times and payloads of the messages of connections `ids`, in rowid order,
-        aggregated inside SQLite (group_concat over an ordered subquery: the columns of one
-        aggregate step come from the same row, so they stay aligned) in rowid ranges that keep
-        every aggregate below SQLite's length limit: ~3x faster than fetching millions of rows
-        into Python. Checked against the lengths; on any doubt the rows are fetched one by one."""
+        aggregated inside SQLite per `_ranges` (group_concat over an ordered subquery: the
+        columns of one aggregate step come from the same row, so they stay aligned): ~3x faster
+        than fetching millions of rows. Checked against the lengths; on doubt, row by row."""
         where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
         (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
         if encoding != "UTF-8":
@@ -298,8 +297,7 @@ class Ros2Bag(Container):
                 files = sorted(p for p in path.iterdir() if p.is_file() and p.name.endswith(_ENDS))
                 if not files:
                     raise _err(
-                        path,
-                        "not a ROS 2 bag: no metadata.yaml and no .db3/.mcap storage files",
+                        path, "not a ROS 2 bag: no metadata.yaml and no .db3/.mcap storage files"
                     )
                 self.common_notes.append(
                     f"no metadata.yaml: read the {plural(len(files), 'storage file')} directly"
@@ -442,13 +440,12 @@ class Ros2Bag(Container):
         import zstandard
 
         try:
-            out: bytes = self._decompressor.decompress(data)
+            return cast(bytes, self._decompressor.decompress(data))
         except zstandard.ZstdError:
             try:
-                out = self._decompressor.decompressobj().decompress(data)
+                return cast(bytes, self._decompressor.decompressobj().decompress(data))
             except zstandard.ZstdError as err:
                 raise _err(self.display, f"a message does not decompress ({err})") from err
-        return out
 
     @contextlib.contextmanager
     def _errors(self, file: Path, doing: str) -> Iterator[None]:

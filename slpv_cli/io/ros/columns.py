@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -80,8 +81,7 @@ def majority_type(weights: dict[str, Any], what: str = "connections") -> tuple[s
 
 class Container:
     """A log as the ROS layer sees it (`mcap_file.McapLog`, `ros1_bag.Ros1Bag`,
-    `ros2_bag.Ros2Bag`): its topics, notes and details, and per topic the log times and the
-    payload blocks.
+    `ros2_bag.Ros2Bag`): its topics, notes and details, per topic its log times and blocks.
 
     The containers of several storage files (split MCAP logs, ROS 2 bags) share one reading
     path: `storages` (each with `indexed`, `times(ids)`, `first(ids)`, `read(groups)` and
@@ -316,9 +316,8 @@ class TopicRead(Read):
         return rf.short_list([f"{self.topic.name}.{p}" for p in rel], 40) if rel else "none"
 
     def _add(self, res: rf.Resolved, label: bool) -> int:
-        key = (tuple((s.name, s.index) for s in res.steps), label)
-        for i, leaf in enumerate(self.leaves):
-            if (tuple((s.name, s.index) for s in leaf.resolved.steps), leaf.label) == key:
+        for i, leaf in enumerate(self.leaves):  # (a step's attr follows from its name)
+            if (leaf.resolved.steps, leaf.label) == (res.steps, label):
                 return i
         self.leaves.append(Leaf(res, label))
         self.values.append([])
@@ -374,14 +373,9 @@ class TopicRead(Read):
         labels = [leaf.label for leaf in self.leaves]
         ext = None
         if (locator := self.locator) is not None and block.size:
-            msgtype, leaves = self.topic.msgtype, [leaf.resolved for leaf in self.leaves]
-            ext = extract(
-                np.frombuffer(block.data, dtype=np.uint8),
-                block.starts,
-                block.lengths,
-                lambda raw: locator.locate(msgtype, leaves, raw),
-                labels,
-            )
+            locate = partial(locator.locate, self.topic.msgtype, [x.resolved for x in self.leaves])
+            buf = np.frombuffer(block.data, dtype=np.uint8)
+            ext = extract(buf, block.starts, block.lengths, locate, labels)
             try:
                 self._verify(block, ext)
             except _MismatchError as err:

@@ -18,11 +18,12 @@ import numpy as np
 import numpy.typing as npt
 from rosbags.interfaces import Nodetype
 
-from slpv_cli.io.messages import B8, I64
+from slpv_cli.io.messages import B8, I64, U8
 from slpv_cli.io.ros import fields as rf
 
 Hit = tuple[int, str, int]  # (absolute offset, base type, byte count: strings only)
 Located = tuple[list[Hit | None], list[int], str]  # `Locator.locate`
+MAX_CLASSES = 16  # layouts `extract` reads per block (the deserializer decodes the rest)
 
 
 class ShortArrayError(LookupError):
@@ -182,7 +183,7 @@ class Extracted:
     samples: list[int]
 
 
-def gather(buf: npt.NDArray[np.uint8], at: I64, size: int) -> npt.NDArray[np.uint8]:
+def gather(buf: U8, at: I64, size: int) -> U8:
     """The `size` bytes at each of the positions `at`: an (n, size) array."""
     n = at.size
     if n > 1:
@@ -200,12 +201,7 @@ def gather(buf: npt.NDArray[np.uint8], at: I64, size: int) -> npt.NDArray[np.uin
 
 
 def extract(
-    buf: npt.NDArray[np.uint8],
-    starts: I64,
-    lengths: I64,
-    locate: Callable[[bytes], Located],
-    labels: Sequence[bool],
-    max_classes: int = 16,
+    buf: U8, starts: I64, lengths: I64, locate: Callable[[bytes], Located], labels: Sequence[bool]
 ) -> Extracted:
     """Read the leaves of every message in `buf` (messages at `starts`, `lengths`) by offset,
     one class of identically laid-out messages at a time (float64 values; str for labels):
@@ -218,7 +214,7 @@ def extract(
     samples: list[int] = []
     remaining = np.arange(n, dtype=np.int64)
     classes = tries = 0
-    while remaining.size and classes < max_classes and tries < 2 * max_classes:
+    while remaining.size and classes < MAX_CLASSES and tries < 2 * MAX_CLASSES:
         tries += 1
         rep = int(remaining[0])
         s, length = int(starts[rep]), int(lengths[rep])
@@ -258,9 +254,7 @@ def extract(
     return Extracted(values, valid, done, samples)  # the deserializer decodes the rest
 
 
-def _columns(
-    mat: npt.NDArray[np.uint8], found: list[Hit | None], order: str
-) -> dict[int, npt.NDArray[Any]] | None:
+def _columns(mat: U8, found: list[Hit | None], order: str) -> dict[int, npt.NDArray[Any]] | None:
     """The located leaves of one class of messages from their gathered bytes (one row a
     message); None: a string is not UTF-8, so the deserializer decides about these messages."""
     out: dict[int, npt.NDArray[Any]] = {}

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, cast
 
 from slpv_cli.io.ros.fields import Fielddefs, short_list
 
@@ -34,8 +34,7 @@ class Decoder:
 
     @property
     def fielddefs(self) -> Fielddefs:
-        defs: Fielddefs = self.store.fielddefs
-        return defs
+        return cast(Fielddefs, self.store.fielddefs)
 
 
 @dataclass
@@ -66,12 +65,9 @@ class Types:
         self.defaulted: set[str] = set()  # topics without a definition of their own
 
     def defaulted_note(self) -> str | None:
-        if not self.defaulted:
-            return None
-        return (
-            f"no message definitions in the bag for {short_list(sorted(self.defaulted), 6)}: "
-            f"decoded with the default {self.default_name} typestore"
-        )
+        names = short_list(sorted(self.defaulted), 6)
+        note = f"no message definitions in the bag for {names}: decoded with the default "
+        return f"{note}{self.default_name} typestore" if self.defaulted else None
 
     @cached_property
     def default(self) -> Any:
@@ -83,8 +79,7 @@ class Types:
 
     def embedded(self, msgtype: str, msgdef: Any) -> Any:
         """A typestore holding the bag's definition of `msgtype`, or an error string."""
-        key = (msgtype, msgdef.data)
-        if key not in self._embedded:
+        if (key := (msgtype, msgdef.data)) not in self._embedded:
             self._embedded[key] = self._build(msgtype, msgdef)
         return self._embedded[key]
 
