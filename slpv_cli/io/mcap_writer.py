@@ -159,8 +159,7 @@ class BatchWriter:
         tps, self.topics = self.topics, []
         seqs = []
         for tp in tps:  # sequence numbers count on per channel, block after block
-            first = int(out.counts[tp.channel_id])
-            seqs.append(np.arange(first, first + tp.log_times.size, dtype=np.int64))
+            seqs.append(np.arange(tp.log_times.size, dtype=np.int64) + out.counts[tp.channel_id])
             out.counts[tp.channel_id] += tp.log_times.size
         logt = np.concatenate([tp.log_times for tp in tps])
         if logt.size == 0:
@@ -317,8 +316,7 @@ def _typestore(ros1: bool = False) -> Any:
 
 def ros2_msgdef(typename: str) -> str:
     """The ros2msg schema text of a standard ROS 2 type (rosbags' Humble store)."""
-    text, _ = _typestore().generate_msgdef(typename, ros_version=2)
-    return str(text)
+    return str(_typestore().generate_msgdef(typename, ros_version=2)[0])
 
 
 def float64_payloads(values: F64, cdr: bool = True) -> U8:

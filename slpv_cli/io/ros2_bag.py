@@ -342,10 +342,8 @@ class Ros2Bag(Container):
                 raise _err(file, f"is not a valid zstd-compressed file ({err})") from err
             with src.open("rb") as fh:
                 head = fh.read(64)
-        reader: Any
         with self._errors(file, "cannot open the storage file"):
             if head.startswith(SQLITE_MAGIC):
-                kind = "sqlite3"
                 if src == file:  # never open the user's .db3 itself: -shm/-wal would appear
                     src = work / "storage"
                     shutil.copyfile(file, src)
@@ -356,14 +354,12 @@ class Ros2Bag(Container):
                         self.common_notes.append(
                             f"{wal.name}: its write-ahead log was applied to a temporary copy"
                         )
-                reader = _SqliteStorage(src)
+                self.storages.append(_SqliteStorage(src))
             elif head.startswith(MCAP_MAGIC):
-                kind = "mcap"
-                reader = _McapStorage(src)
+                self.storages.append(_McapStorage(src))
             else:
                 raise _err(file, "not a ROS 2 storage file (neither sqlite3 nor MCAP)")
-        self.storages.append(reader)
-        self.kinds.append(kind)
+        self.kinds.append("sqlite3" if head.startswith(SQLITE_MAGIC) else "mcap")
         self.origins.append(file)
 
     @staticmethod
@@ -397,8 +393,7 @@ class Ros2Bag(Container):
             count = sum(c.msgcount for _, c in conns) if known else -1
             msgdef = next((c.msgdef for _, c in conns if c.msgdef.data.strip()), None)
             fmts = {c.fmt for _, c in conns}
-            mt = meta_topics.get(name)
-            if mt is not None:
+            if (mt := meta_topics.get(name)) is not None:
                 fmts.add(str(mt.get("serialization_format", "cdr")))
                 with contextlib.suppress(Exception):  # unreadable QoS: nothing to compare
                     meta_qos = parse_qos(mt.get("offered_qos_profiles") or [])
