@@ -149,8 +149,7 @@ class _SqliteStorage:
         columns of one aggregate step come from the same row, so they stay aligned): ~3x faster
         than fetching millions of rows. Checked against the lengths; on doubt, row by row."""
         where = f"topic_id IN ({','.join(str(int(i)) for i in ids)})"
-        (encoding,) = self.dbconn.execute("PRAGMA encoding").fetchone()
-        if encoding != "UTF-8":
+        if self.dbconn.execute("PRAGMA encoding").fetchone()[0] != "UTF-8":
             return self._fetch_rows(where)
         query = (
             "SELECT count(*), group_concat(timestamp, ','), group_concat(length(data), ','), "

@@ -222,8 +222,7 @@ class Read:
         blocks (each list is emptied once joined: no second copy of an hour's columns)."""
         where, name, source = self.where, self.name, self.source
         times, decoded = _joined(self.times), _joined(self.decoded)
-        values = [_joined(v) for v in self.values]
-        valid = [_joined(v) for v in self.valid]
+        values, valid = [_joined(v) for v in self.values], [_joined(v) for v in self.valid]
         base_notes = list(self.notes)
         if bad := self.undecodable:
             base_notes.append(
@@ -430,10 +429,9 @@ class TopicRead(Read):
 def _seconds_to_ns(where: str, req: SignalRequest, secs: npt.NDArray[np.float64]) -> I64:
     ok = np.isfinite(secs) & (np.abs(secs) < 9.2e9)
     if not ok.all():
-        bad = secs[~ok][0]
         raise LogError(
-            f"{where}: {req.path}: time field {req.path.topic}.{req.time} holds {bad:.6g}, not a "
-            "number of seconds (nanoseconds or microseconds?): use a Time field (sec, "
-            "nanosec) or time = 'log'"
+            f"{where}: {req.path}: time field {req.path.topic}.{req.time} holds "
+            f"{secs[~ok][0]:.6g}, not a number of seconds (nanoseconds or microseconds?): use a "
+            "Time field (sec, nanosec) or time = 'log'"
         )
     return np.rint(secs * 1e9).astype(np.int64)

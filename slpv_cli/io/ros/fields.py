@@ -162,9 +162,7 @@ def time_fields(time: str, topic: str) -> tuple[str | int, ...] | None:
         return None
     if text == "header":
         return ("header", "stamp")
-    if text.startswith(topic + "."):
-        text = text[len(topic) + 1 :]
-    if (got := parse_fields(text)) is None:
+    if (got := parse_fields(text.removeprefix(topic + "."))) is None:
         raise PathError(
             f"time source '{time}' is not 'log', 'header' or a field path such as "
             "'header.stamp' or 't'"

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numpy.lib.stride_tricks import as_strided
 from rosbags.interfaces import Nodetype
 
 from slpv_cli.io.messages import B8, I64, U8
@@ -190,10 +191,7 @@ def gather(buf: U8, at: I64, size: int) -> U8:
         step = int(at[1] - at[0])
         fits = step >= size and int(at[0]) + step * (n - 1) + size <= buf.size
         if fits and np.all(np.diff(at) == step):  # equally spaced: a strided view, copied once
-            view = np.lib.stride_tricks.as_strided(
-                buf[int(at[0]) :], shape=(n, size), strides=(step, 1), writeable=False
-            )
-            return np.array(view)
+            return np.array(as_strided(buf[int(at[0]) :], (n, size), (step, 1), writeable=False))
     out = np.empty((n, size), dtype=np.uint8)
     for j in range(size):
         out[:, j] = buf[at + j]
