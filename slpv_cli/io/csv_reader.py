@@ -328,9 +328,6 @@ def _raw_log(
     return RawLog(str(path), "csv", t, u, y, truth=truth, truth_states=states, notes=tuple(notes))
 
 
-# --------------------------------------------------------------------------------- inspect
-
-
 def _monotonic(values: F64) -> bool:
     if values.size < 3 or not np.all(np.isfinite(values)):
         return False

@@ -159,8 +159,6 @@ class McapFile:
         if not self.has_summary:
             self.notes.append("no summary section (unindexed file): records scanned")
 
-    # ---------------------------------------------------------------- reading
-
     def _pread(self, pos: int, n: int) -> bytes:
         if pos < 0 or n < 0 or pos + n > self.size:
             raise CorruptError(f"an offset points outside the file ({pos} + {n} bytes)")
@@ -380,8 +378,6 @@ class McapFile:
         if cid not in self.channels:
             raise CorruptError(f"a message refers to channel {cid}, which is never defined")
 
-
-# ----------------------------------------------------------------------------- container
 
 SUPPORTED = "supported: ROS 2 CDR with ros2msg / ros2idl schemas, and JSON"
 

@@ -303,8 +303,6 @@ def _compress_all(bodies: list[U8], level: int = 3) -> list[bytes]:
         return list(pool.map(one, bodies))
 
 
-# ----------------------------------------------------------------------------- ROS messages
-
 _CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: little endian, no options
 
 

@@ -50,9 +50,6 @@ def _open(paths: Sequence[Path], fast: bool) -> Iterator[Container]:
         yield bag
 
 
-# =============================================================================== inspect
-
-
 def inspect_messages(path: Path) -> LogInfo:
     """Topics, types, counts, log-time spans, rates, jitter and numeric field paths of a log
     (log times only: no payload is decoded except the first message of each topic)."""
@@ -160,9 +157,6 @@ def _metadata_span_note(meta: dict[str, Any], start: int, end: int) -> str | Non
             f"messages ({start} … {end} ns); the messages' times are used"
         )
     return None
-
-
-# =============================================================================== read
 
 
 def read_messages(

@@ -85,8 +85,6 @@ class Ros1Bag(Container):
     def close(self) -> None:
         self.f.close()
 
-    # -- records
-
     def _read(self, n: int) -> bytes:
         at = self.f.tell()
         data = self.f.read(n)
@@ -220,8 +218,6 @@ class Ros1Bag(Container):
                 f"{plural(len(multi), 'topic')} recorded over several connections, "
                 f"merged: {short_list(sorted(multi))}"
             )
-
-    # -- data
 
     def all_times(self) -> dict[str, I64]:
         return {topic: entries[0] for topic, entries in self._entries.items()}

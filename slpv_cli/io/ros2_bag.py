@@ -252,8 +252,6 @@ class Ros2Bag(Container):
         """rosbags' messages name our temporary copies: name the user's path instead."""
         return text.replace(self._tmp.name, str(self.path))
 
-    # -- opening
-
     def _metadata(self, meta: Path) -> dict[str, Any]:
         from ruamel.yaml import YAML
         from ruamel.yaml.error import YAMLError
@@ -417,8 +415,6 @@ class Ros2Bag(Container):
             "rosbags' AnyReader returns no messages for such topics; the storage files were "
             "read directly"
         )
-
-    # -- data
 
     @cached_property
     def _decompressor(self) -> Any:

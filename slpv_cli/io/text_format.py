@@ -287,8 +287,6 @@ def sniff(path: Path) -> Dialect:
     )
 
 
-# ------------------------------------------------------------------------------ time columns
-
 _TIME_NAMES = re.compile(
     r"t|time|times|timestamp|timestamps|stamp|datetime|date_time|date|time_s|t_s|time_sec|sec|secs"
     r"|seconds|elapsed|elapsed_time|zeit|temps|tiempo|tempo"
