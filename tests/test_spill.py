@@ -188,7 +188,7 @@ def test_candidates_and_largest_norm_by_blocks(
             np.testing.assert_array_equal(v, np.max(norms[a:b]))
 
 
-@pytest.mark.parametrize("block", [97, 1 << 18])
+@pytest.mark.parametrize("block", [97, 1000, 1 << 18])
 def test_summary_eta_statistics_by_blocks(block: int, monkeypatch: pytest.MonkeyPatch) -> None:
     from slpv_cli.report import summary
 
@@ -198,6 +198,7 @@ def test_summary_eta_statistics_by_blocks(block: int, monkeypatch: pytest.Monkey
     eta1[[5, 600, 9000]] = np.nan
     eta2[[7, 601]] = np.nan
     monkeypatch.setattr(summary, "TIMESERIES_BLOCK", block)
+    monkeypatch.setattr(summary.blockwise, "BLOCK", block)  # the median's selection by blocks
     before = eta1.copy()
     got = summary._eta_stats(eta1, eta2, valid)
     assert got == {

@@ -19,6 +19,7 @@ from slpv_cli.observer.hybrid import POLICY
 from slpv_cli.report.jsonsafe import json_safe as _clean
 from slpv_cli.report.offline_summary import offline_summary
 from slpv_cli.report.warning_text import warning_texts
+from slpv_cli.signal import blockwise
 from slpv_cli.spill import Spill, release, release_all
 
 F64 = npt.NDArray[np.float64]
@@ -170,7 +171,8 @@ def build_summary(a: Analysis, log_path: str) -> dict[str, Any]:
 def _eta_stats(eta1: F64, eta2: F64, valid: npt.NDArray[np.bool_]) -> dict[str, float]:
     """η1's min and median and η2's max over the valid windows (NaN left out), block by block:
     the values np.nanmin / np.nanmedian / np.nanmax give over eta[valid], without its copies
-    (the median's values gathered into one spilled array, partitioned in place)."""
+    (the median's values gathered into one spilled array, their median selected by blocks:
+    np.median partitioning it whole kept 230 MB of its pages resident on an 8-hour log)."""
     n = int(np.count_nonzero(valid))
     kept = Spill().empty(n)
     j, lo, hi, seen2 = 0, np.inf, -np.inf, False
@@ -186,7 +188,12 @@ def _eta_stats(eta1: F64, eta2: F64, valid: npt.NDArray[np.bool_]) -> dict[str, 
         hi = max(hi, float(e2.max())) if e2.size else hi
         seen2 = seen2 or e2.size > 0
         release(eta1, eta2, valid, kept)
-    median = float(np.median(kept[:j], overwrite_input=True)) if j else math.nan
+    step = blockwise.BLOCK
+
+    def parts() -> Iterator[F64]:
+        return (kept[a : min(a + step, j)] for a in range(0, j, step))
+
+    median = blockwise.median(parts, j, lambda: release(kept)) if j else math.nan
     release_all()
     return {
         "eta1_min": lo if j else math.nan,
