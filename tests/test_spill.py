@@ -134,6 +134,23 @@ def test_the_spilled_analysis_is_the_heap_one(
         np.testing.assert_array_equal(a.stderr, b.stderr)
 
 
+def test_the_offline_labels_made_by_blocks_are_the_whole_log_ones(
+    log: dict[str, Any], heap: Analysis, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """f, b, σ_offline and the undecided mask made block by block (block edges at the gap and
+    around the switches) equal the whole-log ones, spilled or not."""
+    from slpv_cli.offline import estimate
+
+    monkeypatch.setattr(estimate, "LABEL_BLOCK", 997)
+    for sp in (in_memory(), Spill(min_bytes=1)):
+        a = analyze(log["cfg"], log["sig"], None, spill=sp)
+        assert a.offline is not None and heap.offline is not None
+        np.testing.assert_array_equal(a.offline.sigma, heap.offline.sigma)
+        np.testing.assert_array_equal(a.offline.undecided, heap.offline.undecided)
+        np.testing.assert_array_equal(a.offline.sigma_future, heap.offline.sigma_future)
+        assert a.offline.switches == heap.offline.switches
+
+
 @pytest.mark.parametrize("block", [7919, 27_000, 19_300, 1 << 18])
 def test_timeseries_by_blocks_is_the_whole_table(
     heap: Analysis,

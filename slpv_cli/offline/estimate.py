@@ -134,6 +134,28 @@ class _Shifted:
         return self.z[lo:hi]
 
 
+LABEL_BLOCK = 1 << 20  # samples per block of the log-long labels made here
+
+
+def _by_blocks(
+    keep: Callable[[np.ndarray], np.ndarray],
+    n: int,
+    dtype: Any,
+    part: Callable[[slice], Any],
+    after_block: Callable[[], None] | None,
+) -> np.ndarray:
+    """keep(the array of n whose block k is part(k)), made block by block: the kept array
+    first (`keep` of an untouched np.empty), then its blocks, so that no log-long temporary
+    (np.where, its astype, the masks: ≈ 170 MB on an 8-hour log) is ever on the heap."""
+    out = keep(np.empty(n, dtype=dtype))
+    for k0 in range(0, n, LABEL_BLOCK):  # blocks of the log, not samples
+        k = slice(k0, k0 + LABEL_BLOCK)
+        out[k] = part(k)
+        if after_block is not None:
+            after_block()
+    return out
+
+
 def offline_estimate(
     y: F64,
     u: F64,
@@ -190,8 +212,10 @@ def offline_estimate(
     keep = keep if keep is not None else np.asarray
     sigma_b, typical = keep(future.sigma), future.typical
     del future  # its σ is in sigma_b
-    f = keep(np.where(missing, -1, sigma_past).astype(np.int16))
-    b = keep(np.where(missing, -1, sigma_b).astype(np.int16))
+    f = _by_blocks(
+        keep, N, np.int16, lambda k: np.where(missing[k], -1, sigma_past[k]), after_block
+    )
+    b = _by_blocks(keep, N, np.int16, lambda k: np.where(missing[k], -1, sigma_b[k]), after_block)
     reach = width + transient
     # locating uses the exact first-order hold, whatever the classification used: its
     # regression is exact on noise-free data (ZOH's half-sample lag moves a located switch by
@@ -211,7 +235,7 @@ def offline_estimate(
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
     Z = local
     min_len = max(4 * (r + p), width // 5)
-    sigma = keep(np.full(N, -1, dtype=np.int16))
+    sigma = _by_blocks(keep, N, np.int16, lambda k: -1, after_block)
     switches: list[Switch] = []
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
     units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
@@ -317,8 +341,12 @@ def offline_estimate(
             old_m, new_m = (other, known) if side == "head" else (known, other)
             switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
     switches.sort(key=lambda sw: sw.index)
-    undecided = keep((f < 0) & (b < 0) & ~missing)
-    sigma[undecided | missing] = -1
+    undecided = _by_blocks(
+        keep, N, np.bool_, lambda k: (f[k] < 0) & (b[k] < 0) & ~missing[k], after_block
+    )
+    for k0 in range(0, N, LABEL_BLOCK):  # blocks of the log, not samples
+        blk = slice(k0, k0 + LABEL_BLOCK)
+        sigma[blk][undecided[blk] | missing[blk]] = -1
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
