@@ -45,6 +45,7 @@ from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
 from slpv_cli.offline.estimate import offline_estimate, switch_errors
+from slpv_cli.signal.blockwise import code_counts
 from slpv_cli.signal.grid import max_gap_text
 from slpv_cli.spill import Spill, in_memory, release
 from slpv_cli.types import Candidate, Signals, Tick
@@ -380,9 +381,10 @@ def analyze(
     transition = keep(transition)
     unfit_steady = float(np.sum(unfit & ~transition) / valid_n)
     spill.release()
+    counts = code_counts(sigma, len(names))  # np.mean(sigma == k) and of sigma < 0, by blocks
     fractions = TimeFractions(
-        modes={nm: float(np.mean(sigma == k)) for k, nm in enumerate(names)},
-        undecided=float(np.mean(sigma < 0)),
+        modes={nm: int(counts[k]) / N for k, nm in enumerate(names)},
+        undecided=int(counts[-1]) / N,
         ambiguous=float(np.mean(cand == Candidate.AMBIGUOUS)),
         unfit=float(np.mean(unfit)),
         untrusted=float(np.mean(untrusted)),
@@ -421,6 +423,7 @@ def analyze(
                 tick=tick,
                 after_block=spill.release_block,
                 keep=keep,
+                empty=spill.empty,
             )
     acc = None
     off_truth = None

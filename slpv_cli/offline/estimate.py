@@ -138,16 +138,16 @@ LABEL_BLOCK = 1 << 20  # samples per block of the log-long labels made here
 
 
 def _by_blocks(
-    keep: Callable[[np.ndarray], np.ndarray],
+    empty: Callable[[int, Any], np.ndarray],
     n: int,
     dtype: Any,
     part: Callable[[slice], Any],
     after_block: Callable[[], None] | None,
 ) -> np.ndarray:
-    """keep(the array of n whose block k is part(k)), made block by block: the kept array
-    first (`keep` of an untouched np.empty), then its blocks, so that no log-long temporary
-    (np.where, its astype, the masks: ≈ 170 MB on an 8-hour log) is ever on the heap."""
-    out = keep(np.empty(n, dtype=dtype))
+    """The array of n (from `empty`) whose block k is part(k), made block by block, so that
+    no log-long temporary (np.where, its astype, the masks: ≈ 170 MB on an 8-hour log) is
+    ever on the heap."""
+    out = empty(n, dtype)
     for k0 in range(0, n, LABEL_BLOCK):  # blocks of the log, not samples
         k = slice(k0, k0 + LABEL_BLOCK)
         out[k] = part(k)
@@ -178,9 +178,11 @@ def offline_estimate(
     tick: Tick | None = None,
     after_block: Callable[[], None] | None = None,
     keep: Callable[[np.ndarray], np.ndarray] | None = None,
+    empty: Callable[[int, Any], np.ndarray] | None = None,
 ) -> Offline:
     """σ_offline, the located switches and per-segment θ (see the module docstring).
-    `keep(a)`: where the log-long labels go (e.g. `Spill.copy`; default: stay as made).
+    `keep(a)` / `empty(n, dtype)`: where the log-long labels go, copied / made there (e.g.
+    `Spill.copy` / `Spill.empty`; default: the heap).
     `tick(done, total)`: progress, when the readings are done (0), after each switch located and
     each segment refitted (total: the brackets and the segments the readings show; the
     relocation rounds tick nothing). `after_block()`: after each chunk of the future reading
@@ -210,12 +212,13 @@ def offline_estimate(
         after_block=after_block,
     )
     keep = keep if keep is not None else np.asarray
+    empty = empty if empty is not None else np.empty
     sigma_b, typical = keep(future.sigma), future.typical
     del future  # its σ is in sigma_b
     f = _by_blocks(
-        keep, N, np.int16, lambda k: np.where(missing[k], -1, sigma_past[k]), after_block
+        empty, N, np.int16, lambda k: np.where(missing[k], -1, sigma_past[k]), after_block
     )
-    b = _by_blocks(keep, N, np.int16, lambda k: np.where(missing[k], -1, sigma_b[k]), after_block)
+    b = _by_blocks(empty, N, np.int16, lambda k: np.where(missing[k], -1, sigma_b[k]), after_block)
     reach = width + transient
     # locating uses the exact first-order hold, whatever the classification used: its
     # regression is exact on noise-free data (ZOH's half-sample lag moves a located switch by
@@ -235,7 +238,7 @@ def offline_estimate(
     gc = g if exact is filt else free_response_basis(filt, max(width, 10 * transient))
     Z = local
     min_len = max(4 * (r + p), width // 5)
-    sigma = _by_blocks(keep, N, np.int16, lambda k: -1, after_block)
+    sigma = _by_blocks(empty, N, np.int16, lambda k: -1, after_block)
     switches: list[Switch] = []
     plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
     units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
@@ -342,7 +345,7 @@ def offline_estimate(
             switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
     switches.sort(key=lambda sw: sw.index)
     undecided = _by_blocks(
-        keep, N, np.bool_, lambda k: (f[k] < 0) & (b[k] < 0) & ~missing[k], after_block
+        empty, N, np.bool_, lambda k: (f[k] < 0) & (b[k] < 0) & ~missing[k], after_block
     )
     for k0 in range(0, N, LABEL_BLOCK):  # blocks of the log, not samples
         blk = slice(k0, k0 + LABEL_BLOCK)
