@@ -382,15 +382,16 @@ def analyze(
     unfit_steady = float(np.sum(unfit & ~transition) / valid_n)
     spill.release()
     counts = code_counts(sigma, len(names))  # np.mean(sigma == k) and of sigma < 0, by blocks
+    ambiguous_n = int(np.count_nonzero(cand == Candidate.AMBIGUOUS))
     fractions = TimeFractions(
         modes={nm: int(counts[k]) / N for k, nm in enumerate(names)},
         undecided=int(counts[-1]) / N,
-        ambiguous=float(np.mean(cand == Candidate.AMBIGUOUS)),
+        ambiguous=ambiguous_n / N,
         unfit=float(np.mean(unfit)),
         untrusted=float(np.mean(untrusted)),
         no_window=float(np.mean(~usable)),
         of_valid_windows=ValidWindowFractions(
-            ambiguous=float(np.sum(cand == Candidate.AMBIGUOUS) / valid_n),
+            ambiguous=ambiguous_n / valid_n,
             unfit=float(np.sum(unfit) / valid_n),
             unfit_outside_switch_transitions=unfit_steady,
         ),
