@@ -141,12 +141,14 @@ def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
     assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
     tt, _, a_delta = true_theta(s)
     sw = a.offline_truth.switches
-    seg_err = 0.0
+    seg_err = seg_err_ls = 0.0
     for seg in a.offline.segments:
         if seg.theta is None:
             continue
         true = tt[seg.start : seg.end].mean(axis=0) + a_delta
         seg_err = max(seg_err, float(np.max(np.abs(seg.theta - true))))
+        ls = seg.theta if seg.theta_ls is None else seg.theta_ls
+        seg_err_ls = max(seg_err_ls, float(np.max(np.abs(ls - true))))
     cover = [r.inside_interval for r in sw.matched]
     return {
         "causal_all": a.accuracy.accuracy_all,
@@ -159,6 +161,7 @@ def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
         "switches": len(sw.matched) + len(sw.missed),
         "coverage": float(np.mean(cover)) if cover else float("nan"),
         "segment_theta_max_err": seg_err,
+        "segment_theta_ls_max_err": seg_err_ls,
     }
 
 
@@ -181,6 +184,7 @@ def main() -> None:
                 f"located err mean {mean_err:.3f} max {max_err:.3f} s"
                 f"  in interval {r['coverage']:.2f}  missed {r['missed']} invented {r['invented']}"
                 f"  segment θ max err {r['segment_theta_max_err']:.2f}"
+                f" (least squares {r['segment_theta_ls_max_err']:.2f})"
             )
 
 

@@ -220,6 +220,22 @@ class ThetaBoundOutlier:
 
 
 @dataclass(frozen=True)
+class SegmentOutsideBox:
+    """An offline segment's least-squares θ lies far outside its mode's box Ωσ, in its own
+    standard errors and in the box's widths: the box may not hold that mode's θ, or the segment
+    is not one mode."""
+
+    mode: str
+    start: float  # s
+    end: float
+    distance: float  # ‖θ_ls − Ωσ‖ in Σ⁻¹
+    parameter: str  # the parameter farthest outside, in its interval's widths
+    value: float  # its least-squares value
+    lo: float  # its interval in the box
+    hi: float
+
+
+@dataclass(frozen=True)
 class ObserverNeverRan:
     """Gains were given but σ̂ was never decided."""
 
@@ -234,6 +250,7 @@ AnalysisWarning = (
     | UnfitWindows
     | UnknownTruthLabels
     | ThetaBoundOutlier
+    | SegmentOutsideBox
     | ObserverNeverRan
 )
 

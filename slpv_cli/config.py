@@ -21,6 +21,7 @@ from slpv_cli.types import ModeBox, param_names
 Discretization = Literal["auto", "euler", "zoh", "foh"]
 BoundMethod = Literal["theorem", "fixed", "separable"]
 ObserverDesign = Literal["paper", "decay"]
+SegmentTheta = Literal["box", "least_squares"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,7 @@ class Config:
     confirm_samples: int
     modes: tuple[ModeBox, ...]
     observer: ObserverConfig = ObserverConfig()
+    segment_theta: SegmentTheta = "box"  # the offline segments' θ (offline/box_prior.py)
     simulation: SimSpec | None = None  # the [simulation] table (`slpv simulate`), if given
 
     @property
@@ -330,6 +332,7 @@ def parse_config(doc: dict[str, Any], path: Path) -> Config:
         transient=ident.get("transient"),
         min_excitation=float(ident.get("min_excitation", 0.0)),
         max_condition=float(ident.get("max_condition", 1e8)),
+        segment_theta="least_squares" if ident.get("segment_theta") == "least_squares" else "box",
         bound=bound,
         confirm_samples=int(doc.get("classification", {}).get("confirm_samples", 2)),
         modes=modes,

@@ -23,6 +23,7 @@ from slpv_cli.analysis import (
     ObserverNeverRan,
     ObserverRun,
     OfflineTruth,
+    SegmentOutsideBox,
     TheoremInfo,
     ThetaBoundOutlier,
     TimeFractions,
@@ -44,7 +45,8 @@ from slpv_cli.modes.algorithm1 import accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
-from slpv_cli.offline.estimate import offline_estimate, switch_errors
+from slpv_cli.offline.box_prior import OUTSIDE_BOX, OUTSIDE_WIDTH, segments_in_boxes
+from slpv_cli.offline.estimate import OfflineSegment, offline_estimate, switch_errors
 from slpv_cli.signal.blockwise import code_counts
 from slpv_cli.signal.grid import max_gap_text
 from slpv_cli.spill import Spill, in_memory, release
@@ -132,6 +134,39 @@ def _delta(
         eta2_at=float(t[k2]),
     )
     return BoundInfo("theorem", res.delta, stride, separability_limit=limit, theorem=theorem)
+
+
+def _outside_boxes(
+    segments: list[OfflineSegment], cfg: Config, t: F64, h: float
+) -> list[SegmentOutsideBox]:
+    """The offline segments whose least-squares θ lies more than OUTSIDE_BOX standard errors
+    from their mode's box and, in some parameter, beyond its interval by more than
+    OUTSIDE_WIDTH of the interval's width; with the parameter farthest outside (in widths)."""
+    out = []
+    for seg in segments:  # loop over segments, not samples
+        if seg.box_distance is None or seg.box_distance <= OUTSIDE_BOX:
+            continue
+        assert seg.theta_ls is not None and seg.stderr_ls is not None
+        box = cfg.modes[seg.mode]
+        width = np.maximum(box.hi - box.lo, np.finfo(float).tiny)
+        past = np.maximum(box.lo - seg.theta_ls, seg.theta_ls - box.hi) / width
+        i = int(np.argmax(past))
+        if past[i] <= OUTSIDE_WIDTH:
+            continue
+        end = float(t[seg.end]) if seg.end < t.size else float(t[-1] + h)
+        out.append(
+            SegmentOutsideBox(
+                box.name,
+                float(t[seg.start]),
+                end,
+                seg.box_distance,
+                cfg.names[i],
+                float(seg.theta_ls[i]),
+                float(box.lo[i]),
+                float(box.hi[i]),
+            )
+        )
+    return out
 
 
 def _observer(
@@ -426,6 +461,11 @@ def analyze(
                 keep=keep,
                 empty=spill.empty,
             )
+            box_lo = np.array([mb.lo for mb in cfg.modes])
+            box_hi = np.array([mb.hi for mb in cfg.modes])
+            posterior = cfg.segment_theta == "box"
+            off.segments = segments_in_boxes(off.segments, box_lo, box_hi, posterior)
+        warnings += _outside_boxes(off.segments, cfg, sig.t, h)
     acc = None
     off_truth = None
     truth_idx = None

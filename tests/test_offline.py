@@ -77,15 +77,40 @@ def test_paper_segment_theta(paper_run: tuple[dict[str, np.ndarray], Analysis]) 
     names = a.config.names
     truth = np.column_stack([cols[f"theta_{p}"] for p in names])
     a_delta = np.array([0.2, 0.2, 0.2, 0.0])  # the plant's constant uncertainty (sample toml)
-    errs = []
+    errs, errs_ls = [], []
     for seg in a.offline.segments:
-        assert seg.theta is not None and seg.stderr is not None
+        assert seg.theta is not None and seg.stderr is not None and seg.theta_ls is not None
         assert np.all(seg.stderr > 0)
-        errs.append(np.abs(seg.theta - (truth[seg.start : seg.end].mean(axis=0) + a_delta)))
-    # the sliding windows err by up to ~7 here; the per-segment fit (with θ's drift) by ≤ 3.5
-    assert np.max(errs) <= 3.5  # the issue asks 3.0: not met on every log (README)
+        box = a.config.modes[seg.mode]
+        assert np.all((seg.theta >= box.lo) & (seg.theta <= box.hi))  # the posterior's mean
+        true = truth[seg.start : seg.end].mean(axis=0) + a_delta
+        errs.append(np.abs(seg.theta - true))
+        errs_ls.append(np.abs(seg.theta_ls - true))
+    # the sliding windows err by up to ~7 here, the per-segment least squares (with θ's drift)
+    # by up to 3.5 (the weakly excited a0, a2 together), its posterior within the box by less
+    print("segment θ max error: posterior", np.max(errs), "least squares", np.max(errs_ls))
+    assert np.max(errs) <= 3.0  # the issue's target
     windowed = np.nanmax(np.abs(a.ls.theta - truth - a_delta))
-    assert np.max(errs) < windowed
+    assert np.max(errs) < np.max(errs_ls) < windowed
+
+
+def test_least_squares_segments_on_request(
+    paper_doc_base: dict[str, Any], paper_run: tuple[dict[str, np.ndarray], Analysis]
+) -> None:
+    """identification.segment_theta = "least_squares": the segments' θ is the fit alone (what
+    the box's posterior starts from), the switches and σ_offline the same."""
+    doc = paper_noise_doc(paper_doc_base, PAPER_SCHEDULE, seed=31)
+    doc["identification"] = {**doc["identification"], "segment_theta": "least_squares"}
+    _, plain = _run(doc)
+    _, a = paper_run
+    assert plain.offline is not None and a.offline is not None
+    assert plain.offline.switches == a.offline.switches
+    np.testing.assert_array_equal(plain.offline.sigma, a.offline.sigma)
+    for p_seg, b_seg in zip(plain.offline.segments, a.offline.segments, strict=True):
+        assert p_seg.theta is not None and b_seg.theta_ls is not None
+        np.testing.assert_array_equal(p_seg.theta, b_seg.theta_ls)
+        np.testing.assert_array_equal(p_seg.theta_ls, p_seg.theta)
+        assert p_seg.box_distance == b_seg.box_distance
 
 
 @pytest.fixture(scope="module")

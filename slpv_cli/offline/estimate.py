@@ -68,6 +68,10 @@ class OfflineSegment:
     stderr: F64 | None
     samples: int
     slope: F64 | None = None  # dθ per sample, when the segment was long enough to fit a drift
+    cov: F64 | None = None  # (r, r) the covariance of the least-squares θ
+    theta_ls: F64 | None = None  # the least-squares θ and its standard errors, when `theta` is
+    stderr_ls: F64 | None = None  # the posterior within the mode's box (box_prior.py)
+    box_distance: float | None = None  # ‖θ_ls − Ωσ‖ in Σ⁻¹ (0: inside); None: not computed
 
 
 @dataclass
@@ -739,6 +743,7 @@ def _segments(
             stderr=None if fit is None else fit.stderr,
             samples=0 if fit is None else fit.samples,
             slope=None if fit is None else fit.slope,
+            cov=None if fit is None else fit.cov,
         )
 
     out: list[OfflineSegment] = []

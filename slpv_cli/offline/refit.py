@@ -32,6 +32,7 @@ class SegmentFit:
     centre: float | None = None  # the centre sample of the trend's time scale
     half: float = 1.0  # the trend's time scale, samples
     coef: F64 | None = None  # (order + 1, r): θ(k) = Σ_j coef[j] ((k - centre) / half)^j
+    cov: F64 | None = None  # (r, r) the covariance of `theta` (stderr² on its diagonal)
 
     def at(self, k: F64) -> F64:
         """θ at the samples k (the fitted drift; the constant θ without one), (len(k), r)."""
@@ -191,12 +192,14 @@ def _solve(
         kappa = long_run_factor(e, max_lag)
     # the segment's average θ = Σ_j mean(τ^j) coef_j (τ centred: the linear term averages out)
     Lmat = np.kron(mom[None, :], np.eye(r))  # (r, q): the average = Lmat @ coef
-    avg_var = np.diag(Lmat @ cov @ Lmat.T)
-    se = np.sqrt(np.maximum(avg_var, 0.0) * var * kappa)
-    return _fit(ne, C, mom, se, int(e.size)), kappa
+    avg_cov = Lmat @ cov @ Lmat.T
+    se = np.sqrt(np.maximum(np.diag(avg_cov), 0.0) * var * kappa)
+    return _fit(ne, C, mom, se, int(e.size), avg_cov * (var * kappa)), kappa
 
 
-def _fit(ne: _Normal, C: F64, mom: F64, se: F64, samples: int) -> SegmentFit:
+def _fit(
+    ne: _Normal, C: F64, mom: F64, se: F64, samples: int, cov: F64 | None = None
+) -> SegmentFit:
     deg = ne.deg
     return SegmentFit(
         theta=mom @ C,
@@ -206,6 +209,7 @@ def _fit(ne: _Normal, C: F64, mom: F64, se: F64, samples: int) -> SegmentFit:
         centre=ne.centre if deg > 0 else None,
         half=ne.half,
         coef=C if deg > 0 else None,
+        cov=cov,
     )
 
 

@@ -43,11 +43,19 @@ def offline_summary(a: Analysis) -> dict[str, Any] | None:
             "theta": None,
             "theta_stderr": None,
             "theta_slope": None,
+            "theta_ls": None,
+            "theta_ls_stderr": None,
+            "box_distance": seg.box_distance,
             "samples": seg.samples,
         }
         if seg.theta is not None and seg.stderr is not None:
             row["theta"] = {p: float(v) for p, v in zip(params, seg.theta, strict=True)}
             row["theta_stderr"] = {p: float(v) for p, v in zip(params, seg.stderr, strict=True)}
+            if seg.theta_ls is not None and seg.stderr_ls is not None:
+                row["theta_ls"] = {p: float(v) for p, v in zip(params, seg.theta_ls, strict=True)}
+                row["theta_ls_stderr"] = {
+                    p: float(v) for p, v in zip(params, seg.stderr_ls, strict=True)
+                }
             if seg.slope is not None:
                 row["theta_slope"] = {
                     p: float(v) / h for p, v in zip(params, seg.slope, strict=True)
@@ -67,6 +75,7 @@ def offline_summary(a: Analysis) -> dict[str, Any] | None:
             "memory eliminated, Algorithm 1 backwards); each switch located between them by "
             "two-sided fits; theta refitted per segment"
         ),
+        "segment_theta": a.config.segment_theta,
         "switches": switches,
         "segments": segments,
         "time_fraction": {

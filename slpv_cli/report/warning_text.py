@@ -11,6 +11,7 @@ from slpv_cli.analysis import (
     Indistinguishable,
     LogNote,
     ObserverNeverRan,
+    SegmentOutsideBox,
     ThetaBoundOutlier,
     UnbridgedGap,
     UnfitWindows,
@@ -47,6 +48,15 @@ def warning_text(w: AnalysisWarning, gap_limit: str = "signals.max_gap") -> str:
                 f"{w.at:.6g} s, {w.psi_norm / w.elsewhere:.3g}× the largest anywhere else in "
                 f"the log ({w.elsewhere:.4g}): one moment sets δ for the whole log; look at the "
                 f"log there (a spike, a reset), cut it out, or give {cfg_hint}"
+            )
+        case SegmentOutsideBox():
+            return (
+                f"offline segment {w.start:.6g}–{w.end:.6g} s (mode '{w.mode}'): its "
+                f"least-squares θ lies {w.distance:.3g} standard errors outside the mode's box "
+                f"({w.parameter} = {w.value:.4g}, the box [{w.lo:g}, {w.hi:g}]); check "
+                f"modes.{w.parameter} of mode '{w.mode}', or whether the segment holds one mode "
+                "(the θ given is the box's posterior unless identification.segment_theta is "
+                "least_squares; summary.json gives theta_ls beside it)"
             )
         case UnbridgedGap():
             return (
