@@ -233,11 +233,21 @@ def offline_segments_section(s: dict[str, Any], names: list[str]) -> str:
         f"<h2 id='offline'>Mode segments, offline ({len(off['segments'])} segments, "
         f"{len(off['switches'])} switches)</h2>"
         "<p class='note'>From the whole log: past and future readings, each switch located "
-        "between them; θ refitted on each segment (± standard error).</p>"
+        f"between them; θ refitted on each segment (± standard error){_theta_note(off)}.</p>"
         "<table><tr><th class='n'>#</th><th>mode</th><th class='n'>start [s]</th>"
         f"<th class='n'>end [s]</th>{head}</tr>" + "".join(rows) + "</table>"
         "<h3>Located switches</h3><table><tr><th>switch</th><th class='n'>time [s]</th>"
         "<th class='n'>interval [s]</th><th>how</th></tr>" + "".join(sw_rows) + "</table>"
+    )
+
+
+def _theta_note(off: dict[str, Any]) -> str:
+    """How the segments' θ was made, when it is the box's posterior."""
+    if off.get("segment_theta", "least_squares") != "box":
+        return ""
+    return (
+        ", within the mode's box: the posterior mean given the least-squares fit and θ uniform "
+        "on the box (the least squares are in summary.json)"
     )
 
 

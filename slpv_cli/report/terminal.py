@@ -18,7 +18,11 @@ def print_summary(console: Console, s: dict[str, Any], written: list[str]) -> No
     off = s.get("offline")
     if off is not None:
         params = s["model"]["parameters"]
-        seg = Table(title=f"Mode segments (offline: past and future) — {log['path']}")
+        boxed = off.get("segment_theta") == "box"
+        seg = Table(
+            title=f"Mode segments (offline: past and future) — {log['path']}",
+            caption="θ: the posterior within the mode's box" if boxed else None,
+        )
         for col in ("#", "mode", "start [s]", "end [s]", "duration [s]", "θ ± stderr"):
             seg.add_column(col, justify="left" if col in ("mode", "θ ± stderr") else "right")
         rows = off["segments"][:40]
