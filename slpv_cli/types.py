@@ -107,7 +107,7 @@ class Signals:
     raw_median_dt: float
     raw_max_dt: float
     dropped_nonfinite: int
-    truth: pl.Series | None = None  # true mode label per grid sample (Categorical)
+    truth: pl.Series | None = None  # true mode label per grid sample (an Enum of the labels)
     truth_states: F64 | None = None
     notes: list[str] = field(default_factory=list)
     epoch_start_ns: int | None = None

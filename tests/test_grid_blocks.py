@@ -120,7 +120,7 @@ def _same(a: Signals, b: Signals) -> None:
         if isinstance(x, np.ndarray):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=f.name)
         elif isinstance(x, pl.Series):
-            assert x.dtype == y.dtype == pl.Categorical
+            assert x.dtype == y.dtype and isinstance(x.dtype, pl.Enum)
             assert x.cast(pl.Utf8).to_list() == y.cast(pl.Utf8).to_list(), f.name
         else:
             assert x == y, f.name

@@ -34,13 +34,14 @@ F64 = npt.NDArray[np.float64]
 
 
 def _labels(values: pl.Series | npt.NDArray[np.object_] | None) -> pl.Series | None:
-    """The true mode labels as a Categorical (4 bytes a sample; text costs ≈ 16: 460 MB on an
-    8-hour 1 kHz log)."""
+    """The true mode labels as an Enum of their distinct values, sorted: 1 byte a sample for up
+    to 255 labels (a Categorical takes 4, 115 MB on an 8-hour 1 kHz log; text ≈ 16)."""
     if values is None:
         return None
     if not isinstance(values, pl.Series):
         values = pl.Series("truth", np.asarray(values).astype(str), dtype=pl.Utf8)
-    return values if values.dtype == pl.Categorical else values.cast(pl.Categorical)
+    labels = values.unique().drop_nulls().cast(pl.Utf8).sort().to_list()
+    return values.cast(pl.Enum(labels))  # from text or a Categorical alike
 
 
 HUGE = 1e100  # a value beyond this is corrupted (its square, in the least squares, overflows)
