@@ -1,7 +1,9 @@
 """The posterior of a segment's θ within its mode's box (offline/box_prior.py) against exact
 and independent slow computations: the truncated normal per coordinate (a diagonal Σ), a
 brute-force integral over a fine grid (a strongly correlated 2-D Σ, θ̂ outside a corner), and
-plain rejection sampling (4-D); and how the pipeline uses it."""
+plain rejection sampling (4-D); and how the pipeline uses it. The posterior is an importance
+sampling estimate with an effective sample size of at least ≈ 1,000: its mean is good to a few
+hundredths of a standard deviation and its standard deviation to a few per cent (TOL_*)."""
 
 from __future__ import annotations
 
@@ -13,10 +15,18 @@ from scipy.stats import truncnorm
 
 from slpv_cli.analysis import SegmentOutsideBox
 from slpv_cli.config import parse_config
-from slpv_cli.offline.box_prior import OUTSIDE_BOX, box_posterior, segments_in_boxes
+from slpv_cli.offline.box_prior import (
+    OUTSIDE_BOX,
+    box_posterior,
+    box_projection,
+    segments_in_boxes,
+)
 from slpv_cli.offline.estimate import OfflineSegment
 from slpv_cli.pipeline import _outside_boxes
 from slpv_cli.report.warning_text import warning_text
+
+TOL_MEAN = 0.03  # of each parameter's posterior standard deviation (≈ 1/√ESS)
+TOL_SD = 0.05  # relative (≈ 1/√(2 ESS), with room)
 
 
 @pytest.mark.parametrize(
@@ -32,8 +42,8 @@ def test_diagonal_is_the_truncated_normal(theta: list[float]) -> None:
     a, b = (lo - th) / sd, (hi - th) / sd
     mean = truncnorm.mean(a, b, loc=th, scale=sd)
     std = truncnorm.std(a, b, loc=th, scale=sd)
-    np.testing.assert_allclose(got.mean, mean, atol=0.01 * sd.min())
-    np.testing.assert_allclose(got.sd, std, rtol=0.02)
+    assert np.all(np.abs(got.mean - mean) <= TOL_MEAN * std)  # per parameter
+    np.testing.assert_allclose(got.sd, std, rtol=TOL_SD)
     assert np.all((got.mean >= lo) & (got.mean <= hi))
     # the distance of θ̂ from the box, in standard errors (per coordinate, Σ diagonal)
     outside = np.maximum(0.0, np.maximum(lo - th, th - hi)) / sd
@@ -67,8 +77,8 @@ def test_correlated_corner_against_a_grid_integral(offset: float) -> None:
     got = box_posterior(th, cov, lo, hi)
     assert got is not None
     m, s = _grid_posterior(th, cov, lo, hi)
-    np.testing.assert_allclose(got.mean, m, atol=0.02 * s.min())
-    np.testing.assert_allclose(got.sd, s, rtol=0.05)
+    assert np.all(np.abs(got.mean - m) <= TOL_MEAN * s)
+    np.testing.assert_allclose(got.sd, s, rtol=TOL_SD)
 
 
 def test_four_dimensions_against_rejection_sampling() -> None:
@@ -83,8 +93,8 @@ def test_four_dimensions_against_rejection_sampling() -> None:
     kept = draws[np.all((draws >= lo) & (draws <= hi), axis=1)]
     assert kept.shape[0] > 50_000
     sd = kept.std(axis=0)
-    np.testing.assert_allclose(got.mean, kept.mean(axis=0), atol=0.02 * sd.min())
-    np.testing.assert_allclose(got.sd, sd, rtol=0.05)
+    assert np.all(np.abs(got.mean - kept.mean(axis=0)) <= TOL_MEAN * sd)
+    np.testing.assert_allclose(got.sd, sd, rtol=TOL_SD)
 
 
 def test_deep_inside_is_the_least_squares_fit() -> None:
@@ -98,8 +108,8 @@ def test_deep_inside_is_the_least_squares_fit() -> None:
     np.testing.assert_allclose(far.sd, sd, rtol=1e-12)
     near = box_posterior(th, cov, th - 4.5 * sd, th + 4.5 * sd)  # sampled: ≈ the same
     assert near is not None and near.distance == 0.0
-    np.testing.assert_allclose(near.mean, th, atol=0.01 * sd.min())
-    np.testing.assert_allclose(near.sd, sd, rtol=0.02)
+    assert np.all(np.abs(near.mean - th) <= TOL_MEAN * sd)
+    np.testing.assert_allclose(near.sd, sd, rtol=TOL_SD)
 
 
 def test_reproducible_and_refuses_a_singular_covariance() -> None:
@@ -170,3 +180,25 @@ def test_a_segment_far_outside_its_box_is_warned() -> None:
     assert w.distance == pytest.approx(15.0) and w.distance > OUTSIDE_BOX
     text = warning_text(w)
     assert "mode 'high'" in text and "modes.b0" in text and "15 standard errors" in text
+
+
+def test_box_projection_against_bounded_least_squares() -> None:
+    """The active-set projection against scipy's bounded least squares (BVLS) on random
+    positive definite metrics, θ̂ inside, beside and far outside the box, up to r = 8."""
+    from scipy.optimize import lsq_linear
+
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        r = 2 + trial % 7
+        A = rng.normal(size=(r, r))
+        corr = 0.999 if trial % 5 == 0 else 0.0  # some nearly singular, like a0 and a2
+        P = A @ A.T + 0.05 * np.eye(r) + corr * 50 * np.ones((r, r))
+        lo = rng.uniform(-3.0, 0.0, r)
+        hi = lo + rng.uniform(0.1, 3.0, r)
+        th = rng.normal(scale=4.0, size=r)
+        got = box_projection(th, P, lo, hi)
+        L = np.linalg.cholesky(P)
+        ref = lsq_linear(L.T, L.T @ th, (lo, hi), method="bvls", tol=1e-14).x
+        best = np.clip(ref, lo, hi)
+        assert np.all((got >= lo) & (got <= hi))
+        assert (got - th) @ P @ (got - th) <= (best - th) @ P @ (best - th) * (1 + 1e-9), trial

@@ -9,13 +9,13 @@ segment's θ and its standard deviations the standard errors. Where the box leav
 inside, every face ≥ 6 marginal standard errors away: less than 1e-8 of N(θ̂, Σ) outside) the
 posterior is taken as θ̂ and Σ.
 
-The mean has no closed form for a correlated Σ; it is computed by importance sampling with a
-fixed scrambled Sobol sequence (so the same inputs give the same bits), in two rounds. The pilot
-draws around the most likely point of the box (the Σ⁻¹-projection of θ̂, a bounded least
-squares) from a mixture of N(·, sΣ) over four scales s; a main round draws three quarters of
-its points from a normal fitted to the round before (widened) and a quarter from N(·, Σ) at
-the same point, which keeps every weight bounded on the box; it is repeated (at most thrice)
-while its effective sample size is small.
+The mean has no closed form for a correlated Σ; it is computed by importance sampling over a
+fixed set of pseudo-random points (so the same inputs give the same bits), in rounds. The pilot
+draws around the most likely point of the box (the Σ⁻¹-projection of θ̂, `box_projection`)
+from a mixture of N(·, sΣ) over four scales s; a main round draws three quarters of its points
+from a normal fitted to the round before (widened) and a quarter from N(·, Σ) at the same
+point, which keeps every weight bounded on the box; it is repeated (at most thrice) while its
+effective sample size is small.
 """
 
 from __future__ import annotations
@@ -27,11 +27,9 @@ from functools import lru_cache
 import numpy as np
 import numpy.typing as npt
 from numba import njit
-from scipy.optimize import lsq_linear
-from scipy.special import ndtri
-from scipy.stats import qmc
 
 from slpv_cli.offline.estimate import OfflineSegment
+from slpv_cli.offline.threads import ordered_map
 
 F64 = npt.NDArray[np.float64]
 
@@ -39,9 +37,9 @@ PILOT_POINTS = 2**12  # importance samples of the pilot round
 MAIN_POINTS = 2**14  # and of each main round
 MAIN_ROUNDS = 3  # at most, until the effective sample size reaches TARGET_ESS
 TARGET_ESS = 1000.0
+SEED = 20141  # the points' seed: fixed, so results are reproducible
 SCALES = np.array([1.0, 1 / 4, 1 / 16, 1 / 64])  # the first proposal's mixture of sΣ
 FAR = 6.0  # every face this many marginal standard errors from θ̂: the posterior is N(θ̂, Σ)
-SEED = 20141  # the Sobol scrambling: fixed, so results are reproducible
 # a warning when θ_ls lies farther than OUTSIDE_BOX standard errors from its box and beyond a
 # parameter's interval by more than OUTSIDE_WIDTH of its width. On correct boxes at the paper's
 # noise (356 segments of 30 simulated logs) the distance reached 7.5, the standard errors
@@ -61,9 +59,48 @@ class BoxPosterior:
 
 @lru_cache(maxsize=16)
 def _normals(r: int, points: int) -> F64:
-    """Standard normal points in r dimensions (scrambled Sobol, inverse CDF)."""
-    u = qmc.Sobol(r, scramble=True, seed=SEED).random(points)
-    return np.asarray(ndtri(np.clip(u, 1e-12, 1.0 - 1e-12)), dtype=np.float64)
+    """Standard normal points in r dimensions from a fixed seed, in antithetic pairs (z, −z)
+    within every quarter of the set (the quarters are used apart): the same points in every
+    process. (scipy's scrambled Sobol points were about twice as precise, but scipy.stats and
+    scipy.optimize cost ≈ 70 MB and 1.2 s of import; an additive-recurrence sequence
+    correlated its first two coordinates.)"""
+    rng = np.random.default_rng(SEED + r)
+    quarter = points // 4
+    halves = [rng.standard_normal((quarter // 2, r)) for _ in range(4)]
+    return np.concatenate([np.concatenate([h, -h]) for h in halves])
+
+
+def box_projection(theta: F64, P: F64, lo: F64, hi: F64) -> F64:
+    """argmin over lo ≤ x ≤ hi of (x − θ)ᵀ P (x − θ), P positive definite: the primal
+    active-set method (Nocedal & Wright, Algorithm 16.3, with bounds), which ends in at most a
+    few steps per coordinate; a loop over the r parameters, not over samples."""
+    r = theta.size
+    x = np.clip(theta, lo, hi)
+    at = np.where(theta < lo, -1, np.where(theta > hi, 1, 0))  # −1 / +1: held at lo / hi
+    scale = 1.0 + float(np.max(np.abs(theta)))
+    for _ in range(8 * r + 8):  # a few active-set steps per coordinate
+        g = P @ (x - theta)
+        free = at == 0
+        p = np.zeros(r)
+        if free.any():
+            p[free] = np.linalg.solve(P[np.ix_(free, free)], -g[free])
+        if np.max(np.abs(p)) <= 1e-13 * scale:  # the minimum with these bounds held
+            lam = np.where(at == -1, g, np.where(at == 1, -g, np.inf))
+            j = int(np.argmin(lam))
+            if lam[j] >= -1e-12 * (1.0 + float(np.max(np.abs(g)))):
+                break  # every held bound pushes outwards: the optimum
+            at[j] = 0  # release the bound that pulls inwards most
+            continue
+        alpha, block = 1.0, -1
+        for i in np.flatnonzero(free & (p != 0.0)).tolist():  # the nearest bound on the way
+            room = (hi[i] - x[i]) / p[i] if p[i] > 0 else (lo[i] - x[i]) / p[i]
+            if room < alpha:
+                alpha, block = max(room, 0.0), i
+        x = x + alpha * p
+        if block >= 0:
+            at[block] = 1 if p[block] > 0 else -1
+            x[block] = hi[block] if p[block] > 0 else lo[block]
+    return np.clip(x, lo, hi)
 
 
 @lru_cache(maxsize=16)
@@ -145,6 +182,46 @@ def _moments(
     return W, s1, s2, W2
 
 
+@njit(cache=True, nogil=True)
+def _main_proposal(
+    n: F64, fitted: int, Ls: F64, mu: F64
+) -> tuple[F64, F64]:  # pragma: no cover - compiled
+    """A main round's whitened points — mu + Ls n for the first `fitted` of the normals n, n
+    itself for the rest — and the log density of the mixture ¾ N(mu, Ls Lsᵀ) + ¼ N(0, I) at
+    each (without the (2π)^(r/2) every density here shares)."""
+    P, r = n.shape
+    z = np.empty((P, r))
+    log_q = np.empty(P)
+    log_det = 0.0
+    for a in range(r):
+        log_det += np.log(Ls[a, a])
+    w = np.empty(r)
+    for i in range(P):
+        if i < fitted:
+            for a in range(r):
+                v = mu[a]
+                for b in range(a + 1):  # Ls is lower triangular
+                    v += Ls[a, b] * n[i, b]
+                z[i, a] = v
+        else:
+            for a in range(r):
+                z[i, a] = n[i, a]
+        q_wide = 0.0
+        q_fit = 0.0
+        for a in range(r):  # w = Ls⁻¹ (z − mu), forward substitution
+            v = z[i, a] - mu[a]
+            for b in range(a):
+                v -= Ls[a, b] * w[b]
+            w[a] = v / Ls[a, a]
+            q_fit += w[a] * w[a]
+            q_wide += z[i, a] * z[i, a]
+        f = -0.5 * q_fit - log_det + np.log(0.75)
+        g = -0.5 * q_wide + np.log(0.25)
+        top = max(f, g)
+        log_q[i] = top + np.log(np.exp(f - top) + np.exp(g - top))
+    return z, log_q
+
+
 def box_posterior(theta: F64, cov: F64, lo: F64, hi: F64) -> BoxPosterior | None:
     """The mean and standard deviations of N(θ̂ = `theta`, Σ = `cov`) truncated to the box
     [lo, hi] (see the module docstring); None when Σ is not positive definite or no sample
@@ -163,9 +240,8 @@ def box_posterior(theta: F64, cov: F64, lo: F64, hi: F64) -> BoxPosterior | None
     Linv = np.linalg.inv(L)  # whitening: z = L⁻¹ (x − centre)
     if np.all((theta >= lo) & (theta <= hi)):
         centre = theta.copy()
-    else:  # the most likely point of the box: min ‖L⁻¹ (x − θ̂)‖ over lo ≤ x ≤ hi
-        fit = lsq_linear(Linv, Linv @ theta, (lo, hi), method="bvls")
-        centre = np.clip(np.asarray(fit.x, dtype=np.float64), lo, hi)
+    else:  # the most likely point of the box: min (x − θ̂)ᵀ Σ⁻¹ (x − θ̂) over lo ≤ x ≤ hi
+        centre = box_projection(theta, Linv.T @ Linv, lo, hi)
     d = Linv @ (theta - centre)
     z1, log_q1 = _mixture(r)  # the pilot round
     W, s1, s2, W2 = _moments(centre, L, d, z1, log_q1, lo, hi)
@@ -184,11 +260,7 @@ def box_posterior(theta: F64, cov: F64, lo: F64, hi: F64) -> BoxPosterior | None
         S = 2.0 * (Linv @ C @ Linv.T) + 1e-4 * np.eye(r)  # whitened
         Ls = np.linalg.cholesky(0.5 * (S + S.T))
         mu = Linv @ (m - centre)
-        z2 = np.concatenate([n2[:fitted] @ Ls.T + mu, n2[fitted:]])
-        white = (z2 - mu) @ np.linalg.inv(Ls).T
-        q_fit = -0.5 * np.sum(white * white, axis=1) - np.log(np.diag(Ls)).sum()
-        q_wide = -0.5 * np.sum(z2 * z2, axis=1)
-        log_q = np.logaddexp(q_fit + np.log(0.75), q_wide + np.log(0.25))
+        z2, log_q = _main_proposal(n2, fitted, Ls, mu)
         got = _moments(centre, L, d, z2, log_q, lo, hi)
         if got[0] <= 0.0:
             break
@@ -214,25 +286,23 @@ def segments_in_boxes(
     """Each refitted segment with its least-squares θ kept as `theta_ls` / `stderr_ls`, its
     distance from its mode's box Ωσ = [lo[σ], hi[σ]] (lo, hi: (q, r)), and, if `posterior`,
     θ and the standard errors replaced by the posterior's within the box. A segment whose
-    covariance is not positive definite keeps its least-squares θ."""
-    out = []
-    for seg in segments:  # loop over segments, not samples
+    covariance is not positive definite keeps its least-squares θ. The segments go to the
+    offline estimate's thread pool (pure tasks, results in order: the same bits)."""
+
+    def one(seg: OfflineSegment) -> OfflineSegment:  # one segment (a pure task)
         if seg.theta is None or seg.cov is None:
-            out.append(seg)
-            continue
+            return seg
         got = box_posterior(seg.theta, seg.cov, lo[seg.mode], hi[seg.mode])
         if got is None:
-            out.append(replace(seg, theta_ls=seg.theta, stderr_ls=seg.stderr))
-            continue
+            return replace(seg, theta_ls=seg.theta, stderr_ls=seg.stderr)
         theta, stderr = (got.mean, got.sd) if posterior else (seg.theta, seg.stderr)
-        out.append(
-            replace(
-                seg,
-                theta=theta,
-                stderr=stderr,
-                theta_ls=seg.theta,
-                stderr_ls=seg.stderr,
-                box_distance=got.distance,
-            )
+        return replace(
+            seg,
+            theta=theta,
+            stderr=stderr,
+            theta_ls=seg.theta,
+            stderr_ls=seg.stderr,
+            box_distance=got.distance,
         )
-    return out
+
+    return list(ordered_map(one, segments))  # segments, not samples
