@@ -1,7 +1,7 @@
 """The offline estimate (past and future) against simulated truth: the paper's system at its
 noise, an n = 2, m = 1 system with three modes, a jittered log with drops and short gaps, a dwell
-shorter than T, switches in the first and last T of the log; and the change-point fit against a
-slow per-split least squares."""
+shorter than T, switches in the first and last T of the log, a switch whose bracket is seconds
+off; and the change-point fit against a slow per-split least squares."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.noise import noise_kappa
 from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
+from slpv_cli.offline import estimate
 from slpv_cli.offline.brackets import plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
@@ -338,3 +339,48 @@ def test_bracket_reaches_the_lagging_side_after_a_held_span() -> None:
     f_end[50_685:] = 0
     (br_end,) = plan_piece(f_end, b, 0, N, reach, 5_000).brackets
     assert (br_end.lo, br_end.hi) == (41_281, 41_281 + reach)
+
+
+# a held-out log of bench/offline_accuracy.py (the paper's system, seed 29) on which both
+# readings hold a stale mode before the switch at 167.326 s: their agreement anchors, and so
+# its bracket, end ≈ 3.6 s early
+STALE_SCHEDULE = [
+    (0.0, "1"),
+    (22.552, "2"),
+    (44.896, "1"),
+    (55.634, "2"),
+    (68.394, "1"),
+    (83.922, "2"),
+    (101.277, "1"),
+    (119.335, "2"),
+    (132.894, "1"),
+    (155.243, "2"),
+    (167.326, "1"),
+    (188.787, "2"),
+]
+
+
+def test_a_bracket_seconds_off_is_searched_beyond(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The wide search over the switch's two segments (estimate._wide_check) finds a switch
+    whose bracket ends seconds before it; without it, the same log's switch is ≥ 2 s off (so
+    the test sees the case it is about)."""
+    doc = paper_noise_doc(paper_doc_base, STALE_SCHEDULE, seed=29, duration=200.0)
+    _, a = _run(doc)
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert not sw.missed and not sw.invented
+    errors = {round(r.true_time, 3): abs(r.error) for r in sw.matched}
+    assert errors[167.326] <= 0.4
+    assert sw.max_abs_error <= 0.45 and sw.mean_abs_error <= 0.15
+    assert a.offline_truth.accuracy >= 0.99
+    monkeypatch.setattr(estimate, "WIDE_CHECK", False)
+    _, b = _run(doc)
+    assert b.offline_truth is not None
+    late = {round(r.true_time, 3): abs(r.error) for r in b.offline_truth.switches.matched}
+    assert late[167.326] >= 2.0
+    # and the other switches are located as without it
+    for t_true, err in errors.items():
+        if t_true != 167.326:
+            assert abs(err - late[t_true]) <= 0.1, t_true

@@ -46,6 +46,7 @@ I16 = npt.NDArray[np.int16]
 B8 = npt.NDArray[np.bool_]
 
 
+WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -354,6 +355,15 @@ def offline_estimate(
     for k0 in range(0, N, LABEL_BLOCK):  # blocks of the log, not samples
         blk = slice(k0, k0 + LABEL_BLOCK)
         sigma[blk][undecided[blk] | missing[blk]] = -1
+    if WIDE_CHECK:
+        for i, sw in _wide_check(
+            switches, sigma, missing, Z, g, ev, width, transient, min_len, exact.Ad
+        ).items():  # the switches found far from where their brackets put them
+            was = switches[i]
+            a_, b_ = sorted((was.index, sw.index))
+            sigma[a_:b_] = sw.old if sw.index > was.index else sw.new
+            sigma[a_:b_][undecided[a_:b_]] = -1
+            switches[i] = sw
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
@@ -498,6 +508,79 @@ def _relocate_by_segments(
     for item, moved in zip(plan, ordered_map(split, plan), strict=True):  # independent splits
         if moved is not None:
             out[item[0]] = moved
+    return out
+
+
+def _wide_check(
+    switches: list[Switch],
+    sigma: I16,
+    missing: B8,
+    Z: Any,
+    g: F64,
+    ev: Evidence,
+    width: int,
+    transient: int,
+    min_len: int,
+    Ad: F64 | None,
+) -> dict[int, Switch]:
+    """Each located switch searched for again over its two segments, up to 2W either side of
+    it (no gap longer than ξ/8 within): `_locate` on that span, the change-point fit and then
+    the likelihood of y, where the first search was bounded by the switch's bracket. Where
+    both readings held a stale decision (windows in no box keep Algorithm 1's last mode), the
+    anchors where they agree, and so the bracket, can lie seconds from the switch. The new
+    location is taken when it is more than ξ from the first (nearer, the relocation rounds
+    search anyway), the change-point fit (θ free on both sides) prefers it as well, and that
+    split beats a single fit of the span by the BIC penalty. Returns the moved switches, by
+    position.
+
+    Measured (bench/offline_accuracy.py, the paper's system plain and jittered, seeds 0–29,
+    and n2m1 seeds 0–9: 70 logs, none tuned to): see the README (offline estimate against
+    simulated truth). Without the change-point condition a switch located 0.28 s off was
+    moved 3.8 s away."""
+    bounds = _segment_bounds(sigma, missing)
+    starts = {a: b for _m, a, b in bounds}  # a segment's start: its end
+    ends = {b: a for _m, a, b in bounds}
+    reach = 2 * width
+    # the span may hold short gaps (ξ/8, ≈ 1/ωc for the Butterworth filters: the grid's linear
+    # interpolation across one barely disturbs the filtered regressors), not a longer one,
+    # beyond which the switch may lie where this search cannot see it (bounded at a 61 ms
+    # gap, it moved a jittered log's switch 7 s the wrong way); the gap's own search is there
+    short = max(1, transient // 8)
+    jobs: list[tuple[int, int, int]] = []
+    for i, sw in enumerate(switches):  # loop over switches, not samples
+        if sw.method != "fit" or sw.index not in starts or sw.index not in ends:
+            continue
+        a = max(ends[sw.index], sw.index - reach)
+        b = min(starts[sw.index], sw.index + reach)
+        g0, g1 = true_runs(missing[a:b])
+        if b - a >= 4 * min_len and not np.any(g1 - g0 > short):
+            jobs.append((i, a, b))
+
+    def again(job: tuple[int, int, int]) -> Switch | None:  # one switch (a pure task)
+        i, a, b = job
+        sw = switches[i]
+        loc = _locate(Z, g, ev, a + min_len, b - min_len, a, b, width, min_len, transient, Ad)
+        if loc.method != "fit" or abs(loc.index - sw.index) <= transient:
+            return None
+        Zr = Z.around(a, b) if isinstance(Z, _LocalFilter) else Z
+        lo_, hi_ = sorted((sw.index, loc.index))
+        cost, _, _, _ = free_split_costs(Zr, g, a, lo_, hi_, b, hi_ - lo_, Ad)  # at lo_, hi_
+        at_new, at_old = (cost[1], cost[0]) if loc.index > sw.index else (cost[0], cost[1])
+        if not at_new < at_old:
+            return None
+        # and the span must hold a change at all: the split beats one fit of it by more than
+        # the BIC penalty, as in `_across_gap`
+        M = b - a
+        r, p = Zr.shape[1] - 1, g.shape[1]
+        whole = _whole_rss(Zr, g, a, b)
+        if (whole - at_new) <= (r + p) * math.log(M) * at_new / max(1, M - 2 * (r + p)):
+            return None
+        return Switch(loc.index, loc.lo, loc.hi, sw.old, sw.new, sw.method)
+
+    out: dict[int, Switch] = {}
+    for (i, _a, _b), moved in zip(jobs, ordered_map(again, jobs), strict=True):
+        if moved is not None:
+            out[i] = moved
     return out
 
 
