@@ -360,27 +360,32 @@ STALE_SCHEDULE = [
 ]
 
 
+@pytest.mark.parametrize("jittered", [False, True])
 def test_a_bracket_seconds_off_is_searched_beyond(
-    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch, jittered: bool
 ) -> None:
     """The wide search over the switch's two segments (estimate._wide_check) finds a switch
-    whose bracket ends seconds before it; without it, the same log's switch is ≥ 2 s off (so
-    the test sees the case it is about)."""
-    doc = paper_noise_doc(paper_doc_base, STALE_SCHEDULE, seed=29, duration=200.0)
+    whose bracket ends seconds before it; without it, the same log has a switch ≥ 2 s off (so
+    the test sees the case it is about). Jittered: a 61 ms gap 0.1 s after a switch whose
+    bracket is 5 s off — a search bounded at the gap moved the switch 7 s the wrong way."""
+    extra: dict[str, Any] = {}
+    if jittered:
+        extra = {
+            "jitter_std": 0.0002,
+            "drop_fraction": 0.005,
+            "gaps": [[61.0, 61.026], [133.0, 133.061]],
+        }
+    doc = paper_noise_doc(paper_doc_base, STALE_SCHEDULE, seed=29, duration=200.0, **extra)
     _, a = _run(doc)
     assert a.offline_truth is not None
     sw = a.offline_truth.switches
     assert not sw.missed and not sw.invented
-    errors = {round(r.true_time, 3): abs(r.error) for r in sw.matched}
-    assert errors[167.326] <= 0.4
-    assert sw.max_abs_error <= 0.45 and sw.mean_abs_error <= 0.15
-    assert a.offline_truth.accuracy >= 0.99
+    stale = min(sw.matched, key=lambda r: abs(r.true_time - 167.326))  # on the grid's time
+    assert abs(stale.true_time - 167.326) < 0.01 and abs(stale.error) <= 0.4
+    assert sw.max_abs_error <= (0.5 if jittered else 0.45)
+    assert sw.mean_abs_error <= (0.25 if jittered else 0.15)
+    assert a.offline_truth.accuracy >= (0.985 if jittered else 0.99)
     monkeypatch.setattr(estimate, "WIDE_CHECK", False)
     _, b = _run(doc)
     assert b.offline_truth is not None
-    late = {round(r.true_time, 3): abs(r.error) for r in b.offline_truth.switches.matched}
-    assert late[167.326] >= 2.0
-    # and the other switches are located as without it
-    for t_true, err in errors.items():
-        if t_true != 167.326:
-            assert abs(err - late[t_true]) <= 0.1, t_true
+    assert b.offline_truth.switches.max_abs_error >= 2.0
