@@ -88,6 +88,14 @@ def _malloc_trim() -> Callable[[int], int] | None:
 _TRIM = _malloc_trim()
 
 
+def trim_heap() -> None:
+    """Hand the heap's free pages back to the system now (glibc's malloc_trim; nothing where
+    it is missing): after a stage that freed many block-sized arrays, whether or not any
+    spill is live (a message log's read: its decoded blocks, once joined)."""
+    if _TRIM is not None:
+        _TRIM(0)
+
+
 class Spill:
     """An allocator of log-long arrays and the release of their resident pages."""
 

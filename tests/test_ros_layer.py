@@ -240,3 +240,39 @@ def test_json_channels_follow_the_same_policy(tmp_path: Path) -> None:
     # a field no message of the first block holds: taken for a typo, the fields listed
     with pytest.raises(LogError, match=r"/j has no field 'a\[3\]' \(JSON\); the numeric fields"):
         read_messages([path], [req("x", "/j.a[3]")])
+
+
+def test_stamps_become_seconds_in_their_own_buffers() -> None:
+    """messages_to_raw turns u's and y's ns stamps into seconds in place (one array of N
+    less at the read's peak): the same bits as (stamps − t0) · 1e-9, whether u and y share one
+    topic's stamps or not; an array it may not write is copied, not changed."""
+    from slpv_cli.io.read_log import SECONDS_BLOCK, _seconds_in_place, messages_to_raw
+
+    rng = np.random.default_rng(5)
+    n = 2 * SECONDS_BLOCK + 123  # blocks and a remainder
+    stamps = 1_766_000_000 * 10**9 + np.cumsum(rng.integers(900_000, 1_100_000, n))
+    t0 = int(stamps[0]) - 7_000
+    want = (stamps - t0).astype(np.float64) * 1e-9
+    own = stamps.copy()
+    got = _seconds_in_place(own, t0)
+    assert np.array_equal(got, want) and np.shares_memory(got, own)
+    frozen = stamps.copy()
+    frozen.flags.writeable = False
+    kept = _seconds_in_place(frozen, t0)
+    assert np.array_equal(kept, want) and np.array_equal(frozen, stamps)
+    u_vals, y_vals = rng.normal(size=n), rng.normal(size=n)
+    for shared in (True, False):
+        s_y = stamps.copy()
+        s_u = s_y if shared else stamps.copy() + 250_000
+        series = {
+            "u": Series("/uy", "/uy.u", s_u, u_vals, None, []),
+            "y": Series("/uy", "/uy.y", s_y, y_vals, None, []),
+        }
+        raw = messages_to_raw(Path("x.mcap"), "mcap", series)
+        base = int(stamps[0])  # y's first stamp: u's are later (or the same)
+        assert raw.epoch_start_ns == base
+        assert np.array_equal(raw.t, (stamps - base).astype(np.float64) * 1e-9)
+        u_ref = stamps + (0 if shared else 250_000)
+        assert raw.u_t is not None
+        assert np.array_equal(raw.u_t, (u_ref - base).astype(np.float64) * 1e-9)
+        assert raw.u is u_vals and raw.y is y_vals

@@ -109,13 +109,18 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
             cols.append(s.values if same else np.interp(states_t, sec(s.stamps_ns), s.values))
         states = np.column_stack(cols)
     notes = tuple(n for s in series.values() for n in s.notes)
+    # u's and y's stamps are read last and turned into seconds in their own buffers (one
+    # array of N less at the read's peak, ≈ 29 MB an hour at 1 kHz; the series are the
+    # reader's own and go with this call)
+    y_t = _seconds_in_place(y.stamps_ns, t0)
+    u_t = y_t if u.stamps_ns is y.stamps_ns else _seconds_in_place(u.stamps_ns, t0)
     return RawLog(
         source=str(path),
         fmt=fmt,
-        t=sec(y.stamps_ns),
+        t=y_t,
         y=y.values,
         u=u.values,
-        u_t=sec(u.stamps_ns),
+        u_t=u_t,
         truth=truth,
         truth_t=truth_t,
         truth_states=states,
@@ -123,6 +128,26 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
         epoch_start_ns=t0,
         notes=notes,
     )
+
+
+SECONDS_BLOCK = 1 << 16  # stamps converted per step (the cast's temporary: 0.5 MB)
+
+
+def _seconds_in_place(stamps: np.ndarray, t0: int) -> np.ndarray:
+    """(stamps − t0) · 1e-9 as float64 in the int64 array's own buffer, returned as a float
+    view of it (the int array holds float bits afterwards: no caller may use it again); a
+    fresh array where the buffer is not a writable contiguous int64 one of its own."""
+    if stamps.dtype != np.int64 or not stamps.flags.writeable or not stamps.flags.c_contiguous:
+        out: np.ndarray = (stamps - t0).astype(np.float64)
+        out *= 1e-9
+        return out
+    np.subtract(stamps, t0, out=stamps)
+    f = stamps.view(np.float64)
+    for k in range(0, stamps.size, SECONDS_BLOCK):  # blocks of the log, not samples
+        blk = slice(k, k + SECONDS_BLOCK)
+        f[blk] = stamps[blk]  # the same bytes: numpy casts via a block-sized temporary
+    f *= 1e-9
+    return f
 
 
 def read_log(path: Path, signals: SignalsConfig, with_states: bool = False) -> RawLog:

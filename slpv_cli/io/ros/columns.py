@@ -25,6 +25,7 @@ from slpv_cli.io.messages import B8, I64, Series, SignalRequest
 from slpv_cli.io.ros import fields as rf
 from slpv_cli.io.ros.locate import Extracted, Locator, extract, unread
 from slpv_cli.io.ros.typesys import Decoder, Topic
+from slpv_cli.spill import trim_heap
 
 EPOCH_NEAR_NS = 365 * 86400 * 10**9  # stamps before 1971: relative or simulated time
 
@@ -223,6 +224,7 @@ class Read:
         where, name, source = self.where, self.name, self.source
         times, decoded = _joined(self.times), _joined(self.decoded)
         values, valid = [_joined(v) for v in self.values], [_joined(v) for v in self.valid]
+        trim_heap()  # the blocks' arrays, freed by the joins (≈ 60 MB of an hour's topic)
         base_notes = list(self.notes)
         if bad := self.undecodable:
             base_notes.append(
