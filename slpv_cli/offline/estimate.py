@@ -578,9 +578,16 @@ def _wide_check(
         return Switch(loc.index, loc.lo, loc.hi, sw.old, sw.new, sw.method)
 
     out: dict[int, Switch] = {}
+    at = [sw.index for sw in switches]  # where each switch is, the moves taken so far
     for (i, _a, _b), moved in zip(jobs, ordered_map(again, jobs), strict=True):
-        if moved is not None:
-            out[i] = moved
+        # each span was bounded by the neighbours' first places: two neighbours moving
+        # towards each other must not pass (the switches stay in order)
+        if moved is None or (i > 0 and moved.index <= at[i - 1]):
+            continue
+        if i + 1 < len(at) and moved.index >= at[i + 1]:
+            continue
+        out[i] = moved
+        at[i] = moved.index
     return out
 
 
