@@ -559,10 +559,16 @@ def _wide_check(
     def again(job: tuple[int, int, int]) -> Switch | None:  # one switch (a pure task)
         i, a, b = job
         sw = switches[i]
+        Zr = Z.around(a, b) if isinstance(Z, _LocalFilter) else Z
+        # first the change-point fit alone (one pass of sums): where it puts the switch within
+        # ξ of its place, the search goes no further (most switches; ≈ 0.5 → 0.1 s an hour)
+        step = max(1, transient // 64)
+        cost, _, _, taus = free_split_costs(Zr, g, a, a + min_len, b - min_len, b, step, Ad)
+        if abs(int(taus[int(np.argmin(cost))]) - sw.index) <= transient:
+            return None
         loc = _locate(Z, g, ev, a + min_len, b - min_len, a, b, width, min_len, transient, Ad)
         if loc.method != "fit" or abs(loc.index - sw.index) <= transient:
             return None
-        Zr = Z.around(a, b) if isinstance(Z, _LocalFilter) else Z
         lo_, hi_ = sorted((sw.index, loc.index))
         cost, _, _, _ = free_split_costs(Zr, g, a, lo_, hi_, b, hi_ - lo_, Ad)  # at lo_, hi_
         at_new, at_old = (cost[1], cost[0]) if loc.index > sw.index else (cost[0], cost[1])
