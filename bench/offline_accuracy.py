@@ -8,6 +8,10 @@ Logs (each for several seeds, none of them tuned to):
 - jitter: the paper's system with jittered stamps, 0.5 % dropped samples and two short gaps.
 
     python bench/offline_accuracy.py [--seeds 3] [--first-seed 0] [--disc zoh]
+
+Ends with, per case, the logs that miss one of the issue's limits (location mean / max,
+σ_offline accuracy, a missed or invented switch, segment θ); the 70 logs quoted in the README:
+`--seeds 30` (paper, jitter) and `--cases n2m1 --seeds 10`.
 """
 
 from __future__ import annotations
@@ -172,9 +176,12 @@ def main() -> None:
     ap.add_argument("--disc", default=None, help="override the discretization (default: config)")
     ap.add_argument("--cases", default="paper,n2m1,jitter")
     args = ap.parse_args()
+    over: dict[str, list[int]] = {}
     for kind in args.cases.split(","):
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             r = run(kind, seed, args.disc, DELTAS[kind])
+            if limits_missed(kind, r):
+                over.setdefault(kind, []).append(seed)
             mean_err = r["mean_err"] if r["mean_err"] is not None else float("nan")
             max_err = r["max_err"] if r["max_err"] is not None else float("nan")
             print(
@@ -186,6 +193,28 @@ def main() -> None:
                 f"  segment θ max err {r['segment_theta_max_err']:.2f}"
                 f" (least squares {r['segment_theta_ls_max_err']:.2f})"
             )
+
+    for kind in args.cases.split(","):
+        seeds = over.get(kind, [])
+        print(f"{kind:<7s}: {len(seeds)} of {args.seeds} logs miss a limit of the issue {seeds}")
+
+
+# the issue's limits: location mean / max (s), σ_offline accuracy, segment θ (paper / n = 2)
+LIMITS = {"paper": (0.15, 0.4, 0.99, 3.0), "jitter": (0.25, 0.5, 0.985, 3.0)}
+LIMITS["n2m1"] = (0.15, 0.4, 0.99, 1.0)
+
+
+def limits_missed(kind: str, r: dict[str, Any]) -> list[str]:
+    """Which of the issue's limits the log of `run` misses (empty: it meets them all)."""
+    mean_max, max_max, acc_min, theta_max = LIMITS[kind]
+    checks = {
+        "mean location error": r["mean_err"] is None or r["mean_err"] > mean_max,
+        "max location error": r["max_err"] is None or r["max_err"] > max_max,
+        "accuracy": r["offline"] < acc_min,
+        "missed or invented": r["missed"] > 0 or r["invented"] > 0,
+        "segment theta": r["segment_theta_max_err"] > theta_max,
+    }
+    return [name for name, bad in checks.items() if bad]
 
 
 if __name__ == "__main__":
