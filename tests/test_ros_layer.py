@@ -245,7 +245,8 @@ def test_json_channels_follow_the_same_policy(tmp_path: Path) -> None:
 def test_stamps_become_seconds_in_their_own_buffers() -> None:
     """messages_to_raw turns u's and y's ns stamps into seconds in place (one array of N
     less at the read's peak): the same bits as (stamps − t0) · 1e-9, whether u and y share one
-    topic's stamps or not; an array it may not write is copied, not changed."""
+    topic's stamps, are two views of one buffer (copied then) or apart; an array it may not
+    write is copied, not changed."""
     from slpv_cli.io.read_log import SECONDS_BLOCK, _seconds_in_place, messages_to_raw
 
     rng = np.random.default_rng(5)
@@ -261,9 +262,9 @@ def test_stamps_become_seconds_in_their_own_buffers() -> None:
     kept = _seconds_in_place(frozen, t0)
     assert np.array_equal(kept, want) and np.array_equal(frozen, stamps)
     u_vals, y_vals = rng.normal(size=n), rng.normal(size=n)
-    for shared in (True, False):
+    for shared in (True, False, "view"):
         s_y = stamps.copy()
-        s_u = s_y if shared else stamps.copy() + 250_000
+        s_u = {True: s_y, False: stamps + 250_000, "view": s_y.view()}[shared]
         series = {
             "u": Series("/uy", "/uy.u", s_u, u_vals, None, []),
             "y": Series("/uy", "/uy.y", s_y, y_vals, None, []),
@@ -272,7 +273,7 @@ def test_stamps_become_seconds_in_their_own_buffers() -> None:
         base = int(stamps[0])  # y's first stamp: u's are later (or the same)
         assert raw.epoch_start_ns == base
         assert np.array_equal(raw.t, (stamps - base).astype(np.float64) * 1e-9)
-        u_ref = stamps + (0 if shared else 250_000)
+        u_ref = stamps + (250_000 if shared is False else 0)
         assert raw.u_t is not None
         assert np.array_equal(raw.u_t, (u_ref - base).astype(np.float64) * 1e-9)
         assert raw.u is u_vals and raw.y is y_vals

@@ -112,8 +112,12 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
     # u's and y's stamps are read last and turned into seconds in their own buffers (one
     # array of N less at the read's peak, ≈ 29 MB an hour at 1 kHz; the series are the
     # reader's own and go with this call)
-    y_t = _seconds_in_place(y.stamps_ns, t0)
-    u_t = y_t if u.stamps_ns is y.stamps_ns else _seconds_in_place(u.stamps_ns, t0)
+    if u.stamps_ns is y.stamps_ns:  # one topic's stamps
+        y_t = u_t = _seconds_in_place(y.stamps_ns, t0)
+    elif np.shares_memory(u.stamps_ns, y.stamps_ns):  # (not made by the readers) a copy each
+        y_t, u_t = sec(y.stamps_ns), sec(u.stamps_ns)
+    else:
+        y_t, u_t = _seconds_in_place(y.stamps_ns, t0), _seconds_in_place(u.stamps_ns, t0)
     return RawLog(
         source=str(path),
         fmt=fmt,
