@@ -398,8 +398,9 @@ def analyze(
             warnings.append(ThetaBoundOutlier(psi_norm[0], psi_norm[1], elsewhere, delta))
     warnings += distinguishability_warnings(cfg.modes, delta, cfg.names)
     with stage("Algorithm 1") as tick:
-        lo = np.stack([b.lo for b in cfg.modes]) - delta
-        hi = np.stack([b.hi for b in cfg.modes]) + delta
+        box_lo = np.stack([b.lo for b in cfg.modes])  # the boxes Ωσ, (q, r)
+        box_hi = np.stack([b.hi for b in cfg.modes])
+        lo, hi = box_lo - delta, box_hi + delta
         cand = keep(_candidates(ls, lo, hi, tick))
         sigma = keep(classify(cand, cfg.confirm_samples))
     names = [b.name for b in cfg.modes]
@@ -461,8 +462,6 @@ def analyze(
                 keep=keep,
                 empty=spill.empty,
             )
-            box_lo = np.array([mb.lo for mb in cfg.modes])
-            box_hi = np.array([mb.hi for mb in cfg.modes])
             posterior = cfg.segment_theta == "box"
             off.segments = segments_in_boxes(off.segments, box_lo, box_hi, posterior)
         warnings += _outside_boxes(off.segments, cfg, sig.t, h)

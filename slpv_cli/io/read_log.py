@@ -85,28 +85,27 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
             raise LogError(f"{path}: {s.path} has {s.stamps_ns.size} message(s); need at least 2")
     t0 = int(min(u.stamps_ns[0], y.stamps_ns[0]))
 
-    def sec(stamps: np.ndarray) -> np.ndarray:
-        out: np.ndarray = (stamps - t0).astype(np.float64)
-        out *= 1e-9  # in place: no third array of N
-        return out
-
     truth = truth_t = None
     if "truth" in series:
         tr = series["truth"]
         assert tr.labels is not None
-        truth, truth_t = pl.Series("truth", tr.labels.astype(str), dtype=pl.Utf8), sec(tr.stamps_ns)
+        truth = pl.Series("truth", tr.labels.astype(str), dtype=pl.Utf8)
+        truth_t = _seconds(tr.stamps_ns, t0)
     states = states_t = None
     keys = sorted(
         (k for k in series if k.startswith("x") and k[1:].isdigit()), key=lambda k: int(k[1:])
     )
     if keys:
         ref = series[keys[0]]
-        states_t = sec(ref.stamps_ns)
+        states_t = _seconds(ref.stamps_ns, t0)
         cols = []
         for k in keys:
             s = series[k]
             same = np.array_equal(s.stamps_ns, ref.stamps_ns)  # (False for another size)
-            cols.append(s.values if same else np.interp(states_t, sec(s.stamps_ns), s.values))
+            if same:
+                cols.append(s.values)
+            else:
+                cols.append(np.interp(states_t, _seconds(s.stamps_ns, t0), s.values))
         states = np.column_stack(cols)
     notes = tuple(n for s in series.values() for n in s.notes)
     # u's and y's stamps are read last and turned into seconds in their own buffers (one
@@ -115,7 +114,7 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
     if u.stamps_ns is y.stamps_ns:  # one topic's stamps
         y_t = u_t = _seconds_in_place(y.stamps_ns, t0)
     elif np.shares_memory(u.stamps_ns, y.stamps_ns):  # (not made by the readers) a copy each
-        y_t, u_t = sec(y.stamps_ns), sec(u.stamps_ns)
+        y_t, u_t = _seconds(y.stamps_ns, t0), _seconds(u.stamps_ns, t0)
     else:
         y_t, u_t = _seconds_in_place(y.stamps_ns, t0), _seconds_in_place(u.stamps_ns, t0)
     return RawLog(
@@ -137,14 +136,19 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
 SECONDS_BLOCK = 1 << 16  # stamps converted per step (the cast's temporary: 0.5 MB)
 
 
+def _seconds(stamps: np.ndarray, t0: int) -> np.ndarray:
+    """(stamps − t0) · 1e-9 as a fresh float64 array."""
+    out: np.ndarray = (stamps - t0).astype(np.float64)
+    out *= 1e-9  # in place: no third array of N
+    return out
+
+
 def _seconds_in_place(stamps: np.ndarray, t0: int) -> np.ndarray:
     """(stamps − t0) · 1e-9 as float64 in the int64 array's own buffer, returned as a float
     view of it (the int array holds float bits afterwards: no caller may use it again); a
     fresh array where the buffer is not a writable contiguous int64 one of its own."""
     if stamps.dtype != np.int64 or not stamps.flags.writeable or not stamps.flags.c_contiguous:
-        out: np.ndarray = (stamps - t0).astype(np.float64)
-        out *= 1e-9
-        return out
+        return _seconds(stamps, t0)
     np.subtract(stamps, t0, out=stamps)
     f = stamps.view(np.float64)
     for k in range(0, stamps.size, SECONDS_BLOCK):  # blocks of the log, not samples

@@ -355,15 +355,9 @@ def offline_estimate(
     for k0 in range(0, N, LABEL_BLOCK):  # blocks of the log, not samples
         blk = slice(k0, k0 + LABEL_BLOCK)
         sigma[blk][undecided[blk] | missing[blk]] = -1
-    if WIDE_CHECK:
-        for i, sw in _wide_check(
-            switches, sigma, missing, Z, g, ev, width, transient, min_len, exact.Ad
-        ).items():  # the switches found far from where their brackets put them
-            was = switches[i]
-            a_, b_ = sorted((was.index, sw.index))
-            sigma[a_:b_] = sw.old if sw.index > was.index else sw.new
-            sigma[a_:b_][undecided[a_:b_]] = -1
-            switches[i] = sw
+    if WIDE_CHECK:  # the switches found far from where their brackets put them
+        moves = _wide_check(switches, sigma, missing, Z, g, ev, width, transient, min_len, exact.Ad)
+        _move(switches, sigma, undecided, missing, moves)
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
@@ -375,12 +369,7 @@ def offline_estimate(
             break
         # next round: the moved switches and their neighbours (whose sides may have changed)
         todo = {j for i in moved for j in (i - 1, i, i + 1)}
-        for i, sw in moved.items():  # the moved switches
-            was = switches[i]
-            a_, b_ = sorted((was.index, sw.index))
-            sigma[a_:b_] = sw.old if sw.index > was.index else sw.new
-            switches[i] = sw
-        sigma[undecided | missing] = -1
+        _move(switches, sigma, undecided, missing, moved)
     segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width, ev_conf, step)
     if tick is not None and units:
         tick(units, units)
@@ -509,6 +498,20 @@ def _relocate_by_segments(
         if moved is not None:
             out[item[0]] = moved
     return out
+
+
+def _move(
+    switches: list[Switch], sigma: I16, undecided: B8, missing: B8, moved: dict[int, Switch]
+) -> None:
+    """Each switch of `moved` (by position) put in its new place: σ between the old and the new
+    index relabelled with the mode that now holds there, null again where neither reading
+    decided or the log has a gap (only those samples changed: no log-long mask)."""
+    for i, sw in moved.items():  # the moved switches
+        was = switches[i]
+        a, b = sorted((was.index, sw.index))
+        sigma[a:b] = sw.old if sw.index > was.index else sw.new
+        sigma[a:b][undecided[a:b] | missing[a:b]] = -1
+        switches[i] = sw
 
 
 def _wide_check(
