@@ -461,6 +461,7 @@ def analyze(
                 after_block=spill.release_block,
                 keep=keep,
                 empty=spill.empty,
+                boxes=(box_lo, box_hi),
             )
             posterior = cfg.segment_theta == "box"
             off.segments = segments_in_boxes(off.segments, box_lo, box_hi, posterior)

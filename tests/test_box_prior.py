@@ -15,13 +15,9 @@ from scipy.stats import truncnorm
 
 from slpv_cli.analysis import SegmentOutsideBox
 from slpv_cli.config import parse_config
-from slpv_cli.offline.box_prior import (
-    OUTSIDE_BOX,
-    box_posterior,
-    box_projection,
-    segments_in_boxes,
-)
+from slpv_cli.offline.box_prior import OUTSIDE_BOX, box_posterior, segments_in_boxes
 from slpv_cli.offline.estimate import OfflineSegment
+from slpv_cli.offline.in_box import box_projection
 from slpv_cli.pipeline import _outside_boxes
 from slpv_cli.report.warning_text import warning_text
 

@@ -29,6 +29,7 @@ import numpy.typing as npt
 from numba import njit
 
 from slpv_cli.offline.estimate import OfflineSegment
+from slpv_cli.offline.in_box import box_projection
 from slpv_cli.offline.threads import ordered_map
 
 F64 = npt.NDArray[np.float64]
@@ -68,39 +69,6 @@ def _normals(r: int, points: int) -> F64:
     quarter = points // 4
     halves = [rng.standard_normal((quarter // 2, r)) for _ in range(4)]
     return np.concatenate([np.concatenate([h, -h]) for h in halves])
-
-
-def box_projection(theta: F64, P: F64, lo: F64, hi: F64) -> F64:
-    """argmin over lo ≤ x ≤ hi of (x − θ)ᵀ P (x − θ), P positive definite: the primal
-    active-set method (Nocedal & Wright, Algorithm 16.3, with bounds), which ends in at most a
-    few steps per coordinate; a loop over the r parameters, not over samples."""
-    r = theta.size
-    x = np.clip(theta, lo, hi)
-    at = np.where(theta < lo, -1, np.where(theta > hi, 1, 0))  # −1 / +1: held at lo / hi
-    scale = 1.0 + float(np.max(np.abs(theta)))
-    for _ in range(8 * r + 8):  # a few active-set steps per coordinate
-        g = P @ (x - theta)
-        free = at == 0
-        p = np.zeros(r)
-        if free.any():
-            p[free] = np.linalg.solve(P[np.ix_(free, free)], -g[free])
-        if np.max(np.abs(p)) <= 1e-13 * scale:  # the minimum with these bounds held
-            lam = np.where(at == -1, g, np.where(at == 1, -g, np.inf))
-            j = int(np.argmin(lam))
-            if lam[j] >= -1e-12 * (1.0 + float(np.max(np.abs(g)))):
-                break  # every held bound pushes outwards: the optimum
-            at[j] = 0  # release the bound that pulls inwards most
-            continue
-        alpha, block = 1.0, -1
-        for i in np.flatnonzero(free & (p != 0.0)).tolist():  # the nearest bound on the way
-            room = (hi[i] - x[i]) / p[i] if p[i] > 0 else (lo[i] - x[i]) / p[i]
-            if room < alpha:
-                alpha, block = max(room, 0.0), i
-        x = x + alpha * p
-        if block >= 0:
-            at[block] = 1 if p[block] > 0 else -1
-            x[block] = hi[block] if p[block] > 0 else lo[block]
-    return np.clip(x, lo, hi)
 
 
 @lru_cache(maxsize=16)

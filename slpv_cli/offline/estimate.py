@@ -6,7 +6,8 @@
    (brackets.py), and the switch located inside it (`_locate`: a change-point fit, then the
    likelihood of y with each mode's model and the state carried across the split;
    locate.py, likelihood.py, innovation.py), with an interval; then once more, each mode's θ
-   refitted on up to 2T of its segment beside the switch (`_relocate_by_segments`).
+   refitted on up to 2T of its segment beside the switch and held in its box Ωσ
+   (`_relocate_by_segments`, in_box.py).
 3. σ_offline: the piece's modes between the located switches; null inside gaps and where
    neither side decided. A change of mode across a gap is searched within T + ξ on either side
    of it (BIC), else placed inside the gap; the log's last T + ξ likewise.
@@ -32,6 +33,7 @@ from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
+from slpv_cli.offline.in_box import Box, into_box
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate, split_by_drift
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
@@ -47,6 +49,7 @@ B8 = npt.NDArray[np.bool_]
 
 
 WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
+SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -184,6 +187,7 @@ def offline_estimate(
     after_block: Callable[[], None] | None = None,
     keep: Callable[[np.ndarray], np.ndarray] | None = None,
     empty: Callable[[int, Any], np.ndarray] | None = None,
+    boxes: tuple[F64, F64] | None = None,
 ) -> Offline:
     """σ_offline, the located switches and per-segment θ (see the module docstring).
     `keep(a)` / `empty(n, dtype)`: where the log-long labels go, copied / made there (e.g.
@@ -192,7 +196,8 @@ def offline_estimate(
     each segment refitted (total: the brackets and the segments the readings show; the
     relocation rounds tick nothing). `after_block()`: after each chunk of the future reading
     and each refit and split of the relocation rounds (e.g. to release a spilled log's pages;
-    it may be called from the pool's threads)."""
+    it may be called from the pool's threads). `boxes`: the modes' Ωσ, (lo, hi) stacked
+    (q, r), where the relocation rounds hold the sides' θ (in_box.py)."""
     N = y.size
     r = n + m + 1
     p = len(lambdas)
@@ -363,7 +368,18 @@ def offline_estimate(
     for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
         bounds = _segment_bounds(sigma, missing)
         moved = _relocate_by_segments(
-            switches, todo, bounds, ev, ev_conf, Zc, gc, width, transient, models, after_block
+            switches,
+            todo,
+            bounds,
+            ev,
+            ev_conf,
+            Zc,
+            gc,
+            width,
+            transient,
+            models,
+            after_block,
+            boxes,
         )
         if not moved:
             break
@@ -394,6 +410,7 @@ def _relocate_by_segments(
     transient: int,
     models: dict[tuple[int, ...], SegmentFit | None],
     after_block: Callable[[], None] | None = None,
+    boxes: tuple[F64, F64] | None = None,
 ) -> dict[int, Switch]:
     """Each located switch once more by the likelihood of y, searched within ξ of it, the
     two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
@@ -486,7 +503,9 @@ def _relocate_by_segments(
             last,
             transient,
         )
-        fit = split_by_drift(ev, *span, fit_old.at, fit_new.at)
+        at_old = into_box(fit_old, sw.index, _box(boxes, sw.old))
+        at_new = into_box(fit_new, sw.index, _box(boxes, sw.new))
+        fit = split_by_drift(ev, *span, at_old, at_new)
         if after_block is not None:
             after_block()
         if fit is None or fit.index == sw.index:
@@ -498,6 +517,13 @@ def _relocate_by_segments(
         if moved is not None:
             out[item[0]] = moved
     return out
+
+
+def _box(boxes: tuple[F64, F64] | None, mode: int) -> Box | None:
+    """Mode `mode`'s Ωσ, (lo, hi), of the boxes stacked (q, r); None without them."""
+    if boxes is None or mode < 0 or not SIDES_IN_BOXES:
+        return None
+    return boxes[0][mode], boxes[1][mode]
 
 
 def _move(

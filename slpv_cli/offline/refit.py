@@ -33,6 +33,7 @@ class SegmentFit:
     half: float = 1.0  # the trend's time scale, samples
     coef: F64 | None = None  # (order + 1, r): θ(k) = Σ_j coef[j] ((k - centre) / half)^j
     cov: F64 | None = None  # (r, r) the covariance of `theta` (stderr² on its diagonal)
+    normal: F64 | None = None  # ((order + 1) r, (order + 1) r) the normal matrix of `coef`
 
     def at(self, k: F64) -> F64:
         """θ at the samples k (the fitted drift; the constant θ without one), (len(k), r)."""
@@ -174,7 +175,7 @@ def _solve(
     mom = w[: deg + 1] / w[0]  # mean τ^j
     C = np.asarray(coef.reshape(deg + 1, r), dtype=np.float64)
     if not stderr:
-        return _fit(ne, C, mom, np.full(r, np.nan), int(ne.idx.size)), 1.0
+        return _fit(ne, C, mom, np.full(r, np.nan), int(ne.idx.size), None, N_th), 1.0
     try:
         cov = np.linalg.inv(N_th)  # only for the standard errors
     except np.linalg.LinAlgError:
@@ -194,11 +195,17 @@ def _solve(
     Lmat = np.kron(mom[None, :], np.eye(r))  # (r, q): the average = Lmat @ coef
     avg_cov = Lmat @ cov @ Lmat.T
     se = np.sqrt(np.maximum(np.diag(avg_cov), 0.0) * var * kappa)
-    return _fit(ne, C, mom, se, int(e.size), avg_cov * (var * kappa)), kappa
+    return _fit(ne, C, mom, se, int(e.size), avg_cov * (var * kappa), N_th), kappa
 
 
 def _fit(
-    ne: _Normal, C: F64, mom: F64, se: F64, samples: int, cov: F64 | None = None
+    ne: _Normal,
+    C: F64,
+    mom: F64,
+    se: F64,
+    samples: int,
+    cov: F64 | None = None,
+    normal: F64 | None = None,
 ) -> SegmentFit:
     deg = ne.deg
     return SegmentFit(
@@ -210,6 +217,7 @@ def _fit(
         half=ne.half,
         coef=C if deg > 0 else None,
         cov=cov,
+        normal=normal,
     )
 
 
