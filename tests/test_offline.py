@@ -20,6 +20,7 @@ from conftest import (
     sim_columns,
 )
 
+from slpv_cli.analysis import SegmentOutsideBox, UnfitWindows
 from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.noise import noise_kappa
 from slpv_cli.ident.svf import discretize, filtered_regressor
@@ -406,6 +407,32 @@ def test_the_sides_beside_a_switch_are_held_in_their_boxes(
     monkeypatch.setattr(estimate, "SIDES_IN_BOXES", False)
     _, b = _run(doc)
     assert that_switch(b) >= 0.8
+
+
+def test_a_box_that_does_not_hold_its_mode_is_not_held_to(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the user's box is wrong for a mode (mode 2's true b0 1–3 above its box, a2
+    below it), that mode's sides mostly lie outside it and are left free (estimate._held_boxes):
+    every switch found, none invented, within the issue's 0.4 s, and the log says its windows
+    and segments fit no box. Held in the wrong box anyway, a switch is ≥ 0.8 s off (measured:
+    mean 0.36 s, max 1.07 s; with the guard 0.015 / 0.032 s; all sides free 0.054 / 0.100 s)."""
+    doc = paper_noise_doc(paper_doc_base, OUT_OF_BOX_SCHEDULE[:5], seed=0, duration=100.0)
+    for mode in doc["simulation"]["modes"]:
+        if mode["name"] == "2":
+            mode["b0"] = [mode["b0"][0] + 3.0, mode["b0"][1]]
+            mode["a2"] = [mode["a2"][0] - 3.0, mode["a2"][1]]
+    _, a = _run(doc)
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert not sw.missed and not sw.invented and len(sw.matched) == 4
+    assert sw.max_abs_error <= 0.4
+    assert any(isinstance(w, UnfitWindows) for w in a.warnings)
+    assert any(isinstance(w, SegmentOutsideBox) for w in a.warnings)
+    monkeypatch.setattr(estimate, "OUTSIDE_WIDTH", math.inf)  # every box held
+    _, b = _run(doc)
+    assert b.offline_truth is not None
+    assert b.offline_truth.switches.max_abs_error >= 0.8
 
 
 @pytest.mark.parametrize("jittered", [False, True])

@@ -50,6 +50,7 @@ B8 = npt.NDArray[np.bool_]
 
 WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
 SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
+OUTSIDE_WIDTH = 0.25  # a mode's sides beyond its box by this much of its widths: not held
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -365,9 +366,9 @@ def offline_estimate(
         _move(switches, sigma, undecided, missing, moves)
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
-    for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
+    for rnd in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
         bounds = _segment_bounds(sigma, missing)
-        moved = _relocate_by_segments(
+        moved, boxes = _relocate_by_segments(
             switches,
             todo,
             bounds,
@@ -380,6 +381,7 @@ def offline_estimate(
             models,
             after_block,
             boxes,
+            rnd == 0,  # the first round, over every switch, judges which boxes hold
         )
         if not moved:
             break
@@ -411,15 +413,18 @@ def _relocate_by_segments(
     models: dict[tuple[int, ...], SegmentFit | None],
     after_block: Callable[[], None] | None = None,
     boxes: tuple[F64, F64] | None = None,
-) -> dict[int, Switch]:
+    judge: bool = True,
+) -> tuple[dict[int, Switch], tuple[F64, F64] | None]:
     """Each located switch once more by the likelihood of y, searched within ξ of it, the
     two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
     drifting linearly where 2W are there; the likeliest of the plain and bias-compensated
     fits), instead of constant on up to W beyond the first interval; the switches of `todo`
     only (positions), skipping those whose two refits are in `models` already (the same
-    samples as in an earlier round: the same answer). Returns the switches that moved, by
-    position. `ev` locates (the exact discretization), `ev_fit` refits (the configured one, as
-    `_segments`).
+    samples as in an earlier round: the same answer). Each side's θ at the switch is held in
+    its mode's box (in_box.py) where `boxes` are given and, if `judge`, the sides of this round
+    mostly lie in it (`_held_boxes`). Returns the switches that moved, by position, and the
+    boxes held (NaN for a mode left free). `ev` locates (the exact discretization), `ev_fit`
+    refits (the configured one, as `_segments`).
 
     Measured (bench/offline_accuracy.py, the paper's system, plain and jittered, seeds 0–9:
     20 logs): the mean location errors summed over the logs 2.27 → 1.74 s, logs over one of
@@ -487,6 +492,9 @@ def _relocate_by_segments(
     fresh = [k for k in asked if k not in models]
     for k, fit_k in zip(fresh, ordered_map(near, fresh), strict=True):  # independent refits
         models[k] = fit_k
+    held = boxes
+    if judge:  # which modes' sides lie in their boxes (`_held_boxes`), from this round's sides
+        held = _held_boxes(boxes, [(switches[it[0]], models[it[3]], models[it[4]]) for it in plan])
 
     def split(
         item: tuple[int, int, int, tuple[int, ...], tuple[int, ...], bool, bool],
@@ -503,8 +511,8 @@ def _relocate_by_segments(
             last,
             transient,
         )
-        at_old = into_box(fit_old, sw.index, _box(boxes, sw.old))
-        at_new = into_box(fit_new, sw.index, _box(boxes, sw.new))
+        at_old = into_box(fit_old, sw.index, _box(held, sw.old))
+        at_new = into_box(fit_new, sw.index, _box(held, sw.new))
         fit = split_by_drift(ev, *span, at_old, at_new)
         if after_block is not None:
             after_block()
@@ -516,12 +524,36 @@ def _relocate_by_segments(
     for item, moved in zip(plan, ordered_map(split, plan), strict=True):  # independent splits
         if moved is not None:
             out[item[0]] = moved
-    return out
+    return out, held
+
+
+def _held_boxes(
+    boxes: tuple[F64, F64] | None, sides: list[tuple[Switch, SegmentFit | None, SegmentFit | None]]
+) -> tuple[F64, F64] | None:
+    """The boxes the sides may be held in: those of the modes whose sides' θ at their switches
+    lie, by their median, within the box widened by OUTSIDE_WIDTH of its widths; a mode whose
+    sides mostly lie beyond is not in its box (the user's box is wrong for it), and holding them
+    there moved switches by up to a second (README). NaN boxes for the modes left free."""
+    if boxes is None or not sides:
+        return boxes
+    lo, hi = boxes[0].copy(), boxes[1].copy()
+    at: dict[int, list[F64]] = {}
+    for sw, fit_old, fit_new in sides:  # loop over switches, not samples
+        k = np.array([float(sw.index)])
+        for mode, fit in ((sw.old, fit_old), (sw.new, fit_new)):
+            if fit is not None and mode >= 0:
+                at.setdefault(mode, []).append(fit.at(k)[0])
+    for mode, values in at.items():  # a few modes
+        mid = np.median(np.stack(values), axis=0)
+        room = OUTSIDE_WIDTH * (boxes[1][mode] - boxes[0][mode])
+        if np.any(mid < boxes[0][mode] - room) or np.any(mid > boxes[1][mode] + room):
+            lo[mode], hi[mode] = np.nan, np.nan
+    return lo, hi
 
 
 def _box(boxes: tuple[F64, F64] | None, mode: int) -> Box | None:
     """Mode `mode`'s Ωσ, (lo, hi), of the boxes stacked (q, r); None without them."""
-    if boxes is None or mode < 0 or not SIDES_IN_BOXES:
+    if boxes is None or mode < 0 or not SIDES_IN_BOXES or np.isnan(boxes[0][mode]).any():
         return None
     return boxes[0][mode], boxes[1][mode]
 
