@@ -25,7 +25,7 @@ from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.noise import noise_kappa
 from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
-from slpv_cli.offline import estimate
+from slpv_cli.offline import brackets, estimate
 from slpv_cli.offline.brackets import plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
@@ -343,6 +343,70 @@ def test_bracket_reaches_the_lagging_side_after_a_held_span() -> None:
     f_end[50_685:] = 0
     (br_end,) = plan_piece(f_end, b, 0, N, reach, 5_000).brackets
     assert (br_end.lo, br_end.hi) == (41_281, 41_281 + reach)
+
+
+def test_a_dwell_only_the_lagging_side_shows_is_kept() -> None:
+    """Both readings agree on mode 0 on either side; between them the leading (future) side
+    holds mode 0 while the lagging (past) side shows mode 1 for 11 s (≥ T + ξ): a dwell the
+    leading side held through, with a bracket for each of its switches (the lagging side
+    trails each by ≤ T + ξ). Shorter than T + ξ, it is left to the leading side."""
+    N, reach = 100_000, 5_889
+    b = np.zeros(N, dtype=np.int16)  # future side: mode 0 throughout
+    f = np.zeros(N, dtype=np.int16)  # past side: mode 1 over [60_000, 71_000)
+    f[60_000:71_000] = 1
+    plan = plan_piece(f, b, 0, N, reach, 5_000)
+    assert plan.modes == [0, 1, 0]
+    into, out = plan.brackets
+    assert (into.old, into.new, into.lo, into.hi) == (0, 1, 60_000 - reach, 60_000)
+    assert (out.old, out.new, out.lo, out.hi) == (1, 0, 71_000 - reach, 71_000)
+    f[66_000:71_000] = 0  # 6 s ≥ T + ξ still a dwell; 5 s is not
+    assert plan_piece(f, b, 0, N, reach, 5_000).modes == [0, 1, 0]
+    f[65_000:66_000] = 0
+    assert plan_piece(f, b, 0, N, reach, 5_000).modes == [0]
+
+
+# a held-out log of bench/offline_accuracy.py (the paper's system, jittered, seed 47): the future
+# reading holds mode 1 through the mode-2 dwell 158.4–174.2 s (its windows' b0 ≈ 10, outside
+# mode 2's inflated box), which the causal reading shows from 163.7 to 175.0 s
+LAGGING_ONLY_SCHEDULE = [
+    (0.0, "1"),
+    (18.3, "2"),
+    (34.676, "1"),
+    (49.614, "2"),
+    (68.184, "1"),
+    (89.938, "2"),
+    (103.993, "1"),
+    (114.705, "2"),
+    (135.129, "1"),
+    (158.423, "2"),
+    (174.179, "1"),
+]
+
+
+def test_a_dwell_the_future_side_held_through_is_found(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The jittered seed-47 log: every switch found (the two of the dwell within the issue's
+    0.5 s), σ_offline ≥ 98.5 %; without the lagging side's dwells both are missed."""
+    doc = paper_noise_doc(
+        paper_doc_base,
+        LAGGING_ONLY_SCHEDULE,
+        seed=47,
+        duration=200.0,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+        gaps=[[61.0, 61.026], [133.0, 133.061]],
+    )
+    _, a = _run(doc)
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert not sw.missed and not sw.invented
+    assert sw.max_abs_error <= 0.5 and a.offline_truth.accuracy >= 0.985
+    monkeypatch.setattr(brackets, "LAGGING_DWELLS", False)
+    _, b = _run(doc)
+    assert b.offline_truth is not None
+    missed = sorted(round(m, 1) for m in b.offline_truth.switches.missed)
+    assert missed == [158.4, 174.2]
 
 
 # a held-out log of bench/offline_accuracy.py (the paper's system, seed 29) on which both

@@ -6,7 +6,11 @@
 met are the old one, then those the leading side shows in order, then the new one; each switch
 lies in the span where the leading side already shows its new mode and the lagging side does
 not yet. Near the start of a gap-free piece only the leading side is defined, near its end only
-the lagging one. All loops run over runs of constant (past, future), never over samples.
+the lagging one. Where both agree on one mode on either side of a span and the leading side
+shows nothing else, a mode the lagging side shows there for at least T + ξ is a dwell the
+leading side held through (measured: a jittered log whose future windows had mode 2's b0 ≈ 10,
+outside its inflated box, lost a 15.8 s dwell and two switches). All loops run over runs of
+constant (past, future), never over samples.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from slpv_cli.signal.runs import true_runs
 
 I16 = npt.NDArray[np.int16]
 B8 = npt.NDArray[np.bool_]
+
+LAGGING_DWELLS = True  # a mode only the lagging side shows, for ≥ T + ξ, is a dwell (`_region`)
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,23 @@ def _region(
             blocks[-1] = (blk[0], blocks[-1][1], blk[2])
         else:
             blocks.append(blk)
+    if old is not None and old == new and all(m == old for m, _s, _e in blocks):
+        # both readings agree on `old` on either side, the leading one shows nothing else: a
+        # mode the lagging side alone shows for at least `reach` is a dwell the leading side
+        # held through (its windows in no box keep Algorithm 1's last mode)
+        shown: list[tuple[int, int, int]] = []  # the lagging side's modes: (mode, start, end)
+        for s, e, f, _b in inner:
+            if shown and shown[-1][0] == f:
+                shown[-1] = (f, shown[-1][1], e)
+            else:
+                shown.append((f, s, e))
+        dwell = [x for x in shown if x[0] >= 0 and x[0] != old and x[2] - x[1] >= reach]
+        if dwell and LAGGING_DWELLS:
+            m, s, e = max(dwell, key=lambda x: x[2] - x[1])
+            return [old, m, new], [  # the anchor before held `old` wrongly in its last T + ξ
+                Bracket(old, m, max(0, s - reach), s),
+                Bracket(m, new, max(s, e - reach), e),
+            ]
     if old is None and new is None and not blocks:
         # only the lagging side decided: each of its changes trails its switch by ≤ reach
         seq: list[int] = []
