@@ -45,8 +45,9 @@ from slpv_cli.modes.algorithm1 import accuracy, classify, segments, spans
 from slpv_cli.modes.boxes import distinguishability_warnings
 from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
-from slpv_cli.offline.box_prior import OUTSIDE_BOX, OUTSIDE_WIDTH, segments_in_boxes
+from slpv_cli.offline.box_prior import OUTSIDE_BOX, segments_in_boxes
 from slpv_cli.offline.estimate import OfflineSegment, offline_estimate, switch_errors
+from slpv_cli.offline.in_box import OUTSIDE_WIDTH
 from slpv_cli.signal.blockwise import code_counts
 from slpv_cli.signal.grid import max_gap_text
 from slpv_cli.spill import Spill, in_memory, release

@@ -56,8 +56,8 @@ def release_all(trim_every: float = 0.0) -> None:
         mm = getattr(ref(), "_mmap", None)
         if isinstance(mm, mmap.mmap) and not mm.closed and _DONTNEED is not None:
             mm.madvise(_DONTNEED)
-    if trim and _TRIM is not None:
-        _TRIM(0)
+    if trim:
+        trim_heap()
 
 
 def release(*arrays: np.ndarray) -> None:

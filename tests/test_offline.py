@@ -477,7 +477,7 @@ def test_a_box_that_does_not_hold_its_mode_is_not_held_to(
     paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Where the user's box is wrong for a mode (mode 2's true b0 1–3 above its box, a2
-    below it), that mode's sides mostly lie outside it and are left free (estimate._held_boxes):
+    below it), that mode's sides mostly lie outside it and are left free (estimate._held_modes):
     every switch found, none invented, within the issue's 0.4 s, and the log says its windows
     and segments fit no box. Held in the wrong box anyway, a switch is ≥ 0.8 s off (measured:
     mean 0.36 s, max 1.07 s; with the guard 0.015 / 0.032 s; all sides free 0.054 / 0.100 s)."""

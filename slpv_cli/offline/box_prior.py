@@ -42,12 +42,11 @@ SEED = 20141  # the points' seed: fixed, so results are reproducible
 SCALES = np.array([1.0, 1 / 4, 1 / 16, 1 / 64])  # the first proposal's mixture of sΣ
 FAR = 6.0  # every face this many marginal standard errors from θ̂: the posterior is N(θ̂, Σ)
 # a warning when θ_ls lies farther than OUTSIDE_BOX standard errors from its box and beyond a
-# parameter's interval by more than OUTSIDE_WIDTH of its width. On correct boxes at the paper's
-# noise (356 segments of 30 simulated logs) the distance reached 7.5, the standard errors
+# parameter's interval by more than in_box.OUTSIDE_WIDTH of its width. On correct boxes at the
+# paper's noise (356 segments of 30 simulated logs) the distance reached 7.5, the standard errors
 # being ≈ 2× too small there (README); on precise data it is large whenever θ is a little out:
 # the paper's ε term takes its θ up to 0.2 outside the boxes (5–10 % of their widths)
 OUTSIDE_BOX = 10.0
-OUTSIDE_WIDTH = 0.25
 
 
 @dataclass(frozen=True)

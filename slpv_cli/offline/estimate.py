@@ -33,7 +33,7 @@ from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
-from slpv_cli.offline.in_box import Box, into_box
+from slpv_cli.offline.in_box import OUTSIDE_WIDTH, Box, into_box
 from slpv_cli.offline.likelihood import Evidence, likeliest, relocate, split_by_drift
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
@@ -50,7 +50,6 @@ B8 = npt.NDArray[np.bool_]
 
 WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
 SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
-OUTSIDE_WIDTH = 0.25  # a mode's sides beyond its box by this much of its widths: not held
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -366,9 +365,10 @@ def offline_estimate(
         _move(switches, sigma, undecided, missing, moves)
     todo = set(range(len(switches)))
     models: dict[tuple[int, ...], SegmentFit | None] = {}  # the sides' refits, kept over rounds
-    for rnd in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
+    held: set[int] | None = None  # the modes whose sides are held in their boxes: judged once
+    for _ in range(SEGMENT_ROUNDS):  # a few rounds, each over the switches
         bounds = _segment_bounds(sigma, missing)
-        moved, boxes = _relocate_by_segments(
+        moved, held = _relocate_by_segments(
             switches,
             todo,
             bounds,
@@ -381,7 +381,7 @@ def offline_estimate(
             models,
             after_block,
             boxes,
-            rnd == 0,  # the first round, over every switch, judges which boxes hold
+            held,
         )
         if not moved:
             break
@@ -413,18 +413,19 @@ def _relocate_by_segments(
     models: dict[tuple[int, ...], SegmentFit | None],
     after_block: Callable[[], None] | None = None,
     boxes: tuple[F64, F64] | None = None,
-    judge: bool = True,
-) -> tuple[dict[int, Switch], tuple[F64, F64] | None]:
+    held: set[int] | None = None,
+) -> tuple[dict[int, Switch], set[int]]:
     """Each located switch once more by the likelihood of y, searched within ξ of it, the
     two modes' θ now refitted on up to 2W of each segment beside it (to the next switch, θ
     drifting linearly where 2W are there; the likeliest of the plain and bias-compensated
     fits), instead of constant on up to W beyond the first interval; the switches of `todo`
     only (positions), skipping those whose two refits are in `models` already (the same
     samples as in an earlier round: the same answer). Each side's θ at the switch is held in
-    its mode's box (in_box.py) where `boxes` are given and, if `judge`, the sides of this round
-    mostly lie in it (`_held_boxes`). Returns the switches that moved, by position, and the
-    boxes held (NaN for a mode left free). `ev` locates (the exact discretization), `ev_fit`
-    refits (the configured one, as `_segments`).
+    its mode's box (in_box.py) for the modes of `held`, where `boxes` are given; without
+    `held` (the first round, over every switch) the modes whose sides of this round mostly lie
+    in their boxes (`_held_modes`). Returns the switches that moved, by position, and the
+    modes held. `ev` locates (the exact discretization), `ev_fit` refits (the configured one,
+    as `_segments`).
 
     Measured (bench/offline_accuracy.py, the paper's system, plain and jittered, seeds 0–9:
     20 logs): the mean location errors summed over the logs 2.27 → 1.74 s, logs over one of
@@ -492,9 +493,9 @@ def _relocate_by_segments(
     fresh = [k for k in asked if k not in models]
     for k, fit_k in zip(fresh, ordered_map(near, fresh), strict=True):  # independent refits
         models[k] = fit_k
-    held = boxes
-    if judge:  # which modes' sides lie in their boxes (`_held_boxes`), from this round's sides
-        held = _held_boxes(boxes, [(switches[it[0]], models[it[3]], models[it[4]]) for it in plan])
+    kept = held  # which modes' sides lie in their boxes: judged on the first round's sides
+    if kept is None:
+        kept = _held_modes(boxes, [(switches[it[0]], models[it[3]], models[it[4]]) for it in plan])
 
     def split(
         item: tuple[int, int, int, tuple[int, ...], tuple[int, ...], bool, bool],
@@ -511,8 +512,8 @@ def _relocate_by_segments(
             last,
             transient,
         )
-        at_old = into_box(fit_old, sw.index, _box(held, sw.old))
-        at_new = into_box(fit_new, sw.index, _box(held, sw.new))
+        at_old = into_box(fit_old, sw.index, _box(boxes, sw.old, kept))
+        at_new = into_box(fit_new, sw.index, _box(boxes, sw.new, kept))
         fit = split_by_drift(ev, *span, at_old, at_new)
         if after_block is not None:
             after_block()
@@ -524,19 +525,20 @@ def _relocate_by_segments(
     for item, moved in zip(plan, ordered_map(split, plan), strict=True):  # independent splits
         if moved is not None:
             out[item[0]] = moved
-    return out, held
+    return out, kept
 
 
-def _held_boxes(
+def _held_modes(
     boxes: tuple[F64, F64] | None, sides: list[tuple[Switch, SegmentFit | None, SegmentFit | None]]
-) -> tuple[F64, F64] | None:
-    """The boxes the sides may be held in: those of the modes whose sides' θ at their switches
-    lie, by their median, within the box widened by OUTSIDE_WIDTH of its widths; a mode whose
-    sides mostly lie beyond is not in its box (the user's box is wrong for it), and holding them
-    there moved switches by up to a second (README). NaN boxes for the modes left free."""
-    if boxes is None or not sides:
-        return boxes
-    lo, hi = boxes[0].copy(), boxes[1].copy()
+) -> set[int]:
+    """The modes whose sides may be held in their boxes: those whose sides' θ at their
+    switches lie, by their median, within the box widened by OUTSIDE_WIDTH of its widths; a
+    mode whose sides mostly lie beyond is not in its box (the user's box is wrong for it), and
+    holding them there moved switches by up to a second (README). A mode without sides here
+    is held (its box is all there is to go by)."""
+    if boxes is None:
+        return set()
+    held = set(range(boxes[0].shape[0]))
     at: dict[int, list[F64]] = {}
     for sw, fit_old, fit_new in sides:  # loop over switches, not samples
         k = np.array([float(sw.index)])
@@ -547,13 +549,14 @@ def _held_boxes(
         mid = np.median(np.stack(values), axis=0)
         room = OUTSIDE_WIDTH * (boxes[1][mode] - boxes[0][mode])
         if np.any(mid < boxes[0][mode] - room) or np.any(mid > boxes[1][mode] + room):
-            lo[mode], hi[mode] = np.nan, np.nan
-    return lo, hi
+            held.discard(mode)
+    return held
 
 
-def _box(boxes: tuple[F64, F64] | None, mode: int) -> Box | None:
-    """Mode `mode`'s Ωσ, (lo, hi), of the boxes stacked (q, r); None without them."""
-    if boxes is None or mode < 0 or not SIDES_IN_BOXES or np.isnan(boxes[0][mode]).any():
+def _box(boxes: tuple[F64, F64] | None, mode: int, held: set[int]) -> Box | None:
+    """Mode `mode`'s Ωσ, (lo, hi), of the boxes stacked (q, r); None without them or where
+    the mode is not held."""
+    if boxes is None or mode not in held or not SIDES_IN_BOXES:
         return None
     return boxes[0][mode], boxes[1][mode]
 

@@ -23,6 +23,10 @@ F64 = npt.NDArray[np.float64]
 
 Box = tuple[F64, F64]  # (lo, hi) of one mode, (r,) each
 
+# how far beyond its box, in parts of each parameter's interval width, a fit may lie before the
+# box is doubted: the segments' warning (box_prior.py) and the sides' hold (estimate.py)
+OUTSIDE_WIDTH = 0.25
+
 
 def box_projection(theta: F64, P: F64, lo: F64, hi: F64) -> F64:
     """argmin over lo ≤ x ≤ hi of (x − θ)ᵀ P (x − θ), P positive definite: the primal
