@@ -409,6 +409,72 @@ def test_a_dwell_the_future_side_held_through_is_found(
     assert missed == [158.4, 174.2]
 
 
+# a held-out log of bench/offline_accuracy.py (the paper's system, jittered, seed 39): in the
+# bracket 141.0–148.3 s of the switch at 143.771 s the change-point fit's deepest minimum is a
+# narrow dip at 146.45 s, 2.7 s late, its minimum at the switch 0.15 % of the cost above it
+MINIMA_SCHEDULE = [
+    (0.0, "1"),
+    (23.04, "2"),
+    (40.249, "1"),
+    (58.558, "2"),
+    (79.985, "1"),
+    (100.466, "2"),
+    (123.751, "1"),
+    (143.771, "2"),
+    (163.708, "1"),
+    (185.12, "2"),
+]
+
+
+def test_a_switch_is_located_from_each_deep_minimum_of_the_change_point_fit(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The jittered seed-39 log: each of the change-point fit's deepest minima (estimate
+    `_minima`) is refined by the likelihood of y and the likeliest split on a span holding them
+    all kept, so the switch at 143.771 s is found within 0.2 s and the log meets the issue's
+    jittered limits; from the deepest minimum alone it is ≥ 1 s late."""
+    doc = paper_noise_doc(
+        paper_doc_base,
+        MINIMA_SCHEDULE,
+        seed=39,
+        duration=200.0,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+        gaps=[[61.0, 61.026], [133.0, 133.061]],
+    )
+
+    def that_switch(a: Analysis) -> float:
+        assert a.offline_truth is not None
+        sw = a.offline_truth.switches
+        assert not sw.missed and not sw.invented
+        hit = min(sw.matched, key=lambda r: abs(r.true_time - 143.771))
+        assert abs(hit.true_time - 143.771) < 0.01
+        return abs(hit.error)
+
+    _, a = _run(doc)
+    assert that_switch(a) <= 0.2
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert sw.mean_abs_error <= 0.25 and sw.max_abs_error <= 0.5
+    assert a.offline_truth.accuracy >= 0.985
+    monkeypatch.setattr(estimate, "CANDIDATES", 1)
+    _, b = _run(doc)
+    assert that_switch(b) >= 1.0
+
+
+def test_the_minima_are_the_deepest_local_ones_apart() -> None:
+    """`_minima`: local minima (the least within `sep`), the deepest first, none within `sep`
+    of a deeper one chosen; a slope next to a minimum is not one."""
+    x = np.linspace(0.0, 1.0, 201)
+    cost = np.minimum.reduce([(x - 0.2) ** 2 + 0.01, (x - 0.55) ** 2, (x - 0.9) ** 2 + 0.02])
+    cost = cost + 0.001 * np.sin(300 * x)  # ripples narrower than sep
+    got = estimate._minima(cost, 10, 3)
+    assert [round(float(x[k]), 1) for k in got] == [0.6, 0.2, 0.9]
+    assert estimate._minima(cost, 10, 1) == got[:1]
+    assert estimate._minima(np.arange(50.0), 10, 3) == [0]  # monotone: its end only
+    assert estimate._minima(np.array([]), 10, 3) == []
+
+
 # a held-out log of bench/offline_accuracy.py (the paper's system, seed 29) on which both
 # readings hold a stale mode before the switch at 167.326 s: their agreement anchors, and so
 # its bracket, end ≈ 3.6 s early
@@ -450,8 +516,10 @@ def test_the_sides_beside_a_switch_are_held_in_their_boxes(
     paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """With the relocation rounds' side models held in their modes' Ωσ (in_box.py) the switch
-    at 156.489 s is located within 0.4 s, and the log meets the issue's limits; without, the
-    same switch is ≥ 0.8 s off (so the test sees the case it is about)."""
+    at 156.489 s is located within 0.4 s, and the log meets the issue's limits. Its first
+    location, from the change-point fit's deepest minimum alone (estimate.CANDIDATES = 1), was
+    0.9 s early: from there the boxes bring it within 0.4 s, and without them it stays ≥ 0.8 s
+    off (so the test sees the case it is about)."""
     doc = paper_noise_doc(paper_doc_base, OUT_OF_BOX_SCHEDULE, seed=10, duration=200.0)
 
     def that_switch(a: Analysis) -> float:
@@ -468,9 +536,12 @@ def test_the_sides_beside_a_switch_are_held_in_their_boxes(
     assert a.offline_truth.switches.max_abs_error <= 0.4
     assert a.offline_truth.switches.mean_abs_error <= 0.15
     assert a.offline_truth.accuracy >= 0.99
-    monkeypatch.setattr(estimate, "SIDES_IN_BOXES", False)
+    monkeypatch.setattr(estimate, "CANDIDATES", 1)
     _, b = _run(doc)
-    assert that_switch(b) >= 0.8
+    assert that_switch(b) <= 0.4
+    monkeypatch.setattr(estimate, "SIDES_IN_BOXES", False)
+    _, c = _run(doc)
+    assert that_switch(c) >= 0.8
 
 
 def test_a_box_that_does_not_hold_its_mode_is_not_held_to(

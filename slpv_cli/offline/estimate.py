@@ -34,7 +34,14 @@ from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_witho
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.in_box import OUTSIDE_WIDTH, Box, into_box
-from slpv_cli.offline.likelihood import Evidence, likeliest, relocate, split_by_drift
+from slpv_cli.offline.innovation import InnovationFit
+from slpv_cli.offline.likelihood import (
+    Evidence,
+    likeliest,
+    relocate,
+    split_by_drift,
+    split_loglik_at,
+)
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
 from slpv_cli.offline.output_error import refine_switch
 from slpv_cli.offline.refit import SegmentFit, refit_chosen
@@ -50,6 +57,7 @@ B8 = npt.NDArray[np.bool_]
 
 WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
 SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
+CANDIDATES = 3  # the change-point fit's minima each switch is located from (`_locate`)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -531,20 +539,21 @@ def _relocate_by_segments(
 def _held_modes(
     boxes: tuple[F64, F64] | None, sides: list[tuple[Switch, SegmentFit | None, SegmentFit | None]]
 ) -> set[int]:
-    """The modes whose sides may be held in their boxes: those whose sides' θ at their
-    switches lie, by their median, within the box widened by OUTSIDE_WIDTH of its widths; a
-    mode whose sides mostly lie beyond is not in its box (the user's box is wrong for it), and
-    holding them there moved switches by up to a second (README). A mode without sides here
-    is held (its box is all there is to go by)."""
+    """The modes whose sides may be held in their boxes: those whose sides' average θ (at
+    their fits' centres) lie, by their median, within the box widened by OUTSIDE_WIDTH of its
+    widths; a mode whose sides mostly lie beyond is not in its box (the user's box is wrong for
+    it), and holding them there moved switches by up to a second (README). Judged at the
+    switches instead, where the drift is extrapolated to, the slopes' errors put right boxes'
+    b0 0.27 and 0.50 widths out (the paper's system, seeds 20 and 2). A mode without sides
+    here is held (its box is all there is to go by)."""
     if boxes is None:
         return set()
     held = set(range(boxes[0].shape[0]))
     at: dict[int, list[F64]] = {}
     for sw, fit_old, fit_new in sides:  # loop over switches, not samples
-        k = np.array([float(sw.index)])
         for mode, fit in ((sw.old, fit_old), (sw.new, fit_new)):
             if fit is not None and mode >= 0:
-                at.setdefault(mode, []).append(fit.at(k)[0])
+                at.setdefault(mode, []).append(fit.theta)
     for mode, values in at.items():  # a few modes
         mid = np.median(np.stack(values), axis=0)
         room = OUTSIDE_WIDTH * (boxes[1][mode] - boxes[0][mode])
@@ -702,15 +711,32 @@ def _locate(
     cost, th_l, th_r, taus = free_split_costs(Z, g, start, c_lo, c_hi, end, step, Ad)
     best = int(np.argmin(cost))
     tau = int(taus[best])
-    # 2. the likelihood of y, the state carried across the split (likelihood.py)
-    fits = relocate(Z, g, ev, tau, lo, hi, left, right, width, transient)
-    if fits:
+    # 2. the likelihood of y, the state carried across the split (likelihood.py), from each
+    # of the change-point fit's deepest minima more than ξ apart: its constant θ on spans of
+    # up to W + bracket are biased by the output noise and the drift, and a narrow dip of its
+    # cost can beat the switch's own minimum (the likelihood, its models fitted beside each
+    # minimum, tells them apart on a span holding both)
+    found: list[tuple[list[InnovationFit], tuple[F64, F64]]] = []
+    for k in _minima(cost, max(1, transient // step), CANDIDATES):  # ≤ CANDIDATES
+        got, sides = relocate(Z, g, ev, int(taus[k]), lo, hi, left, right, width, transient)
+        if got and sides is not None and all(x[0][-1].index != got[-1].index for x in found):
+            found.append((got, sides))
+    if found:
+        best_of = 0
+        if len(found) > 1:  # the likeliest split on a span holding them all
+            at = [x[0][-1].index for x in found]
+            s_ = max(left, min(at) - transient)
+            e_ = min(right, max(at) + transient + 1)
+            ll = [split_loglik_at(ev, s_, e_, at[j], *x[1]) for j, x in enumerate(found)]
+            best_of = int(np.argmax(ll))
+        fits = found[best_of][0]
         # the interval: the last round's likelihood-ratio interval, widened to what the
-        # rounds found with their different θ (the sides' θ are estimates too)
-        f = fits[-1]
+        # rounds found with their different θ (the sides' θ are estimates too); not to the
+        # other first estimates' splits (the refits leave the intervals out: measured, a
+        # jittered log's switch 0.83 s off)
         lo_i = min(min(x.lo, x.index) for x in fits)
         hi_i = max(max(x.hi, x.index) for x in fits)
-        return Located(f.index, lo_i, hi_i, "fit")
+        return Located(fits[-1].index, lo_i, hi_i, "fit")
     # fallback: output error with the change-point fit's θ
     th_old, th_new = th_l[best], th_r[best]
     estimates = [tau]
@@ -731,6 +757,21 @@ def _locate(
     lo_i = max(lo, min(estimates) - reach)
     hi_i = min(hi, max(estimates) + reach)
     return Located(estimates[-1], min(lo_i, estimates[-1]), max(hi_i, estimates[-1]), "fit")
+
+
+def _minima(cost: F64, sep: int, count: int) -> list[int]:
+    """Up to `count` indices of `cost`'s deepest local minima, each the least within `sep` of
+    it and more than `sep` from a deeper one chosen, the deepest first."""
+    if cost.size == 0:
+        return []
+    padded = np.pad(cost, sep, mode="edge")
+    least = np.lib.stride_tricks.sliding_window_view(padded, 2 * sep + 1).min(axis=1)
+    local = np.flatnonzero(cost <= least)  # the least within sep of themselves: few
+    out: list[int] = []
+    for k in local[np.argsort(cost[local], kind="stable")]:  # local minima, not samples
+        if len(out) < count and all(abs(int(k) - j) > sep for j in out):
+            out.append(int(k))
+    return out
 
 
 def _resolution(

@@ -172,17 +172,19 @@ def relocate(
     right: int,
     width: int,
     transient: int,
-) -> list[InnovationFit]:
+) -> tuple[list[InnovationFit], tuple[F64, F64] | None]:
     """The switch near a first estimate τ located by likelihood, twice: the sides' θ from up
     to W beyond τ ± ξ (the first estimate may be off by about ξ) and the split searched within
     1.5ξ of τ inside the bracket [lo, hi]; then the sides' θ from beside the interval found
     and the split searched within ξ/2 of it, on a shorter span (the parameters drift with ρ:
-    the nearer the switch, the better a constant θ holds). Returns the rounds' fits."""
+    the nearer the switch, the better a constant θ holds). Returns the rounds' fits and the
+    sides' θ of the last one."""
     a_lo, a_hi = tau - transient, tau + transient
     reach = 3 * transient // 2  # the change-point fit was measured off by up to ≈ ξ
     c_lo, c_hi = max(lo, tau - reach), min(hi, tau + reach)
     q = SIDE_Q
     fits: list[InnovationFit] = []
+    sides: tuple[F64, F64] | None = None
     for _ in range(2):  # two rounds, not a loop over samples
         side_old = side_theta(Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient, q)
         side_new = side_theta(
@@ -204,11 +206,43 @@ def relocate(
         if fit is None:
             break
         fits.append(fit)
+        sides = (side_old, side_new)
         small = max(1, transient // 16)
         a_lo, a_hi = fit.lo - small, fit.hi + small
         c_lo, c_hi = max(lo, fit.lo - transient // 2), min(hi, fit.hi + transient // 2)
         q = fit.q  # the level found
-    return fits
+    return fits, sides
+
+
+def split_loglik_at(
+    ev: Evidence, s_: int, e_: int, index: int, theta_old: F64, theta_new: F64
+) -> float:
+    """The log-likelihood of y on [s_, e_) with the switch at `index` between two constant θ,
+    the process noise's level climbed from SIDE_Q: the measure by which splits found from
+    different first estimates are compared on one span."""
+    if not s_ < index < e_ - 1:
+        return -math.inf
+    blk = np.zeros(e_ - s_, dtype=np.int64)
+    old = mode_model(theta_old[None, :], ev.n, ev.m, ev.h, blk)
+    new = mode_model(theta_new[None, :], ev.n, ev.m, ev.h, blk)
+    if old is None or new is None:
+        return -math.inf
+    i = index - s_
+    fit = locate_by_innovations(
+        ev.y[s_:e_],
+        ev.u[s_:e_],
+        ~ev.missing[s_:e_],
+        old,
+        new,
+        ev.noise_var,
+        i,
+        i,
+        ev.h,
+        Q_GRID,
+        SIDE_Q,
+        ev.noise_kappa,
+    )
+    return -math.inf if fit is None else fit.loglik
 
 
 def _probes(spans: list[tuple[int, int]], length: int, count: int) -> list[tuple[int, int]]:
