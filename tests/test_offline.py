@@ -365,6 +365,124 @@ def test_a_dwell_only_the_lagging_side_shows_is_kept() -> None:
     assert plan_piece(f, b, 0, N, reach, 5_000).modes == [0]
 
 
+def test_an_anchor_inside_a_dwell_does_not_split_it() -> None:
+    """The runs of an n = 4 noise-free log (bench/discretization.py's system, 5 ms, seed 0 of a
+    200 s schedule): mode 1 over [178.37, 188.43) s, the future side showing it from 172.9 s to
+    182.8 s, the past side from 184.2 s to 192.9 s, both holding mode 0 in between (each its
+    stale decision, from either end). The lagging side's run after that overlap continues the
+    dwell the leading side began: the modes are 0, 1, 0, not 0, 1, 0, 1, 0; without the
+    leading side's run of mode 1 before the overlap, the lagging one is still a dwell."""
+    N, reach = 40_000, 1_400  # samples of 5 ms; T + ξ = 6 s + 1 s
+    b = np.zeros(N, dtype=np.int16)  # future side
+    f = np.zeros(N, dtype=np.int16)  # past side
+    b[34_577:36_567] = 1  # 172.9–182.8 s
+    f[36_841:38_587] = 1  # 184.2–192.9 s
+    plan = plan_piece(f, b, 0, N, reach, 1_000)
+    assert plan.modes == [0, 1, 0]
+    b[34_577:36_567] = 0  # the leading side held mode 0 through: the lagging run is the dwell
+    plan = plan_piece(f, b, 0, N, reach, 1_000)
+    assert plan.modes == [0, 1, 0]
+    into, out = plan.brackets
+    assert (into.lo, into.hi, out.lo, out.hi) == (36_841 - reach, 36_841, 38_587 - reach, 38_587)
+
+
+# bench/discretization.py's n = 4, m = 2 system at h = 5 ms, noise-free, over 200 s (the schedule
+# of seed 7 of the sweep the README quotes): the past side holds "fast" through 34.2–39.7 s of
+# the "slow" dwell 33.757–45.495 s, so the bracket of its switch to "fast" is 0 s wide at 34.175 s
+FOURTH_ORDER: dict[str, Any] = {
+    "model": {"n": 4, "m": 2},
+    "signals": {"time": "t", "u": "u", "y": "y", "truth": "sigma"},
+    "filter": {"cutoff": 12.0},
+    "identification": {"window": 6.0},
+    "bound": {"method": "separable"},
+    "modes": [
+        {
+            "name": "slow",
+            "a0": [-3, -1],
+            "a1": [-9, -7],
+            "a2": [-10, -8],
+            "a3": [-5, -3],
+            "b0": [1, 3],
+            "b1": [0, 1],
+            "b2": [0, 0.5],
+        },
+        {
+            "name": "fast",
+            "a0": [-30, -20],
+            "a1": [-60, -45],
+            "a2": [-40, -30],
+            "a3": [-10, -8],
+            "b0": [20, 30],
+            "b1": [5, 8],
+            "b2": [1, 2],
+        },
+    ],
+    "simulation": {
+        "duration": 200.0,
+        "sample_time": 0.005,
+        "seed": 7,
+        "rho": {"amplitude": 1.0, "omega": 0.02},
+        "input": {"amplitudes": [2, 2, 2, 2, 2, 2], "omegas": [13, 7, 5, 3, 1.7, 0.5]},
+        "modes": [
+            {
+                "name": "slow",
+                "a0": [-2, 0.5],
+                "a1": [-8, 0.5],
+                "a2": [-9, 0.5],
+                "a3": [-4, 0.5],
+                "b0": [2, 0.5],
+                "b1": [0.5, 0.2],
+                "b2": [0.25, 0.1],
+            },
+            {
+                "name": "fast",
+                "a0": [-25, 2],
+                "a1": [-52, 3],
+                "a2": [-35, 2],
+                "a3": [-9, 0.5],
+                "b0": [25, 2],
+                "b1": [6.5, 1],
+                "b2": [1.5, 0.3],
+            },
+        ],
+        "schedule": [
+            {"start": t0, "mode": m}
+            for t0, m in [
+                (0.0, "slow"),
+                (23.745, "fast"),
+                (33.757, "slow"),
+                (45.495, "fast"),
+                (63.891, "slow"),
+                (74.723, "fast"),
+                (85.107, "slow"),
+                (107.781, "fast"),
+                (131.027, "slow"),
+                (151.498, "fast"),
+                (175.416, "slow"),
+                (188.384, "fast"),
+            ]
+        ],
+    },
+}
+
+
+def test_a_bracket_narrower_than_min_len_is_searched_between_its_neighbours(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The noise-free n = 4 log: every switch within 20 ms, none missed or invented; with the
+    0 s bracket searched as it is, its switch is placed at 34.175 s (≥ 11 s off: missed) and a
+    dwell is invented."""
+    _, a = _run(FOURTH_ORDER)
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert not sw.missed and not sw.invented and sw.max_abs_error <= 0.02
+    assert a.offline_truth.accuracy >= 0.999
+    monkeypatch.setattr(estimate, "WIDEN_NARROW", False)
+    _, b = _run(FOURTH_ORDER)
+    assert b.offline_truth is not None
+    assert b.offline_truth.switches.missed or b.offline_truth.switches.invented
+
+
 # a held-out log of bench/offline_accuracy.py (the paper's system, jittered, seed 47): the future
 # reading holds mode 1 through the mode-2 dwell 158.4–174.2 s (its windows' b0 ≈ 10, outside
 # mode 2's inflated box), which the causal reading shows from 163.7 to 175.0 s
@@ -598,4 +716,9 @@ def test_a_bracket_seconds_off_is_searched_beyond(
     monkeypatch.setattr(estimate, "WIDE_CHECK", False)
     _, b = _run(doc)
     assert b.offline_truth is not None
-    assert b.offline_truth.switches.max_abs_error >= 2.0
+    if not jittered:  # its bracket is narrower than min_len: searched between its neighbours
+        assert b.offline_truth.switches.max_abs_error <= 0.45
+    monkeypatch.setattr(estimate, "WIDEN_NARROW", False)
+    _, c = _run(doc)
+    assert c.offline_truth is not None
+    assert c.offline_truth.switches.max_abs_error >= 2.0

@@ -82,11 +82,13 @@ def _region(
     new: int | None,
     reach: int,
     min_block: int,
+    beside: frozenset[int] = frozenset(),
 ) -> tuple[list[int], list[Bracket]]:
     """Modes and brackets in the span [lo, hi) between an anchor of `old` (None: the piece
     start) and one of `new` (None: the piece end). `reach` (T + ξ in samples) bounds how far
     either reading can trail the switch it reports; `min_block` is the shortest dwell of a
-    mode between two others that is taken as a dwell (see below)."""
+    mode between two others that is taken as a dwell (see below); `beside`: modes a dwell
+    the lagging side alone shows continues rather than begins (`_stale_overlap`)."""
     inner = [(max(s, lo), min(e, hi), f, b) for s, e, f, b in runs if e > lo and s < hi]
     blocks: list[tuple[int, int, int]] = []  # the leading side's modes in order: (mode, start, end)
     for s, e, _f, b in inner:
@@ -123,7 +125,11 @@ def _region(
                 shown[-1] = (f, shown[-1][1], e)
             else:
                 shown.append((f, s, e))
-        dwell = [x for x in shown if x[0] >= 0 and x[0] != old and x[2] - x[1] >= reach]
+        dwell = [
+            x
+            for x in shown
+            if x[0] >= 0 and x[0] != old and x[2] - x[1] >= reach and x[0] not in beside
+        ]
         if dwell and LAGGING_DWELLS:
             m, s, e = max(dwell, key=lambda x: x[2] - x[1])
             return [old, m, new], [  # the anchor before held `old` wrongly in its last T + ξ
@@ -187,11 +193,28 @@ def _region(
     return seq, brackets
 
 
+def _stale_overlap(
+    runs: list[tuple[int, int, int, int]], i0: int, modes: list[int]
+) -> frozenset[int]:
+    """The mode m the leading side shows in the run just before anchor run i0 when the modes
+    met so far already end in m and then the anchor's mode. Both readings hold their last
+    mode through windows in no box, from opposite ends of a dwell of m: there they can agree
+    on the mode before and after it, an anchor inside the dwell (measured: n = 4 at 5 ms,
+    noise-free, 1.4 s of both showing "slow" inside a 10 s "fast" dwell, the future side
+    showing "fast" before it, the past side after it). A lagging-only run of m beyond that
+    anchor continues the dwell already met; it is not a second one."""
+    if i0 == 0 or len(modes) < 2:
+        return frozenset()
+    m = runs[i0 - 1][3]
+    return frozenset({m}) if m >= 0 and modes[-2:] == [m, runs[i0][2]] else frozenset()
+
+
 def plan_piece(f: I16, b: I16, start: int, end: int, reach: int, min_block: int) -> PiecePlan:
     """The modes and switch brackets of one gap-free piece [start, end) (global indices)."""
     fp, bp = f[start:end], b[start:end]
     runs = _runs(fp, bp)
-    anchors = [(s, e, fv) for s, e, fv, bv in runs if fv >= 0 and fv == bv]
+    at = [i for i, (_s, _e, fv, bv) in enumerate(runs) if fv >= 0 and fv == bv]
+    anchors = [runs[i][:3] for i in at]
     modes: list[int] = []
     brackets: list[Bracket] = []
     n = end - start
@@ -210,8 +233,10 @@ def plan_piece(f: I16, b: I16, start: int, end: int, reach: int, min_block: int)
     seq, brs = _region(runs, 0, first[0], None, first[2], reach, min_block)
     add(seq, brs)
     add([first[2]], [])
-    for (_s0, e0, m0), (s1, _e1, m1) in itertools.pairwise(anchors):
-        seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block)
+    for i0, i1 in itertools.pairwise(at):
+        (_s0, e0, m0), (s1, _e1, m1) = runs[i0][:3], runs[i1][:3]
+        beside = _stale_overlap(runs, i0, modes)
+        seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block, beside)
         add(seq, brs)
     last = anchors[-1]
     seq, brs = _region(runs, last[1], n, last[2], None, reach, min_block)

@@ -58,6 +58,7 @@ B8 = npt.NDArray[np.bool_]
 WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
 SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
 CANDIDATES = 3  # the change-point fit's minima each switch is located from (`_locate`)
+WIDEN_NARROW = True  # a bracket narrower than min_len searched between its neighbours
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -280,11 +281,21 @@ def offline_estimate(
         nxt = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
         return max(nxt, plan.brackets[j].hi + 1)
 
+    def span_of(plan: PiecePlan, j: int) -> tuple[int, int]:
+        """The bracket searched: its own, or where it is narrower than `min_len` (a reading's
+        stale decision put its upper end at the leading side's change: measured, n = 4 at
+        5 ms, noise-free, a bracket of 0 s 11 s before its switch) all of the span between its
+        neighbours."""
+        br = plan.brackets[j]
+        if br.hi - br.lo >= min_len or not WIDEN_NARROW:
+            return br.lo, br.hi
+        return plan.brackets[j - 1].hi if j > 0 else plan.start, right_of(plan, j)
+
     def locate_at(job: tuple[PiecePlan, int, int]) -> Located:
         plan, j, left = job
-        br = plan.brackets[j]
+        lo_, hi_ = span_of(plan, j)
         return _locate(
-            Z, g, ev, br.lo, br.hi, left, right_of(plan, j), width, min_len, transient, exact.Ad
+            Z, g, ev, lo_, hi_, left, right_of(plan, j), width, min_len, transient, exact.Ad
         )
 
     ahead: dict[tuple[int, int], tuple[PiecePlan, int, int]] = {}  # a left end that will do
@@ -295,7 +306,7 @@ def offline_estimate(
         for j, br in enumerate(plan.brackets):  # loop over switches, not samples
             if j == 0 or bound <= br.lo - free:
                 ahead[pk, j] = (plan, j, bound)
-            bound = _upper(br.hi, transient, bound)
+            bound = _upper(span_of(plan, j)[1], transient, bound)
     early = ordered_map(locate_at, ahead.values())  # in the order of the loop below
     done: list[tuple[PiecePlan, list[int]]] = []  # each piece with its cuts
     for pk, plan in enumerate(plans):
