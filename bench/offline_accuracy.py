@@ -73,7 +73,87 @@ def schedule(
         out.append({"start": t, "mode": modes[cur]})
 
 
+# beyond the issue's systems (none tuned to): first order with three modes, second order with
+# four, and bench/discretization.py's n = 4, m = 2 system at h = 5 ms, noise-free ("n4m2") and
+# at input and output noise of standard deviation 0.001 ("n4m2n"; at 0.003 the causal reading
+# itself is wrong on 8 % of the samples outside transients)
+N1Q3 = {
+    "model": {"n": 1, "m": 0},
+    "filter": {"cutoff": 9.0},
+    "identification": {"window": 3.0},
+    "bound": {"method": "separable"},
+    "modes": [
+        {"name": "A", "a0": [-3, -2], "b0": [1, 2]},
+        {"name": "B", "a0": [-7, -5], "b0": [3, 4]},
+        {"name": "C", "a0": [-12, -9], "b0": [5, 6]},
+    ],
+}
+N1Q3_SIM = {
+    "modes": [
+        {"name": "A", "a0": [-2.5, 0.3], "b0": [1.5, 0.3]},
+        {"name": "B", "a0": [-6, 0.5], "b0": [3.5, 0.3]},
+        {"name": "C", "a0": [-10.5, 1], "b0": [5.5, 0.3]},
+    ]
+}
+N2Q4 = {
+    "model": {"n": 2, "m": 0},
+    "filter": {"cutoff": 9.0},
+    "identification": {"window": 4.0},
+    "bound": {"method": "separable"},
+    "modes": [
+        {
+            "name": f"M{i}",
+            "a0": [-3 - 5 * i, -1 - 5 * i],
+            "a1": [-3 - i, -2 - i],
+            "b0": [1 + 3 * i, 3 + 3 * i],
+        }
+        for i in range(4)
+    ],
+}
+N2Q4_SIM = {
+    "modes": [
+        {"name": f"M{i}", "a0": [-2 - 5 * i, 0.6], "a1": [-2.5 - i, 0.3], "b0": [2 + 3 * i, 0.6]}
+        for i in range(4)
+    ]
+}
+BEYOND = {"n1q3": (120.0, 6.0, 15.0), "n2q4": (150.0, 8.0, 18.0), "n4m2": (200.0, 10.0, 25.0)}
+
+
+def beyond(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The systems beyond the issue's: the config and the [simulation] table of seed `seed`."""
+    rng = np.random.default_rng(5000 + seed)
+    sim: dict[str, Any] = {
+        "sample_time": 0.001,
+        "input_noise_std": 0.05477,
+        "output_noise_std": 0.05477,
+        "seed": seed,
+        "rho": {"amplitude": 1.0, "omega": 0.15},
+        "input": {"amplitudes": [2, 2, 2, 2], "omegas": [7, 2.3, 0.7, 0.13]},
+    }
+    if kind == "n1q3":
+        doc, extra = copy.deepcopy(N1Q3), copy.deepcopy(N1Q3_SIM)
+    elif kind == "n2q4":
+        doc, extra = copy.deepcopy(N2Q4), copy.deepcopy(N2Q4_SIM)
+    else:
+        from discretization import FOURTH  # bench/discretization.py's n = 4 system
+
+        doc = tomllib.loads(FOURTH)
+        extra = doc.pop("simulation")
+        extra.pop("schedule")
+        extra.pop("seed")
+        doc.pop("signals")
+        noise = 0.001 if kind == "n4m2n" else 0.0
+        extra |= {"input_noise_std": noise, "output_noise_std": noise}
+    sim |= extra
+    duration, lo, hi = BEYOND[kind[:4]]
+    sim["duration"] = duration
+    sim["schedule"] = schedule(duration, [m["name"] for m in doc["modes"]], rng, lo, hi)
+    return doc, sim
+
+
 def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    if kind[:4] in BEYOND:
+        return beyond(kind, seed)
     rng = np.random.default_rng(1000 + seed)
     if kind == "n2m1":
         doc = copy.deepcopy(N2M1)
@@ -96,6 +176,7 @@ def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 DELTAS = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}  # δ inside the range where causal σ̂ is right
+DELTAS |= dict.fromkeys(("n1q3", "n2q4", "n4m2", "n4m2n"), None)  # their own: separable
 
 
 @dataclass(frozen=True)
@@ -113,14 +194,15 @@ def simulated(
     kind: str, seed: int, disc: str | None = None, delta: float | None = None
 ) -> Simulated:
     """`case(kind, seed)` simulated, put on its grid and analyzed with the offline estimate
-    (δ fixed: `delta`, else DELTAS[kind]; `disc` overrides the discretization)."""
+    (δ fixed: `delta`, else DELTAS[kind] where it has one; `disc` overrides the discretization)."""
     doc, sim = case(kind, seed)
     cols = simulate(spec_from_config(sim, doc["model"]["n"], doc["model"]["m"]))
     raw = RawLog("sim", "csv", cols["t"], cols["u"], cols["y"], truth=cols["sigma"])
     sig = to_grid(raw, None, None)
     doc = copy.deepcopy(doc)
     doc["signals"] = {"time": "t", "u": "u", "y": "y", "truth": "sigma"}
-    doc["bound"] = {"method": "fixed", "delta": DELTAS[kind] if delta is None else delta}
+    if delta is not None or DELTAS[kind] is not None:
+        doc["bound"] = {"method": "fixed", "delta": DELTAS[kind] if delta is None else delta}
     if disc:
         doc["filter"] = {**doc["filter"], "discretization": disc}
     cfg = parse_config(doc, Path(f"{kind}.toml"))
@@ -139,7 +221,7 @@ def true_theta(s: Simulated) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return tt, rows, a_delta
 
 
-def run(kind: str, seed: int, disc: str | None, delta: float) -> dict[str, Any]:
+def run(kind: str, seed: int, disc: str | None, delta: float | None) -> dict[str, Any]:
     s = simulated(kind, seed, disc, delta)
     a = s.a
     assert a.offline is not None and a.offline_truth is not None and a.accuracy is not None
@@ -174,7 +256,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0, help="held-out seeds: start further on")
     ap.add_argument("--disc", default=None, help="override the discretization (default: config)")
-    ap.add_argument("--cases", default="paper,n2m1,jitter")
+    ap.add_argument(
+        "--cases", default="paper,n2m1,jitter", help="also n1q3, n2q4, n4m2, n4m2n (beyond)"
+    )
     args = ap.parse_args()
     over: dict[str, list[int]] = {}
     for kind in args.cases.split(","):
@@ -202,6 +286,8 @@ def main() -> None:
 # the issue's limits: location mean / max (s), σ_offline accuracy, segment θ (paper / n = 2)
 LIMITS = {"paper": (0.15, 0.4, 0.99, 3.0), "jitter": (0.25, 0.5, 0.985, 3.0)}
 LIMITS["n2m1"] = (0.15, 0.4, 0.99, 1.0)
+LIMITS |= {"n1q3": LIMITS["n2m1"], "n2q4": LIMITS["n2m1"]}  # beyond the issue: its n = 2 limits
+LIMITS |= {"n4m2": LIMITS["paper"], "n4m2n": LIMITS["paper"]}
 
 
 def limits_missed(kind: str, r: dict[str, Any]) -> list[str]:
