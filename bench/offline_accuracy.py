@@ -130,9 +130,9 @@ def beyond(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
         "rho": {"amplitude": 1.0, "omega": 0.15},
         "input": {"amplitudes": [2, 2, 2, 2], "omegas": [7, 2.3, 0.7, 0.13]},
     }
-    if kind == "n1q3":
+    if kind[:4] == "n1q3":
         doc, extra = copy.deepcopy(N1Q3), copy.deepcopy(N1Q3_SIM)
-    elif kind == "n2q4":
+    elif kind[:4] == "n2q4":
         doc, extra = copy.deepcopy(N2Q4), copy.deepcopy(N2Q4_SIM)
     else:
         from discretization import FOURTH  # bench/discretization.py's n = 4 system
@@ -142,11 +142,16 @@ def beyond(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
         extra.pop("schedule")
         extra.pop("seed")
         doc.pop("signals")
-        noise = 0.001 if kind == "n4m2n" else 0.0
+        noise = 0.001 if kind.startswith("n4m2n") else 0.0
         extra |= {"input_noise_std": noise, "output_noise_std": noise}
     sim |= extra
     duration, lo, hi = BEYOND[kind[:4]]
     sim["duration"] = duration
+    if kind.endswith("j"):  # jittered stamps, 0.5 % dropped, gaps of 26 and 61 samples
+        h = sim["sample_time"]
+        sim |= {"jitter_std": 0.2 * h, "drop_fraction": 0.005}
+        sim["gaps"] = [[0.3 * duration, 0.3 * duration + 26 * h]]
+        sim["gaps"].append([0.65 * duration, 0.65 * duration + 61 * h])
     sim["schedule"] = schedule(duration, [m["name"] for m in doc["modes"]], rng, lo, hi)
     return doc, sim
 
@@ -176,7 +181,8 @@ def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 DELTAS = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}  # δ inside the range where causal σ̂ is right
-DELTAS |= dict.fromkeys(("n1q3", "n2q4", "n4m2", "n4m2n"), None)  # their own: separable
+BEYOND_CASES = ("n1q3", "n2q4", "n4m2", "n4m2n")  # and each with "j": jittered, drops, gaps
+DELTAS |= dict.fromkeys(BEYOND_CASES + tuple(c + "j" for c in BEYOND_CASES), None)  # separable
 
 
 @dataclass(frozen=True)
@@ -257,7 +263,9 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=0, help="held-out seeds: start further on")
     ap.add_argument("--disc", default=None, help="override the discretization (default: config)")
     ap.add_argument(
-        "--cases", default="paper,n2m1,jitter", help="also n1q3, n2q4, n4m2, n4m2n (beyond)"
+        "--cases",
+        default="paper,n2m1,jitter",
+        help="also n1q3, n2q4, n4m2, n4m2n, each with j (beyond)",
     )
     args = ap.parse_args()
     over: dict[str, list[int]] = {}
@@ -286,8 +294,9 @@ def main() -> None:
 # the issue's limits: location mean / max (s), σ_offline accuracy, segment θ (paper / n = 2)
 LIMITS = {"paper": (0.15, 0.4, 0.99, 3.0), "jitter": (0.25, 0.5, 0.985, 3.0)}
 LIMITS["n2m1"] = (0.15, 0.4, 0.99, 1.0)
-LIMITS |= {"n1q3": LIMITS["n2m1"], "n2q4": LIMITS["n2m1"]}  # beyond the issue: its n = 2 limits
-LIMITS |= {"n4m2": LIMITS["paper"], "n4m2n": LIMITS["paper"]}
+for _c in BEYOND_CASES:  # beyond the issue: its n = 2 limits for n ≤ 2, the paper's for n = 4
+    LIMITS[_c] = LIMITS["n2m1"] if _c[:2] in ("n1", "n2") else LIMITS["paper"]
+    LIMITS[_c + "j"] = LIMITS["jitter"][:3] + LIMITS[_c][3:]
 
 
 def limits_missed(kind: str, r: dict[str, Any]) -> list[str]:

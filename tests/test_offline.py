@@ -5,6 +5,7 @@ off; and the change-point fit against a slow per-split least squares."""
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -483,6 +484,121 @@ def test_a_bracket_narrower_than_min_len_is_searched_between_its_neighbours(
     assert b.offline_truth.switches.missed or b.offline_truth.switches.invented
 
 
+def test_a_blend_beside_a_short_gap_is_not_a_dwell() -> None:
+    """Four modes in a row of parameter space: a window straddling a switch from 0 to 3 falls
+    in 2's box. Right after a short gap the leading side shows 2 for 1 s, then 3, the piece
+    before having ended in 0: a blend, not a dwell (the piece starts in 3, the change found
+    across the gap); with 0 after the 2 (a mode is no blend of one with itself) it is a dwell.
+    At a piece's end before a short gap, the leading side's short last block and the lagging
+    side's short last mode between the mode before and the one after the gap likewise."""
+    N, reach = 20_000, 5_000
+    b = np.full(N, -1, dtype=np.int16)  # future side after the gap: 2 for 1 s, then 3
+    f = np.full(N, -1, dtype=np.int16)
+    b[:1_000] = 2
+    b[1_000:] = 3
+    f[6_000:] = 3  # the past side once its windows are complete
+    assert plan_piece(f, b, 0, N, reach, 4_000, lead_in=0).modes == [3]
+    assert plan_piece(f, b, 0, N, reach, 4_000).modes == [2, 3]  # no context: kept
+    b[1_000:], f[6_000:] = 0, 0
+    assert plan_piece(f, b, 0, N, reach, 4_000, lead_in=0).modes == [2, 0]
+    # the end: an anchor of 0, the leading side 2 for 1.5 s, the lagging side 2 for 0.5 s
+    b = np.zeros(N, dtype=np.int16)
+    f = np.zeros(N, dtype=np.int16)
+    b[10_000:11_500] = 2
+    b[11_500:] = -1  # undefined within T of the piece's end
+    f[19_500:] = 2
+    assert plan_piece(f, b, 0, N, reach, 4_000, lead_out=3).modes == [0]
+    assert plan_piece(f, b, 0, N, reach, 4_000).modes == [0, 2]
+    assert plan_piece(f, b, 0, N, reach, 4_000, lead_out=0).modes == [0, 2]
+
+
+FOUR_MODES: dict[str, Any] = {
+    "model": {"n": 2, "m": 0},
+    "signals": {"time": "t", "u": "u", "y": "y", "truth": "sigma"},
+    "filter": {"cutoff": 9.0},
+    "identification": {"window": 4.0},
+    "bound": {"method": "separable"},
+    "modes": [
+        {
+            "name": f"M{i}",
+            "a0": [-3 - 5 * i, -1 - 5 * i],
+            "a1": [-3 - i, -2 - i],
+            "b0": [1 + 3 * i, 3 + 3 * i],
+        }
+        for i in range(4)
+    ],
+    "simulation": {
+        "duration": 150.0,
+        "sample_time": 0.001,
+        "input_noise_std": 0.05477,
+        "output_noise_std": 0.05477,
+        "rho": {"amplitude": 1.0, "omega": 0.15},
+        "input": {"amplitudes": [2, 2, 2, 2], "omegas": [7, 2.3, 0.7, 0.13]},
+        "modes": [
+            {
+                "name": f"M{i}",
+                "a0": [-2 - 5 * i, 0.6],
+                "a1": [-2.5 - i, 0.3],
+                "b0": [2 + 3 * i, 0.6],
+            }
+            for i in range(4)
+        ],
+        "jitter_std": 0.0002,
+        "drop_fraction": 0.005,
+        "gaps": [[45.0, 45.026], [97.5, 97.561]],
+    },
+}
+# seeds 1 and 6 of bench/offline_accuracy.py's "n2q4j" (the paper's noise, jittered, drops, gaps)
+FOUR_MODE_SCHEDULES = {
+    1: [
+        (0.0, "M0"),
+        (10.315, "M2"),
+        (18.971, "M1"),
+        (32.803, "M0"),
+        (46.731, "M3"),
+        (62.432, "M0"),
+        (71.667, "M1"),
+        (88.015, "M2"),
+        (100.623, "M0"),
+        (113.533, "M2"),
+        (126.006, "M1"),
+        (138.858, "M2"),
+    ],
+    6: [
+        (0.0, "M0"),
+        (16.623, "M2"),
+        (29.56, "M0"),
+        (42.004, "M2"),
+        (56.847, "M0"),
+        (69.193, "M2"),
+        (82.442, "M0"),
+        (91.864, "M3"),
+        (100.553, "M0"),
+        (116.394, "M1"),
+        (126.171, "M2"),
+        (135.595, "M3"),
+    ],
+}
+
+
+@pytest.mark.parametrize("seed", [1, 6])
+def test_four_modes_across_short_gaps(seed: int) -> None:
+    """n = 2 with four modes, jittered, with two short gaps: a blend read as a third mode
+    beside a gap (seed 1: after both gaps; seed 6: before the first) is no dwell — every
+    switch found, none invented, within the issue's jittered limits."""
+    doc = copy.deepcopy(FOUR_MODES)
+    doc["simulation"]["seed"] = seed
+    doc["simulation"]["schedule"] = [
+        {"start": t0, "mode": m} for t0, m in FOUR_MODE_SCHEDULES[seed]
+    ]
+    _, a = _run(doc)
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert not sw.missed and not sw.invented
+    assert sw.mean_abs_error <= 0.25 and sw.max_abs_error <= 0.5
+    assert a.offline_truth.accuracy >= 0.985
+
+
 # a held-out log of bench/offline_accuracy.py (the paper's system, jittered, seed 47): the future
 # reading holds mode 1 through the mode-2 dwell 158.4–174.2 s (its windows' b0 ≈ 10, outside
 # mode 2's inflated box), which the causal reading shows from 163.7 to 175.0 s
@@ -716,9 +832,4 @@ def test_a_bracket_seconds_off_is_searched_beyond(
     monkeypatch.setattr(estimate, "WIDE_CHECK", False)
     _, b = _run(doc)
     assert b.offline_truth is not None
-    if not jittered:  # its bracket is narrower than min_len: searched between its neighbours
-        assert b.offline_truth.switches.max_abs_error <= 0.45
-    monkeypatch.setattr(estimate, "WIDEN_NARROW", False)
-    _, c = _run(doc)
-    assert c.offline_truth is not None
-    assert c.offline_truth.switches.max_abs_error >= 2.0
+    assert b.offline_truth.switches.max_abs_error >= 2.0

@@ -83,12 +83,16 @@ def _region(
     reach: int,
     min_block: int,
     beside: frozenset[int] = frozenset(),
+    lead_in: int | None = None,
+    lead_out: int | None = None,
 ) -> tuple[list[int], list[Bracket]]:
     """Modes and brackets in the span [lo, hi) between an anchor of `old` (None: the piece
     start) and one of `new` (None: the piece end). `reach` (T + ξ in samples) bounds how far
     either reading can trail the switch it reports; `min_block` is the shortest dwell of a
     mode between two others that is taken as a dwell (see below); `beside`: modes a dwell
-    the lagging side alone shows continues rather than begins (`_stale_overlap`)."""
+    the lagging side alone shows continues rather than begins (`_stale_overlap`); `lead_in`:
+    at a piece's start, the mode the piece before a short gap ended in; `lead_out`: at its
+    end, the mode the piece after a short gap begins with."""
     inner = [(max(s, lo), min(e, hi), f, b) for s, e, f, b in runs if e > lo and s < hi]
     blocks: list[tuple[int, int, int]] = []  # the leading side's modes in order: (mode, start, end)
     for s, e, _f, b in inner:
@@ -100,15 +104,22 @@ def _region(
             blocks.append((b, s, e))
     # a window straddling a switch blends the two modes, and the blend may fall in a third box
     # (a mode "between" them): a mode the leading side shows for less than `min_block` between
-    # two others is such a blend, not a dwell
+    # two others is such a blend, not a dwell — at a piece's start after a short gap too, the
+    # mode before the gap being the first of the two when the next differs from it (measured:
+    # n = 2 with four modes, a 1.1 s blend of M0 and M3 read as M2 right after a 26 ms gap,
+    # taken for an 8 s dwell of M2; where the next is the mode before the gap the short one is
+    # a dwell: a mode cannot be a blend of one mode with itself)
     kept = [
         blk
         for k, blk in enumerate(blocks)
         if blk[2] - blk[1] >= min_block
         or blk[0] in (old, new)
-        or (k == 0 and old is None)
+        or (k == 0 and old is None and not _blend_after_gap(blocks, lead_in))
         or (k == len(blocks) - 1 and new is None)
     ]
+    short_end = new is None and kept and kept[-1][2] - kept[-1][1] < min_block
+    if short_end and _blend_before_gap(kept, old, lead_out):  # at a piece's end, the same
+        kept = kept[:-1]
     blocks = []
     for blk in kept:
         if blocks and blocks[-1][0] == blk[0]:
@@ -156,6 +167,13 @@ def _region(
             tail = lag
         elif last in lag:
             tail = lag[len(lag) - lag[::-1].index(last) :]
+        if tail and last is not None and lead_out is not None:
+            # the lagging side's last mode before a short gap, shown for less than
+            # `min_block`, between the mode before it and the one after the gap: a blend
+            seen_for = sum(e - s for s, e, f, _b in inner if f == tail[-1])
+            before = tail[-2] if len(tail) > 1 else last
+            if seen_for < min_block and len({before, tail[-1], lead_out}) == 3:
+                tail = tail[:-1]
     seq = _dedupe(
         ([old] if old is not None else [])
         + [m for m, _s, _e in blocks]
@@ -193,6 +211,29 @@ def _region(
     return seq, brackets
 
 
+def _blend_after_gap(blocks: list[tuple[int, int, int]], lead_in: int | None) -> bool:
+    """Whether the leading side's first block of a piece reads as a blend of the mode before
+    the gap (`lead_in`) and the piece's next block: its mode differs from both, and they from
+    each other."""
+    if lead_in is None or len(blocks) < 2:
+        return False
+    first, nxt = blocks[0][0], blocks[1][0]
+    return len({lead_in, first, nxt}) == 3
+
+
+def _blend_before_gap(
+    blocks: list[tuple[int, int, int]], old: int | None, lead_out: int | None
+) -> bool:
+    """Whether the leading side's last block of a piece (kept so far, shorter than
+    `min_block`) reads as a blend of the block or anchor before it and the mode after the gap
+    (`lead_out`): its mode differs from both, and they from each other (`_blend_after_gap` at
+    the piece's end)."""
+    if lead_out is None or not blocks:
+        return False
+    before = blocks[-2][0] if len(blocks) > 1 else old
+    return before is not None and len({before, blocks[-1][0], lead_out}) == 3
+
+
 def _stale_overlap(
     runs: list[tuple[int, int, int, int]], i0: int, modes: list[int]
 ) -> frozenset[int]:
@@ -209,8 +250,19 @@ def _stale_overlap(
     return frozenset({m}) if m >= 0 and modes[-2:] == [m, runs[i0][2]] else frozenset()
 
 
-def plan_piece(f: I16, b: I16, start: int, end: int, reach: int, min_block: int) -> PiecePlan:
-    """The modes and switch brackets of one gap-free piece [start, end) (global indices)."""
+def plan_piece(
+    f: I16,
+    b: I16,
+    start: int,
+    end: int,
+    reach: int,
+    min_block: int,
+    lead_in: int | None = None,
+    lead_out: int | None = None,
+) -> PiecePlan:
+    """The modes and switch brackets of one gap-free piece [start, end) (global indices);
+    `lead_in` / `lead_out`: the mode the piece before ended in / the piece after begins with,
+    when the gap between is short."""
     fp, bp = f[start:end], b[start:end]
     runs = _runs(fp, bp)
     at = [i for i, (_s, _e, fv, bv) in enumerate(runs) if fv >= 0 and fv == bv]
@@ -226,11 +278,13 @@ def plan_piece(f: I16, b: I16, start: int, end: int, reach: int, min_block: int)
         brackets.extend(Bracket(x.old, x.new, x.lo + start, x.hi + start) for x in brs)
 
     if not anchors:
-        seq, brs = _region(runs, 0, n, None, None, reach, min_block)
+        seq, brs = _region(
+            runs, 0, n, None, None, reach, min_block, lead_in=lead_in, lead_out=lead_out
+        )
         add(seq, brs)
         return PiecePlan(start, end, modes, brackets)
     first = anchors[0]
-    seq, brs = _region(runs, 0, first[0], None, first[2], reach, min_block)
+    seq, brs = _region(runs, 0, first[0], None, first[2], reach, min_block, lead_in=lead_in)
     add(seq, brs)
     add([first[2]], [])
     for i0, i1 in itertools.pairwise(at):
@@ -239,6 +293,6 @@ def plan_piece(f: I16, b: I16, start: int, end: int, reach: int, min_block: int)
         seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block, beside)
         add(seq, brs)
     last = anchors[-1]
-    seq, brs = _region(runs, last[1], n, last[2], None, reach, min_block)
+    seq, brs = _region(runs, last[1], n, last[2], None, reach, min_block, lead_out=lead_out)
     add(seq, brs)
     return PiecePlan(start, end, modes, brackets)

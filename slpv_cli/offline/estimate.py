@@ -58,7 +58,7 @@ B8 = npt.NDArray[np.bool_]
 WIDE_CHECK = True  # each switch searched for again over its two segments (`_wide_check`)
 SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
 CANDIDATES = 3  # the change-point fit's minima each switch is located from (`_locate`)
-WIDEN_NARROW = True  # a bracket narrower than min_len searched between its neighbours
+WIDEN_NARROW = True  # a bracket with no room for a fit searched between its neighbours
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -259,7 +259,20 @@ def offline_estimate(
     min_len = max(4 * (r + p), width // 5)
     sigma = _by_blocks(empty, N, np.int16, lambda k: -1, after_block)
     switches: list[Switch] = []
-    plans = [plan_piece(f, b, s, e, reach, width) for s, e in pieces(missing)]
+    plans: list[PiecePlan] = []
+    spans = pieces(missing)
+    for s, e in spans:  # loop over gap-free pieces, not samples
+        # across a gap shorter than T the mode before it is the context of the piece's start
+        prev = plans[-1] if plans and s - plans[-1].end < width else None
+        lead_in = prev.modes[-1] if prev is not None and prev.modes else None
+        plans.append(plan_piece(f, b, s, e, reach, width, lead_in))
+    for k in range(len(plans) - 1):  # and the piece after it the context of its end
+        nxt = plans[k + 1]
+        if nxt.start - plans[k].end < width and nxt.modes:
+            s, e = spans[k]
+            before = plans[k - 1] if k > 0 and s - plans[k - 1].end < width else None
+            lead_in = before.modes[-1] if before is not None and before.modes else None
+            plans[k] = plan_piece(f, b, s, e, reach, width, lead_in, nxt.modes[0])
     units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
     count = 0
     if tick is not None and units:
@@ -281,19 +294,25 @@ def offline_estimate(
         nxt = plan.brackets[j + 1].lo if j + 1 < len(plan.brackets) else plan.end
         return max(nxt, plan.brackets[j].hi + 1)
 
-    def span_of(plan: PiecePlan, j: int) -> tuple[int, int]:
-        """The bracket searched: its own, or where it is narrower than `min_len` (a reading's
-        stale decision put its upper end at the leading side's change: measured, n = 4 at
-        5 ms, noise-free, a bracket of 0 s 11 s before its switch) all of the span between its
-        neighbours."""
+    def span_of(plan: PiecePlan, j: int, left: int | None = None) -> tuple[int, int]:
+        """The bracket searched: its own, or where no candidate of it lies min_len from the
+        switch before (`left`) and the next bracket (a reading's stale decision put its ends
+        at the other's change: measured, n = 4 at 5 ms, noise-free, a bracket 0 s wide, 11 s
+        before its switch), all of the span between its neighbours. Without `left`: the
+        widest it can be (the bound of the early locations)."""
         br = plan.brackets[j]
-        if br.hi - br.lo >= min_len or not WIDEN_NARROW:
+        right = right_of(plan, j)
+        if left is None:
+            fits = br.hi - br.lo >= min_len
+        else:
+            fits = min(br.hi, right - min_len) >= max(br.lo, left + min_len)
+        if fits or not WIDEN_NARROW:
             return br.lo, br.hi
-        return plan.brackets[j - 1].hi if j > 0 else plan.start, right_of(plan, j)
+        return plan.brackets[j - 1].hi if j > 0 else plan.start, right
 
     def locate_at(job: tuple[PiecePlan, int, int]) -> Located:
         plan, j, left = job
-        lo_, hi_ = span_of(plan, j)
+        lo_, hi_ = span_of(plan, j, left)
         return _locate(
             Z, g, ev, lo_, hi_, left, right_of(plan, j), width, min_len, transient, exact.Ad
         )
