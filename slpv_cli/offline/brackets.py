@@ -9,8 +9,10 @@ not yet. Near the start of a gap-free piece only the leading side is defined, ne
 the lagging one. Where both agree on one mode on either side of a span and the leading side
 shows nothing else, a mode the lagging side shows there for at least T + ξ is a dwell the
 leading side held through (measured: a jittered log whose future windows had mode 2's b0 ≈ 10,
-outside its inflated box, lost a 15.8 s dwell and two switches). All loops run over runs of
-constant (past, future), never over samples.
+outside its inflated box, lost a 15.8 s dwell and two switches) — unless an anchor just
+before it lies inside a dwell of that mode already met (`_stale_overlap`). Beside a gap
+shorter than T the mode on its other side tells a blend from a dwell (`_blend_after_gap`,
+`_blend_before_gap`). All loops run over runs of constant (past, future), never over samples.
 """
 
 from __future__ import annotations

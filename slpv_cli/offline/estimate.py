@@ -3,8 +3,9 @@
 1. The future-side reading: anti-causal windows [t, t + T) (future.py), classified by the same
    inflated boxes and Algorithm 1 run backwards; the past-side reading is the causal σ̂.
 2. Per gap-free piece, anchors where both agree, a bracket per switch between them
-   (brackets.py), and the switch located inside it (`_locate`: a change-point fit, then the
-   likelihood of y with each mode's model and the state carried across the split;
+   (brackets.py; the mode across a short gap as context), and the switch located inside it
+   (`_locate`: a change-point fit, then from each of its deepest minima the likelihood of y
+   with each mode's model and the state carried across the split;
    locate.py, likelihood.py, innovation.py), with an interval; then once more, each mode's θ
    refitted on up to 2T of its segment beside the switch and held in its box Ωσ
    (`_relocate_by_segments`, in_box.py).
@@ -721,9 +722,11 @@ def _locate(
     Ad: F64 | None = None,
 ) -> Located:
     """A switch in [lo, hi]: (1) the change-point fit with both sides' θ free; (2) the
-    likelihood of y (likelihood.relocate), whose interval is reported; where that finds no
-    model (a side without a fit), output error around the change-point fit with its θ
-    (output_error.py), the interval widened by the resolution the noise allows."""
+    likelihood of y (likelihood.relocate) from each of its CANDIDATES deepest local minima,
+    the likeliest of those splits on a span holding them all kept, its interval reported;
+    where that finds no model (a side without a fit), output error around the change-point
+    fit with its θ (output_error.py), the interval widened by the resolution the noise
+    allows."""
     # 1. the change-point fit: both sides' θ free, no prior needed
     c_lo = max(lo, left + min_len)
     c_hi = min(hi, right - min_len)
