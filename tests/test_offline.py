@@ -40,6 +40,16 @@ def _run(doc: dict[str, Any]) -> tuple[dict[str, np.ndarray], Analysis]:
     return cols, analyze(cfg, signals_of(cols, cfg))
 
 
+def _error_at(a: Analysis, true_time: float) -> float:
+    """|location error| of the switch at `true_time`, none missed or invented on the log."""
+    assert a.offline_truth is not None
+    sw = a.offline_truth.switches
+    assert not sw.missed and not sw.invented
+    hit = min(sw.matched, key=lambda r: abs(r.true_time - true_time))
+    assert abs(hit.true_time - true_time) < 0.01
+    return abs(hit.error)
+
+
 def _true_switches(a: Analysis) -> list[float]:
     assert a.signals.truth is not None
     lab = a.signals.truth.to_numpy()
@@ -677,23 +687,15 @@ def test_a_switch_is_located_from_each_deep_minimum_of_the_change_point_fit(
         gaps=[[61.0, 61.026], [133.0, 133.061]],
     )
 
-    def that_switch(a: Analysis) -> float:
-        assert a.offline_truth is not None
-        sw = a.offline_truth.switches
-        assert not sw.missed and not sw.invented
-        hit = min(sw.matched, key=lambda r: abs(r.true_time - 143.771))
-        assert abs(hit.true_time - 143.771) < 0.01
-        return abs(hit.error)
-
     _, a = _run(doc)
-    assert that_switch(a) <= 0.2
+    assert _error_at(a, 143.771) <= 0.2
     assert a.offline_truth is not None
     sw = a.offline_truth.switches
     assert sw.mean_abs_error <= 0.25 and sw.max_abs_error <= 0.5
     assert a.offline_truth.accuracy >= 0.985
     monkeypatch.setattr(estimate, "CANDIDATES", 1)
     _, b = _run(doc)
-    assert that_switch(b) >= 1.0
+    assert _error_at(b, 143.771) >= 1.0
 
 
 def test_the_minima_are_the_deepest_local_ones_apart() -> None:
@@ -756,26 +758,18 @@ def test_the_sides_beside_a_switch_are_held_in_their_boxes(
     off (so the test sees the case it is about)."""
     doc = paper_noise_doc(paper_doc_base, OUT_OF_BOX_SCHEDULE, seed=10, duration=200.0)
 
-    def that_switch(a: Analysis) -> float:
-        assert a.offline_truth is not None
-        sw = a.offline_truth.switches
-        assert not sw.missed and not sw.invented
-        hit = min(sw.matched, key=lambda r: abs(r.true_time - 156.489))
-        assert abs(hit.true_time - 156.489) < 0.01
-        return abs(hit.error)
-
     _, a = _run(doc)
-    assert that_switch(a) <= 0.4
+    assert _error_at(a, 156.489) <= 0.4
     assert a.offline_truth is not None
     assert a.offline_truth.switches.max_abs_error <= 0.4
     assert a.offline_truth.switches.mean_abs_error <= 0.15
     assert a.offline_truth.accuracy >= 0.99
     monkeypatch.setattr(estimate, "CANDIDATES", 1)
     _, b = _run(doc)
-    assert that_switch(b) <= 0.4
+    assert _error_at(b, 156.489) <= 0.4
     monkeypatch.setattr(estimate, "SIDES_IN_BOXES", False)
     _, c = _run(doc)
-    assert that_switch(c) >= 0.8
+    assert _error_at(c, 156.489) >= 0.8
 
 
 def test_a_box_that_does_not_hold_its_mode_is_not_held_to(

@@ -220,27 +220,8 @@ def split_loglik_at(
     """The log-likelihood of y on [s_, e_) with the switch at `index` between two constant θ,
     the process noise's level climbed from SIDE_Q: the measure by which splits found from
     different first estimates are compared on one span."""
-    if not s_ < index < e_ - 1:
-        return -math.inf
-    blk = np.zeros(e_ - s_, dtype=np.int64)
-    old = mode_model(theta_old[None, :], ev.n, ev.m, ev.h, blk)
-    new = mode_model(theta_new[None, :], ev.n, ev.m, ev.h, blk)
-    if old is None or new is None:
-        return -math.inf
-    i = index - s_
-    fit = locate_by_innovations(
-        ev.y[s_:e_],
-        ev.u[s_:e_],
-        ~ev.missing[s_:e_],
-        old,
-        new,
-        ev.noise_var,
-        i,
-        i,
-        ev.h,
-        Q_GRID,
-        SIDE_Q,
-        ev.noise_kappa,
+    fit = split_by_drift(
+        ev, index, index, s_, e_, e_ - s_, _held(theta_old), _held(theta_new), Q_GRID, SIDE_Q, 0
     )
     return -math.inf if fit is None else fit.loglik
 
