@@ -477,17 +477,33 @@ FOURTH_ORDER: dict[str, Any] = {
 }
 
 
-def test_a_bracket_narrower_than_min_len_is_searched_between_its_neighbours(
+def test_an_n4_log_with_a_bracket_without_room_and_drifting_short_segments(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """The noise-free n = 4 log: every switch within 20 ms, none missed or invented; with the
-    0 s bracket searched as it is, its switch is placed at 34.175 s (≥ 11 s off: missed) and a
-    dwell is invented."""
-    _, a = _run(FOURTH_ORDER)
-    assert a.offline_truth is not None
+    """The noise-free n = 4 log: every switch within 20 ms, none missed or invented, every
+    segment's θ within 1.0 of its true average (its 10 s segments' θ drifts: fitted constant,
+    as below 2T they were, ≥ 3.0 off); with the 0 s bracket searched as it is, its switch is
+    placed at 34.175 s (≥ 11 s off: missed) and a dwell is invented."""
+    cols, a = _run(FOURTH_ORDER)
+    assert a.offline_truth is not None and a.offline is not None
     sw = a.offline_truth.switches
     assert not sw.missed and not sw.invented and sw.max_abs_error <= 0.02
     assert a.offline_truth.accuracy >= 0.999
+    truth = np.column_stack([cols[f"theta_{p}"] for p in a.config.names])
+
+    def worst(x: Analysis) -> float:
+        assert x.offline is not None
+        errs = [
+            np.max(np.abs(seg.theta - truth[seg.start : seg.end].mean(axis=0)))
+            for seg in x.offline.segments
+            if seg.theta is not None
+        ]
+        return float(np.max(errs))
+
+    assert worst(a) <= 1.0
+    monkeypatch.setattr(estimate, "SHORT_DRIFT", False)
+    _, c = _run(FOURTH_ORDER)
+    assert worst(c) >= 3.0
     monkeypatch.setattr(estimate, "WIDEN_NARROW", False)
     _, b = _run(FOURTH_ORDER)
     assert b.offline_truth is not None

@@ -60,6 +60,7 @@ WIDE_CHECK = True  # each switch searched for again over its two segments (`_wid
 SIDES_IN_BOXES = True  # the relocation rounds' side models held in their modes' Ωσ (in_box.py)
 CANDIDATES = 3  # the change-point fit's minima each switch is located from (`_locate`)
 WIDEN_NARROW = True  # a bracket with no room for a fit searched between its neighbours
+SHORT_DRIFT = True  # segments of T to 2T: constant or drifting θ, the likelier (`_segments`)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 
 
@@ -951,7 +952,7 @@ def _segments(
     """Runs of one mode (a gap inside a run of the same mode does not split it), each refitted
     on its samples outside gaps and outside the uncertainty intervals of its switches; segments
     of at least `long` samples with θ drifting linearly along them (refit.py). `each()` after
-    every segment (progress)."""
+    every segment (progress); from `long` / 2 on, constant or drifting, the likelier."""
     excluded = _excluded(missing, switches)
     grams: list[tuple[F64, F64] | None] = [None] if ev is None else ev.noises
 
@@ -959,9 +960,14 @@ def _segments(
         mode, s0, s1 = seg
         spans = spans_without(excluded, s0, s1)
         # long segments: θ drifting (LPV) linearly, or quadratically over more than 3T; plain
-        # and bias-compensated; the likeliest model of y (likelihood.py). Short ones: constant θ
+        # and bias-compensated; the likeliest model of y (likelihood.py). From T to 2T constant
+        # or linear, the likelier (a constant θ fitted to a drifting one errs along the weakly
+        # excited directions: n = 4 at 5 ms, noise-free, 10 s segments 3.2–3.4 off, 0.4–0.5
+        # with the choice). Shorter ones: constant θ
         length = s1 - s0
         orders = [0] if length < long else ([1, 2] if 2 * length >= 3 * long else [1])
+        if long // 2 <= length < long and SHORT_DRIFT:
+            orders = [0, 1]
 
         def choose(fits: list[SegmentFit], spans: list[tuple[int, int]] = spans) -> int:
             return 0 if ev is None else likeliest(fits, spans, ev, 2 * max_lag)
