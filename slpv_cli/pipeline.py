@@ -47,7 +47,7 @@ from slpv_cli.modes.kernels import box_candidates
 from slpv_cli.observer.hybrid import rmse, run_observer
 from slpv_cli.offline.box_prior import OUTSIDE_BOX, segments_in_boxes
 from slpv_cli.offline.estimate import OfflineSegment, offline_estimate, switch_errors
-from slpv_cli.offline.in_box import OUTSIDE_WIDTH
+from slpv_cli.offline.in_box import OUTSIDE_WIDTH, widths_outside
 from slpv_cli.signal.blockwise import code_counts
 from slpv_cli.signal.grid import max_gap_text
 from slpv_cli.spill import Spill, in_memory, release
@@ -149,8 +149,7 @@ def _outside_boxes(
             continue
         assert seg.theta_ls is not None and seg.stderr_ls is not None
         box = cfg.modes[seg.mode]
-        width = np.maximum(box.hi - box.lo, np.finfo(float).tiny)
-        past = np.maximum(box.lo - seg.theta_ls, seg.theta_ls - box.hi) / width
+        past = widths_outside(seg.theta_ls, box.lo, box.hi)
         i = int(np.argmax(past))
         if past[i] <= OUTSIDE_WIDTH:
             continue

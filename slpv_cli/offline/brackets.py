@@ -11,8 +11,8 @@ shows nothing else, a mode the lagging side shows there for at least T + ξ is a
 leading side held through (measured: a jittered log whose future windows had mode 2's b0 ≈ 10,
 outside its inflated box, lost a 15.8 s dwell and two switches) — unless an anchor just
 before it lies inside a dwell of that mode already met (`_stale_overlap`). Beside a gap
-shorter than T the mode on its other side tells a blend from a dwell (`_blend_after_gap`,
-`_blend_before_gap`). All loops run over runs of constant (past, future), never over samples.
+shorter than T the mode on its other side tells a blend from a dwell (`_blend`). All loops
+run over runs of constant (past, future), never over samples.
 """
 
 from __future__ import annotations
@@ -96,14 +96,7 @@ def _region(
     at a piece's start, the mode the piece before a short gap ended in; `lead_out`: at its
     end, the mode the piece after a short gap begins with."""
     inner = [(max(s, lo), min(e, hi), f, b) for s, e, f, b in runs if e > lo and s < hi]
-    blocks: list[tuple[int, int, int]] = []  # the leading side's modes in order: (mode, start, end)
-    for s, e, _f, b in inner:
-        if b < 0:
-            continue
-        if blocks and blocks[-1][0] == b:
-            blocks[-1] = (b, blocks[-1][1], e)
-        else:
-            blocks.append((b, s, e))
+    blocks = _merged([(b, s, e) for s, e, _f, b in inner if b >= 0])  # the leading side's modes
     # a window straddling a switch blends the two modes, and the blend may fall in a third box
     # (a mode "between" them): a mode the leading side shows for less than `min_block` between
     # two others is such a blend, not a dwell — at a piece's start after a short gap too, the
@@ -111,33 +104,25 @@ def _region(
     # n = 2 with four modes, a 1.1 s blend of M0 and M3 read as M2 right after a 26 ms gap,
     # taken for an 8 s dwell of M2; where the next is the mode before the gap the short one is
     # a dwell: a mode cannot be a blend of one mode with itself)
+    first_blends = len(blocks) > 1 and _blend(lead_in, blocks[0][0], blocks[1][0])
     kept = [
         blk
         for k, blk in enumerate(blocks)
         if blk[2] - blk[1] >= min_block
         or blk[0] in (old, new)
-        or (k == 0 and old is None and not _blend_after_gap(blocks, lead_in))
+        or (k == 0 and old is None and not first_blends)
         or (k == len(blocks) - 1 and new is None)
     ]
-    short_end = new is None and kept and kept[-1][2] - kept[-1][1] < min_block
-    if short_end and _blend_before_gap(kept, old, lead_out):  # at a piece's end, the same
-        kept = kept[:-1]
-    blocks = []
-    for blk in kept:
-        if blocks and blocks[-1][0] == blk[0]:
-            blocks[-1] = (blk[0], blocks[-1][1], blk[2])
-        else:
-            blocks.append(blk)
+    if new is None and kept and kept[-1][2] - kept[-1][1] < min_block:  # the piece's end, the
+        before = kept[-2][0] if len(kept) > 1 else old  # same (the block or anchor before it)
+        if _blend(before, kept[-1][0], lead_out):
+            kept = kept[:-1]
+    blocks = _merged(kept)
     if old is not None and old == new and all(m == old for m, _s, _e in blocks):
         # both readings agree on `old` on either side, the leading one shows nothing else: a
         # mode the lagging side alone shows for at least `reach` is a dwell the leading side
         # held through (its windows in no box keep Algorithm 1's last mode)
-        shown: list[tuple[int, int, int]] = []  # the lagging side's modes: (mode, start, end)
-        for s, e, f, _b in inner:
-            if shown and shown[-1][0] == f:
-                shown[-1] = (f, shown[-1][1], e)
-            else:
-                shown.append((f, s, e))
+        shown = _merged([(f, s, e) for s, e, f, _b in inner])  # the lagging side's modes
         dwell = [
             x
             for x in shown
@@ -169,12 +154,12 @@ def _region(
             tail = lag
         elif last in lag:
             tail = lag[len(lag) - lag[::-1].index(last) :]
-        if tail and last is not None and lead_out is not None:
+        if tail and last is not None:
             # the lagging side's last mode before a short gap, shown for less than
             # `min_block`, between the mode before it and the one after the gap: a blend
             seen_for = sum(e - s for s, e, f, _b in inner if f == tail[-1])
             before = tail[-2] if len(tail) > 1 else last
-            if seen_for < min_block and len({before, tail[-1], lead_out}) == 3:
+            if seen_for < min_block and _blend(before, tail[-1], lead_out):
                 tail = tail[:-1]
     seq = _dedupe(
         ([old] if old is not None else [])
@@ -213,27 +198,21 @@ def _region(
     return seq, brackets
 
 
-def _blend_after_gap(blocks: list[tuple[int, int, int]], lead_in: int | None) -> bool:
-    """Whether the leading side's first block of a piece reads as a blend of the mode before
-    the gap (`lead_in`) and the piece's next block: its mode differs from both, and they from
-    each other."""
-    if lead_in is None or len(blocks) < 2:
-        return False
-    first, nxt = blocks[0][0], blocks[1][0]
-    return len({lead_in, first, nxt}) == 3
+def _merged(items: list[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
+    """(mode, start, end) items in order, neighbours of one mode joined."""
+    out: list[tuple[int, int, int]] = []
+    for m, s, e in items:  # runs, not samples
+        if out and out[-1][0] == m:
+            out[-1] = (m, out[-1][1], e)
+        else:
+            out.append((m, s, e))
+    return out
 
 
-def _blend_before_gap(
-    blocks: list[tuple[int, int, int]], old: int | None, lead_out: int | None
-) -> bool:
-    """Whether the leading side's last block of a piece (kept so far, shorter than
-    `min_block`) reads as a blend of the block or anchor before it and the mode after the gap
-    (`lead_out`): its mode differs from both, and they from each other (`_blend_after_gap` at
-    the piece's end)."""
-    if lead_out is None or not blocks:
-        return False
-    before = blocks[-2][0] if len(blocks) > 1 else old
-    return before is not None and len({before, blocks[-1][0], lead_out}) == 3
+def _blend(before: int | None, mode: int, after: int | None) -> bool:
+    """Whether `mode` reads as a blend of the modes before and after it: all three known and
+    different (a mode is no blend of one mode with itself)."""
+    return before is not None and after is not None and len({before, mode, after}) == 3
 
 
 def _stale_overlap(

@@ -34,7 +34,7 @@ from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
-from slpv_cli.offline.in_box import OUTSIDE_WIDTH, Box, into_box
+from slpv_cli.offline.in_box import OUTSIDE_WIDTH, Box, into_box, widths_outside
 from slpv_cli.offline.innovation import InnovationFit
 from slpv_cli.offline.likelihood import (
     Evidence,
@@ -261,20 +261,23 @@ def offline_estimate(
     min_len = max(4 * (r + p), width // 5)
     sigma = _by_blocks(empty, N, np.int16, lambda k: -1, after_block)
     switches: list[Switch] = []
+    # across a gap shorter than T the mode on its other side is the context of a piece's start
+    # (the piece before, planned first) and then of its end (the piece after, planned once)
     plans: list[PiecePlan] = []
     spans = pieces(missing)
-    for s, e in spans:  # loop over gap-free pieces, not samples
-        # across a gap shorter than T the mode before it is the context of the piece's start
-        prev = plans[-1] if plans and s - plans[-1].end < width else None
-        lead_in = prev.modes[-1] if prev is not None and prev.modes else None
-        plans.append(plan_piece(f, b, s, e, reach, width, lead_in))
-    for k in range(len(plans) - 1):  # and the piece after it the context of its end
-        nxt = plans[k + 1]
-        if nxt.start - plans[k].end < width and nxt.modes:
+
+    def lead(k: int, last: bool) -> int | None:  # plans[k]'s mode next to piece spans[k ± 1]
+        if not 0 <= k < len(plans) or not plans[k].modes:
+            return None
+        gap = spans[k + 1][0] - spans[k][1] if last else spans[k][0] - spans[k - 1][1]
+        return (plans[k].modes[-1] if last else plans[k].modes[0]) if gap < width else None
+
+    for k, (s, e) in enumerate(spans):  # loop over gap-free pieces, not samples
+        plans.append(plan_piece(f, b, s, e, reach, width, lead(k - 1, True)))
+    for k in range(len(plans) - 1):
+        if (lead_out := lead(k + 1, False)) is not None:
             s, e = spans[k]
-            before = plans[k - 1] if k > 0 and s - plans[k - 1].end < width else None
-            lead_in = before.modes[-1] if before is not None and before.modes else None
-            plans[k] = plan_piece(f, b, s, e, reach, width, lead_in, nxt.modes[0])
+            plans[k] = plan_piece(f, b, s, e, reach, width, lead(k - 1, True), lead_out)
     units = sum(len(pl_.brackets) + len(pl_.modes) for pl_ in plans if pl_.modes)
     count = 0
     if tick is not None and units:
@@ -588,8 +591,7 @@ def _held_modes(
                 at.setdefault(mode, []).append(fit.theta)
     for mode, values in at.items():  # a few modes
         mid = np.median(np.stack(values), axis=0)
-        room = OUTSIDE_WIDTH * (boxes[1][mode] - boxes[0][mode])
-        if np.any(mid < boxes[0][mode] - room) or np.any(mid > boxes[1][mode] + room):
+        if np.max(widths_outside(mid, boxes[0][mode], boxes[1][mode])) > OUTSIDE_WIDTH:
             held.discard(mode)
     return held
 

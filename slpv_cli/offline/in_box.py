@@ -28,6 +28,13 @@ Box = tuple[F64, F64]  # (lo, hi) of one mode, (r,) each
 OUTSIDE_WIDTH = 0.25
 
 
+def widths_outside(theta: F64, lo: F64, hi: F64) -> F64:
+    """How far each parameter of θ lies beyond [lo, hi], in parts of the interval's width
+    (≤ 0 inside)."""
+    width = np.maximum(hi - lo, np.finfo(float).tiny)
+    return np.asarray(np.maximum(lo - theta, theta - hi) / width, dtype=np.float64)
+
+
 def box_projection(theta: F64, P: F64, lo: F64, hi: F64) -> F64:
     """argmin over lo ≤ x ≤ hi of (x − θ)ᵀ P (x − θ), P positive definite: the primal
     active-set method (Nocedal & Wright, Algorithm 16.3, with bounds), which ends in at most a
