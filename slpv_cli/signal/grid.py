@@ -55,10 +55,14 @@ class _Clean:
     max_dt: float
 
 
-def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
+def _clean(
+    source: str, what: str, t: F64, v: F64, same: _Clean | None = None
+) -> tuple[_Clean, list[str]]:
     """Drop non-finite rows and repeated stamps (keep the last); refuse time going backwards.
     The passes over the stamps go by blocks (`blockwise`): a long log's N-length temporaries
-    (masks, steps, the median's copy) are never made."""
+    (masks, steps, the median's copy) are never made. `same`: another column's _Clean of the
+    same stamps `t` (a CSV's u beside its y), whose checks and steps stand where both kept
+    every row."""
     notes: list[str] = []
     nhuge = nbad = 0
     first_huge = -1
@@ -83,6 +87,8 @@ def _clean(source: str, what: str, t: F64, v: F64) -> tuple[_Clean, list[str]]:
             f"{nbad} {what} samples with a missing or non-finite value or time were skipped"
         )
     keep: npt.NDArray[np.intp] | None = None
+    if same is not None and same.keep is None and not (nhuge or nbad):
+        return _Clean(t=t, keep=None, median_dt=same.median_dt, max_dt=same.max_dt), notes
     if nhuge or nbad:  # rare: the kept rows' index (N-length) and their stamps
         keep = np.flatnonzero(np.isfinite(t) & np.isfinite(v) & ~(np.abs(v) > HUGE))
         t = t[keep]
@@ -256,7 +262,7 @@ def to_grid(
     yc, notes = _clean(raw.source, "y", raw.t, raw.y)
     notes = list(raw.notes) + notes
     u_t = raw.t if raw.u_t is None else raw.u_t
-    uc, unotes = _clean(raw.source, "u", u_t, raw.u)
+    uc, unotes = _clean(raw.source, "u", u_t, raw.u, yc if raw.u_t is None else None)
     notes += unotes
     y = _take(raw.y, yc)
     u = _take(raw.u, uc)
