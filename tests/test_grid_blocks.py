@@ -175,3 +175,29 @@ def test_code_counts_by_blocks_are_the_masks_counts(
         assert got.tolist() == [*want, int(np.count_nonzero(codes < 0))]
         if n:  # as np.mean(codes == k), the summary's fractions
             assert [int(c) / n for c in got[:4]] == [float(np.mean(codes == k)) for k in range(4)]
+
+
+@pytest.mark.parametrize("bad_u", [False, True])
+@pytest.mark.parametrize("repeat", [False, True])
+def test_u_beside_y_takes_its_checks_only_where_both_kept_every_row(
+    bad_u: bool, repeat: bool
+) -> None:
+    """A CSV's u shares y's stamps: `_clean(..., same=)` stands for u's own checks exactly,
+    and where u or the stamps lose a row, u is checked on its own."""
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, 500))
+    if repeat:
+        t[200] = t[199]  # a repeated stamp: y's clean keeps the last row of it
+    y, u = rng.normal(size=500), rng.normal(size=500)
+    if bad_u:
+        u[50] = np.nan
+    yc, _ = grid._clean("log", "y", t, y)
+    own, own_notes = grid._clean("log", "u", t, u)
+    shared, shared_notes = grid._clean("log", "u", t, u, yc)
+    assert shared_notes == own_notes
+    assert (shared.median_dt, shared.max_dt) == (own.median_dt, own.max_dt)
+    assert np.array_equal(shared.t, own.t)
+    assert (shared.keep is None) == (own.keep is None)
+    if own.keep is not None:
+        assert np.array_equal(shared.keep, own.keep)
+    assert (own.keep is None) == (not bad_u and not repeat)
