@@ -170,15 +170,22 @@ def _outside_boxes(
 
 
 def _observer(
-    cfg: Config, sig: Signals, ls: WindowedLS, sigma: npt.NDArray[np.int16], gains: F64
+    cfg: Config,
+    sig: Signals,
+    ls: WindowedLS,
+    sigma: npt.NDArray[np.int16],
+    gains: F64,
+    spill: Spill,
 ) -> tuple[F64, ObserverRun]:
-    """The hybrid observer (16)–(17) over the log, and its summary (gains, start, RMSE)."""
+    """The hybrid observer (16)–(17) over the log, block by block, and its summary (gains,
+    start, RMSE)."""
     run = run_observer(
-        ls.theta, ls.valid, sigma, sig.missing, sig.u, sig.y, sig.h, gains, cfg.n, cfg.m
-    )
+        ls.theta, ls.valid, sigma, sig.missing, sig.u, sig.y, sig.h, gains, cfg.n, cfg.m,
+        empty=spill.empty, after_block=spill.release_block,
+    )  # fmt: skip
     err, rms = None, None
     if run.start_index is not None and sig.truth_states is not None:
-        err, rms = rmse(run.x_hat, sig.truth_states, run.running)
+        err, rms = rmse(run.x_hat, sig.truth_states, run.running, after_block=spill.release_block)
     info = ObserverRun(
         gains={b.name: [float(v) for v in gains[k]] for k, b in enumerate(cfg.modes)},
         start=None if run.start_index is None else float(sig.t[run.start_index]),
@@ -484,7 +491,7 @@ def analyze(
     x_hat, observer = None, None
     if gains is not None:
         with stage("hybrid observer"):
-            x_hat, observer = _observer(cfg, sig, ls, sigma, gains)
+            x_hat, observer = _observer(cfg, sig, ls, sigma, gains, spill)
     if observer is not None and observer.start is None:
         warnings.append(ObserverNeverRan())
     return Analysis(

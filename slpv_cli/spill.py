@@ -136,6 +136,19 @@ class Spill:
         release_all()
         return out
 
+    def stack(self, columns: list[np.ndarray]) -> np.ndarray:
+        """np.column_stack(columns) of equal-length float columns in a spilled array, written
+        by blocks of rows (a block's pages resident)."""
+        n = int(columns[0].shape[0]) if columns else 0
+        out = self.empty((n, len(columns)), np.float64)
+        rows = max(1, COPY_BYTES // max(1, 8 * len(columns)))
+        for k0 in range(0, n, rows):  # blocks of rows: a block's pages resident
+            for j, c in enumerate(columns):  # a few columns
+                out[k0 : k0 + rows, j] = c[k0 : k0 + rows]
+            release(out, *columns)
+        release_all()
+        return out
+
     def release(self) -> None:
         """Drop the resident pages of the file-backed arrays (`release_all`)."""
         release_all()

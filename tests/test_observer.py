@@ -20,7 +20,7 @@ import scipy.signal
 from conftest import THREE_MODE_BOXES, paper_sim_table, settle_mask
 
 from slpv_cli.lmi import design_decay
-from slpv_cli.observer.hybrid import run_observer
+from slpv_cli.observer.hybrid import forward_fill_index, rmse, run_observer, u_derivatives
 from slpv_cli.observer.kernels import observe
 from slpv_cli.observer.realization import betas, output_derivatives
 from slpv_cli.sim.simulate import simulate, spec_from_config
@@ -458,3 +458,54 @@ def test_place_helper_places_the_poles() -> None:
     L = place(a, poles)
     got = np.sort_complex(np.linalg.eigvals(ref_companion(a) - np.outer(L, np.eye(3)[0])))
     np.testing.assert_allclose(got, np.sort_complex(np.array(poles)), rtol=1e-9)
+
+
+# ------------------------------------------------------------------ blocks: the same as one pass
+
+
+@pytest.mark.parametrize("m", [0, 1, 2])
+@pytest.mark.parametrize("block", [1, 2, 3, 7, 64, 1000])
+def test_run_observer_in_blocks_is_the_whole_log_pass(m: int, block: int) -> None:
+    """x̂ block by block (state, last valid θ̂ and last mode carried; u's derivatives with a
+    halo) equals, bit for bit, the observer run once over the whole log with the last valid θ̂
+    and the last mode forward-filled over all of it — across invalid θ̂, undecided σ̂ and a
+    gap, each straddling block edges."""
+    rng = np.random.default_rng(100 * m + block)
+    n, N = 3, 500
+    a = np.array([-6.0, -11.0, -6.0]) + 0.3 * rng.standard_normal((N, n))
+    b = np.array([2.0, 0.5, 0.1][: m + 1]) + 0.1 * rng.standard_normal((N, m + 1))
+    theta = np.concatenate([a, b], axis=1)
+    valid = rng.random(N) > 0.1
+    valid[:20] = False  # no valid θ̂ yet
+    valid[100:140] = False
+    sigma = np.repeat(rng.integers(0, 2, N // 50), 50).astype(np.int16)
+    sigma[:35] = -1  # before the first decision
+    sigma[200:230] = -1  # undecided: the last mode's gain held
+    missing = np.zeros(N, dtype=bool)
+    missing[300:311] = True  # a gap: the observer restarts after it
+    t = np.arange(N) * 1e-3
+    u = np.sin(7.0 * t) + 0.1 * rng.standard_normal(N)
+    y = np.cos(3.0 * t) + 0.1 * rng.standard_normal(N)
+    gains = np.array([[30.0, 300.0, 1000.0], [20.0, 150.0, 400.0]])
+    got = run_observer(theta, valid, sigma, missing, u, y, 1e-3, gains, n, m, block=block)
+    # the reference: the whole-log formulation, in one call of the kernel
+    last_theta = forward_fill_index(valid)
+    last_mode = forward_fill_index(sigma >= 0)
+    gain_idx = np.where(last_mode >= 0, sigma[np.maximum(last_mode, 0)], -1).astype(np.int16)
+    gain_idx[(last_theta < 0) | missing] = -1
+    want = observe(
+        theta, gain_idx, gains, u, y, 1e-3, n, m,
+        theta_idx=np.maximum(last_theta, 0), u_derivs=u_derivatives(u, 1e-3, m),
+    )  # fmt: skip
+    np.testing.assert_array_equal(got.x_hat, want)  # NaN where it does not run
+    assert np.array_equal(got.running, gain_idx >= 0)
+    assert got.start_index == int(np.argmax(gain_idx >= 0))
+    assert np.isfinite(want[got.running]).all() and np.isnan(want[~got.running]).all()
+    truth = want + 0.01 * rng.standard_normal(want.shape)
+    truth[~got.running] = 0.0
+    err, ref = rmse(got.x_hat, truth, got.running, block=block)
+    on = got.running
+    np.testing.assert_allclose(
+        err, np.sqrt(np.mean((want[on] - truth[on]) ** 2, axis=0)), rtol=1e-12
+    )
+    np.testing.assert_allclose(ref, np.sqrt(np.mean(truth[on] ** 2, axis=0)), rtol=1e-12)

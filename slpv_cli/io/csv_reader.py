@@ -34,6 +34,7 @@ from slpv_cli.io.text_format import (
     time_name_rank,
     to_time,
 )
+from slpv_cli.spill import Spill
 from slpv_cli.types import RawLog
 
 _WS_EDGES = re.compile(rb"(?m)^[ \t]+|[ \t\r]+$")
@@ -324,7 +325,7 @@ def _raw_log(
         t = np.arange(rows, dtype=np.float64) * float(signals.sample_time)
     states = None
     if with_states and signals.truth_states:
-        states = np.column_stack([number(c) for c in signals.truth_states])
+        states = Spill().stack([number(c) for c in signals.truth_states])
     return RawLog(str(path), "csv", t, u, y, truth=truth, truth_states=states, notes=tuple(notes))
 
 

@@ -22,6 +22,7 @@ from slpv_cli.io.messages import (
     parse_signal_path,
     read_head,
 )
+from slpv_cli.spill import Spill
 from slpv_cli.types import RawLog
 
 if TYPE_CHECKING:  # `slpv inspect` must start fast: no config (scipy, numba) or polars import
@@ -106,7 +107,7 @@ def messages_to_raw(path: Path, fmt: str, series: dict[str, Series]) -> RawLog:
                 cols.append(s.values)
             else:
                 cols.append(np.interp(states_t, _seconds(s.stamps_ns, t0), s.values))
-        states = np.column_stack(cols)
+        states = Spill().stack(cols)  # a long log's states in the spill file
     notes = tuple(n for s in series.values() for n in s.notes)
     # u's and y's stamps are read last and turned into seconds in their own buffers (one
     # array of N less at the read's peak, ≈ 29 MB an hour at 1 kHz; the series are the

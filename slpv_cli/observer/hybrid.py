@@ -11,14 +11,17 @@ Policy (also written into the summary):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from slpv_cli.observer.kernels import observe
+from slpv_cli.observer.kernels import ObserverState, observe_into
 
 F64 = npt.NDArray[np.float64]
+
+BLOCK = 1 << 18  # samples per block of `run_observer` (its memory: a few arrays of a block)
 
 POLICY = (
     "starts at the first decision of sigma_hat from z = [y, 0, ..., 0]; A, B from the last valid "
@@ -59,37 +62,64 @@ def run_observer(
     gains: F64,
     n: int,
     m: int,
+    empty: Callable[..., np.ndarray] = np.empty,
+    block: int = BLOCK,
+    after_block: Callable[[], None] | None = None,
 ) -> ObserverRun:
-    """x̂ over the whole log; `gains[i]` is L of mode i (shape (q, n))."""
-    last_theta = forward_fill_index(valid)
-    last_mode = forward_fill_index(sigma >= 0)
-    gain_idx = np.where(last_mode >= 0, sigma[np.maximum(last_mode, 0)], -1).astype(np.int16)
-    gain_idx[(last_theta < 0) | missing] = -1
-    x_hat = observe(
-        theta,
-        gain_idx,
-        gains,
-        u,
-        ybar,
-        h,
-        n,
-        m,
-        theta_idx=np.maximum(last_theta, 0),
-        u_derivs=u_derivatives(u, h, m),
-    )
-    running = gain_idx >= 0
+    """x̂ over the whole log; `gains[i]` is L of mode i (shape (q, n)). Block by block (the
+    observer's state, the last valid θ̂ and the last mode carried across), the same numbers
+    whatever the block; `empty(shape, dtype)` allocates x̂ and `running` (spill.Spill.empty:
+    in a file), `after_block()` after each block."""
+    N = int(np.asarray(u).shape[0])
+    x_hat = empty((N, n), np.float64)
+    running = empty(N, np.bool_)
+    state = ObserverState(n)
+    halo = max(m - 1, 0)  # u's derivatives by central differences, m - 1 times
+    last_theta, last_mode = -1, -1  # the last valid θ̂'s sample and the last decided mode
+    for a in range(0, N, block):  # blocks of the log, not samples
+        b = min(N, a + block)
+        s0 = max(a - 1, 0)  # the sample before the block: the step's k - 1
+        ft = forward_fill_index(np.asarray(valid[s0:b]))
+        theta_idx = np.where(ft >= 0, ft + s0, last_theta)
+        sig = np.asarray(sigma[s0:b])
+        fm = forward_fill_index(sig >= 0)
+        gain_idx = np.where(fm >= 0, sig[np.maximum(fm, 0)], last_mode).astype(np.int16)
+        gain_idx[(theta_idx < 0) | np.asarray(missing[s0:b])] = -1
+        last_theta = int(theta_idx[-1])
+        last_mode = int(sig[fm[-1]]) if fm[-1] >= 0 else last_mode
+        e0, e1 = max(s0 - halo, 0), min(N, b + halo)
+        ud = u_derivatives(np.asarray(u[e0:e1], dtype=np.float64), h, m)[s0 - e0 : b - e0]
+        observe_into(
+            x_hat[a:b], state, theta, np.maximum(theta_idx, 0), gain_idx, gains, ud,
+            ybar[s0:b], h, n, m, True, a - s0,
+        )  # fmt: skip
+        running[a:b] = gain_idx[a - s0 :] >= 0
+        if after_block is not None:
+            after_block()
     start = int(np.argmax(running)) if running.any() else None
     return ObserverRun(x_hat=x_hat, running=running, start_index=start)
 
 
-def rmse(x_hat: F64, truth: F64, running: npt.NDArray[np.bool_]) -> tuple[list[float], list[float]]:
-    """RMSE of each component of x̂ where it runs, and the RMS of the true state there."""
-    idx = np.flatnonzero(running)
-    count = max(idx.size, 1)
-    err, ref = [], []
-    for j in range(x_hat.shape[1]):  # per component, not per sample
-        t = truth[idx, j]
-        d = x_hat[idx, j] - t
-        err.append(float(np.sqrt(np.dot(d, d) / count)))
-        ref.append(float(np.sqrt(np.dot(t, t) / count)))
-    return err, ref
+def rmse(
+    x_hat: F64,
+    truth: F64,
+    running: npt.NDArray[np.bool_],
+    block: int = BLOCK,
+    after_block: Callable[[], None] | None = None,
+) -> tuple[list[float], list[float]]:
+    """RMSE of each component of x̂ where it runs, and the RMS of the true state there (sums
+    accumulated block by block)."""
+    n = x_hat.shape[1]
+    err, ref = np.zeros(n), np.zeros(n)
+    count = 0
+    for a in range(0, running.size, block):  # blocks of the log, not samples
+        on = np.asarray(running[a : a + block])
+        t = np.asarray(truth[a : a + block])[on]
+        d = np.asarray(x_hat[a : a + block])[on] - t
+        err += np.einsum("ij,ij->j", d, d)
+        ref += np.einsum("ij,ij->j", t, t)
+        count += int(on.sum())
+        if after_block is not None:
+            after_block()
+    count = max(count, 1)
+    return [float(v) for v in np.sqrt(err / count)], [float(v) for v in np.sqrt(ref / count)]

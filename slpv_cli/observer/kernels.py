@@ -64,8 +64,8 @@ def _solve(M: F64, b: F64, x: F64) -> None:  # pragma: no cover - compiled
         x[i] = s / M[i, i]
 
 
-@njit(cache=True)
-def _observe(
+@njit(cache=True, nogil=True)
+def _observe_into(
     theta: F64,
     theta_idx: npt.NDArray[np.int64],
     gain_idx: npt.NDArray[np.int16],
@@ -76,22 +76,29 @@ def _observe(
     n: int,
     m: int,
     derivatives: bool,
-) -> F64:  # pragma: no cover - compiled
+    start: int,
+    z: F64,
+    x: F64,
+    F0: F64,
+    b0: F64,
+    flag: npt.NDArray[np.int64],
+) -> None:  # pragma: no cover - compiled
+    """Samples start … of the arrays into z (row k − start); the samples before `start` (one
+    at most: the block before's last) are only read as the step's k − 1. The observer's state
+    (x, F0, b0, flag[0] = running) is read and left for the next block."""
     N = ud.shape[0]
-    z = np.full((N, n), np.nan)
     full = np.empty(n + 1)
-    F0 = np.empty((n, n))
     F1 = np.empty((n, n))
-    b0 = np.empty(n)
     b1 = np.empty(n)
     M = np.empty((n, n))
     rhs = np.empty(n)
-    x = np.zeros(n)
-    running = False
-    for k in range(N):
+    running = flag[0] != 0
+    for k in range(start, N):
         g = gain_idx[k]
         if g < 0:
             running = False
+            for i in range(n):
+                z[k - start, i] = np.nan
             continue
         L1 = gains[g]
         _system(theta[theta_idx[k]], L1, n, m, F1, b1, full)
@@ -125,18 +132,66 @@ def _observe(
                 M[i, i] += 1.0
             _solve(M, rhs, x)
         for i in range(n):
-            z[k, i] = x[i]
+            z[k - start, i] = x[i]
         if derivatives:  # y^(i) = z_{i+1} + Σ_{j=1}^{i} β_j u^(i-j)  (realization.py)
             for i in range(1, n):
                 for j in range(1, i + 1):
                     d = i - j
                     if d < ud.shape[1]:
-                        z[k, i] += b1[j - 1] * ud[k, d]
+                        z[k - start, i] += b1[j - 1] * ud[k, d]
         for i in range(n):
             b0[i] = b1[i]
             for j in range(n):
                 F0[i, j] = F1[i, j]
-    return z
+    flag[0] = 1 if running else 0
+
+
+class ObserverState:
+    """What the observer carries from one block to the next: ẑ, the last step's F and β, and
+    whether it runs."""
+
+    def __init__(self, n: int) -> None:
+        self.x = np.zeros(n)
+        self.F0 = np.empty((n, n))
+        self.b0 = np.empty(n)
+        self.flag = np.zeros(1, dtype=np.int64)
+
+
+def observe_into(
+    out: F64,
+    state: ObserverState,
+    theta: F64,
+    theta_idx: npt.NDArray[np.int64],
+    gain_idx: npt.NDArray[np.int16],
+    gains: F64,
+    ud: F64,
+    ybar: F64,
+    h: float,
+    n: int,
+    m: int,
+    derivatives: bool,
+    start: int,
+) -> None:
+    """`observe` of a block into `out` (its samples from `start` on; the one before, when
+    start = 1, is the block before's last), `state` carried across blocks."""
+    _observe_into(
+        np.ascontiguousarray(theta, dtype=np.float64),
+        np.ascontiguousarray(theta_idx, dtype=np.int64),
+        np.ascontiguousarray(gain_idx, dtype=np.int16),
+        np.ascontiguousarray(gains, dtype=np.float64),
+        np.ascontiguousarray(ud, dtype=np.float64),
+        np.ascontiguousarray(ybar, dtype=np.float64),
+        float(h),
+        int(n),
+        int(m),
+        derivatives,
+        int(start),
+        out,
+        state.x,
+        state.F0,
+        state.b0,
+        state.flag,
+    )
 
 
 def observe(
@@ -160,16 +215,9 @@ def observe(
     N = np.asarray(u).shape[0]
     idx = np.arange(N, dtype=np.int64) if theta_idx is None else theta_idx
     ud = np.asarray(u, dtype=np.float64)[:, None] if u_derivs is None else u_derivs
-    result: F64 = _observe(
-        np.ascontiguousarray(theta, dtype=np.float64),
-        np.ascontiguousarray(idx, dtype=np.int64),
-        np.ascontiguousarray(gain_idx, dtype=np.int16),
-        np.ascontiguousarray(gains, dtype=np.float64),
-        np.ascontiguousarray(ud, dtype=np.float64),
-        np.ascontiguousarray(ybar, dtype=np.float64),
-        float(h),
-        int(n),
-        int(m),
-        u_derivs is not None,
-    )
-    return result
+    z: F64 = np.empty((N, int(n)))
+    observe_into(
+        z, ObserverState(int(n)), theta, idx, gain_idx, gains, ud, ybar, h, int(n), int(m),
+        u_derivs is not None, 0,
+    )  # fmt: skip
+    return z

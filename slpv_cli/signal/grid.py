@@ -313,7 +313,7 @@ def to_grid(
     if states_g is not None:
         st = raw.t if raw.states_t is None else raw.states_t
         if not (st.size == count and y_on and raw.states_t is None and yc.keep is None):
-            states_g = np.column_stack(
+            states_g = spill.stack(
                 [bw.interp(grid, st, states_g[:, j], spill) for j in range(states_g.shape[1])]
             )
     return Signals(
