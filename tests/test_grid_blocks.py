@@ -18,11 +18,17 @@ from slpv_cli.signal import grid
 from slpv_cli.spill import Spill
 from slpv_cli.types import RawLog, Signals
 
+COLLECTS = [0, 3, 1 << 20]  # radix passes only; gathered late; gathered after the first
 
+
+@pytest.mark.parametrize("collect", COLLECTS)
 @pytest.mark.parametrize("block", [1, 2, 3, 7, 64])
 @pytest.mark.parametrize("n", [2, 3, 10, 101, 1000])
-def test_step_median_is_numpys(block: int, n: int, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_step_median_is_numpys(
+    block: int, n: int, collect: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setattr(bw, "BLOCK", block)
+    monkeypatch.setattr(bw, "COLLECT", collect)
     rng = np.random.default_rng(n * 31 + block)
     for steps in (
         rng.exponential(1e-3, n - 1) + 1e-12,  # all distinct
@@ -38,10 +44,15 @@ def test_step_median_is_numpys(block: int, n: int, monkeypatch: pytest.MonkeyPat
         assert bw.steps_over(t, 1.5e-3).tolist() == np.flatnonzero(dt > 1.5e-3).tolist()
 
 
+@pytest.mark.parametrize("collect", COLLECTS)
 @pytest.mark.parametrize("n", [1, 2, 3, 10, 101, 1000])
-def test_median_of_signed_values_by_blocks_is_numpys(n: int) -> None:
+def test_median_of_signed_values_by_blocks_is_numpys(
+    n: int, collect: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The radix selection on order-keeping keys: negative, zero (±0), tied, nearly equal,
-    tiny and huge values, even and odd counts, blocks of uneven size."""
+    tiny and huge values, even and odd counts, blocks of uneven size; its last passes made
+    or replaced by gathering a prefix's values (COLLECT)."""
+    monkeypatch.setattr(bw, "COLLECT", collect)
     rng = np.random.default_rng(n)
     for v in (
         rng.normal(size=n),

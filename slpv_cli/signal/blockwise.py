@@ -85,6 +85,9 @@ def _value(key: int) -> float:
     return float(np.array([bits], dtype=np.uint64).view(np.float64)[0])
 
 
+COLLECT = 1 << 20  # values gathered and selected at once when their prefix holds no more
+
+
 def order_statistics(
     blocks: Callable[[], Iterator[F64]],
     ranks: list[int],
@@ -94,8 +97,10 @@ def order_statistics(
     yields (none NaN, the same on every call): exact, by a radix selection on order-keeping
     bits, 16 bits a pass over the blocks — a block of memory, whatever their number. The
     ranks are selected together: one histogram per distinct prefix (the two middle ranks of
-    a median share theirs on nearly every pass). `after_block()` after each block (e.g. the
-    release of a spilled source's pages)."""
+    a median share theirs on nearly every pass). Once each rank's prefix holds at most
+    COLLECT values, one more pass gathers them (8 MB of keys at most) and they are selected
+    by np.partition: 2 passes instead of 4 on values spread over a range (noise levels).
+    `after_block()` after each block (e.g. the release of a spilled source's pages)."""
     state = [(0, k) for k in ranks]  # per rank: the bits found so far, the rank among them
     for shift in (48, 32, 16, 0):
         prefixes = sorted({p for p, _ in state})
@@ -112,13 +117,39 @@ def order_statistics(
                 after_block()
         release_all()
         found = []
+        sizes = []
         for p, rank in state:
             below = np.cumsum(counts[p])
             digit_k = int(np.searchsorted(below, rank, side="right"))
             rank -= int(below[digit_k - 1]) if digit_k else 0
             found.append(((p << 16) | digit_k, rank))
+            sizes.append(int(counts[p][digit_k]))
         state = found
+        if shift > 0 and max(sizes) <= COLLECT:
+            return _gathered(blocks, state, shift, after_block)
     return [_value(p) for p, _ in state]
+
+
+def _gathered(
+    blocks: Callable[[], Iterator[F64]],
+    state: list[tuple[int, int]],
+    shift: int,
+    after_block: Callable[[], None] | None,
+) -> list[float]:
+    """The values of `state`'s ranks among the values whose keys >> shift equal their
+    prefixes, those values gathered in one pass."""
+    prefixes = sorted({p for p, _ in state})
+    parts: dict[int, list[npt.NDArray[np.uint64]]] = {p: [] for p in prefixes}
+    for v in blocks():
+        keys = _keys(np.ascontiguousarray(v, dtype=np.float64))
+        top = keys >> np.uint64(shift)
+        for p in prefixes:  # one or two
+            parts[p].append(keys[top == np.uint64(p)])
+        if after_block is not None:
+            after_block()
+    release_all()
+    got = {p: np.concatenate(parts[p]) for p in prefixes}
+    return [_value(int(np.partition(got[p], rank)[rank])) for p, rank in state]
 
 
 def median(
