@@ -18,6 +18,7 @@ from slpv_cli.offline.innovation import (
     expm_batch,
     locate_by_innovations,
     mode_model,
+    posterior_median,
     split_loglik,
 )
 from slpv_cli.sim.simulate import simulate, spec_from_config
@@ -135,3 +136,23 @@ def test_locates_a_switch_of_the_paper_system_at_its_noise():
     )
     assert wide is not None and wide.index == fit.index
     assert wide.lo <= fit.lo and wide.hi >= fit.hi and wide.hi - wide.lo > fit.hi - fit.lo
+
+
+def test_the_posterior_median_split_is_the_tempered_likelihoods_median() -> None:
+    """`posterior_median`: the split below which half of exp((ll − max) / κ) lies — inside a
+    broad peak's mass rather than at a narrow spike that is a little higher; on a symmetric
+    peak the argmax itself; flatter with a larger κ (the interval's correction)."""
+    k = np.arange(1001, dtype=np.float64)
+    broad = -0.5 * ((k - 300.0) / 60.0) ** 2  # the mass of the evidence
+    spiky = broad.copy()
+    spiky[800] = 0.5  # a one-sample spike 0.5 above the broad peak's top
+    assert int(np.argmax(spiky)) == 800
+    med = posterior_median(spiky, float(spiky.max()), 1.0)
+    assert abs(med - 300) <= 5  # the spike's weight is one sample's
+    assert posterior_median(broad, float(broad.max()), 1.0) == 300
+    skew = np.where(k < 300, -((300.0 - k) / 20.0), -((k - 300.0) / 200.0))  # a long right tail
+    m1 = posterior_median(skew, 0.0, 1.0)
+    m4 = posterior_median(skew, 0.0, 4.0)
+    w = np.exp(skew)
+    want = int(np.searchsorted(np.cumsum(w), 0.5 * w.sum()))
+    assert m1 == want and 300 < m1 < m4

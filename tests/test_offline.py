@@ -26,7 +26,7 @@ from slpv_cli.filter_design import butterworth_lambdas
 from slpv_cli.ident.noise import noise_kappa
 from slpv_cli.ident.svf import discretize, filtered_regressor
 from slpv_cli.ident.windowed_ls import eta_stride
-from slpv_cli.offline import brackets, estimate
+from slpv_cli.offline import brackets, estimate, innovation
 from slpv_cli.offline.brackets import plan_piece
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
@@ -771,7 +771,8 @@ def test_the_sides_beside_a_switch_are_held_in_their_boxes(
     at 156.489 s is located within 0.4 s, and the log meets the issue's limits. Its first
     location, from the change-point fit's deepest minimum alone (estimate.CANDIDATES = 1), was
     0.9 s early: from there the boxes bring it within 0.4 s, and without them it stays ≥ 0.8 s
-    off (so the test sees the case it is about)."""
+    off (so the test sees the case it is about). That counterfactual is taken with the argmax
+    split (the point the boxes were measured with; the posterior median puts b 0.55 s off)."""
     doc = paper_noise_doc(paper_doc_base, OUT_OF_BOX_SCHEDULE, seed=10, duration=200.0)
 
     _, a = _run(doc)
@@ -781,6 +782,7 @@ def test_the_sides_beside_a_switch_are_held_in_their_boxes(
     assert a.offline_truth.switches.mean_abs_error <= 0.15
     assert a.offline_truth.accuracy >= 0.99
     monkeypatch.setattr(estimate, "CANDIDATES", 1)
+    monkeypatch.setattr(innovation, "POSTERIOR_MEDIAN", False)  # as measured: the argmax
     _, b = _run(doc)
     assert _error_at(b, 156.489) <= 0.4
     monkeypatch.setattr(estimate, "SIDES_IN_BOXES", False)

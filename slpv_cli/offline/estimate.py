@@ -557,7 +557,7 @@ def _relocate_by_segments(
         )
         at_old = into_box(fit_old, sw.index, _box(boxes, sw.old, kept))
         at_new = into_box(fit_new, sw.index, _box(boxes, sw.new, kept))
-        fit = split_by_drift(ev, *span, at_old, at_new)
+        fit = split_by_drift(ev, *span, at_old, at_new, median=True)
         if after_block is not None:
             after_block()
         if fit is None or fit.index == sw.index:

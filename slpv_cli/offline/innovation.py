@@ -375,6 +375,7 @@ class InnovationFit:
 
 
 Q_GRID = tuple(10.0**k for k in range(-5, 2))  # the process noise intensities tried
+POSTERIOR_MEDIAN = True  # the split reported: the posterior median (False: the argmax)
 
 
 def locate_by_innovations(
@@ -390,8 +391,10 @@ def locate_by_innovations(
     q_grid: tuple[float, ...] = Q_GRID,
     q_start: float | None = None,
     kappa: float = 1.0,
+    median: bool = False,
 ) -> InnovationFit | None:
-    """The split τ in [lo, hi] of the span (y, u, ok) of greatest likelihood, the process
+    """The split τ in [lo, hi] of the span (y, u, ok) of greatest likelihood (with `median`:
+    the posterior median, `posterior_median`), the process
     noise's intensity q chosen by the same likelihood over `q_grid` (one q for both modes):
     every level of it, or with `q_start` a climb from the level nearest it to the neighbour
     that does better until none does (the likelihood is unimodal in log q on the logs
@@ -439,4 +442,16 @@ def locate_by_innovations(
     out_r = np.flatnonzero(~inside[k:])
     a = int(out_l[-1]) + 1 if out_l.size else 0
     b = k + int(out_r[0]) - 1 if out_r.size else ll.size - 1
+    if median and POSTERIOR_MEDIAN:
+        k = posterior_median(ll, top, kappa)
+        a, b = min(a, k), max(b, k)
     return InnovationFit(lo + k, lo + a, lo + b, q, top)
+
+
+def posterior_median(ll: F64, top: float, kappa: float) -> int:
+    """The median split under the splits' likelihood tempered by κ (the interval's), a uniform
+    prior over them: the split of least expected absolute error (the argmax is erratic where
+    the likelihood is flat or has two peaks)."""
+    w = np.exp((ll - top) / kappa)
+    c = np.cumsum(w)
+    return int(min(np.searchsorted(c, 0.5 * c[-1]), ll.size - 1))

@@ -123,6 +123,7 @@ def split_by_drift(
     q_grid: tuple[float, ...] = Q_GRID,
     q_start: float | None = SIDE_Q,
     block: int = BLOCK,
+    median: bool = False,
 ) -> InnovationFit | None:
     """The split of greatest likelihood of y in [lo, hi] with each mode's θ drifting as
     `at_old` / `at_new` give it at the samples asked (a segment's refit: SegmentFit.at), in
@@ -155,6 +156,7 @@ def split_by_drift(
         q_grid,
         q_start,
         ev.noise_kappa,
+        median,
     )
     if fit is None:
         return None
