@@ -397,6 +397,32 @@ def test_an_anchor_inside_a_dwell_does_not_split_it() -> None:
     assert (into.lo, into.hi, out.lo, out.hi) == (36_841 - reach, 36_841, 38_587 - reach, 38_587)
 
 
+def test_a_short_leading_run_and_a_lagging_run_across_an_anchor_are_one_dwell(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The runs of jittered paper seed 64 (1 kHz, T + ξ = 5.89 s, min_block = T): mode 1 over
+    [42.48, 53.40) s, the future side showing it 41.84–45.24 s only (3.4 s < T), the past side
+    47.72–54.15 s, both showing 0 in between (an anchor inside the dwell), and an earlier dwell
+    of 1 over 13.87–30.34 s. One dwell, bracketed [41.84, 45.24] (the anchor) and [45.24,
+    54.15] (the lagging side's last sight of 1); before brackets.STALE_ANCHORS the short
+    leading run was dropped and the lagging one taken for the earlier dwell's continuation:
+    the dwell was lost (σ_offline 94.1 %)."""
+    N, reach, block = 61_000, 5_889, 5_000
+    b = np.zeros(N, dtype=np.int16)  # future side
+    f = np.zeros(N, dtype=np.int16)  # past side
+    b[13_200:29_800] = 1  # the earlier dwell, leading
+    f[19_000:35_900] = 1  # and lagging
+    b[41_840:45_240] = 1
+    f[47_720:54_150] = 1
+    plan = plan_piece(f, b, 0, N, reach, block)
+    assert plan.modes == [0, 1, 0, 1, 0]
+    into, out = plan.brackets[2:]
+    assert (into.lo, into.hi) == (41_840, 45_240) and 42_480 in range(into.lo, into.hi + 1)
+    assert (out.lo, out.hi) == (45_240, 54_150) and 53_400 in range(out.lo, out.hi + 1)
+    monkeypatch.setattr(brackets, "STALE_ANCHORS", False)
+    assert plan_piece(f, b, 0, N, reach, block).modes == [0, 1, 0]
+
+
 # bench/discretization.py's n = 4, m = 2 system at h = 5 ms, noise-free, over 200 s (the schedule
 # of seed 7 of the sweep the README quotes): the past side holds "fast" through 34.2–39.7 s of
 # the "slow" dwell 33.757–45.495 s, so the bracket of its switch to "fast" is 0 s wide at 34.175 s
@@ -505,6 +531,7 @@ def test_an_n4_log_with_a_bracket_without_room_and_drifting_short_segments(
     _, c = _run(FOURTH_ORDER)
     assert worst(c) >= 3.0
     monkeypatch.setattr(estimate, "WIDEN_NARROW", False)
+    monkeypatch.setattr(brackets, "STALE_ANCHORS", False)  # it bounds this bracket as well
     _, b = _run(FOURTH_ORDER)
     assert b.offline_truth is not None
     assert b.offline_truth.switches.missed or b.offline_truth.switches.invented
@@ -663,6 +690,7 @@ def test_a_dwell_the_future_side_held_through_is_found(
     assert not sw.missed and not sw.invented
     assert sw.max_abs_error <= 0.5 and a.offline_truth.accuracy >= 0.985
     monkeypatch.setattr(brackets, "LAGGING_DWELLS", False)
+    monkeypatch.setattr(brackets, "STALE_ANCHORS", False)  # it finds this dwell as well
     _, b = _run(doc)
     assert b.offline_truth is not None
     missed = sorted(round(m, 1) for m in b.offline_truth.switches.missed)
@@ -842,6 +870,7 @@ def test_a_bracket_seconds_off_is_searched_beyond(
     assert sw.mean_abs_error <= (0.25 if jittered else 0.15)
     assert a.offline_truth.accuracy >= (0.985 if jittered else 0.99)
     monkeypatch.setattr(estimate, "WIDE_CHECK", False)
+    monkeypatch.setattr(brackets, "STALE_ANCHORS", False)  # it bounds this bracket as well
     _, b = _run(doc)
     assert b.offline_truth is not None
     assert b.offline_truth.switches.max_abs_error >= 2.0

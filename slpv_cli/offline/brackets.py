@@ -29,6 +29,7 @@ I16 = npt.NDArray[np.int16]
 B8 = npt.NDArray[np.bool_]
 
 LAGGING_DWELLS = True  # a mode only the lagging side shows, for ≥ T + ξ, is a dwell (`_region`)
+STALE_ANCHORS = True  # a leading run of m before an anchor and a lagging one after it: one dwell
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,7 @@ def _region(
     beside: frozenset[int] = frozenset(),
     lead_in: int | None = None,
     lead_out: int | None = None,
+    keep_end: int | None = None,
 ) -> tuple[list[int], list[Bracket]]:
     """Modes and brackets in the span [lo, hi) between an anchor of `old` (None: the piece
     start) and one of `new` (None: the piece end). `reach` (T + ξ in samples) bounds how far
@@ -94,7 +96,8 @@ def _region(
     mode between two others that is taken as a dwell (see below); `beside`: modes a dwell
     the lagging side alone shows continues rather than begins (`_stale_overlap`); `lead_in`:
     at a piece's start, the mode the piece before a short gap ended in; `lead_out`: at its
-    end, the mode the piece after a short gap begins with."""
+    end, the mode the piece after a short gap begins with; `keep_end`: a mode whose leading run
+    up to `hi` is a dwell however short (`_continued`)."""
     inner = [(max(s, lo), min(e, hi), f, b) for s, e, f, b in runs if e > lo and s < hi]
     blocks = _merged([(b, s, e) for s, e, _f, b in inner if b >= 0])  # the leading side's modes
     # a window straddling a switch blends the two modes, and the blend may fall in a third box
@@ -112,6 +115,7 @@ def _region(
         or blk[0] in (old, new)
         or (k == 0 and old is None and not first_blends)
         or (k == len(blocks) - 1 and new is None)
+        or (blk[0] == keep_end and blk[2] == hi)
     ]
     if new is None and kept and kept[-1][2] - kept[-1][1] < min_block:  # the piece's end, the
         before = kept[-2][0] if len(kept) > 1 else old  # same (the block or anchor before it)
@@ -231,6 +235,17 @@ def _stale_overlap(
     return frozenset({m}) if m >= 0 and modes[-2:] == [m, runs[i0][2]] else frozenset()
 
 
+def _continued(runs: list[tuple[int, int, int, int]], i1: int) -> int | None:
+    """The mode m of the leading side's run just before anchor run i1 when the lagging side
+    shows m right after that anchor: both readings held stale decisions from opposite ends of
+    a dwell of m, the anchor inside it (measured: jittered paper seed 64, 3.4 s of the leading
+    side's m before such an anchor, 6.4 s of the lagging side's after it, a 10.9 s dwell)."""
+    if i1 == 0 or i1 + 1 >= len(runs):
+        return None
+    m = runs[i1 - 1][3]
+    return m if m >= 0 and m != runs[i1][2] and runs[i1 + 1][2] == m else None
+
+
 def plan_piece(
     f: I16,
     b: I16,
@@ -271,8 +286,16 @@ def plan_piece(
     for i0, i1 in itertools.pairwise(at):
         (_s0, e0, m0), (s1, _e1, m1) = runs[i0][:3], runs[i1][:3]
         beside = _stale_overlap(runs, i0, modes)
-        seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block, beside)
+        keep = _continued(runs, i1) if STALE_ANCHORS else None
+        seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block, beside, keep_end=keep)
         add(seq, brs)
+        if STALE_ANCHORS and beside and not brs and brackets and brackets[-1].old in beside:
+            # the dwell of m continues past the anchor inside it: its end is bounded by the
+            # lagging side's last sight of m after the anchor, not by the anchor
+            prev = brackets[-1]
+            ends = [e for s_, e, f_, _b in runs if f_ == prev.old and e0 <= s_ < s1]
+            if ends and prev.new == m0:
+                brackets[-1] = Bracket(prev.old, prev.new, prev.lo, max(prev.hi, ends[-1] + start))
     last = anchors[-1]
     seq, brs = _region(runs, last[1], n, last[2], None, reach, min_block, lead_out=lead_out)
     add(seq, brs)
