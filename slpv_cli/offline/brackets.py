@@ -294,7 +294,8 @@ def plan_piece(
             # lagging side's last sight of m after the anchor, not by the anchor
             prev = brackets[-1]
             ends = [e for s_, e, f_, _b in runs if f_ == prev.old and e0 <= s_ < s1]
-            if ends and prev.new == m0:
+            own = prev.lo >= runs[i0 - 1][0] + start  # the bracket of the run before the anchor
+            if ends and own and prev.new == m0:
                 brackets[-1] = Bracket(prev.old, prev.new, prev.lo, max(prev.hi, ends[-1] + start))
     last = anchors[-1]
     seq, brs = _region(runs, last[1], n, last[2], None, reach, min_block, lead_out=lead_out)
