@@ -98,8 +98,9 @@ def order_statistics(
     bits, 16 bits a pass over the blocks — a block of memory, whatever their number. The
     ranks are selected together: one histogram per distinct prefix (the two middle ranks of
     a median share theirs on nearly every pass). Once each rank's prefix holds at most
-    COLLECT values, one more pass gathers them (8 MB of keys at most) and they are selected
-    by np.partition: 2 passes instead of 4 on values spread over a range (noise levels).
+    COLLECT values, one more pass gathers them (at most 8 MB of keys per distinct prefix: a
+    median has one or two) and they are selected by np.partition: 2 passes instead of 4 on
+    values spread over a range (noise levels).
     `after_block()` after each block (e.g. the release of a spilled source's pages)."""
     state = [(0, k) for k in ranks]  # per rank: the bits found so far, the rank among them
     for shift in (48, 32, 16, 0):
