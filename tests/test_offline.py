@@ -229,6 +229,51 @@ def test_a_switch_just_after_a_gap_lies_in_its_interval(
     assert abs(float(t[sw.index]) - true_time) <= 0.4
 
 
+@pytest.mark.parametrize(("after", "seed"), [(1.5, 5), (0.6, 2), (-0.013, 2)])
+def test_a_switch_beside_a_gap_is_located_by_the_likelihood_of_y(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch, after: float, seed: int
+) -> None:
+    """A change of mode 1.5 s or 0.6 s after a 26 ms gap on a jittered log, where the
+    change-point fit beside the gap sees no change (its equation error is weak evidence): the
+    likelihood of y with both modes known locates it (estimate._gap_by_likelihood); without it
+    the switch was put in the gap, 1.53 s and 0.63 s off (measured on these seeds). A change
+    inside the gap (13 ms before its end) stays there — the far sides' first split alone put
+    it 0.2 s before the gap with an interval that excluded it; the relocation from that split
+    keeps the gap in the interval."""
+    gap = [40.0, 40.026]
+    true_time = gap[1] + after
+    schedule = [(0.0, "1"), (20.0, "2"), (true_time, "1"), (65.0, "2")]
+    doc = paper_noise_doc(
+        paper_doc_base,
+        schedule,
+        seed=seed,
+        duration=90.0,
+        gaps=[gap],
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+    )
+
+    def located() -> tuple[float, float, float, str]:
+        _, a = _run(doc)
+        assert a.offline is not None and a.offline_truth is not None
+        assert not a.offline_truth.switches.missed and not a.offline_truth.switches.invented
+        t = a.signals.t
+        near = [s for s in a.offline.switches if abs(float(t[s.index]) - true_time) < 3.0]
+        assert len(near) == 1
+        sw = near[0]
+        return float(t[sw.index]), float(t[sw.lo]), float(t[sw.hi]), sw.method
+
+    at, lo, hi, method = located()
+    assert lo - 2e-3 <= true_time <= hi + 2e-3, (at, lo, hi)
+    if after > 0:
+        assert method == "fit" and abs(at - true_time) <= 0.1, (at, method)
+        monkeypatch.setattr(estimate, "GAP_LIKELIHOOD", False)
+        at_off, *_, method_off = located()
+        assert method_off == "gap" and abs(at_off - true_time) > 0.5  # the case this is about
+    else:
+        assert method == "gap" and abs(at - true_time) <= 0.03
+
+
 @pytest.mark.parametrize(("dwell", "resolved"), [(2.0, True), (0.4, False)])
 def test_dwell_shorter_than_the_window(
     paper_doc_base: dict[str, Any], dwell: float, resolved: bool

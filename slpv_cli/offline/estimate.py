@@ -11,7 +11,8 @@
    (`_relocate_by_segments`, in_box.py).
 3. σ_offline: the piece's modes between the located switches; null inside gaps and where
    neither side decided. A change of mode across a gap is searched within T + ξ on either side
-   of it (BIC), else placed inside the gap; the log's last T + ξ likewise.
+   of it (BIC), else by the likelihood of y with both modes known (`_gap_by_likelihood`), else
+   placed inside the gap; the log's last T + ξ likewise (BIC).
 4. θ refitted per segment on all its samples (refit.py), with standard errors; of the plain
    and bias-compensated fits with θ drifting, the one the likelihood of y prefers.
 """
@@ -35,12 +36,15 @@ from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_witho
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
 from slpv_cli.offline.in_box import OUTSIDE_WIDTH, Box, into_box, widths_outside
-from slpv_cli.offline.innovation import InnovationFit
+from slpv_cli.offline.innovation import Q_GRID, InnovationFit
 from slpv_cli.offline.likelihood import (
+    SIDE_Q,
     Evidence,
     likeliest,
     relocate,
+    side_theta,
     split_by_drift,
+    split_by_likelihood,
     split_loglik_at,
 )
 from slpv_cli.offline.locate import CHI2_1_95, Located, free_split_costs
@@ -62,6 +66,7 @@ CANDIDATES = 3  # the change-point fit's minima each switch is located from (`_l
 WIDEN_NARROW = True  # a bracket with no room for a fit searched between its neighbours
 SHORT_DRIFT = True  # segments of T to 2T: constant or drifting θ, the likelier (`_segments`)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
+GAP_LIKELIHOOD = True  # a change of mode across a gap: the likelihood of y where BIC saw none
 
 
 @dataclass(frozen=True)
@@ -359,8 +364,23 @@ def offline_estimate(
         head = (pb.start, min(cb[1], pb.start + reach))
         short = max(8 * (r + p), width // 20)
         where = _across_gap(Zc, gc, tail, head, short, filt.Ad)
+        seen = None
+        if where is None and GAP_LIKELIHOOD:  # the likelihood of y, both modes known
+            seen = _gap_by_likelihood(
+                Z, g, ev, tail, head, (pa.end, pb.start), (ca[-2], cb[1]), width, transient
+            )
+            if seen is not None and seen[0]:
+                _, idx, lo, hi = seen
+                switches.append(Switch(idx, lo, hi, old_m, new_m, "fit"))
+                if idx >= pb.start:
+                    sigma[pb.start : idx] = old_m
+                else:
+                    sigma[idx : pa.end] = new_m
+                continue
         if where is None:  # in the gap, or too close to it for the fit to see (< `short`)
             lo, hi = max(ca[-2], pa.end - short), min(cb[1], pb.start + short)
+            if GAP_LIKELIHOOD and seen is not None:  # the interval holding the gap
+                lo, hi = min(lo, seen[2]), max(hi, seen[3])
             switches.append(Switch(pa.end, lo, hi, old_m, new_m, "gap"))
             continue
         a_, b_ = where
@@ -898,6 +918,49 @@ def _across_gap(
         if score > 1.0 and (best is None or score > best[0]):
             best = (score, (a_, b_))
     return None if best is None else best[1]
+
+
+def _gap_by_likelihood(
+    Z: Any,
+    g: F64,
+    ev: Evidence,
+    tail: tuple[int, int],
+    head: tuple[int, int],
+    gap: tuple[int, int],
+    outer: tuple[int, int],
+    width: int,
+    transient: int,
+) -> tuple[bool, int, int, int] | None:
+    """A change of mode across a gap located by the likelihood of y (innovation.py) over the
+    tail before it, the gap and the head after it, the state carried across the gap by the
+    models: first with the old mode's θ fitted on up to W before the tail and the new mode's
+    on up to W after the head (the readings hold each mode there: a stale decision reaches
+    T + ξ at most), then from that split as every switch is (likelihood.relocate: the sides
+    refitted beside it, twice). (clear, index, lo, hi): the split and its interval (over the
+    rounds), `clear` where that interval lies clear of the gap; None where a side has too few
+    samples to fit (`outer`: the switches before and after bound the sides)."""
+    a0 = max(outer[0], tail[0] - width)
+    b1 = min(outer[1], head[1] + width)
+    if tail[0] - a0 < width // 2 or b1 - head[1] < width // 2:
+        return None
+    Zr = Z.around(a0, b1) if isinstance(Z, _LocalFilter) else Z
+    th_old = side_theta(Zr, g, ev, a0, tail[0], transient, SIDE_Q)
+    th_new = side_theta(Zr, g, ev, head[1], b1, transient, SIDE_Q)
+    if th_old is None or th_new is None:
+        return None
+    lo, hi = tail[0] + transient // 4, head[1] - transient // 4
+    first = split_by_likelihood(
+        ev, lo, hi, tail[0], head[1], transient // 4, th_old, th_new, Q_GRID, SIDE_Q
+    )
+    if first is None:
+        return None
+    fits, _ = relocate(Zr, g, ev, first.index, lo, hi, a0, b1, width, transient)
+    if not fits:
+        return None
+    lo_i = min(min(x.lo, x.index) for x in fits)
+    hi_i = max(max(x.hi, x.index) for x in fits)
+    clear = hi_i < gap[0] - 1 or lo_i > gap[1]
+    return clear, fits[-1].index, lo_i, hi_i
 
 
 def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
