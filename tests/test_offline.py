@@ -465,7 +465,36 @@ def test_a_short_leading_run_and_a_lagging_run_across_an_anchor_are_one_dwell(
     assert (into.lo, into.hi) == (41_840, 45_240) and 42_480 in range(into.lo, into.hi + 1)
     assert (out.lo, out.hi) == (45_240, 54_150) and 53_400 in range(out.lo, out.hi + 1)
     monkeypatch.setattr(brackets, "STALE_ANCHORS", False)
+    # ADJACENT_DWELL alone finds it too (the lagging run a dwell of its own, 6.4 s ≥ T + ξ)
+    assert plan_piece(f, b, 0, N, reach, block).modes == [0, 1, 0, 1, 0]
+    monkeypatch.setattr(brackets, "ADJACENT_DWELL", False)
     assert plan_piece(f, b, 0, N, reach, block).modes == [0, 1, 0]
+
+
+def test_a_lagging_dwell_is_not_taken_for_an_older_dwells_continuation(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The runs of the test above with three modes: the dwell is of mode 2 (an earlier dwell of
+    2 over 13.2–35.9 s), and right after the anchor inside it the lagging side shows mode 1
+    for 0.48 s (a blend) before 2 — so the short leading run of 2 before the anchor is not kept
+    (`_continued` needs the lagging side to show 2 right after it). The lagging run of 2 (5.95 s
+    ≥ T + ξ) is then a dwell, bracketed from its own ends: the dwell the lagging run would
+    continue must be the one met just before the anchor (brackets.ADJACENT_DWELL). Without
+    that it was taken for the continuation of the earlier dwell, and the dwell was lost."""
+    N, reach, block = 61_000, 5_889, 5_000
+    b = np.zeros(N, dtype=np.int16)  # future side
+    f = np.zeros(N, dtype=np.int16)  # past side
+    b[13_200:29_800] = 2  # the earlier dwell, leading
+    f[19_000:35_900] = 2  # and lagging
+    b[41_840:45_240] = 2  # the dwell's leading run: 3.4 s < T
+    f[47_720:48_200] = 1  # a blend the lagging side shows right after the anchor
+    f[48_200:54_150] = 2  # the dwell's lagging run
+    plan = plan_piece(f, b, 0, N, reach, block)
+    assert plan.modes == [0, 2, 0, 2, 0]
+    into, out = plan.brackets[2:]
+    assert into.lo <= 42_480 <= into.hi and out.lo <= 53_400 <= out.hi  # the dwell 42.48–53.40 s
+    monkeypatch.setattr(brackets, "ADJACENT_DWELL", False)
+    assert plan_piece(f, b, 0, N, reach, block).modes == [0, 2, 0]
 
 
 # bench/discretization.py's n = 4, m = 2 system at h = 5 ms, noise-free, over 200 s (the schedule

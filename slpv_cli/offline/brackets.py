@@ -30,6 +30,7 @@ B8 = npt.NDArray[np.bool_]
 
 LAGGING_DWELLS = True  # a mode only the lagging side shows, for ≥ T + ξ, is a dwell (`_region`)
 STALE_ANCHORS = True  # a leading run of m before an anchor and a lagging one after it: one dwell
+ADJACENT_DWELL = True  # the dwell a lagging run continues is the one met just before the anchor
 
 
 @dataclass(frozen=True)
@@ -220,10 +221,12 @@ def _blend(before: int | None, mode: int, after: int | None) -> bool:
 
 
 def _stale_overlap(
-    runs: list[tuple[int, int, int, int]], i0: int, modes: list[int]
+    runs: list[tuple[int, int, int, int]], i0: int, modes: list[int], before: list[int]
 ) -> frozenset[int]:
     """The mode m the leading side shows in the run just before anchor run i0 when the modes
-    met so far already end in m and then the anchor's mode. Both readings hold their last
+    met so far already end in m and then the anchor's mode — m met in the region just before
+    the anchor (`before`: that region's modes, the anchor's last), not an older dwell of m
+    whose run here was too short to keep. Both readings hold their last
     mode through windows in no box, from opposite ends of a dwell of m: there they can agree
     on the mode before and after it, an anchor inside the dwell (measured: n = 4 at 5 ms,
     noise-free, 1.4 s of both showing "slow" inside a 10 s "fast" dwell, the future side
@@ -232,6 +235,8 @@ def _stale_overlap(
     if i0 == 0 or len(modes) < 2:
         return frozenset()
     m = runs[i0 - 1][3]
+    if ADJACENT_DWELL and before[-2:] != [m, runs[i0][2]]:
+        return frozenset()
     return frozenset({m}) if m >= 0 and modes[-2:] == [m, runs[i0][2]] else frozenset()
 
 
@@ -283,12 +288,14 @@ def plan_piece(
     seq, brs = _region(runs, 0, first[0], None, first[2], reach, min_block, lead_in=lead_in)
     add(seq, brs)
     add([first[2]], [])
+    before = [*seq, first[2]]  # the modes of the region before the anchor, the anchor's last
     for i0, i1 in itertools.pairwise(at):
         (_s0, e0, m0), (s1, _e1, m1) = runs[i0][:3], runs[i1][:3]
-        beside = _stale_overlap(runs, i0, modes)
+        beside = _stale_overlap(runs, i0, modes, _dedupe(before))
         keep = _continued(runs, i1) if STALE_ANCHORS else None
         seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block, beside, keep_end=keep)
         add(seq, brs)
+        before = seq
         if STALE_ANCHORS and beside and not brs and brackets and brackets[-1].old in beside:
             # the dwell of m continues past the anchor inside it: its end is bounded by the
             # lagging side's last sight of m after the anchor, not by the anchor
