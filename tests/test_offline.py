@@ -274,6 +274,41 @@ def test_a_switch_beside_a_gap_is_located_by_the_likelihood_of_y(
         assert method == "gap" and abs(at - true_time) <= 0.03
 
 
+def test_spans_no_reading_decides_are_decided_by_their_own_data(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two gaps 7.6 s apart (< 2 (T + ξ) = 11.8 s) inside a dwell, and one 4 s before the log's
+    end: the past reading is blind for T + ξ after each gap, the future one for T + ξ before
+    each, so neither decides the middle of the piece between the two gaps nor any of the last
+    piece. Those spans take the mode around them (across the short gap, for the last piece)
+    where their own least-squares θ lies nearest its box (estimate._decide_between); without
+    that they were null: 3.3 s and 4.0 s, σ_offline right on 91.6 % instead of 99.7 %."""
+    schedule = [(0.0, "1"), (20.0, "2"), (60.0, "1")]
+    doc = paper_noise_doc(
+        paper_doc_base,
+        schedule,
+        seed=0,
+        duration=90.0,
+        gaps=[[40.0, 40.026], [47.6, 47.661], [86.0, 86.026]],
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+    )
+    _, a = _run(doc)
+    assert a.offline is not None and a.offline_truth is not None
+    sig = a.signals
+    t, so, ok = sig.t, a.offline.sigma, ~sig.missing
+    mid = ok & (t > 40.03) & (t < 47.6)
+    end = ok & (t > 86.03)
+    assert (so[ok] >= 0).all() and not a.offline.undecided.any()
+    assert (so[mid] == 1).all() and (so[end] == 0).all()  # modes "2" and "1", as simulated
+    assert a.offline_truth.accuracy >= 0.99
+    monkeypatch.setattr(estimate, "DECIDE_BETWEEN", False)
+    _, b = _run(doc)
+    assert b.offline is not None and b.offline_truth is not None
+    assert (b.offline.sigma[mid] < 0).sum() > 3000 and (b.offline.sigma[end] < 0).all()
+    assert b.offline_truth.accuracy < 0.95  # the case this is about
+
+
 @pytest.mark.parametrize(("dwell", "resolved"), [(2.0, True), (0.4, False)])
 def test_dwell_shorter_than_the_window(
     paper_doc_base: dict[str, Any], dwell: float, resolved: bool

@@ -10,7 +10,9 @@
    refitted on up to 2T of its segment beside the switch and held in its box Ωσ
    (`_relocate_by_segments`, in_box.py).
 3. σ_offline: the piece's modes between the located switches; null inside gaps and where
-   neither side decided. A change of mode across a gap is searched within T + ξ on either side
+   neither side decided, unless the span's own θ lies nearest the box of the mode the piece
+   (or, in a piece no reading decided, the mode across a short gap) gives it
+   (`_decide_between`). A change of mode across a gap is searched within T + ξ on either side
    of it (BIC), else by the likelihood of y with both modes known (`_gap_by_likelihood`), else
    placed inside the gap; the log's last T + ξ likewise (BIC).
 4. θ refitted per segment on all its samples (refit.py), with standard errors; of the plain
@@ -35,7 +37,13 @@ from slpv_cli.ident.windowed_ls import eta_stride
 from slpv_cli.offline.brackets import PiecePlan, pieces, plan_piece, spans_without
 from slpv_cli.offline.freeresp import free_response_basis
 from slpv_cli.offline.future import future_reading
-from slpv_cli.offline.in_box import OUTSIDE_WIDTH, Box, into_box, widths_outside
+from slpv_cli.offline.in_box import (
+    OUTSIDE_WIDTH,
+    Box,
+    box_projection,
+    into_box,
+    widths_outside,
+)
 from slpv_cli.offline.innovation import Q_GRID, InnovationFit
 from slpv_cli.offline.likelihood import (
     SIDE_Q,
@@ -67,6 +75,7 @@ WIDEN_NARROW = True  # a bracket with no room for a fit searched between its nei
 SHORT_DRIFT = True  # segments of T to 2T: constant or drifting θ, the likelier (`_segments`)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 GAP_LIKELIHOOD = True  # a change of mode across a gap: the likelihood of y where BIC saw none
+DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
 
 
 @dataclass(frozen=True)
@@ -100,7 +109,7 @@ class Offline:
     sigma_future: I16  # the future-side reading (Algorithm 1 backwards on [t, t + T))
     switches: list[Switch]
     segments: list[OfflineSegment]
-    undecided: B8  # outside gaps, neither side decided
+    undecided: B8  # outside gaps, neither side decided nor the span's own θ (`_decide_between`)
 
 
 class _LocalFilter:
@@ -420,6 +429,11 @@ def offline_estimate(
     undecided = _by_blocks(
         empty, N, np.bool_, lambda k: (f[k] < 0) & (b[k] < 0) & ~missing[k], after_block
     )
+    fills: list[tuple[int, int, int]] = []  # spans no reading decided, their mode by the data
+    if DECIDE_BETWEEN:
+        fills = _decide_between(
+            undecided, sigma, missing, Zc, gc, (lo_box, hi_box), transient, width
+        )
     for k0 in range(0, N, LABEL_BLOCK):  # blocks of the log, not samples
         blk = slice(k0, k0 + LABEL_BLOCK)
         sigma[blk][undecided[blk] | missing[blk]] = -1
@@ -451,6 +465,14 @@ def offline_estimate(
         # next round: the moved switches and their neighbours (whose sides may have changed)
         todo = {j for i in moved for j in (i - 1, i, i + 1)}
         _move(switches, sigma, undecided, missing, moved)
+    # the undecided spans' modes, after the relocation rounds (measured: filled before them, a
+    # 3.5 s dwell between two gaps 7.6 s apart had its switches moved 0.23 and 0.79 s off);
+    # a span a switch has moved into stays null
+    at = np.array([sw.index for sw in switches], dtype=np.int64)
+    for a, b_, mode in fills:  # a few spans
+        if not np.any((at > a) & (at < b_)):
+            sigma[a:b_] = mode
+            undecided[a:b_] = False
     segments = _segments(sigma, missing, switches, Zc, gc, transient, 2 * width, ev_conf, step)
     if tick is not None and units:
         tick(units, units)
@@ -844,6 +866,71 @@ def _resolution(
     fact = float(math.factorial(n))
     delta = (CHI2_1_95 * fact**2 * (2 * n + 1) * h * noise_var / J**2) ** (1.0 / (2 * n + 1))
     return math.ceil(float(delta) / h)
+
+
+def _decide_between(
+    undecided: B8,
+    sigma: I16,
+    missing: B8,
+    Z: Any,
+    g: F64,
+    boxes: tuple[F64, F64],
+    max_lag: int,
+    short_gap: int,
+) -> list[tuple[int, int, int]]:
+    """The spans (start, end, mode) of `undecided` where the piece's plan in `sigma` gives the
+    samples a mode — or, in a piece no reading decided, the mode across a gap shorter than
+    `short_gap` beside it — and their own θ (eq. 5 by least squares on them, the free
+    responses anchored at their start) lies nearer that mode's δ-inflated box Ωσδ than any
+    other's, in the metric of its covariance (`box_projection`). A run neither reading decided
+    — a piece between two gaps shorter than 2 (T + ξ) leaves one in its middle, the past
+    reading blind for T + ξ after the first gap, the future one for T + ξ before the second —
+    lies between decided samples and located switches, each part of it in one segment; the
+    test leaves it null where its data say otherwise. (The modes' typical θ, as at the log's
+    edges, misjudged such runs: θ drifts.)"""
+    lo_b, hi_b = boxes
+    out: list[tuple[int, int, int]] = []
+    for s, e in zip(*(x.tolist() for x in true_runs(undecided)), strict=True):  # the runs
+        lab = sigma[s:e]
+        cuts = [s, *(s + np.flatnonzero(lab[1:] != lab[:-1]) + 1).tolist(), e]
+        for a, b in itertools.pairwise(cuts):  # its parts between located switches
+            mode = int(sigma[a])
+            if mode < 0:  # a piece no reading decided: the mode across a short gap beside it
+                mode = _across_short_gap(sigma, missing, a, b, short_gap)
+            spans = spans_without(missing, a, b)
+            if mode < 0 or not spans:
+                continue
+            fit = refit_chosen(Z, g, spans, max_lag, [0], [None], lambda _f: 0)
+            if fit is None or fit.cov is None:
+                continue
+            try:
+                P = np.asarray(np.linalg.inv(fit.cov), dtype=np.float64)
+            except np.linalg.LinAlgError:
+                continue
+            dist = []
+            for k in range(lo_b.shape[0]):  # a few modes
+                x = box_projection(fit.theta, P, lo_b[k], hi_b[k]) - fit.theta
+                dist.append(float(x @ P @ x))
+            if int(np.argmin(dist)) == mode:
+                out.append((a, b, mode))
+    return out
+
+
+def _across_short_gap(sigma: I16, missing: B8, a: int, b: int, short_gap: int) -> int:
+    """The mode σ shows just across a gap of fewer than `short_gap` samples before `a` or
+    after `b` (before first), -1 where neither has one."""
+    N = sigma.size
+    if a > 0 and missing[a - 1]:
+        back = missing[max(0, a - short_gap - 1) : a][::-1]
+        k = int(np.argmin(back))  # the first sample before the gap
+        if not back[k] and sigma[a - 1 - k] >= 0:
+            return int(sigma[a - 1 - k])
+    if b < N and missing[b]:
+        ahead = missing[b : min(N, b + short_gap + 1)]
+        k = int(np.argmin(ahead))
+        if not ahead[k] and sigma[b + k] >= 0:
+            return int(sigma[b + k])
+    return -1
 
 
 def _best_mode(

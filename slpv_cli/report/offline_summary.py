@@ -86,7 +86,8 @@ def offline_summary(a: Analysis) -> dict[str, Any] | None:
         "undecided_spans": spans[:50],
         "undecided_reason": (
             "neither the past nor the future reading decided there (too poorly excited, or a "
-            "piece between gaps shorter than the window)"
+            "piece between gaps shorter than the window), and the span's own least-squares "
+            "theta is not nearest the box of the mode around it"
             if spans
             else None
         ),
