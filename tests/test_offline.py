@@ -274,6 +274,66 @@ def test_a_switch_beside_a_gap_is_located_by_the_likelihood_of_y(
         assert method == "gap" and abs(at - true_time) <= 0.03
 
 
+# a jittered 200 s log of the paper's system with a short gap beside each of its 11 switches (a
+# random schedule and gap offsets of −2 … +2.5 s, to the µs)
+GAPS_BESIDE_SWITCHES: dict[str, Any] = {
+    "schedule": [
+        (0.000000, "1"),
+        (23.775276, "2"),
+        (46.095254, "1"),
+        (70.683945, "2"),
+        (89.678271, "1"),
+        (100.707513, "2"),
+        (116.958429, "1"),
+        (136.143477, "2"),
+        (153.200816, "1"),
+        (167.926634, "2"),
+        (180.194221, "1"),
+        (194.728482, "2"),
+    ],
+    "gaps": [
+        [21.931264, 21.957264],
+        [47.823148, 47.884148],
+        [71.270777, 71.296777],
+        [90.537128, 90.598128],
+        [101.079710, 101.105710],
+        [117.641755, 117.702755],
+        [136.532451, 136.558451],
+        [151.585446, 151.646446],
+        [168.997867, 169.023867],
+        [180.491949, 180.552949],
+        [193.212857, 193.238857],
+    ],
+}
+
+
+def test_a_switch_beside_a_gap_the_change_point_side_misplaced(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The switch at 167.927 s, 1.07 s before a 26 ms gap: the change-point test finds the
+    change in the span before the gap, but its split there lands seconds early (the fit's side
+    after the split is short). The likelihood of y over both pieces' spans beside the gap puts
+    it within 0.3 s, and beats that split (estimate._likelier_than, GAP_COMPARE); without
+    the comparison it stays ≈ 2.9 s off (measured on this log)."""
+    doc = paper_noise_doc(
+        paper_doc_base,
+        GAPS_BESIDE_SWITCHES["schedule"],
+        seed=17,
+        duration=200.0,
+        gaps=GAPS_BESIDE_SWITCHES["gaps"],
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+    )
+
+    def error() -> float:
+        _, a = _run(doc)
+        return _error_at(a, 167.926634)
+
+    assert error() <= 0.3
+    monkeypatch.setattr(estimate, "GAP_COMPARE", False)
+    assert error() > 1.5  # the case this is about
+
+
 def test_spans_no_reading_decides_are_decided_by_their_own_data(
     paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -75,6 +75,7 @@ WIDEN_NARROW = True  # a bracket with no room for a fit searched between its nei
 SHORT_DRIFT = True  # segments of T to 2T: constant or drifting θ, the likelier (`_segments`)
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 GAP_LIKELIHOOD = True  # a change of mode across a gap: the likelihood of y where BIC saw none
+GAP_COMPARE = True  # where BIC saw a side, its split against the likelihood's (`_likelier_than`)
 DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
 
 
@@ -374,33 +375,40 @@ def offline_estimate(
         short = max(8 * (r + p), width // 20)
         where = _across_gap(Zc, gc, tail, head, short, filt.Ad)
         seen = None
-        if where is None and GAP_LIKELIHOOD:  # the likelihood of y, both modes known
+        if GAP_LIKELIHOOD:  # the likelihood of y, both modes known
             seen = _gap_by_likelihood(
                 Z, g, ev, tail, head, (pa.end, pb.start), (ca[-2], cb[1]), width, transient
             )
-            if seen is not None and seen[0]:
-                _, idx, lo, hi = seen
+        by_fit: Located | None = None  # the change-point side's split
+        if where is not None:
+            a_, b_ = where
+            by_fit = _locate(
+                Z, g, ev, a_ + short, b_ - short, a_, b_, width, short, transient, Ad=exact.Ad
+            )
+            if seen is not None and GAP_COMPARE and not _likelier_than(ev, seen, by_fit, transient):
+                seen = None  # the change-point side's split: kept
+        if seen is not None and (where is None or GAP_COMPARE):
+            clear, idx, lo, hi = seen.clear, seen.index, seen.lo, seen.hi
+            if clear:
                 switches.append(Switch(idx, lo, hi, old_m, new_m, "fit"))
                 if idx >= pb.start:
                     sigma[pb.start : idx] = old_m
                 else:
                     sigma[idx : pa.end] = new_m
                 continue
-        if where is None:  # in the gap, or too close to it for the fit to see (< `short`)
+            where = None  # its interval holds the gap
+        if where is None or by_fit is None:  # in the gap, or too close to it for the fit to see
             lo, hi = max(ca[-2], pa.end - short), min(cb[1], pb.start + short)
-            if GAP_LIKELIHOOD and seen is not None:  # the interval holding the gap
-                lo, hi = min(lo, seen[2]), max(hi, seen[3])
+            if seen is not None:  # the interval holding the gap
+                lo, hi = min(lo, seen.lo), max(hi, seen.hi)
             switches.append(Switch(pa.end, lo, hi, old_m, new_m, "gap"))
             continue
         a_, b_ = where
-        loc = _locate(
-            Z, g, ev, a_ + short, b_ - short, a_, b_, width, short, transient, Ad=exact.Ad
-        )
-        switches.append(Switch(loc.index, loc.lo, loc.hi, old_m, new_m, loc.method))
+        switches.append(Switch(by_fit.index, by_fit.lo, by_fit.hi, old_m, new_m, by_fit.method))
         if a_ >= pb.start:  # in the head of the later piece
-            sigma[pb.start : loc.index] = old_m
+            sigma[pb.start : by_fit.index] = old_m
         else:  # in the tail of the earlier piece
-            sigma[loc.index : pa.end] = new_m
+            sigma[by_fit.index : pa.end] = new_m
     # the log's first and last T + ξ: one side's reading alone, held from further in — a switch
     # there is found by the change-point fit, the mode beyond it by which mode's typical θ fits
     # that short span best
@@ -1017,16 +1025,18 @@ def _gap_by_likelihood(
     outer: tuple[int, int],
     width: int,
     transient: int,
-) -> tuple[bool, int, int, int] | None:
+) -> _GapSplit | None:
     """A change of mode across a gap located by the likelihood of y (innovation.py) over the
     tail before it, the gap and the head after it, the state carried across the gap by the
     models: first with the old mode's θ fitted on up to W before the tail and the new mode's
     on up to W after the head (the readings hold each mode there: a stale decision reaches
     T + ξ at most), then from that split as every switch is (likelihood.relocate: the sides
-    refitted beside it, twice). (clear, index, lo, hi): the split and its interval (over the
-    rounds), `clear` where that interval lies clear of the gap; None where a side has too few
+    refitted beside it, twice): the split and its interval (over the rounds), `clear` where
+    that interval lies clear of the gap (`_GapSplit`); None where a side has too few
     samples to fit (`outer`: the switches before and after bound the sides)."""
-    a0 = max(outer[0], tail[0] - width)
+    # not the log's first T + ξ: a plant starting at rest barely excites the model there
+    # (measured: a side fitted on the first 2.5 s put a switch 1.6 s after a gap 6.9 s early)
+    a0 = max(outer[0], tail[0] - width, width + transient if outer[0] == 0 else 0)
     b1 = min(outer[1], head[1] + width)
     if tail[0] - a0 < width // 2 or b1 - head[1] < width // 2:
         return None
@@ -1047,7 +1057,37 @@ def _gap_by_likelihood(
     lo_i = min(min(x.lo, x.index) for x in fits)
     hi_i = max(max(x.hi, x.index) for x in fits)
     clear = hi_i < gap[0] - 1 or lo_i > gap[1]
-    return clear, fits[-1].index, lo_i, hi_i
+    return _GapSplit(clear, fits[-1].index, lo_i, hi_i, (tail[0], head[1]), th_old, th_new, gap)
+
+
+@dataclass(frozen=True)
+class _GapSplit:
+    """`_gap_by_likelihood`'s split: where, its interval, whether that is clear of the gap, and
+    the span and far sides' θ it was first found with."""
+
+    clear: bool
+    index: int
+    lo: int
+    hi: int
+    span: tuple[int, int]
+    th_old: F64
+    th_new: F64
+    gap: tuple[int, int]
+
+
+def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, transient: int) -> bool:
+    """Whether the likelihood's split beside a gap (`seen`) beats the change-point side's
+    (`loc`) by the likelihood of y over the whole span beside the gap with the far sides' θ —
+    asked only where its interval lies clear of the gap and the two lie more than ξ apart
+    (nearer, the change-point side's is kept: measured on the jittered logs, switches 2–8 s
+    from a gap, taking the likelihood's there moved them both ways, one log 0.27 → 0.50 s;
+    where its interval holds the gap, the gap was preferred over a side's split 0.02 s off)."""
+    at = seen.index
+    if not seen.clear or abs(at - loc.index) <= transient:
+        return False
+    s_, e_ = seen.span
+    ll = [split_loglik_at(ev, s_, e_, k, seen.th_old, seen.th_new) for k in (at, loc.index)]
+    return ll[0] > ll[1]
 
 
 def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
