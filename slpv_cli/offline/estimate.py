@@ -375,7 +375,7 @@ def offline_estimate(
         short = max(8 * (r + p), width // 20)
         where = _across_gap(Zc, gc, tail, head, short, filt.Ad)
         seen = None
-        if GAP_LIKELIHOOD:  # the likelihood of y, both modes known
+        if GAP_LIKELIHOOD and (where is None or GAP_COMPARE):  # the likelihood, modes known
             seen = _gap_by_likelihood(
                 Z, g, ev, tail, head, (pa.end, pb.start), (ca[-2], cb[1]), width, transient
             )
