@@ -306,28 +306,65 @@ GAPS_BESIDE_SWITCHES: dict[str, Any] = {
     ],
 }
 
+# another such log (seed 15 of the same set)
+GAPS_BESIDE_SWITCHES_15: dict[str, Any] = {
+    "schedule": [
+        (0.000000, "1"),
+        (15.398544, "2"),
+        (34.504561, "1"),
+        (54.124138, "2"),
+        (65.518168, "1"),
+        (75.975510, "2"),
+        (88.174629, "1"),
+        (103.446079, "2"),
+        (123.854070, "1"),
+        (138.541793, "2"),
+        (153.408977, "1"),
+        (167.258884, "2"),
+        (179.180946, "1"),
+    ],
+    "gaps": [
+        [14.785791, 14.811791],
+        [32.650345, 32.711345],
+        [53.187993, 53.213993],
+        [65.429145, 65.490145],
+        [75.706082, 75.732082],
+        [89.685426, 89.746426],
+        [105.751747, 105.777747],
+        [124.173198, 124.234198],
+        [139.315123, 139.341123],
+        [152.696484, 152.757484],
+        [165.942949, 165.968949],
+        [178.858989, 178.919989],
+    ],
+}
 
+
+@pytest.mark.parametrize(("seed", "true_time"), [(17, 167.926634), (15, 153.408977)])
 def test_a_switch_beside_a_gap_the_change_point_side_misplaced(
-    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch, seed: int, true_time: float
 ) -> None:
-    """The switch at 167.927 s, 1.07 s before a 26 ms gap: the change-point test finds the
-    change in the span before the gap, but its split there lands seconds early (the fit's side
-    after the split is short). The likelihood of y over both pieces' spans beside the gap puts
-    it within 0.3 s, and beats that split (estimate._likelier_than, GAP_COMPARE); without
-    the comparison it stays ≈ 2.9 s off (measured on this log)."""
+    """Seed 17: the switch at 167.927 s, 1.07 s before a 26 ms gap — the change-point test
+    finds the change in the span before the gap, but its split there lands seconds early (the
+    fit's side after the split is short). Seed 15: the switch at 153.409 s, 0.71 s after a
+    61 ms gap, split 2 s before the gap; the likelihood's interval there touches the gap, its
+    split does not. The likelihood of y over both pieces' spans beside the gap puts each
+    within 0.3 s and beats the side's split (estimate._likelier_than, GAP_COMPARE); without
+    the comparison they stay ≈ 2.9 s and 2.0 s off (measured on these logs)."""
+    log = GAPS_BESIDE_SWITCHES if seed == 17 else GAPS_BESIDE_SWITCHES_15
     doc = paper_noise_doc(
         paper_doc_base,
-        GAPS_BESIDE_SWITCHES["schedule"],
-        seed=17,
+        log["schedule"],
+        seed=seed,
         duration=200.0,
-        gaps=GAPS_BESIDE_SWITCHES["gaps"],
+        gaps=log["gaps"],
         jitter_std=0.0002,
         drop_fraction=0.005,
     )
 
     def error() -> float:
         _, a = _run(doc)
-        return _error_at(a, 167.926634)
+        return _error_at(a, true_time)
 
     assert error() <= 0.3
     monkeypatch.setattr(estimate, "GAP_COMPARE", False)

@@ -76,6 +76,7 @@ SHORT_DRIFT = True  # segments of T to 2T: constant or drifting θ, the likelier
 SEGMENT_ROUNDS = 2  # switches relocated with θ refitted beside them, segments refitted, at most
 GAP_LIKELIHOOD = True  # a change of mode across a gap: the likelihood of y where BIC saw none
 GAP_COMPARE = True  # where BIC saw a side, its split against the likelihood's (`_likelier_than`)
+GAP_OUTSIDE = True  # the likelihood's split outside the gap competes though its interval touches it
 DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
 
 
@@ -389,7 +390,7 @@ def offline_estimate(
                 seen = None  # the change-point side's split: kept
         if seen is not None and (where is None or GAP_COMPARE):
             clear, idx, lo, hi = seen.clear, seen.index, seen.lo, seen.hi
-            if clear:
+            if clear or where is not None:  # clear, or likelier than the side's split
                 switches.append(Switch(idx, lo, hi, old_m, new_m, "fit"))
                 if idx >= pb.start:
                     sigma[pb.start : idx] = old_m
@@ -1078,12 +1079,15 @@ class _GapSplit:
 def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, transient: int) -> bool:
     """Whether the likelihood's split beside a gap (`seen`) beats the change-point side's
     (`loc`) by the likelihood of y over the whole span beside the gap with the far sides' θ —
-    asked only where its interval lies clear of the gap and the two lie more than ξ apart
-    (nearer, the change-point side's is kept: measured on the jittered logs, switches 2–8 s
-    from a gap, taking the likelihood's there moved them both ways, one log 0.27 → 0.50 s;
-    where its interval holds the gap, the gap was preferred over a side's split 0.02 s off)."""
+    asked only where that split lies outside the gap (its interval may touch it: a switch
+    0.71 s after a gap, the interval reaching 48 ms before it, was split 2 s early by the side)
+    and the two lie more than ξ apart (nearer, the change-point side's is kept: measured on the
+    jittered logs, switches 2–8 s from a gap, taking the likelihood's there moved them both
+    ways, one log 0.27 → 0.50 s). The gap itself does not compete: where the interval held it,
+    the gap was preferred over a side's split 0.02 s off."""
     at = seen.index
-    if not seen.clear or abs(at - loc.index) <= transient:
+    outside = at < seen.gap[0] or at > seen.gap[1]
+    if not (seen.clear or (GAP_OUTSIDE and outside)) or abs(at - loc.index) <= transient:
         return False
     s_, e_ = seen.span
     ll = [split_loglik_at(ev, s_, e_, k, seen.th_old, seen.th_new) for k in (at, loc.index)]
