@@ -6,6 +6,8 @@ Logs (each for several seeds, none of them tuned to):
   (input and output variance 0.003 at 1 kHz);
 - n2m1: an n = 2, m = 1 system with three modes, 120 s, 9 switches;
 - jitter: the paper's system with jittered stamps, 0.5 % dropped samples and two short gaps.
+- gapnear (beyond the issue): the same, with a gap of 26 or 61 ms within −2 … +2.5 s of every
+  switch instead of the two.
 
     python bench/offline_accuracy.py [--seeds 3] [--first-seed 0] [--disc zoh]
 
@@ -173,14 +175,21 @@ def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
     sim["duration"] = 200.0
     sim["output_noise_std"] = 0.05477
     sim["schedule"] = schedule(200.0, ["1", "2"], rng, 10.0, 25.0)
-    if kind == "jitter":
+    if kind in ("jitter", "gapnear"):
         sim["jitter_std"] = 0.0002
         sim["drop_fraction"] = 0.005
         sim["gaps"] = [[61.0, 61.026], [133.0, 133.061]]
+    if kind == "gapnear":  # a gap of 26 or 61 ms within −2 … +2.5 s of every switch
+        near = np.random.default_rng(5000 + seed)
+        starts = [row["start"] for row in sim["schedule"]][1:]
+        sim["gaps"] = []
+        for k, t0 in enumerate(starts):  # loop over switches
+            at = t0 + near.uniform(-2.0, 2.5)
+            sim["gaps"].append([at, at + (0.026 if k % 2 == 0 else 0.061)])
     return paper, sim
 
 
-DELTAS = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0}  # δ inside the range where causal σ̂ is right
+DELTAS = {"paper": 2.0, "n2m1": 1.0, "jitter": 2.0, "gapnear": 2.0}  # δ where causal σ̂ is right
 BEYOND_CASES = ("n1q3", "n2q4", "n4m2", "n4m2n")  # and each with "j": jittered, drops, gaps
 DELTAS |= dict.fromkeys(BEYOND_CASES + tuple(c + "j" for c in BEYOND_CASES), None)  # separable
 
@@ -265,7 +274,7 @@ def main() -> None:
     ap.add_argument(
         "--cases",
         default="paper,n2m1,jitter",
-        help="also n1q3, n2q4, n4m2, n4m2n, each with j (beyond)",
+        help="also gapnear (a gap beside every switch) and n1q3, n2q4, n4m2, n4m2n, each with j",
     )
     args = ap.parse_args()
     over: dict[str, list[int]] = {}
@@ -293,6 +302,7 @@ def main() -> None:
 
 # the issue's limits: location mean / max (s), σ_offline accuracy, segment θ (paper / n = 2)
 LIMITS = {"paper": (0.15, 0.4, 0.99, 3.0), "jitter": (0.25, 0.5, 0.985, 3.0)}
+LIMITS["gapnear"] = LIMITS["jitter"]  # beyond the issue: a gap beside every switch
 LIMITS["n2m1"] = (0.15, 0.4, 0.99, 1.0)
 for _c in BEYOND_CASES:  # beyond the issue: its n = 2 limits for n ≤ 2, the paper's for n = 4
     LIMITS[_c] = LIMITS["n2m1"] if _c[:2] in ("n1", "n2") else LIMITS["paper"]
