@@ -178,6 +178,7 @@ def case(kind: str, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
     if kind in ("jitter", "gapnear"):
         sim["jitter_std"] = 0.0002
         sim["drop_fraction"] = 0.005
+    if kind == "jitter":
         sim["gaps"] = [[61.0, 61.026], [133.0, 133.061]]
     if kind == "gapnear":  # a gap of 26 or 61 ms within −2 … +2.5 s of every switch
         near = np.random.default_rng(5000 + seed)

@@ -288,10 +288,10 @@ def plan_piece(
     seq, brs = _region(runs, 0, first[0], None, first[2], reach, min_block, lead_in=lead_in)
     add(seq, brs)
     add([first[2]], [])
-    before = [*seq, first[2]]  # the modes of the region before the anchor, the anchor's last
+    before = seq  # the modes of the region before the anchor, the anchor's last
     for i0, i1 in itertools.pairwise(at):
         (_s0, e0, m0), (s1, _e1, m1) = runs[i0][:3], runs[i1][:3]
-        beside = _stale_overlap(runs, i0, modes, _dedupe(before))
+        beside = _stale_overlap(runs, i0, modes, before)
         keep = _continued(runs, i1) if STALE_ANCHORS else None
         seq, brs = _region(runs, e0, s1, m0, m1, reach, min_block, beside, keep_end=keep)
         add(seq, brs)

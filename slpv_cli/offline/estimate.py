@@ -388,7 +388,7 @@ def offline_estimate(
             )
             if seen is not None and GAP_COMPARE and not _likelier_than(ev, seen, by_fit, transient):
                 seen = None  # the change-point side's split: kept
-        if seen is not None and (where is None or GAP_COMPARE):
+        if seen is not None:  # (with a side found, only when it was likelier)
             clear, idx, lo, hi = seen.clear, seen.index, seen.lo, seen.hi
             if clear or where is not None:  # clear, or likelier than the side's split
                 switches.append(Switch(idx, lo, hi, old_m, new_m, "fit"))
@@ -906,8 +906,10 @@ def _decide_between(
             mode = int(sigma[a])
             if mode < 0:  # a piece no reading decided: the mode across a short gap beside it
                 mode = _across_short_gap(sigma, missing, a, b, short_gap)
+            if mode < 0:
+                continue
             spans = spans_without(missing, a, b)
-            if mode < 0 or not spans:
+            if not spans:
                 continue
             fit = refit_chosen(Z, g, spans, max_lag, [0], [None], lambda _f: 0)
             if fit is None or fit.cov is None:
