@@ -371,6 +371,34 @@ def test_a_switch_beside_a_gap_the_change_point_side_misplaced(
     assert error() > 1.5  # the case this is about
 
 
+def test_a_switch_beside_a_gap_early_in_the_log(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The switch at 10.008 s, 0.62 s before a 26 ms gap in the log's first piece (the start of
+    the harsh set's seed 22): the change-point test sees the change in the T + ξ before the gap
+    but splits it seconds early, and the likelihood that would correct it needs the old mode's
+    θ fitted before that span — which lies in the log's first T + ξ. Fitted from ξ on
+    (estimate.GAP_NEAR_START) it puts the switch within 0.1 s; from T + ξ on it is not asked
+    and the switch lands ≈ 4.8 s early (measured on this log)."""
+    doc = paper_noise_doc(
+        paper_doc_base,
+        [(0.0, "1"), (10.0079, "2")],
+        seed=22,
+        duration=40.0,
+        gaps=[[10.625259, 10.651259]],
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+    )
+
+    def error() -> float:
+        _, a = _run(doc)
+        return _error_at(a, 10.0079)
+
+    assert error() <= 0.1
+    monkeypatch.setattr(estimate, "GAP_NEAR_START", False)
+    assert error() > 3.0  # the case this is about
+
+
 def test_spans_no_reading_decides_are_decided_by_their_own_data(
     paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:

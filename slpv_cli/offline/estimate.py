@@ -78,6 +78,7 @@ GAP_LIKELIHOOD = True  # a change of mode across a gap: the likelihood of y wher
 GAP_COMPARE = True  # where BIC saw a side, its split against the likelihood's (`_likelier_than`)
 GAP_OUTSIDE = True  # the likelihood's split outside the gap competes though its interval touches it
 DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
+GAP_NEAR_START = True  # in the log's first piece the far old side may start ξ in, not T + ξ
 
 
 @dataclass(frozen=True)
@@ -1037,9 +1038,11 @@ def _gap_by_likelihood(
     refitted beside it, twice): the split and its interval (over the rounds), `clear` where
     that interval lies clear of the gap (`_GapSplit`); None where a side has too few
     samples to fit (`outer`: the switches before and after bound the sides)."""
-    # not the log's first T + ξ: a plant starting at rest barely excites the model there
-    # (measured: a side fitted on the first 2.5 s put a switch 1.6 s after a gap 6.9 s early)
-    a0 = max(outer[0], tail[0] - width, width + transient if outer[0] == 0 else 0)
+    # not the filter's start-up ξ at the log's start (measured: a side fitted from t = 0 on the
+    # first 2.5 s put a switch 1.6 s after a gap 6.9 s early); it was the first T + ξ, which
+    # left a switch 0.6 s before a gap 10.6 s into the log to the change-point side, 4.2 s off
+    skip = (transient if GAP_NEAR_START else width + transient) if outer[0] == 0 else 0
+    a0 = max(outer[0], tail[0] - width, skip)
     b1 = min(outer[1], head[1] + width)
     if tail[0] - a0 < width // 2 or b1 - head[1] < width // 2:
         return None
