@@ -237,9 +237,12 @@ def test_a_switch_beside_a_gap_is_located_by_the_likelihood_of_y(
     change-point fit beside the gap sees no change (its equation error is weak evidence): the
     likelihood of y with both modes known locates it (estimate._gap_by_likelihood); without it
     the switch was put in the gap, 1.53 s and 0.63 s off (measured on these seeds). A change
-    inside the gap (13 ms before its end) stays there — the far sides' first split alone put
-    it 0.2 s before the gap with an interval that excluded it; the relocation from that split
-    keeps the gap in the interval."""
+    inside the gap (13 ms before its end): the far sides' first split alone put it 0.2 s
+    before the gap with an interval that excluded it; the relocation from that split keeps
+    the gap in the interval. Its split lies 0.25 s before the gap (the likelihood of y there
+    within 2.3 of the gap's, with the far sides' θ): with GAP_SPLIT_AWAY (a split more than
+    ξ/4 from the gap leaves it, which on random logs helped more than it cost) it is
+    reported there, 0.26 s off, the gap inside its interval; without, at the gap."""
     gap = [40.0, 40.026]
     true_time = gap[1] + after
     schedule = [(0.0, "1"), (20.0, "2"), (true_time, "1"), (65.0, "2")]
@@ -271,7 +274,11 @@ def test_a_switch_beside_a_gap_is_located_by_the_likelihood_of_y(
         at_off, *_, method_off = located()
         assert method_off == "gap" and abs(at_off - true_time) > 0.5  # the case this is about
     else:
-        assert method == "gap" and abs(at - true_time) <= 0.03
+        assert abs(at - true_time) <= 0.3, (at, lo, hi, method)
+        assert hi >= gap[1] and lo <= gap[0]  # the gap within the interval
+        monkeypatch.setattr(estimate, "GAP_SPLIT_AWAY", False)
+        at_off, *_, method_off = located()
+        assert method_off == "gap" and abs(at_off - true_time) <= 0.03
 
 
 # a jittered 200 s log of the paper's system with a short gap beside each of its 11 switches (a
@@ -397,6 +404,50 @@ def test_a_switch_beside_a_gap_early_in_the_log(
     assert error() <= 0.1
     monkeypatch.setattr(estimate, "GAP_NEAR_START", False)
     assert error() > 3.0  # the case this is about
+
+
+def test_a_split_away_from_a_gap_leaves_it_though_its_interval_reaches_it(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Harsh seed 10's first 135 s: the switch at 121.874 s, 0.42 s before a 61 ms gap. The
+    change-point test sees no change beside the gap; the likelihood of y puts the switch 0.4 s
+    before the gap, but its interval reaches the gap's first samples (the likelihood is flat
+    where y is missing), and such a switch was put at the gap, 0.42 s off. A split more than
+    ξ/4 from the gap now leaves it (estimate.GAP_SPLIT_AWAY): within 0.1 s (measured 0.023 s)."""
+    schedule = [
+        (0.0, "1"),
+        (11.424884, "2"),
+        (29.46197, "1"),
+        (53.227121, "2"),
+        (77.949109, "1"),
+        (100.681402, "2"),
+        (121.873575, "1"),
+    ]
+    gaps = [
+        [11.150068, 11.176068],
+        [27.519971, 27.580971],
+        [54.565776, 54.591776],
+        [76.220939, 76.281939],
+        [102.717334, 102.743334],
+        [122.297333, 122.358333],
+    ]
+    doc = paper_noise_doc(
+        paper_doc_base,
+        schedule,
+        seed=10,
+        duration=135.0,
+        gaps=gaps,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+    )
+
+    def error() -> float:
+        _, a = _run(doc)
+        return _error_at(a, 121.873575)
+
+    assert error() <= 0.1
+    monkeypatch.setattr(estimate, "GAP_SPLIT_AWAY", False)
+    assert error() > 0.35  # the case this is about: at the gap
 
 
 def test_spans_no_reading_decides_are_decided_by_their_own_data(

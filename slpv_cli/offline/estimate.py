@@ -78,6 +78,7 @@ GAP_LIKELIHOOD = True  # a change of mode across a gap: the likelihood of y wher
 GAP_COMPARE = True  # where BIC saw a side, its split against the likelihood's (`_likelier_than`)
 GAP_OUTSIDE = True  # the likelihood's split outside the gap competes though its interval touches it
 DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
+GAP_SPLIT_AWAY = True  # the likelihood's split > ξ/4 from the gap leaves it, interval or not
 GAP_NEAR_START = True  # in the log's first piece the far old side may start ξ in, not T + ξ
 
 
@@ -391,7 +392,9 @@ def offline_estimate(
                 seen = None  # the change-point side's split: kept
         if seen is not None:  # (with a side found, only when it was likelier)
             clear, idx, lo, hi = seen.clear, seen.index, seen.lo, seen.hi
-            if clear or where is not None:  # clear, or likelier than the side's split
+            # a split more than ξ/4 from the gap leaves it though its interval reaches into it
+            away = idx < pa.end - transient // 4 or idx > pb.start + transient // 4
+            if clear or where is not None or (GAP_SPLIT_AWAY and away):
                 switches.append(Switch(idx, lo, hi, old_m, new_m, "fit"))
                 if idx >= pb.start:
                     sigma[pb.start : idx] = old_m
