@@ -450,6 +450,51 @@ def test_a_split_away_from_a_gap_leaves_it_though_its_interval_reaches_it(
     assert error() > 0.35  # the case this is about: at the gap
 
 
+def test_splits_beside_a_gap_are_compared_with_their_own_sides(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Fresh harsh seed 61's first 100 s: the switch at 78.445 s, 1.52 s before a 26 ms gap.
+    The change-point test finds the change in the span before the gap (its split at 79.67 s,
+    refined later), the likelihood of y with the far sides' θ (fitted W beyond the span, where
+    the modes' θ have drifted) splits it at 84.46 s, across the gap; the two are compared by
+    the likelihood over the span beside the gap. Judged with the far sides' θ for both, the
+    later split won and the switch landed ≈ 4.7 s off; each split judged with the sides
+    fitted beside it (estimate.GAP_OWN_SIDES) keeps the change-point side's, within 0.1 s
+    (measured 0.055 s)."""
+    schedule = [
+        (0.0, "1"),
+        (19.233214, "2"),
+        (37.47754, "1"),
+        (51.941048, "2"),
+        (65.678262, "1"),
+        (78.445143, "2"),
+    ]
+    gaps = [
+        [17.913195, 17.939195],
+        [39.878174, 39.939174],
+        [54.008684, 54.034684],
+        [67.903458, 67.964458],
+        [79.96673, 79.99273],
+    ]
+    doc = paper_noise_doc(
+        paper_doc_base,
+        schedule,
+        seed=61,
+        duration=100.0,
+        gaps=gaps,
+        jitter_std=0.0002,
+        drop_fraction=0.005,
+    )
+
+    def error() -> float:
+        _, a = _run(doc)
+        return _error_at(a, 78.445143)
+
+    assert error() <= 0.1
+    monkeypatch.setattr(estimate, "GAP_OWN_SIDES", False)
+    assert error() > 3.0  # the case this is about
+
+
 def test_spans_no_reading_decides_are_decided_by_their_own_data(
     paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:

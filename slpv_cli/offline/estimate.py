@@ -79,6 +79,7 @@ GAP_COMPARE = True  # where BIC saw a side, its split against the likelihood's (
 GAP_OUTSIDE = True  # the likelihood's split outside the gap competes though its interval touches it
 DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
 GAP_SPLIT_AWAY = True  # the likelihood's split > ξ/4 from the gap leaves it, interval or not
+GAP_OWN_SIDES = True  # that comparison with each split's own sides, not the far sides' θ
 GAP_NEAR_START = True  # in the log's first piece the far old side may start ξ in, not T + ξ
 
 
@@ -388,7 +389,11 @@ def offline_estimate(
             by_fit = _locate(
                 Z, g, ev, a_ + short, b_ - short, a_, b_, width, short, transient, Ad=exact.Ad
             )
-            if seen is not None and GAP_COMPARE and not _likelier_than(ev, seen, by_fit, transient):
+            if (
+                seen is not None
+                and GAP_COMPARE
+                and not _likelier_than(ev, seen, by_fit, width, transient)
+            ):
                 seen = None  # the change-point side's split: kept
         if seen is not None:  # (with a side found, only when it was likelier)
             clear, idx, lo, hi = seen.clear, seen.index, seen.lo, seen.hi
@@ -1066,13 +1071,14 @@ def _gap_by_likelihood(
     lo_i = min(min(x.lo, x.index) for x in fits)
     hi_i = max(max(x.hi, x.index) for x in fits)
     clear = hi_i < gap[0] - 1 or lo_i > gap[1]
-    return _GapSplit(clear, fits[-1].index, lo_i, hi_i, (tail[0], head[1]), th_old, th_new, gap)
+    span = (tail[0], head[1])
+    return _GapSplit(clear, fits[-1].index, lo_i, hi_i, span, th_old, th_new, gap, Zr, g, (a0, b1))
 
 
 @dataclass(frozen=True)
 class _GapSplit:
-    """`_gap_by_likelihood`'s split: where, its interval, whether that is clear of the gap, and
-    the span and far sides' θ it was first found with."""
+    """`_gap_by_likelihood`'s split: where, its interval, whether that is clear of the gap, the
+    span and far sides' θ it was first found with, and what more sides are fitted from."""
 
     clear: bool
     index: int
@@ -1082,24 +1088,61 @@ class _GapSplit:
     th_old: F64
     th_new: F64
     gap: tuple[int, int]
+    Z: Any  # the filtered log the sides are fitted on, and the sides' bounds
+    g: F64
+    bounds: tuple[int, int]
 
 
-def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, transient: int) -> bool:
+def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, width: int, transient: int) -> bool:
     """Whether the likelihood's split beside a gap (`seen`) beats the change-point side's
-    (`loc`) by the likelihood of y over the whole span beside the gap with the far sides' θ —
-    asked only where that split lies outside the gap (its interval may touch it: a switch
-    0.71 s after a gap, the interval reaching 48 ms before it, was split 2 s early by the side)
-    and the two lie more than ξ apart (nearer, the change-point side's is kept: measured on the
-    jittered logs, switches 2–8 s from a gap, taking the likelihood's there moved them both
-    ways, one log 0.27 → 0.50 s). The gap itself does not compete: where the interval held it,
-    the gap was preferred over a side's split 0.02 s off."""
+    (`loc`) by the likelihood of y over the whole span beside the gap, each split with its own
+    sides (θ on up to W beyond ξ either side of it, as relocate's first round; the far sides'
+    θ for both where a side cannot be fitted) — asked only where that split lies outside the
+    gap (its interval may touch it: a switch 0.71 s after a gap, the interval reaching 48 ms
+    before it, was split 2 s early by the side) and the two lie more than ξ apart (nearer, the
+    change-point side's is kept: measured on the jittered logs, switches 2–8 s from a gap,
+    taking the likelihood's there moved them both ways, one log 0.27 → 0.50 s). The gap itself
+    does not compete: where the interval held it, the gap was preferred over a side's split
+    0.02 s off. With the far sides' θ for both (GAP_OWN_SIDES off) a side's split 0.04 s off
+    lost to one 2.4 s away across the gap where the old mode's θ drifted out of its box."""
     at = seen.index
     outside = at < seen.gap[0] or at > seen.gap[1]
     if not (seen.clear or (GAP_OUTSIDE and outside)) or abs(at - loc.index) <= transient:
         return False
     s_, e_ = seen.span
-    ll = [split_loglik_at(ev, s_, e_, k, seen.th_old, seen.th_new) for k in (at, loc.index)]
+    far = (seen.th_old, seen.th_new)
+    own = [
+        _own_sides(ev, seen, k, width, transient) if GAP_OWN_SIDES else None
+        for k in (at, loc.index)
+    ]
+    sides = [far, far]
+    if own[0] is not None and own[1] is not None:
+        sides = [own[0], own[1]]
+    ll = [
+        split_loglik_at(ev, s_, e_, k, th_o, th_n)
+        for k, (th_o, th_n) in zip((at, loc.index), sides, strict=True)
+    ]
     return ll[0] > ll[1]
+
+
+def _own_sides(
+    ev: Evidence, seen: _GapSplit, k: int, width: int, transient: int
+) -> tuple[F64, F64] | None:
+    """The two modes' θ beside a split at k: on up to W beyond ξ before and after it (as
+    relocate's first round), within the bounds of `seen`'s sides; None if either fails."""
+    a0, b1 = seen.bounds
+    old = side_theta(
+        seen.Z,
+        seen.g,
+        ev,
+        max(a0, k - transient - width),
+        max(a0, k - transient),
+        transient,
+        SIDE_Q,
+    )
+    hi = min(b1, k + transient + 1)
+    new = side_theta(seen.Z, seen.g, ev, hi, min(b1, hi + width), transient, SIDE_Q)
+    return None if old is None or new is None else (old, new)
 
 
 def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:
