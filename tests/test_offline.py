@@ -50,6 +50,33 @@ def _error_at(a: Analysis, true_time: float) -> float:
     return abs(hit.error)
 
 
+def _fixed_by(
+    monkeypatch: pytest.MonkeyPatch,
+    doc: dict[str, Any],
+    true_time: float,
+    flag: str,
+    within: float,
+    beyond: float,
+) -> None:
+    """The switch at `true_time` located within `within` s, and more than `beyond` s off with
+    estimate's `flag` turned off (the case the flag is for)."""
+
+    def error() -> float:
+        _, a = _run(doc)
+        return _error_at(a, true_time)
+
+    assert error() <= within
+    monkeypatch.setattr(estimate, flag, False)
+    assert error() > beyond
+
+
+def _jittered(
+    base: dict[str, Any], schedule: list[tuple[float, str]], gaps: list[list[float]], **sim: Any
+) -> dict[str, Any]:
+    """The harsh set's kind of log: jittered stamps, 0.5 % of the samples dropped, `gaps`."""
+    return paper_noise_doc(base, schedule, gaps=gaps, jitter_std=0.0002, drop_fraction=0.005, **sim)
+
+
 def _true_switches(a: Analysis) -> list[float]:
     assert a.signals.truth is not None
     lab = a.signals.truth.to_numpy()
@@ -359,23 +386,8 @@ def test_a_switch_beside_a_gap_the_change_point_side_misplaced(
     within 0.3 s and beats the side's split (estimate._likelier_than, GAP_COMPARE); without
     the comparison they stay ≈ 2.9 s and 2.0 s off (measured on these logs)."""
     log = GAPS_BESIDE_SWITCHES if seed == 17 else GAPS_BESIDE_SWITCHES_15
-    doc = paper_noise_doc(
-        paper_doc_base,
-        log["schedule"],
-        seed=seed,
-        duration=200.0,
-        gaps=log["gaps"],
-        jitter_std=0.0002,
-        drop_fraction=0.005,
-    )
-
-    def error() -> float:
-        _, a = _run(doc)
-        return _error_at(a, true_time)
-
-    assert error() <= 0.3
-    monkeypatch.setattr(estimate, "GAP_COMPARE", False)
-    assert error() > 1.5  # the case this is about
+    doc = _jittered(paper_doc_base, log["schedule"], log["gaps"], seed=seed, duration=200.0)
+    _fixed_by(monkeypatch, doc, true_time, "GAP_COMPARE", 0.3, 1.5)
 
 
 def test_a_switch_beside_a_gap_early_in_the_log(
@@ -387,23 +399,9 @@ def test_a_switch_beside_a_gap_early_in_the_log(
     θ fitted before that span — which lies in the log's first T + ξ. Fitted from ξ on
     (estimate.GAP_NEAR_START) it puts the switch within 0.1 s; from T + ξ on it is not asked
     and the switch lands ≈ 4.8 s early (measured on this log)."""
-    doc = paper_noise_doc(
-        paper_doc_base,
-        [(0.0, "1"), (10.0079, "2")],
-        seed=22,
-        duration=40.0,
-        gaps=[[10.625259, 10.651259]],
-        jitter_std=0.0002,
-        drop_fraction=0.005,
-    )
-
-    def error() -> float:
-        _, a = _run(doc)
-        return _error_at(a, 10.0079)
-
-    assert error() <= 0.1
-    monkeypatch.setattr(estimate, "GAP_NEAR_START", False)
-    assert error() > 3.0  # the case this is about
+    schedule = [(0.0, "1"), (10.0079, "2")]
+    doc = _jittered(paper_doc_base, schedule, [[10.625259, 10.651259]], seed=22, duration=40.0)
+    _fixed_by(monkeypatch, doc, 10.0079, "GAP_NEAR_START", 0.1, 3.0)
 
 
 def test_a_split_away_from_a_gap_leaves_it_though_its_interval_reaches_it(
@@ -431,23 +429,8 @@ def test_a_split_away_from_a_gap_leaves_it_though_its_interval_reaches_it(
         [102.717334, 102.743334],
         [122.297333, 122.358333],
     ]
-    doc = paper_noise_doc(
-        paper_doc_base,
-        schedule,
-        seed=10,
-        duration=135.0,
-        gaps=gaps,
-        jitter_std=0.0002,
-        drop_fraction=0.005,
-    )
-
-    def error() -> float:
-        _, a = _run(doc)
-        return _error_at(a, 121.873575)
-
-    assert error() <= 0.1
-    monkeypatch.setattr(estimate, "GAP_SPLIT_AWAY", False)
-    assert error() > 0.35  # the case this is about: at the gap
+    doc = _jittered(paper_doc_base, schedule, gaps, seed=10, duration=135.0)
+    _fixed_by(monkeypatch, doc, 121.873575, "GAP_SPLIT_AWAY", 0.1, 0.35)  # without: at the gap
 
 
 def test_splits_beside_a_gap_are_compared_with_their_own_sides(
@@ -476,23 +459,8 @@ def test_splits_beside_a_gap_are_compared_with_their_own_sides(
         [67.903458, 67.964458],
         [79.96673, 79.99273],
     ]
-    doc = paper_noise_doc(
-        paper_doc_base,
-        schedule,
-        seed=61,
-        duration=100.0,
-        gaps=gaps,
-        jitter_std=0.0002,
-        drop_fraction=0.005,
-    )
-
-    def error() -> float:
-        _, a = _run(doc)
-        return _error_at(a, 78.445143)
-
-    assert error() <= 0.1
-    monkeypatch.setattr(estimate, "GAP_OWN_SIDES", False)
-    assert error() > 3.0  # the case this is about
+    doc = _jittered(paper_doc_base, schedule, gaps, seed=61, duration=100.0)
+    _fixed_by(monkeypatch, doc, 78.445143, "GAP_OWN_SIDES", 0.1, 3.0)
 
 
 def test_spans_no_reading_decides_are_decided_by_their_own_data(
