@@ -57,16 +57,17 @@ def _fixed_by(
     flag: str,
     within: float,
     beyond: float,
+    off: object = False,
 ) -> None:
     """The switch at `true_time` located within `within` s, and more than `beyond` s off with
-    estimate's `flag` turned off (the case the flag is for)."""
+    estimate's `flag` turned off (set to `off`: the case the flag is for)."""
 
     def error() -> float:
         _, a = _run(doc)
         return _error_at(a, true_time)
 
     assert error() <= within
-    monkeypatch.setattr(estimate, flag, False)
+    monkeypatch.setattr(estimate, flag, off)
     assert error() > beyond
 
 
@@ -461,6 +462,36 @@ def test_splits_beside_a_gap_are_compared_with_their_own_sides(
     ]
     doc = _jittered(paper_doc_base, schedule, gaps, seed=61, duration=100.0)
     _fixed_by(monkeypatch, doc, 78.445143, "GAP_OWN_SIDES", 0.1, 3.0)
+
+
+def test_a_gap_soon_after_another_leaves_room_for_a_shorter_far_side(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Harsh seed 24's first 110 s: the switch at 97.529 s, 0.59 s after a 61 ms gap that
+    follows another gap by 8.3 s. The change-point test sees no change beside the gap, and
+    the old mode's far side (between the earlier gap and the span before this one) is 2.4 s
+    long: shorter than W/2, the likelihood was not asked and the switch was put at the gap,
+    0.65 s off. Far sides of W/4 (estimate.FAR_SIDE_MIN) put it within 0.15 s (measured
+    0.09 s)."""
+    schedule = [
+        (0.0, "1"),
+        (14.83693, "2"),
+        (28.712222, "1"),
+        (44.266899, "2"),
+        (67.542644, "1"),
+        (86.898572, "2"),
+        (97.52886, "1"),
+    ]
+    gaps = [
+        [16.164486, 16.190486],
+        [27.960278, 28.021278],
+        [43.699666, 43.725666],
+        [67.065694, 67.126694],
+        [88.59485, 88.62085],
+        [96.882898, 96.943898],
+    ]
+    doc = _jittered(paper_doc_base, schedule, gaps, seed=24, duration=110.0)
+    _fixed_by(monkeypatch, doc, 97.52886, "FAR_SIDE_MIN", 0.15, 0.5, off=2)
 
 
 def test_spans_no_reading_decides_are_decided_by_their_own_data(

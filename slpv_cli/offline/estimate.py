@@ -80,6 +80,7 @@ GAP_OUTSIDE = True  # the likelihood's split outside the gap competes though its
 DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where the data agree
 GAP_SPLIT_AWAY = True  # the likelihood's split > ξ/4 from the gap leaves it, interval or not
 GAP_OWN_SIDES = True  # that comparison with each split's own sides, not the far sides' θ
+FAR_SIDE_MIN = 4  # the far sides beside a gap: at least W / this long (it was W / 2)
 GAP_NEAR_START = True  # in the log's first piece the far old side may start ξ in, not T + ξ
 
 
@@ -1052,7 +1053,7 @@ def _gap_by_likelihood(
     skip = (transient if GAP_NEAR_START else width + transient) if outer[0] == 0 else 0
     a0 = max(outer[0], tail[0] - width, skip)
     b1 = min(outer[1], head[1] + width)
-    if tail[0] - a0 < width // 2 or b1 - head[1] < width // 2:
+    if tail[0] - a0 < width // FAR_SIDE_MIN or b1 - head[1] < width // FAR_SIDE_MIN:
         return None
     Zr = Z.around(a0, b1) if isinstance(Z, _LocalFilter) else Z
     th_old = side_theta(Zr, g, ev, a0, tail[0], transient, SIDE_Q)
