@@ -444,7 +444,8 @@ def test_splits_beside_a_gap_are_compared_with_their_own_sides(
     the likelihood over the span beside the gap. Judged with the far sides' θ for both, the
     later split won and the switch landed ≈ 4.7 s off; each split judged with the sides
     fitted beside it (estimate.GAP_OWN_SIDES) keeps the change-point side's, within 0.1 s
-    (measured 0.055 s)."""
+    (measured 0.055 s). Checked with GAP_FROM_GAP off: the relocation from the gap, which
+    came later, finds this switch as well."""
     schedule = [
         (0.0, "1"),
         (19.233214, "2"),
@@ -461,6 +462,7 @@ def test_splits_beside_a_gap_are_compared_with_their_own_sides(
         [79.96673, 79.99273],
     ]
     doc = _jittered(paper_doc_base, schedule, gaps, seed=61, duration=100.0)
+    monkeypatch.setattr(estimate, "GAP_FROM_GAP", False)  # it finds this switch too
     _fixed_by(monkeypatch, doc, 78.445143, "GAP_OWN_SIDES", 0.1, 3.0)
 
 
@@ -492,6 +494,37 @@ def test_a_gap_soon_after_another_leaves_room_for_a_shorter_far_side(
     ]
     doc = _jittered(paper_doc_base, schedule, gaps, seed=24, duration=110.0)
     _fixed_by(monkeypatch, doc, 97.52886, "FAR_SIDE_MIN", 0.15, 0.5, off=2)
+
+
+def test_a_split_far_from_a_gap_is_checked_against_one_from_the_gap(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Harsh seed 63's first 156 s: the switch at 144.095 s, 0.34 s before a 26 ms gap. The
+    change-point test sees no change beside the gap; the likelihood of y from the far sides'
+    first split, relocated, settles 2.4 s after the gap and the switch landed ≈ 2.9 s off. The
+    same relocation started from the gap, the likelier of the two by the likelihood with
+    each split's own sides (estimate.GAP_FROM_GAP), puts it within 0.1 s (measured 0.029 s)."""
+    schedule = [
+        (0.0, "1"),
+        (24.432854, "2"),
+        (46.483152, "1"),
+        (60.960717, "2"),
+        (85.253444, "1"),
+        (102.07027, "2"),
+        (121.135257, "1"),
+        (144.09472, "2"),
+    ]
+    gaps = [
+        [26.773009, 26.799009],
+        [44.854726, 44.915726],
+        [63.431558, 63.457558],
+        [84.533739, 84.594739],
+        [103.130311, 103.156311],
+        [120.485245, 120.546245],
+        [144.438757, 144.464757],
+    ]
+    doc = _jittered(paper_doc_base, schedule, gaps, seed=63, duration=156.0)
+    _fixed_by(monkeypatch, doc, 144.09472, "GAP_FROM_GAP", 0.1, 2.0)
 
 
 def test_spans_no_reading_decides_are_decided_by_their_own_data(

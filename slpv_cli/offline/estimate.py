@@ -81,6 +81,7 @@ DECIDE_BETWEEN = True  # samples neither reading decided: the plan's mode where 
 GAP_SPLIT_AWAY = True  # the likelihood's split > ξ/4 from the gap leaves it, interval or not
 GAP_OWN_SIDES = True  # that comparison with each split's own sides, not the far sides' θ
 FAR_SIDE_MIN = 4  # the far sides beside a gap: at least W / this long (it was W / 2)
+GAP_FROM_GAP = True  # a split far from the gap against one relocated from the gap (own sides)
 GAP_NEAR_START = True  # in the log's first piece the far old side may start ξ in, not T + ξ
 
 
@@ -1069,6 +1070,21 @@ def _gap_by_likelihood(
     fits, _ = relocate(Zr, g, ev, first.index, lo, hi, a0, b1, width, transient)
     if not fits:
         return None
+    far = min(abs(fits[-1].index - gap[0]), abs(fits[-1].index - gap[1])) > transient
+    if GAP_FROM_GAP and far:  # the likelihood's split more than ξ from the gap: relocated
+        # from the gap too, the likelier of the two kept, each with its own sides (measured:
+        # switches 0.34–0.5 s beside a gap split 2.4–4.5 s away from the far sides' first split)
+        alt, _ = relocate(Zr, g, ev, (gap[0] + gap[1]) // 2, lo, hi, a0, b1, width, transient)
+        if alt and abs(alt[-1].index - fits[-1].index) > transient:
+            at = (fits[-1].index, alt[-1].index)
+            o0, o1 = (_own_sides(ev, Zr, g, (a0, b1), k, width, transient) for k in at)
+            if o0 is not None and o1 is not None:
+                ll = [
+                    split_loglik_at(ev, tail[0], head[1], k, th_o, th_n)
+                    for k, (th_o, th_n) in zip(at, (o0, o1), strict=True)
+                ]
+                if ll[1] > ll[0]:
+                    fits = alt
     lo_i = min(min(x.lo, x.index) for x in fits)
     hi_i = max(max(x.hi, x.index) for x in fits)
     clear = hi_i < gap[0] - 1 or lo_i > gap[1]
@@ -1113,7 +1129,7 @@ def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, width: int, tran
     s_, e_ = seen.span
     far = (seen.th_old, seen.th_new)
     own = [
-        _own_sides(ev, seen, k, width, transient) if GAP_OWN_SIDES else None
+        _own_sides(ev, seen.Z, seen.g, seen.bounds, k, width, transient) if GAP_OWN_SIDES else None
         for k in (at, loc.index)
     ]
     sides = [far, far]
@@ -1127,14 +1143,14 @@ def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, width: int, tran
 
 
 def _own_sides(
-    ev: Evidence, seen: _GapSplit, k: int, width: int, transient: int
+    ev: Evidence, Z: Any, g: F64, bounds: tuple[int, int], k: int, width: int, transient: int
 ) -> tuple[F64, F64] | None:
     """The two modes' θ beside a split at k: on up to W beyond ξ before and after it (as
-    relocate's first round), within the bounds of `seen`'s sides; None if either fails."""
-    a0, b1 = seen.bounds
+    relocate's first round), within `bounds`; None if either fails."""
+    a0, b1 = bounds
     old = side_theta(
-        seen.Z,
-        seen.g,
+        Z,
+        g,
         ev,
         max(a0, k - transient - width),
         max(a0, k - transient),
@@ -1142,7 +1158,7 @@ def _own_sides(
         SIDE_Q,
     )
     hi = min(b1, k + transient + 1)
-    new = side_theta(seen.Z, seen.g, ev, hi, min(b1, hi + width), transient, SIDE_Q)
+    new = side_theta(Z, g, ev, hi, min(b1, hi + width), transient, SIDE_Q)
     return None if old is None or new is None else (old, new)
 
 
