@@ -58,16 +58,17 @@ def _fixed_by(
     within: float,
     beyond: float,
     off: object = False,
+    module: Any = estimate,
 ) -> None:
     """The switch at `true_time` located within `within` s, and more than `beyond` s off with
-    estimate's `flag` turned off (set to `off`: the case the flag is for)."""
+    the `flag` of `module` (estimate.py) turned off (set to `off`: the case it is for)."""
 
     def error() -> float:
         _, a = _run(doc)
         return _error_at(a, true_time)
 
     assert error() <= within
-    monkeypatch.setattr(estimate, flag, off)
+    monkeypatch.setattr(module, flag, off)
     assert error() > beyond
 
 
@@ -525,6 +526,46 @@ def test_a_split_far_from_a_gap_is_checked_against_one_from_the_gap(
     ]
     doc = _jittered(paper_doc_base, schedule, gaps, seed=63, duration=156.0)
     _fixed_by(monkeypatch, doc, 144.09472, "GAP_FROM_GAP", 0.1, 2.0)
+
+
+def test_a_switch_late_in_a_piece_is_bracketed_up_to_the_piece_end(
+    paper_doc_base: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Harsh seed 48's first 176 s: the switch at 153.872 s, 1.9 s before a 61 ms gap the new
+    mode continues across. In the piece before the gap the future reading sees the new mode
+    from 149.8 s on and stops deciding T + ξ before the gap; the past one never catches up
+    there. Its bracket ended with the future reading's run, 1.7 s short of the switch; it now
+    reaches T + ξ past the future reading's first sight (brackets.PIECE_END_REACH): within
+    the jittered limit of 0.5 s (measured 0.46 s; 1.69 s without)."""
+    schedule = [
+        (0.0, "1"),
+        (20.923177, "2"),
+        (32.700107, "1"),
+        (56.822765, "2"),
+        (70.096384, "1"),
+        (90.85349, "2"),
+        (102.355247, "1"),
+        (112.736258, "2"),
+        (123.076871, "1"),
+        (138.863498, "2"),
+        (153.87201, "1"),
+        (165.325841, "2"),
+    ]
+    gaps = [
+        [19.848613, 19.874613],
+        [34.315718, 34.376718],
+        [57.555316, 57.581316],
+        [71.369139, 71.430139],
+        [89.254401, 89.280401],
+        [101.890609, 101.951609],
+        [114.087164, 114.113164],
+        [125.573642, 125.634642],
+        [137.362234, 137.388234],
+        [155.755996, 155.816996],
+        [164.438513, 164.464513],
+    ]
+    doc = _jittered(paper_doc_base, schedule, gaps, seed=48, duration=176.0)
+    _fixed_by(monkeypatch, doc, 153.87201, "PIECE_END_REACH", 0.5, 1.5, module=brackets)
 
 
 def test_spans_no_reading_decides_are_decided_by_their_own_data(

@@ -30,6 +30,7 @@ B8 = npt.NDArray[np.bool_]
 
 LAGGING_DWELLS = True  # a mode only the lagging side shows, for ≥ T + ξ, is a dwell (`_region`)
 STALE_ANCHORS = True  # a leading run of m before an anchor and a lagging one after it: one dwell
+PIECE_END_REACH = True  # at a piece's end a bracket reaches T + ξ past the leading side's sight
 ADJACENT_DWELL = True  # the dwell a lagging run continues is the one met just before the anchor
 
 
@@ -183,7 +184,6 @@ def _region(
             bi += 1
         else:  # only the anchor after shows `target`
             b_lo, b_end = cursor, hi
-        # the lagging side's first sight of `target` is the upper bound
         # the lagging side's first sight of `target` is the upper bound (the anchor after, if
         # it sees it there first). Not b_lo + T + ξ: both readings hold their mode through
         # windows in no box (Algorithm 1), so the leading one can show the new mode far
@@ -194,8 +194,11 @@ def _region(
             b_hi = seen[0]
         elif new is not None:
             b_hi = hi
-        else:  # the piece's end: the lagging side never caught up
-            b_hi = min(b_end, b_lo + reach)
+        else:  # the piece's end: the lagging side never caught up — the switch may lie
+            # anywhere up to T + ξ after the leading side saw it, not only within the leading
+            # side's run, which ends T + ξ before the piece does (measured: a switch 1.9 s
+            # before a gap bracketed 1.7 s short of it)
+            b_hi = min(hi - 1 if PIECE_END_REACH else b_end, b_lo + reach)  # hi: exclusive
         if new is not None and j == len(seq) - 2:
             b_hi = min(max(b_hi, b_lo), hi)
         brackets.append(Bracket(seq[j], target, b_lo, max(b_lo, b_hi)))
