@@ -502,7 +502,7 @@ def test_a_split_far_from_a_gap_is_checked_against_one_from_the_gap(
 ) -> None:
     """Harsh seed 63's first 156 s: the switch at 144.095 s, 0.34 s before a 26 ms gap. The
     change-point test sees no change beside the gap; the likelihood of y from the far sides'
-    first split, relocated, settles 2.4 s after the gap and the switch landed ≈ 2.9 s off. The
+    first split, relocated, settles 2.1 s after the gap and the switch landed ≈ 2.9 s off. The
     same relocation started from the gap, the likelier of the two by the likelihood with
     each split's own sides (estimate.GAP_FROM_GAP), puts it within 0.1 s (measured 0.029 s)."""
     schedule = [
