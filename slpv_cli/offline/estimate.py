@@ -51,6 +51,7 @@ from slpv_cli.offline.likelihood import (
     likeliest,
     relocate,
     side_theta,
+    sides_beside,
     split_by_drift,
     split_by_likelihood,
     split_loglik_at,
@@ -1077,14 +1078,9 @@ def _gap_by_likelihood(
         alt, _ = relocate(Zr, g, ev, (gap[0] + gap[1]) // 2, lo, hi, a0, b1, width, transient)
         if alt and abs(alt[-1].index - fits[-1].index) > transient:
             at = (fits[-1].index, alt[-1].index)
-            o0, o1 = (_own_sides(ev, Zr, g, (a0, b1), k, width, transient) for k in at)
-            if o0 is not None and o1 is not None:
-                ll = [
-                    split_loglik_at(ev, tail[0], head[1], k, th_o, th_n)
-                    for k, (th_o, th_n) in zip(at, (o0, o1), strict=True)
-                ]
-                if ll[1] > ll[0]:
-                    fits = alt
+            ll = _own_side_logliks(ev, Zr, g, (a0, b1), (tail[0], head[1]), at, width, transient)
+            if ll is not None and ll[1] > ll[0]:
+                fits = alt
     lo_i = min(min(x.lo, x.index) for x in fits)
     hi_i = max(max(x.hi, x.index) for x in fits)
     clear = hi_i < gap[0] - 1 or lo_i > gap[1]
@@ -1126,40 +1122,38 @@ def _likelier_than(ev: Evidence, seen: _GapSplit, loc: Located, width: int, tran
     outside = at < seen.gap[0] or at > seen.gap[1]
     if not (seen.clear or (GAP_OUTSIDE and outside)) or abs(at - loc.index) <= transient:
         return False
-    s_, e_ = seen.span
-    far = (seen.th_old, seen.th_new)
-    own = [
-        _own_sides(ev, seen.Z, seen.g, seen.bounds, k, width, transient) if GAP_OWN_SIDES else None
-        for k in (at, loc.index)
-    ]
-    sides = [far, far]
-    if own[0] is not None and own[1] is not None:
-        sides = [own[0], own[1]]
-    ll = [
-        split_loglik_at(ev, s_, e_, k, th_o, th_n)
-        for k, (th_o, th_n) in zip((at, loc.index), sides, strict=True)
-    ]
+    splits = (at, loc.index)
+    ll = None
+    if GAP_OWN_SIDES:
+        ll = _own_side_logliks(ev, seen.Z, seen.g, seen.bounds, seen.span, splits, width, transient)
+    if ll is None:  # the far sides' θ for both
+        s_, e_ = seen.span
+        ll = [split_loglik_at(ev, s_, e_, k, seen.th_old, seen.th_new) for k in splits]
     return ll[0] > ll[1]
 
 
-def _own_sides(
-    ev: Evidence, Z: Any, g: F64, bounds: tuple[int, int], k: int, width: int, transient: int
-) -> tuple[F64, F64] | None:
-    """The two modes' θ beside a split at k: on up to W beyond ξ before and after it (as
-    relocate's first round), within `bounds`; None if either fails."""
-    a0, b1 = bounds
-    old = side_theta(
-        Z,
-        g,
-        ev,
-        max(a0, k - transient - width),
-        max(a0, k - transient),
-        transient,
-        SIDE_Q,
-    )
-    hi = min(b1, k + transient + 1)
-    new = side_theta(Z, g, ev, hi, min(b1, hi + width), transient, SIDE_Q)
-    return None if old is None or new is None else (old, new)
+def _own_side_logliks(
+    ev: Evidence,
+    Z: Any,
+    g: F64,
+    bounds: tuple[int, int],
+    span: tuple[int, int],
+    at: tuple[int, int],
+    width: int,
+    transient: int,
+) -> list[float] | None:
+    """The log-likelihood of y on `span` with the switch at each of `at`, each split with the
+    two modes' θ fitted beside it (up to W beyond ξ either side, within `bounds`: relocate's
+    first round, `sides_beside`); None where a side of either cannot be fitted."""
+    out: list[float] = []
+    for k in at:  # two splits
+        both = sides_beside(
+            Z, g, ev, k - transient, k + transient, *bounds, width, transient, SIDE_Q
+        )
+        if both is None:
+            return None
+        out.append(split_loglik_at(ev, span[0], span[1], k, *both))
+    return out
 
 
 def _whole_rss(Z: Any, g: F64, a: int, b: int) -> float:

@@ -163,6 +163,28 @@ def split_by_drift(
     return InnovationFit(fit.index + s_, fit.lo + s_, fit.hi + s_, fit.q, fit.loglik)
 
 
+def sides_beside(
+    Z: Any,
+    g: F64,
+    ev: Evidence,
+    a_lo: int,
+    a_hi: int,
+    left: int,
+    right: int,
+    width: int,
+    max_lag: int,
+    q: float,
+) -> tuple[F64, F64] | None:
+    """The two modes' θ beside a switch somewhere in [a_lo, a_hi] (`side_theta`): the old one
+    on up to W before a_lo, the new one on up to W after a_hi, within [left, right); None
+    where either has no fit."""
+    old = side_theta(Z, g, ev, max(left, a_lo - width), max(left, a_lo), max_lag, q)
+    if old is None:
+        return None
+    new = side_theta(Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), max_lag, q)
+    return None if new is None else (old, new)
+
+
 def relocate(
     Z: Any,
     g: F64,
@@ -188,12 +210,10 @@ def relocate(
     fits: list[InnovationFit] = []
     sides: tuple[F64, F64] | None = None
     for _ in range(2):  # two rounds, not a loop over samples
-        side_old = side_theta(Z, g, ev, max(left, a_lo - width), max(left, a_lo), transient, q)
-        side_new = side_theta(
-            Z, g, ev, min(right, a_hi + 1), min(right, a_hi + 1 + width), transient, q
-        )
-        if side_old is None or side_new is None:
+        both = sides_beside(Z, g, ev, a_lo, a_hi, left, right, width, transient, q)
+        if both is None:
             break
+        side_old, side_new = both
         # the process noise's level by the split's own likelihood: climbing the grid from the
         # sides' level first (measured: 3–4 levels instead of the grid's 7, the same q), then
         # the level found (a decade either side of it changed the located switches by less
